@@ -1,0 +1,143 @@
+//! The linear-algebra seam: every covariance kernel of the filters goes through
+//! [`Backend`], so another implementation (faer, a dynamic-size one) can slot in
+//! without touching the filter API or any model.
+//!
+//! # Symbols
+//! `P` state covariance (`N x N`), `Phi` transition, `Q` process noise, `H`
+//! measurement Jacobian (`M x N`), `R` measurement noise (`M x M`),
+//! `S = H P H^T + R` innovation covariance, `K = P H^T S^-1` Kalman gain,
+//! `L` the lower Cholesky factor of `S` (`S = L L^T`).
+
+use nalgebra::{RealField, SMatrix};
+
+use crate::error::{EstimateError, Quantity};
+
+/// How the posterior covariance is formed from the optimal gain.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum CovarianceForm {
+    /// `P+ = (I - K H) P (I - K H)^T + K R K^T` (Joseph, Bucy & Joseph 1968):
+    /// symmetric and positive semi-definite by construction, valid for any gain.
+    #[default]
+    Joseph,
+    /// `P+ = P - K S K^T = (I - K H) P`: cheaper, exact only for the optimal gain,
+    /// and the form whose round-off breaks positive definiteness first.
+    Standard,
+}
+
+/// The result of a covariance update: everything the filter commits on success.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GainUpdate<T: RealField + Copy, const N: usize, const M: usize> {
+    /// Kalman gain `K`.
+    pub gain: SMatrix<T, N, M>,
+    /// Innovation covariance `S` (symmetrised).
+    pub innovation_cov: SMatrix<T, M, M>,
+    /// Lower Cholesky factor `L` of `S`.
+    pub innovation_chol: SMatrix<T, M, M>,
+    /// Posterior covariance (symmetrised).
+    pub covariance: SMatrix<T, N, N>,
+}
+
+/// Covariance kernels of the Kalman family.
+///
+/// Implementations must symmetrise what they return, must not allocate per
+/// call on the hot path, and must return an error (not garbage) when `S` is not
+/// positive definite. The reference implementation is [`Nalgebra`]; others are
+/// tested against it.
+pub trait Backend<T: RealField + Copy> {
+    /// `P <- Phi P Phi^T + Q`, symmetrised. `P` is only written on return.
+    fn propagate<const N: usize>(
+        &mut self,
+        p: &mut SMatrix<T, N, N>,
+        phi: &SMatrix<T, N, N>,
+        q: &SMatrix<T, N, N>,
+    );
+
+    /// Gain, innovation covariance and posterior covariance for one update.
+    fn update<const N: usize, const M: usize>(
+        &mut self,
+        p: &SMatrix<T, N, N>,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        form: CovarianceForm,
+    ) -> Result<GainUpdate<T, N, M>, EstimateError>;
+}
+
+/// Make a square matrix exactly symmetric: `A <- (A + A^T) / 2`.
+pub fn symmetrize<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>) {
+    let half = T::one() / (T::one() + T::one());
+    for j in 0..N {
+        for i in (j + 1)..N {
+            let v = (a[(i, j)] + a[(j, i)]) * half;
+            a[(i, j)] = v;
+            a[(j, i)] = v;
+        }
+    }
+}
+
+/// True when every entry is finite.
+pub fn all_finite<T: RealField + Copy, const R: usize, const C: usize>(
+    a: &SMatrix<T, R, C>,
+) -> bool {
+    a.iter().all(|v| v.is_finite())
+}
+
+/// The default backend: nalgebra's stack-allocated const-generic matrices.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Nalgebra;
+
+impl<T: RealField + Copy> Backend<T> for Nalgebra {
+    fn propagate<const N: usize>(
+        &mut self,
+        p: &mut SMatrix<T, N, N>,
+        phi: &SMatrix<T, N, N>,
+        q: &SMatrix<T, N, N>,
+    ) {
+        let phi_p = phi * *p;
+        let mut out = q.clone_owned();
+        out.gemm(T::one(), &phi_p, &phi.transpose(), T::one());
+        symmetrize(&mut out);
+        *p = out;
+    }
+
+    fn update<const N: usize, const M: usize>(
+        &mut self,
+        p: &SMatrix<T, N, N>,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        form: CovarianceForm,
+    ) -> Result<GainUpdate<T, N, M>, EstimateError> {
+        let pht: SMatrix<T, N, M> = p * h.transpose();
+        let mut s: SMatrix<T, M, M> = h * pht + r;
+        symmetrize(&mut s);
+        if !all_finite(&s) {
+            return Err(EstimateError::NonFinite {
+                what: Quantity::UpdatedState,
+            });
+        }
+        let chol =
+            nalgebra::Cholesky::new(s).ok_or(EstimateError::InnovationNotPositiveDefinite)?;
+        // K^T = S^-1 (P H^T)^T, solved with the factor instead of an inverse.
+        let gain: SMatrix<T, N, M> = chol.solve(&pht.transpose()).transpose();
+        let mut covariance = match form {
+            CovarianceForm::Joseph => {
+                let a = SMatrix::<T, N, N>::identity() - gain * h;
+                let kr = gain * r;
+                a * p * a.transpose() + kr * gain.transpose()
+            }
+            CovarianceForm::Standard => p - gain * pht.transpose(),
+        };
+        symmetrize(&mut covariance);
+        if !all_finite(&covariance) || !all_finite(&gain) {
+            return Err(EstimateError::NonFinite {
+                what: Quantity::UpdatedState,
+            });
+        }
+        Ok(GainUpdate {
+            gain,
+            innovation_cov: s,
+            innovation_chol: chol.l(),
+            covariance,
+        })
+    }
+}

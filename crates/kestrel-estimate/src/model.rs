@@ -1,0 +1,170 @@
+//! The model traits users implement, and ready-made linear models.
+//!
+//! # Symbols
+//! | symbol | meaning | shape |
+//! |---|---|---|
+//! | `x` | state (or error state) | `N` |
+//! | `Phi` | discrete transition matrix, the Jacobian of `propagate` at `x` | `N x N` |
+//! | `Q` | discrete process noise covariance over `dt` | `N x N` |
+//! | `z` | measurement | `M` |
+//! | `h(x)` | predicted measurement | `M` |
+//! | `H` | measurement Jacobian `dh/dx` | `M x N` |
+//! | `R` | measurement noise covariance | `M x M` |
+//!
+//! A model that depends on an input (an IMU sample, a nominal trajectory, a
+//! control) holds it as data: build or refresh the model value before each call.
+//! That keeps the traits free of input type parameters.
+
+use nalgebra::{RealField, SMatrix, SVector};
+
+use crate::backend::Backend;
+
+/// A discrete-time process (motion) model with `N` states.
+///
+/// Only [`transition`](Self::transition) and [`noise`](Self::noise) are required;
+/// the mean propagation defaults to the linear `Phi x`, and the covariance
+/// propagation to the dense `Phi P Phi^T + Q` computed by the filter's backend.
+pub trait ProcessModel<T: RealField + Copy, const N: usize> {
+    /// Propagate the mean over `dt` (default: `Phi x`).
+    fn propagate(&self, x: &SVector<T, N>, dt: T) -> SVector<T, N> {
+        self.transition(x, dt) * x
+    }
+
+    /// Transition matrix `Phi`: the Jacobian of [`propagate`](Self::propagate) at `x`.
+    fn transition(&self, x: &SVector<T, N>, dt: T) -> SMatrix<T, N, N>;
+
+    /// Discrete process noise covariance `Q` accumulated over `dt`.
+    fn noise(&self, x: &SVector<T, N>, dt: T) -> SMatrix<T, N, N>;
+
+    /// Covariance propagation `P <- Phi P Phi^T + Q`, evaluated at the prior `x`.
+    ///
+    /// The default calls the backend's dense kernel. Override it when the model
+    /// knows a structure (zero or diagonal blocks of `Phi`) that does better; the
+    /// dense default is the reference such an override must be tested against.
+    fn propagate_covariance<B: Backend<T>>(
+        &self,
+        backend: &mut B,
+        p: &mut SMatrix<T, N, N>,
+        x: &SVector<T, N>,
+        dt: T,
+    ) {
+        let phi = self.transition(x, dt);
+        let q = self.noise(x, dt);
+        backend.propagate(p, &phi, &q);
+    }
+}
+
+/// A measurement model mapping `N` states to `M` measurements.
+pub trait MeasurementModel<T: RealField + Copy, const N: usize, const M: usize> {
+    /// Predicted measurement `h(x)`.
+    fn predict(&self, x: &SVector<T, N>) -> SVector<T, M>;
+
+    /// Jacobian `H = dh/dx` at `x`.
+    fn jacobian(&self, x: &SVector<T, N>) -> SMatrix<T, M, N>;
+
+    /// Measurement noise covariance `R` (may depend on `x`).
+    fn noise(&self, x: &SVector<T, N>) -> SMatrix<T, M, M>;
+
+    /// Residual `z - zhat`; override for angles (wrap to `(-pi, pi]`) or manifolds.
+    fn residual(&self, z: &SVector<T, M>, zhat: &SVector<T, M>) -> SVector<T, M> {
+        z - zhat
+    }
+}
+
+/// A time-invariant linear process `x_k = Phi x_{k-1} + w`, `w ~ N(0, Q)`,
+/// with `Phi` and `Q` given for one fixed step (the `dt` argument is ignored).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearProcess<T: RealField + Copy, const N: usize> {
+    /// Transition matrix.
+    pub phi: SMatrix<T, N, N>,
+    /// Process noise covariance per step.
+    pub q: SMatrix<T, N, N>,
+}
+
+impl<T: RealField + Copy, const N: usize> ProcessModel<T, N> for LinearProcess<T, N> {
+    fn transition(&self, _x: &SVector<T, N>, _dt: T) -> SMatrix<T, N, N> {
+        self.phi
+    }
+    fn noise(&self, _x: &SVector<T, N>, _dt: T) -> SMatrix<T, N, N> {
+        self.q
+    }
+}
+
+/// A linear measurement `z = H x + v`, `v ~ N(0, R)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearMeasurement<T: RealField + Copy, const N: usize, const M: usize> {
+    /// Measurement matrix.
+    pub h: SMatrix<T, M, N>,
+    /// Measurement noise covariance.
+    pub r: SMatrix<T, M, M>,
+}
+
+impl<T: RealField + Copy, const N: usize, const M: usize> MeasurementModel<T, N, M>
+    for LinearMeasurement<T, N, M>
+{
+    fn predict(&self, x: &SVector<T, N>) -> SVector<T, M> {
+        self.h * x
+    }
+    fn jacobian(&self, _x: &SVector<T, N>) -> SMatrix<T, M, N> {
+        self.h
+    }
+    fn noise(&self, _x: &SVector<T, N>) -> SMatrix<T, M, M> {
+        self.r
+    }
+}
+
+/// The white-noise-acceleration ("constant velocity") model along `N / 2` axes,
+/// state ordered `[p_1..p_D, v_1..v_D]` with `D = N / 2`.
+///
+/// Discrete noise from the continuous acceleration noise density `q` (units^2/s^3)
+/// per axis: `Q = q [[dt^3/3, dt^2/2], [dt^2/2, dt]]` (Bar-Shalom, Li &
+/// Kirubarajan 2001, eq. 6.2.2-12). `Phi = [[I, dt I], [0, I]]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConstantVelocity<T, const N: usize> {
+    accel_psd: T,
+}
+
+impl<T: RealField + Copy, const N: usize> ConstantVelocity<T, N> {
+    /// A constant-velocity model with acceleration noise density `accel_psd`.
+    ///
+    /// `N` must be even and positive (checked at compile time).
+    pub fn new(accel_psd: T) -> Self {
+        const {
+            assert!(
+                N > 0 && N.is_multiple_of(2),
+                "ConstantVelocity needs an even N"
+            )
+        };
+        Self { accel_psd }
+    }
+
+    /// The continuous acceleration noise density per axis.
+    pub fn accel_psd(&self) -> T {
+        self.accel_psd
+    }
+}
+
+impl<T: RealField + Copy, const N: usize> ProcessModel<T, N> for ConstantVelocity<T, N> {
+    fn transition(&self, _x: &SVector<T, N>, dt: T) -> SMatrix<T, N, N> {
+        let d = N / 2;
+        let mut phi = SMatrix::<T, N, N>::identity();
+        for i in 0..d {
+            phi[(i, i + d)] = dt;
+        }
+        phi
+    }
+    fn noise(&self, _x: &SVector<T, N>, dt: T) -> SMatrix<T, N, N> {
+        let d = N / 2;
+        let mut q = SMatrix::<T, N, N>::zeros();
+        let two = T::one() + T::one();
+        let three = two + T::one();
+        let dt2 = dt * dt;
+        for i in 0..d {
+            q[(i, i)] = self.accel_psd * dt2 * dt / three;
+            q[(i, i + d)] = self.accel_psd * dt2 / two;
+            q[(i + d, i)] = self.accel_psd * dt2 / two;
+            q[(i + d, i + d)] = self.accel_psd * dt;
+        }
+        q
+    }
+}

@@ -1,0 +1,16 @@
+//! Kestrel: build state estimators from components.
+//!
+//! This facade re-exports the workspace crates:
+//! - [`estimate`]: Kalman-family filters over user [`estimate::ProcessModel`]s and
+//!   [`estimate::MeasurementModel`]s.
+//!
+//! ```
+//! use kestrel::estimate::{ConstantVelocity, KalmanFilter};
+//! use kestrel::estimate::nalgebra::{Matrix4, Vector4};
+//! let mut kf = KalmanFilter::new(Vector4::zeros(), Matrix4::identity())?;
+//! kf.predict(&ConstantVelocity::<f64, 4>::new(0.01), 0.1)?;
+//! # Ok::<(), kestrel::estimate::EstimateError>(())
+//! ```
+#![cfg_attr(not(feature = "std"), no_std)]
+
+pub use kestrel_estimate as estimate;
