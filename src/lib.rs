@@ -3,6 +3,8 @@
 //! This facade re-exports the workspace crates:
 //! - [`estimate`]: Kalman-family filters over user [`estimate::ProcessModel`]s and
 //!   [`estimate::MeasurementModel`]s.
+//! - [`signal`]: streaming prefilters (FIR, IIR sections, Butterworth, Bessel,
+//!   moving average), their design and analysis.
 //!
 //! ```
 //! use kestrel::estimate::{ConstantVelocity, KalmanFilter};
@@ -14,3 +16,4 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 
 pub use kestrel_estimate as estimate;
+pub use kestrel_signal as signal;
