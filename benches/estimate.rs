@@ -21,7 +21,10 @@ fn bench_size<const N: usize>(c: &mut Criterion) {
     const M: usize = 6;
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let process = LinearProcess {
-        phi: SMatrix::<f64, N, N>::identity() + random_matrix::<N, N>(&mut rng) * 0.01,
+        // A contraction, so that P converges instead of overflowing over
+        // millions of iterations.
+        phi: SMatrix::<f64, N, N>::identity() * 0.9
+            + random_matrix::<N, N>(&mut rng) * (0.05 / N as f64),
         q: spd::<N>(&mut rng) * 1e-3,
     };
     let meas = LinearMeasurement {
@@ -35,15 +38,6 @@ fn bench_size<const N: usize>(c: &mut Criterion) {
         let mut kf = kf0.clone();
         b.iter(|| {
             kf.predict(black_box(&process), black_box(0.01))
-                .expect("finite");
-            // keep P bounded over millions of iterations
-            kf.set_covariance(*kf0.covariance()).expect("valid");
-        })
-    });
-    group.bench_function("predict_only_kernel", |b| {
-        let mut kf = kf0.clone();
-        b.iter(|| {
-            kf.predict(black_box(&process), black_box(0.01))
                 .expect("finite")
         })
     });
@@ -53,6 +47,14 @@ fn bench_size<const N: usize>(c: &mut Criterion) {
             |kf| kf.update(black_box(&meas), black_box(&z)).expect("pd"),
             criterion::BatchSize::SmallInput,
         )
+    });
+    group.bench_function("predict_update", |b| {
+        let mut kf = kf0.clone();
+        b.iter(|| {
+            kf.predict(black_box(&process), black_box(0.01))
+                .expect("finite");
+            kf.update(black_box(&meas), black_box(&z)).expect("pd")
+        })
     });
     group.finish();
 }

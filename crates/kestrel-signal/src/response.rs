@@ -20,14 +20,30 @@ pub(crate) fn poly_eval(c: &[f64], f: f64) -> Complex<f64> {
     s
 }
 
-/// Group delay in samples of the polynomial `c` at `f`; 0 where `|B| = 0`
-/// (scipy's convention at singular points).
+/// Group delay in samples of the polynomial `c` at `f`.
+///
+/// Exactly at a zero on the unit circle the phase jumps and the delay is
+/// undefined (scipy returns 0 there); this returns the limit from below
+/// (evaluated `1e-6` cycles/sample away), which is what a plot or a table of a
+/// filter with zeros at Nyquist should show.
 ///
 /// The sums are taken about the centre `m = (L - 1) / 2`
 /// (`tau = m + Re(sum (k - m) c_k e^{-jw(k-m)} / sum c_k e^{-jw(k-m)})`), which
 /// keeps the terms small and makes a linear-phase FIR exact to round-off even
 /// deep in its stop band.
 pub(crate) fn poly_group_delay(c: &[f64], f: f64) -> f64 {
+    let scale: f64 = c.iter().map(|v| v.abs()).sum();
+    match centred_group_delay(c, f) {
+        Some((d, mag2)) if mag2 > (1e-10 * scale) * (1e-10 * scale) => d,
+        _ => {
+            let g = if f >= 1e-6 { f - 1e-6 } else { f + 1e-6 };
+            centred_group_delay(c, g).map_or(0.0, |(d, _)| d)
+        }
+    }
+}
+
+/// Group delay and `|B|^2` at `f`, or `None` where `B = 0` exactly.
+fn centred_group_delay(c: &[f64], f: f64) -> Option<(f64, f64)> {
     let w = 2.0 * core::f64::consts::PI * f;
     let m = (c.len() as f64 - 1.0) / 2.0;
     let mut s = Complex::new(0.0, 0.0);
@@ -40,7 +56,7 @@ pub(crate) fn poly_group_delay(c: &[f64], f: f64) -> f64 {
     }
     let n = s.norm_sqr();
     if n <= f64::MIN_POSITIVE {
-        return 0.0;
+        return None;
     }
-    m + (ds * s.conj()).re / n
+    Some((m + (ds * s.conj()).re / n, n))
 }

@@ -264,6 +264,18 @@ pub fn firwin(
         .zip(&m)
         .map(|(hi, mi)| hi * Float::cos(core::f64::consts::PI * mi * scale_frequency))
         .sum();
+    // A window that vanishes on every tap (Hann or Blackman with 2 taps)
+    // leaves nothing to scale: refuse instead of dividing by zero.
+    if !(s.abs() > 1e-300) || h.iter().any(|v| !v.is_finite()) {
+        return Err(invalid(
+            "taps",
+            numtaps,
+            format!(
+                "more taps: the {} window is zero on all {numtaps} taps",
+                win.name()
+            ),
+        ));
+    }
     for hi in &mut h {
         *hi /= s;
     }

@@ -1,0 +1,93 @@
+//! The `kestrel` command line.
+//!
+//! Every failure prints one line `error: ...` on stderr and exits with status 2.
+
+mod design_cmd;
+mod plot;
+mod response_cmd;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Build and compare state estimators and sensor prefilters.
+#[derive(Debug, Parser)]
+#[command(name = "kestrel", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Design a filter and print its coefficients (scipy's sos / taps layout).
+    #[command(allow_negative_numbers = true)]
+    #[command(
+        after_help = "Examples:\n  kestrel design butter --order 4 --cutoff 10 --fs 100\n  kestrel design cheby1 --order 3 --ripple 0.5 --cutoff 5,20 --band bandpass --json\n  kestrel design fir --taps 31 --cutoff 10 --window kaiser8.6 --json"
+    )]
+    Design(design_cmd::DesignArgs),
+    /// Frequency response (magnitude, phase, group delay) of a prefilter spec.
+    #[command(allow_negative_numbers = true)]
+    #[command(
+        after_help = "Examples:\n  kestrel response butter:4:10 --fs 100\n  kestrel response bessel:4:10 --fs 100 --freqs 1,5,10,31 --json\n  kestrel response fir:31:10 --fs 100 --plot bode.svg\n\nSpecs: none, ma:LEN, ema:CUTOFF_HZ, fir:TAPS:CUTOFF_HZ[:WINDOW], butter:ORDER:CUTOFF_HZ,\n       cheby1:ORDER:RIPPLE_DB:CUTOFF_HZ, bessel:ORDER:CUTOFF_HZ"
+    )]
+    Response(response_cmd::ResponseArgs),
+}
+
+/// A command failure: one line for the user.
+#[derive(Debug)]
+pub struct CliError(pub String);
+
+impl<E: std::error::Error> From<E> for CliError {
+    fn from(e: E) -> Self {
+        CliError(e.to_string())
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+                print!("{e}");
+                return ExitCode::SUCCESS;
+            }
+            // clap's message folded onto one line, without the usage block.
+            let text = e.render().to_string();
+            let line: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .take_while(|l| !l.is_empty() && !l.starts_with("Usage:"))
+                .collect();
+            let line = line.join(" ");
+            let line = line.strip_prefix("error: ").unwrap_or(&line);
+            eprintln!("error: {line} (see --help)");
+            return ExitCode::from(2);
+        }
+    };
+    let result = match cli.command {
+        Command::Design(args) => design_cmd::run(&args),
+        Command::Response(args) => response_cmd::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(CliError(msg)) => {
+            eprintln!("error: {}", msg.replace('\n', " "));
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Parse a comma-separated list of numbers.
+pub fn parse_list(s: &str, what: &str) -> Result<Vec<f64>, CliError> {
+    s.split(',')
+        .map(|t| {
+            let t = t.trim();
+            t.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| CliError(format!("{what}: '{t}' is not a finite number")))
+        })
+        .collect()
+}
