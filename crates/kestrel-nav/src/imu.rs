@@ -1,0 +1,251 @@
+//! IMU samples, increments, datasheet units and the sensor error model of the
+//! source paper (eqs. 1-4).
+//!
+//! Body frame right-forward-up; SI units inside (rad/s, m/s^2, s). Datasheet
+//! units are converted only at the edges, through [`units`].
+
+use nalgebra::{Matrix3, Vector3};
+
+/// One IMU sample as rates: angular rate (rad/s) and specific force (m/s^2),
+/// body frame, at time `t` (s, in the source's time scale).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuSample {
+    /// Time (s).
+    pub t: f64,
+    /// Angular rate `omega_ib^b` (rad/s).
+    pub gyro: Vector3<f64>,
+    /// Specific force `f_ib^b` (m/s^2).
+    pub accel: Vector3<f64>,
+}
+
+/// One IMU interval as increments over `(t - dt, t]`: `dtheta` (rad) and
+/// `dv` (m/s), body frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuIncrement {
+    /// End time of the interval (s).
+    pub t: f64,
+    /// Interval length (s).
+    pub dt: f64,
+    /// Angle increment (rad).
+    pub dtheta: Vector3<f64>,
+    /// Velocity increment (m/s).
+    pub dv: Vector3<f64>,
+}
+
+impl ImuIncrement {
+    /// Increments between two rate samples by the trapezoidal rule.
+    pub fn from_rates(prev: &ImuSample, cur: &ImuSample) -> Self {
+        let dt = cur.t - prev.t;
+        Self {
+            t: cur.t,
+            dt,
+            dtheta: (prev.gyro + cur.gyro) * (0.5 * dt),
+            dv: (prev.accel + cur.accel) * (0.5 * dt),
+        }
+    }
+
+    /// Split at `t_mid` (inside the interval) assuming constant rates:
+    /// returns the parts before and after.
+    pub fn split(&self, t_mid: f64) -> (ImuIncrement, ImuIncrement) {
+        let a = ((t_mid - (self.t - self.dt)) / self.dt).clamp(0.0, 1.0);
+        (
+            ImuIncrement {
+                t: t_mid,
+                dt: self.dt * a,
+                dtheta: self.dtheta * a,
+                dv: self.dv * a,
+            },
+            ImuIncrement {
+                t: self.t,
+                dt: self.dt * (1.0 - a),
+                dtheta: self.dtheta * (1.0 - a),
+                dv: self.dv * (1.0 - a),
+            },
+        )
+    }
+}
+
+/// Datasheet units to SI. Each function names the unit it converts from.
+pub mod units {
+    /// Standard gravity used by datasheets for `g` and `mg` (m/s^2).
+    pub const G0: f64 = 9.806_65;
+    const DEG: f64 = std::f64::consts::PI / 180.0;
+
+    /// mg to m/s^2.
+    pub fn mg(v: f64) -> f64 {
+        v * 1e-3 * G0
+    }
+    /// ug/sqrt(Hz) (accelerometer noise density) to (m/s^2)/sqrt(Hz).
+    pub fn ug_per_sqrt_hz(v: f64) -> f64 {
+        v * 1e-6 * G0
+    }
+    /// ppm to a dimensionless scale factor.
+    pub fn ppm(v: f64) -> f64 {
+        v * 1e-6
+    }
+    /// deg to rad.
+    pub fn deg(v: f64) -> f64 {
+        v * DEG
+    }
+    /// deg/s to rad/s.
+    pub fn deg_per_s(v: f64) -> f64 {
+        v * DEG
+    }
+    /// deg/h to rad/s.
+    pub fn deg_per_h(v: f64) -> f64 {
+        v * DEG / 3600.0
+    }
+    /// deg/sqrt(h) (angle random walk) to rad/sqrt(s).
+    pub fn deg_per_sqrt_h(v: f64) -> f64 {
+        v * DEG / 60.0
+    }
+    /// (deg/s)/sqrt(Hz) (gyro noise density) to rad/sqrt(s).
+    ///
+    /// The paper's "random walk 0.05 deg/sqrt(Hz)" is read as this unit:
+    /// 0.05 (deg/s)/sqrt(Hz) = 0.05 deg/sqrt(s) = 3 deg/sqrt(h).
+    pub fn deg_per_s_per_sqrt_hz(v: f64) -> f64 {
+        v * DEG
+    }
+    /// m/s/sqrt(h) (velocity random walk) to (m/s^2)/sqrt(Hz).
+    pub fn m_per_s_per_sqrt_h(v: f64) -> f64 {
+        v / 60.0
+    }
+    /// g to m/s^2.
+    pub fn g(v: f64) -> f64 {
+        v * G0
+    }
+}
+
+/// Datasheet-level description of one sensor triad's errors (SI units).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TriadSpec {
+    /// Constant bias `B_f`, 1 sigma per axis (rad/s or m/s^2).
+    pub bias: f64,
+    /// Scale-factor error `S`, 1 sigma (dimensionless).
+    pub scale: f64,
+    /// Cross-coupling `M`, 1 sigma (dimensionless).
+    pub cross_coupling: f64,
+    /// White-noise density (rad/s/sqrt(Hz) or m/s^2/sqrt(Hz)).
+    pub noise_density: f64,
+    /// First-order Gauss-Markov drift: steady-state sigma.
+    pub gm_sigma: f64,
+    /// First-order Gauss-Markov drift: correlation time (s).
+    pub gm_tau: f64,
+}
+
+/// Specifications of a whole IMU.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ImuSpec {
+    /// Gyroscopes (rad/s based).
+    pub gyro: TriadSpec,
+    /// Accelerometers (m/s^2 based).
+    pub accel: TriadSpec,
+}
+
+impl ImuSpec {
+    /// The paper's simulated small-UAV unit: accelerometer bias 8 mg, scale
+    /// 1000 ppm, noise 100 ug/sqrt(Hz); gyro drift 100 deg/h, scale 1000 ppm,
+    /// noise 0.05 (deg/s)/sqrt(Hz) (read as such; see [`units`]).
+    pub fn paper_uav() -> Self {
+        Self {
+            gyro: TriadSpec {
+                bias: units::deg_per_h(100.0),
+                scale: units::ppm(1000.0),
+                cross_coupling: 0.0,
+                noise_density: units::deg_per_s_per_sqrt_hz(0.05),
+                gm_sigma: units::deg_per_h(10.0),
+                gm_tau: 300.0,
+            },
+            accel: TriadSpec {
+                bias: units::mg(8.0),
+                scale: units::ppm(1000.0),
+                cross_coupling: 0.0,
+                noise_density: units::ug_per_sqrt_hz(100.0),
+                gm_sigma: units::mg(0.5),
+                gm_tau: 300.0,
+            },
+        }
+    }
+
+    /// The paper's vehicle unit: accelerometer bias 4 mg, scale 400 ppm, noise
+    /// 80 ug/sqrt(Hz); gyro drift 30 deg/h, scale 500 ppm, noise
+    /// 0.03 (deg/s)/sqrt(Hz).
+    pub fn paper_vehicle() -> Self {
+        Self {
+            gyro: TriadSpec {
+                bias: units::deg_per_h(30.0),
+                scale: units::ppm(500.0),
+                cross_coupling: 0.0,
+                noise_density: units::deg_per_s_per_sqrt_hz(0.03),
+                gm_sigma: units::deg_per_h(5.0),
+                gm_tau: 300.0,
+            },
+            accel: TriadSpec {
+                bias: units::mg(4.0),
+                scale: units::ppm(400.0),
+                cross_coupling: 0.0,
+                noise_density: units::ug_per_sqrt_hz(80.0),
+                gm_sigma: units::mg(0.3),
+                gm_tau: 300.0,
+            },
+        }
+    }
+}
+
+/// The realised errors of one sensor triad (eqs. 1 and 3 of the paper,
+/// without the vibro-pendulous term):
+/// `measured = (I + diag(S) + M) true + B_f + b_gm + n`, with `M` the
+/// off-diagonal cross-coupling and `b_gm` a first-order Gauss-Markov process
+/// `b_gm[k+1] = exp(-dt/tau) b_gm[k] + w`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TriadErrors {
+    /// `I + diag(S) + M`.
+    pub gain: Matrix3<f64>,
+    /// Constant bias.
+    pub bias: Vector3<f64>,
+    /// Current Gauss-Markov drift.
+    pub gm: Vector3<f64>,
+    /// Gauss-Markov correlation time (s); non-positive disables the drift.
+    pub gm_tau: f64,
+    /// Gauss-Markov steady-state sigma.
+    pub gm_sigma: f64,
+    /// White-noise density.
+    pub noise_density: f64,
+}
+
+impl TriadErrors {
+    /// No errors at all.
+    pub fn none() -> Self {
+        Self {
+            gain: Matrix3::identity(),
+            bias: Vector3::zeros(),
+            gm: Vector3::zeros(),
+            gm_tau: 0.0,
+            gm_sigma: 0.0,
+            noise_density: 0.0,
+        }
+    }
+
+    /// Corrupt a true rate over a sample interval `dt` given three standard
+    /// normal draws for the white noise and three for the Gauss-Markov step.
+    /// The white noise of a density `d` sampled at `1/dt` has sigma `d / sqrt(dt)`.
+    pub fn apply(
+        &mut self,
+        truth: &Vector3<f64>,
+        dt: f64,
+        white: &Vector3<f64>,
+        gm_drive: &Vector3<f64>,
+    ) -> Vector3<f64> {
+        if self.gm_tau > 0.0 && dt > 0.0 {
+            let phi = (-dt / self.gm_tau).exp();
+            let q = self.gm_sigma * (1.0 - phi * phi).sqrt();
+            self.gm = self.gm * phi + gm_drive * q;
+        }
+        let noise = if dt > 0.0 {
+            white * (self.noise_density / dt.sqrt())
+        } else {
+            Vector3::zeros()
+        };
+        self.gain * truth + self.bias + self.gm + noise
+    }
+}

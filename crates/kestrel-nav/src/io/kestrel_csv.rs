@@ -1,0 +1,241 @@
+//! The project's own CSV formats (comma separated, one header line, SI units,
+//! body frame right-forward-up, navigation frame ENU, angles of position in
+//! degrees for readability).
+//!
+//! - IMU: `t,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z`
+//!   (s, rad/s, m/s^2; rates, not increments).
+//! - GNSS: `t,lat_deg,lon_deg,h,sd_e,sd_n,sd_u` optionally followed by
+//!   `ve,vn,vu,sd_ve,sd_vn,sd_vu` (s, deg, m, m; m/s).
+//! - Truth: `t,lat_deg,lon_deg,h,ve,vn,vu,roll_deg,pitch_deg,yaw_deg`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use nalgebra::Vector3;
+
+use super::{check_time, numbers, parse_err, read_text};
+use crate::error::NavError;
+use crate::imu::ImuSample;
+use crate::integrator::GnssFix;
+
+/// IMU header line.
+pub const IMU_HEADER: &str = "t,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z";
+/// GNSS header line (with velocity columns).
+pub const GNSS_HEADER: &str = "t,lat_deg,lon_deg,h,sd_e,sd_n,sd_u,ve,vn,vu,sd_ve,sd_vn,sd_vu";
+/// Truth header line.
+pub const TRUTH_HEADER: &str = "t,lat_deg,lon_deg,h,ve,vn,vu,roll_deg,pitch_deg,yaw_deg";
+
+/// One truth epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthRecord {
+    /// Time (s).
+    pub t: f64,
+    /// Latitude (rad).
+    pub lat: f64,
+    /// Longitude (rad).
+    pub lon: f64,
+    /// Height (m).
+    pub h: f64,
+    /// Velocity ENU (m/s).
+    pub vel: Vector3<f64>,
+    /// Roll, pitch, yaw (rad).
+    pub rpy: Vector3<f64>,
+}
+
+fn rows<'a>(
+    path: &Path,
+    text: &'a str,
+    header: &str,
+    min_cols: usize,
+    max_cols: usize,
+) -> Result<Vec<(usize, Vec<&'a str>)>, NavError> {
+    let mut out = Vec::new();
+    let mut lines = text.lines().enumerate();
+    match lines.next() {
+        Some((_, h))
+            if h.trim()
+                .starts_with(header.split(',').next().unwrap_or("t")) => {}
+        Some(_) => {
+            return Err(parse_err(
+                path,
+                1,
+                format!("expected the header line '{header}'"),
+            ));
+        }
+        None => return Err(parse_err(path, 1, "empty file")),
+    }
+    for (i, line) in lines {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() < min_cols || f.len() > max_cols {
+            let want = if min_cols == max_cols {
+                format!("{min_cols}")
+            } else {
+                format!("{min_cols} or {max_cols}")
+            };
+            return Err(parse_err(
+                path,
+                i + 1,
+                format!(
+                    "expected {want} columns, found {} (truncated line?)",
+                    f.len()
+                ),
+            ));
+        }
+        out.push((i + 1, f));
+    }
+    if out.is_empty() {
+        return Err(parse_err(path, 2, "no data lines after the header"));
+    }
+    Ok(out)
+}
+
+/// Read an IMU file.
+pub fn read_imu(path: &Path) -> Result<Vec<ImuSample>, NavError> {
+    let text = read_text(path)?;
+    let names: Vec<&str> = IMU_HEADER.split(',').collect();
+    let mut out: Vec<ImuSample> = Vec::new();
+    for (line, f) in rows(path, &text, IMU_HEADER, 7, 7)? {
+        let v = numbers(path, line, &f, &names)?;
+        check_time(path, line, out.last().map(|s| s.t), v[0])?;
+        out.push(ImuSample {
+            t: v[0],
+            gyro: Vector3::new(v[1], v[2], v[3]),
+            accel: Vector3::new(v[4], v[5], v[6]),
+        });
+    }
+    Ok(out)
+}
+
+/// Read a GNSS file (7 or 13 columns).
+pub fn read_gnss(path: &Path) -> Result<Vec<GnssFix>, NavError> {
+    let text = read_text(path)?;
+    let names: Vec<&str> = GNSS_HEADER.split(',').collect();
+    let mut out: Vec<GnssFix> = Vec::new();
+    for (line, f) in rows(path, &text, GNSS_HEADER, 7, 13)? {
+        if f.len() != 7 && f.len() != 13 {
+            return Err(parse_err(
+                path,
+                line,
+                format!("expected 7 or 13 columns, found {}", f.len()),
+            ));
+        }
+        let v = numbers(path, line, &f, &names)?;
+        check_time(path, line, out.last().map(|s| s.t), v[0])?;
+        let sigma = Vector3::new(v[4], v[5], v[6]);
+        if sigma.iter().any(|s| *s <= 0.0) {
+            return Err(parse_err(path, line, "standard deviations must be > 0"));
+        }
+        let (vel, sigma_vel) = if v.len() == 13 {
+            (
+                Some(Vector3::new(v[7], v[8], v[9])),
+                Vector3::new(v[10], v[11], v[12]),
+            )
+        } else {
+            (None, Vector3::repeat(0.1))
+        };
+        out.push(GnssFix {
+            t: v[0],
+            lat: v[1].to_radians(),
+            lon: v[2].to_radians(),
+            h: v[3],
+            sigma,
+            vel,
+            sigma_vel,
+        });
+    }
+    Ok(out)
+}
+
+/// Read a truth file.
+pub fn read_truth(path: &Path) -> Result<Vec<TruthRecord>, NavError> {
+    let text = read_text(path)?;
+    let names: Vec<&str> = TRUTH_HEADER.split(',').collect();
+    let mut out: Vec<TruthRecord> = Vec::new();
+    for (line, f) in rows(path, &text, TRUTH_HEADER, 10, 10)? {
+        let v = numbers(path, line, &f, &names)?;
+        check_time(path, line, out.last().map(|s| s.t), v[0])?;
+        out.push(TruthRecord {
+            t: v[0],
+            lat: v[1].to_radians(),
+            lon: v[2].to_radians(),
+            h: v[3],
+            vel: Vector3::new(v[4], v[5], v[6]),
+            rpy: Vector3::new(v[7].to_radians(), v[8].to_radians(), v[9].to_radians()),
+        });
+    }
+    Ok(out)
+}
+
+/// Format IMU samples as the kestrel IMU CSV.
+pub fn format_imu(samples: &[ImuSample]) -> String {
+    let mut s = String::with_capacity(samples.len() * 120);
+    s.push_str(IMU_HEADER);
+    s.push('\n');
+    for x in samples {
+        let _ = writeln!(
+            s,
+            "{:.6},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e}",
+            x.t, x.gyro[0], x.gyro[1], x.gyro[2], x.accel[0], x.accel[1], x.accel[2]
+        );
+    }
+    s
+}
+
+/// Format GNSS fixes as the kestrel GNSS CSV (13 columns; velocity 0 and
+/// sigma 1e6 where a fix has none).
+pub fn format_gnss(fixes: &[GnssFix]) -> String {
+    let mut s = String::new();
+    s.push_str(GNSS_HEADER);
+    s.push('\n');
+    for g in fixes {
+        let (v, sv) = match g.vel {
+            Some(v) => (v, g.sigma_vel),
+            None => (Vector3::zeros(), Vector3::repeat(1e6)),
+        };
+        let _ = writeln!(
+            s,
+            "{:.6},{:.12},{:.12},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
+            g.t,
+            g.lat.to_degrees(),
+            g.lon.to_degrees(),
+            g.h,
+            g.sigma[0],
+            g.sigma[1],
+            g.sigma[2],
+            v[0],
+            v[1],
+            v[2],
+            sv[0],
+            sv[1],
+            sv[2]
+        );
+    }
+    s
+}
+
+/// Format truth records as the kestrel truth CSV.
+pub fn format_truth(records: &[TruthRecord]) -> String {
+    let mut s = String::new();
+    s.push_str(TRUTH_HEADER);
+    s.push('\n');
+    for r in records {
+        let _ = writeln!(
+            s,
+            "{:.6},{:.12},{:.12},{:.6},{:.6},{:.6},{:.6},{:.8},{:.8},{:.8}",
+            r.t,
+            r.lat.to_degrees(),
+            r.lon.to_degrees(),
+            r.h,
+            r.vel[0],
+            r.vel[1],
+            r.vel[2],
+            r.rpy[0].to_degrees(),
+            r.rpy[1].to_degrees(),
+            r.rpy[2].to_degrees()
+        );
+    }
+    s
+}

@@ -1,0 +1,314 @@
+//! The INS error-state models: 18 states (the source paper's) and 15 states,
+//! both ordinary [`ProcessModel`]s of `kestrel-estimate`.
+//!
+//! # Error convention
+//! Errors are "computed minus true"; corrections subtract. The attitude error
+//! `phi` (the phi angle) is defined by `C_b^n(computed) = (I - [phi x]) C_b^n(true)`.
+//! Sensor errors are "measured minus true".
+//!
+//! # States
+//! | index | 18-state | 15-state |
+//! |---|---|---|
+//! | 0-2 | `phi_E, phi_N, phi_U` (rad) | same |
+//! | 3-5 | `dv_E, dv_N, dv_U` (m/s) | same |
+//! | 6-8 | `dL, dlambda` (rad), `dh` (m) | same |
+//! | 9-11 | gyro random-constant drift `eps_b` (rad/s) | gyro Gauss-Markov drift (rad/s) |
+//! | 12-14 | gyro Gauss-Markov drift `eps_r` (rad/s) | accel Gauss-Markov bias (m/s^2) |
+//! | 15-17 | accel Gauss-Markov bias `nabla` (m/s^2) | - |
+//!
+//! # Equations (derived, not copied from the paper's eq. 8; see its defects)
+//! Titterton & Weston (2004), *Strapdown Inertial Navigation Technology*, 12.2:
+//! - `phi' = -omega_in x phi + d omega_in - C_b^n eps`
+//! - `dv' = f^n x phi - (2 omega_ie + omega_en) x dv - (2 d omega_ie + d omega_en) x v + C_b^n nabla + dg`
+//! - `dL' = dv_N / (R_M + h) - v_N dh / (R_M + h)^2`
+//! - `dlambda' = dv_E sec L / (R_N + h) + v_E sec L tan L dL / (R_N + h) - v_E sec L dh / (R_N + h)^2`
+//! - `dh' = dv_U`
+//!
+//! with `d omega_ie = [0, -w sin L dL, w cos L dL]`, `d omega_en` from
+//! differentiating the transport rate (radius derivatives neglected), and the
+//! gravity error `dg_U = -(dg/dL dL + dg/dh dh)`.
+//! Gauss-Markov states: `x' = -x / T + w`, `E[w^2] = 2 sigma^2 / T`.
+//!
+//! Noise `w = [gyro white (3), accel white (3), gyro GM drive (3), accel GM drive (3)]`
+//! enters through `G`: `-C_b^n` on the attitude rows, `C_b^n` on the velocity
+//! rows, identity on the Markov rows. The paper's `G` has no accelerometer white
+//! noise; it is included here because every sensor spec has one.
+//!
+//! # Discretisation
+//! `Phi = I + F dt` (the paper's eq. 9) or `I + F dt + (F dt)^2 / 2`; discrete
+//! noise by the trapezoidal rule `Q = (Phi G Qc G^T Phi^T + G Qc G^T) dt / 2`
+//! (Groves 2013, eq. 14.83 family).
+
+use kestrel_estimate::{Backend, ProcessModel};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+use crate::attitude::skew;
+use crate::earth::{OMEGA_IE, earth_rate_n, gravity, radii, transport_rate_n};
+
+/// Transition-matrix order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum Discretization {
+    /// `Phi = I + F dt` (the paper's).
+    #[default]
+    FirstOrder,
+    /// `Phi = I + F dt + (F dt)^2 / 2`.
+    SecondOrder,
+}
+
+/// Noise parameters of the error model (SI units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InsNoise {
+    /// Gyro white noise (angle random walk) density, rad/s/sqrt(Hz).
+    pub gyro_arw: f64,
+    /// Accelerometer white noise (velocity random walk) density, m/s^2/sqrt(Hz).
+    pub accel_vrw: f64,
+    /// Gyro Gauss-Markov sigma (rad/s) and correlation time (s).
+    pub gyro_gm: (f64, f64),
+    /// Accelerometer Gauss-Markov sigma (m/s^2) and correlation time (s).
+    pub accel_gm: (f64, f64),
+    /// Random walk on the gyro random-constant drift (rad/s/sqrt(s)); 0 for a
+    /// true random constant (18-state only).
+    pub gyro_bias_rw: f64,
+}
+
+impl InsNoise {
+    /// From an IMU datasheet description.
+    pub fn from_spec(spec: &crate::imu::ImuSpec) -> Self {
+        Self {
+            gyro_arw: spec.gyro.noise_density,
+            accel_vrw: spec.accel.noise_density,
+            gyro_gm: (spec.gyro.gm_sigma, spec.gyro.gm_tau),
+            accel_gm: (spec.accel.gm_sigma, spec.accel.gm_tau),
+            gyro_bias_rw: 0.0,
+        }
+    }
+}
+
+/// The nominal quantities the error model is linearised about.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Linearization {
+    /// Latitude (rad).
+    pub lat: f64,
+    /// Height (m).
+    pub h: f64,
+    /// Velocity ENU (m/s).
+    pub vel: Vector3<f64>,
+    /// `C_b^n`.
+    pub c_bn: Matrix3<f64>,
+    /// Specific force in ENU, `C_b^n f^b` (m/s^2).
+    pub f_n: Vector3<f64>,
+}
+
+/// The INS error-state model with `N = 18` or `N = 15` states.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InsErrorModel<const N: usize> {
+    /// Linearisation point (refresh every propagation).
+    pub at: Linearization,
+    /// Noise parameters.
+    pub noise: InsNoise,
+    /// Transition order.
+    pub discretization: Discretization,
+}
+
+/// The paper's 18-state model.
+pub type Ins18 = InsErrorModel<18>;
+/// The 15-state variant (no random-constant gyro states).
+pub type Ins15 = InsErrorModel<15>;
+
+/// Indices of the sensor-error blocks in an `N`-state layout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Layout {
+    /// Gyro random-constant drift block start, if any.
+    pub gyro_const: Option<usize>,
+    /// Gyro Gauss-Markov block start.
+    pub gyro_gm: usize,
+    /// Accelerometer Gauss-Markov block start.
+    pub accel_gm: usize,
+}
+
+impl<const N: usize> InsErrorModel<N> {
+    /// The state layout of this model size.
+    pub const LAYOUT: Layout = {
+        assert!(N == 15 || N == 18, "INS error models have 15 or 18 states");
+        if N == 18 {
+            Layout {
+                gyro_const: Some(9),
+                gyro_gm: 12,
+                accel_gm: 15,
+            }
+        } else {
+            Layout {
+                gyro_const: None,
+                gyro_gm: 9,
+                accel_gm: 12,
+            }
+        }
+    };
+
+    /// A model linearised at `at`.
+    pub fn new(at: Linearization, noise: InsNoise, discretization: Discretization) -> Self {
+        Self {
+            at,
+            noise,
+            discretization,
+        }
+    }
+
+    /// The 9 x 9 navigation block `F_N` of the continuous model.
+    pub fn nav_block(at: &Linearization) -> SMatrix<f64, 9, 9> {
+        let (lat, h, v) = (at.lat, at.h, at.vel);
+        let (rm, rn) = radii(lat);
+        let (rmh, rnh) = (rm + h, rn + h);
+        let (sl, cl) = lat.sin_cos();
+        let tl = sl / cl;
+        let sec = 1.0 / cl;
+        let wie = earth_rate_n(lat);
+        let wen = transport_rate_n(lat, h, &v);
+        let win = wie + wen;
+        // d omega_en / d dv and / d dp (columns dL, dlambda, dh).
+        let den_dv = Matrix3::new(
+            0.0,
+            -1.0 / rmh,
+            0.0,
+            1.0 / rnh,
+            0.0,
+            0.0,
+            tl / rnh,
+            0.0,
+            0.0,
+        );
+        let den_dp = Matrix3::new(
+            0.0,
+            0.0,
+            v[1] / (rmh * rmh),
+            0.0,
+            0.0,
+            -v[0] / (rnh * rnh),
+            v[0] * sec * sec / rnh,
+            0.0,
+            -v[0] * tl / (rnh * rnh),
+        );
+        let die_dp = Matrix3::new(
+            0.0,
+            0.0,
+            0.0,
+            -OMEGA_IE * sl,
+            0.0,
+            0.0,
+            OMEGA_IE * cl,
+            0.0,
+            0.0,
+        );
+        // Gravity error: dg_U = -(dg/dL dL + dg/dh dh), by central differences.
+        let dgdl = (gravity(lat + 1e-6, h) - gravity(lat - 1e-6, h)) / 2e-6;
+        let dgdh = (gravity(lat, h + 1.0) - gravity(lat, h - 1.0)) / 2.0;
+        let mut dg_dp = Matrix3::zeros();
+        dg_dp[(2, 0)] = -dgdl;
+        dg_dp[(2, 2)] = -dgdh;
+        let sv = skew(&v);
+        let f_pp = Matrix3::new(
+            0.0,
+            0.0,
+            -v[1] / (rmh * rmh),
+            v[0] * sec * tl / rnh,
+            0.0,
+            -v[0] * sec / (rnh * rnh),
+            0.0,
+            0.0,
+            0.0,
+        );
+        let f_pv = Matrix3::new(0.0, 1.0 / rmh, 0.0, sec / rnh, 0.0, 0.0, 0.0, 0.0, 1.0);
+        let mut f = SMatrix::<f64, 9, 9>::zeros();
+        f.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&win)));
+        f.fixed_view_mut::<3, 3>(0, 3).copy_from(&den_dv);
+        f.fixed_view_mut::<3, 3>(0, 6).copy_from(&(die_dp + den_dp));
+        f.fixed_view_mut::<3, 3>(3, 0).copy_from(&skew(&at.f_n));
+        f.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(-skew(&(wie * 2.0 + wen)) + sv * den_dv));
+        f.fixed_view_mut::<3, 3>(3, 6)
+            .copy_from(&(sv * (die_dp * 2.0 + den_dp) + dg_dp));
+        f.fixed_view_mut::<3, 3>(6, 3).copy_from(&f_pv);
+        f.fixed_view_mut::<3, 3>(6, 6).copy_from(&f_pp);
+        f
+    }
+
+    /// Continuous `F` and `G Qc G^T`.
+    pub fn continuous(&self) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
+        let lay = Self::LAYOUT;
+        let c = self.at.c_bn;
+        let mut f = SMatrix::<f64, N, N>::zeros();
+        f.fixed_view_mut::<9, 9>(0, 0)
+            .copy_from(&Self::nav_block(&self.at));
+        if let Some(g0) = lay.gyro_const {
+            f.fixed_view_mut::<3, 3>(0, g0).copy_from(&(-c));
+        }
+        f.fixed_view_mut::<3, 3>(0, lay.gyro_gm).copy_from(&(-c));
+        f.fixed_view_mut::<3, 3>(3, lay.accel_gm).copy_from(&c);
+        let (sg, tg) = self.noise.gyro_gm;
+        let (sa, ta) = self.noise.accel_gm;
+        for i in 0..3 {
+            if tg > 0.0 {
+                f[(lay.gyro_gm + i, lay.gyro_gm + i)] = -1.0 / tg;
+            }
+            if ta > 0.0 {
+                f[(lay.accel_gm + i, lay.accel_gm + i)] = -1.0 / ta;
+            }
+        }
+        // G Qc G^T: white noise rotated by C (C C^T = I keeps it isotropic).
+        let mut gqg = SMatrix::<f64, N, N>::zeros();
+        let arw2 = self.noise.gyro_arw.powi(2);
+        let vrw2 = self.noise.accel_vrw.powi(2);
+        let cc = c * c.transpose();
+        gqg.fixed_view_mut::<3, 3>(0, 0).copy_from(&(cc * arw2));
+        gqg.fixed_view_mut::<3, 3>(3, 3).copy_from(&(cc * vrw2));
+        let qg = if tg > 0.0 { 2.0 * sg * sg / tg } else { 0.0 };
+        let qa = if ta > 0.0 { 2.0 * sa * sa / ta } else { 0.0 };
+        for i in 0..3 {
+            gqg[(lay.gyro_gm + i, lay.gyro_gm + i)] = qg;
+            gqg[(lay.accel_gm + i, lay.accel_gm + i)] = qa;
+            if let Some(g0) = lay.gyro_const {
+                gqg[(g0 + i, g0 + i)] = self.noise.gyro_bias_rw.powi(2);
+            }
+        }
+        (f, gqg)
+    }
+
+    fn phi_of(&self, f: &SMatrix<f64, N, N>, dt: f64) -> SMatrix<f64, N, N> {
+        let fdt = f * dt;
+        let mut phi = SMatrix::<f64, N, N>::identity() + fdt;
+        if self.discretization == Discretization::SecondOrder {
+            phi += fdt * fdt * 0.5;
+        }
+        phi
+    }
+}
+
+impl<const N: usize> ProcessModel<f64, N> for InsErrorModel<N> {
+    fn transition(&self, _x: &SVector<f64, N>, dt: f64) -> SMatrix<f64, N, N> {
+        let (f, _) = self.continuous();
+        self.phi_of(&f, dt)
+    }
+
+    fn noise(&self, _x: &SVector<f64, N>, dt: f64) -> SMatrix<f64, N, N> {
+        let (f, gqg) = self.continuous();
+        let phi = self.phi_of(&f, dt);
+        let mut q = (phi * gqg * phi.transpose() + gqg) * (0.5 * dt);
+        kestrel_estimate::backend::symmetrize(&mut q);
+        q
+    }
+
+    fn propagate_covariance<B: Backend<f64>>(
+        &self,
+        backend: &mut B,
+        p: &mut SMatrix<f64, N, N>,
+        _x: &SVector<f64, N>,
+        dt: f64,
+    ) {
+        // One evaluation of F for both Phi and Q.
+        let (f, gqg) = self.continuous();
+        let phi = self.phi_of(&f, dt);
+        let q = (phi * gqg * phi.transpose() + gqg) * (0.5 * dt);
+        backend.propagate(p, &phi, &q);
+    }
+}

@@ -1,0 +1,178 @@
+//! Evaluation protocols for a recording with an accurate GNSS reference
+//! (drive_0708's README): degrade what the filter sees, score against the
+//! untouched reference.
+
+use nalgebra::Vector3;
+
+use crate::earth::enu_difference;
+use crate::integrator::{GnssFix, SolutionRecord};
+
+/// A small deterministic Gaussian generator (SplitMix64 + Box-Muller), so
+/// that protocols are reproducible from a seed on any machine.
+#[derive(Debug, Clone)]
+pub struct SeededNormal {
+    state: u64,
+    spare: Option<f64>,
+}
+
+impl SeededNormal {
+    /// A generator from `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self {
+            state: seed ^ 0x9E37_79B9_7F4A_7C15,
+            spare: None,
+        }
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    /// One standard normal draw.
+    pub fn sample(&mut self) -> f64 {
+        if let Some(s) = self.spare.take() {
+            return s;
+        }
+        let (u1, u2) = (self.uniform(), self.uniform());
+        let r = (-2.0 * u1.ln()).sqrt();
+        let a = std::f64::consts::TAU * u2;
+        self.spare = Some(r * a.sin());
+        r * a.cos()
+    }
+}
+
+/// The paper protocol: every `every`-th fix, position only, with seeded
+/// Gaussian noise of `sigma` metres per ENU axis (and that sigma as the fix's).
+pub fn decimate_with_noise(fixes: &[GnssFix], every: usize, sigma: f64, seed: u64) -> Vec<GnssFix> {
+    let mut rng = SeededNormal::new(seed);
+    fixes
+        .iter()
+        .step_by(every.max(1))
+        .map(|f| {
+            let d = Vector3::new(rng.sample(), rng.sample(), rng.sample()) * sigma;
+            let (rm, rn) = crate::earth::radii(f.lat);
+            GnssFix {
+                lat: f.lat + d[1] / (rm + f.h),
+                lon: f.lon + d[0] / ((rn + f.h) * f.lat.cos()),
+                h: f.h + d[2],
+                sigma: Vector3::repeat(sigma),
+                vel: None,
+                ..*f
+            }
+        })
+        .collect()
+}
+
+/// Outage windows `[start, end)`: from `t0 + lead`, `off` seconds without GNSS
+/// then `on` seconds with it, repeated until `t_end`.
+pub fn outage_windows(t0: f64, t_end: f64, lead: f64, off: f64, on: f64) -> Vec<(f64, f64)> {
+    let mut w = Vec::new();
+    let mut s = t0 + lead;
+    while s < t_end {
+        w.push((s, (s + off).min(t_end)));
+        s += off + on;
+    }
+    w
+}
+
+/// The fixes outside every window.
+pub fn remove_windows(fixes: &[GnssFix], windows: &[(f64, f64)]) -> Vec<GnssFix> {
+    fixes
+        .iter()
+        .copied()
+        .filter(|f| !windows.iter().any(|(a, b)| f.t >= *a && f.t < *b))
+        .collect()
+}
+
+/// The antenna position of a solution interpolated linearly at `t`, or `None`
+/// outside it.
+pub fn antenna_at(sol: &[SolutionRecord], t: f64) -> Option<(f64, f64, f64)> {
+    let i = sol.partition_point(|r| r.t < t);
+    if i == 0 || i >= sol.len() {
+        return sol.get(i).filter(|r| r.t == t).map(|r| r.antenna);
+    }
+    let (a, b) = (&sol[i - 1], &sol[i]);
+    let w = (t - a.t) / (b.t - a.t);
+    Some((
+        a.antenna.0 + w * (b.antenna.0 - a.antenna.0),
+        a.antenna.1 + w * (b.antenna.1 - a.antenna.1),
+        a.antenna.2 + w * (b.antenna.2 - a.antenna.2),
+    ))
+}
+
+/// ENU antenna errors (solution minus reference) at each reference epoch the
+/// solution covers, with their times.
+pub fn errors_at(sol: &[SolutionRecord], reference: &[GnssFix]) -> Vec<(f64, Vector3<f64>)> {
+    reference
+        .iter()
+        .filter_map(|r| antenna_at(sol, r.t).map(|p| (r.t, enu_difference(p, (r.lat, r.lon, r.h)))))
+        .collect()
+}
+
+/// Per-axis RMS and maximum absolute error, and horizontal RMS / maximum.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorStats {
+    /// RMS per ENU axis (m).
+    pub rms: Vector3<f64>,
+    /// Maximum absolute error per axis (m).
+    pub max: Vector3<f64>,
+    /// Horizontal RMS (m).
+    pub rms_h: f64,
+    /// Horizontal maximum (m).
+    pub max_h: f64,
+    /// Number of epochs scored.
+    pub n: usize,
+}
+
+/// Statistics of ENU errors.
+pub fn stats(errors: &[(f64, Vector3<f64>)]) -> ErrorStats {
+    let n = errors.len().max(1) as f64;
+    let mut sq = Vector3::zeros();
+    let mut mx = Vector3::zeros();
+    let (mut sqh, mut mxh) = (0.0f64, 0.0f64);
+    for (_, e) in errors {
+        sq += e.component_mul(e);
+        mx = mx.zip_map(&e.abs(), f64::max);
+        let h2 = e[0] * e[0] + e[1] * e[1];
+        sqh += h2;
+        mxh = mxh.max(h2.sqrt());
+    }
+    ErrorStats {
+        rms: (sq / n).map(f64::sqrt),
+        max: mx,
+        rms_h: (sqh / n).sqrt(),
+        max_h: mxh,
+        n: errors.len(),
+    }
+}
+
+/// Drift during each outage window: the maximum horizontal and vertical error.
+pub fn outage_drift(errors: &[(f64, Vector3<f64>)], windows: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    windows
+        .iter()
+        .filter_map(|(a, b)| {
+            let inside: Vec<&Vector3<f64>> = errors
+                .iter()
+                .filter(|(t, _)| t >= a && t < b)
+                .map(|(_, e)| e)
+                .collect();
+            if inside.is_empty() {
+                return None;
+            }
+            let h = inside
+                .iter()
+                .map(|e| (e[0] * e[0] + e[1] * e[1]).sqrt())
+                .fold(0.0, f64::max);
+            let v = inside.iter().map(|e| e[2].abs()).fold(0.0, f64::max);
+            Some((h, v))
+        })
+        .collect()
+}
