@@ -5,6 +5,8 @@
 //!   [`estimate::MeasurementModel`]s.
 //! - [`signal`]: streaming prefilters (FIR, IIR sections, Butterworth, Bessel,
 //!   moving average), their design and analysis.
+//! - [`nav`]: strapdown INS, the 18- and 15-state GPS/INS error models, the
+//!   loosely coupled integrator and data readers.
 //!
 //! ```
 //! use kestrel::estimate::{ConstantVelocity, KalmanFilter};
@@ -16,4 +18,5 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 
 pub use kestrel_estimate as estimate;
+pub use kestrel_nav as nav;
 pub use kestrel_signal as signal;

@@ -391,11 +391,10 @@ fn run_n<const N: usize>(
     let mut d = SVector::<f64, N>::zeros();
     d[0] = s.level.powi(2);
     d[1] = s.level.powi(2);
-    d[2] = if heading_known {
-        s.heading.powi(2)
-    } else {
-        std::f64::consts::PI.powi(2)
-    };
+    // An unknown heading is not estimated from position fixes while static (the
+    // EKF would chase noise through a huge, nonlinear uncertainty): it keeps a
+    // small sigma until the GNSS course resets it.
+    d[2] = s.heading.powi(2);
     for i in 3..6 {
         d[i] = s.vel.powi(2);
     }

@@ -5,7 +5,8 @@
 //!   (logger ms), no header. The first and last lines (which the logger may
 //!   cut) are always skipped and counted; a malformed line anywhere else is an
 //!   error. Rows that repeat the
-//!   previous row exactly (logger duplicates) are dropped and counted.
+//!   previous row's six measurements exactly (logger duplicates, re-sent under a
+//!   new tick) are dropped and counted.
 //! - `.tag`: 60-byte header, `u32 tick_f`, `u32 time` (s), `f64 sec`, then
 //!   pairs `(u32 ms since start, u32 byte position)`; little endian. Positions
 //!   count CRLF line ends (the csv has LF only: one byte is added per line).
@@ -27,6 +28,40 @@ use crate::imu::{ImuSample, units};
 /// The IMU lag relative to GNSS measured on this recording (s); the default
 /// `time_offset` is its negative.
 pub const IMU_LAG_S: f64 = 0.26;
+
+/// The integrator configuration this recording needs: antenna lever arm
+/// (0.05 m left of the IMU: `[-0.05, 0, 0]` right-forward-up), static
+/// alignment over the first 30 s with the heading from the GNSS course, and
+/// noise parameters of a consumer MEMS unit with strong vibration (gyro white
+/// noise 0.1 (deg/s)/sqrt(Hz), which absorbs the 31 Hz idle vibration;
+/// accelerometer 0.01 (m/s^2)/sqrt(Hz); Gauss-Markov drifts 100 deg/h and
+/// 0.05 m/s^2 with 300 s correlation; initial bias sigmas 100 deg/h and
+/// 0.1 m/s^2; heading 10 deg).
+pub fn recommended_config() -> crate::integrator::IntegratorConfig {
+    use crate::integrator::{InitialSigma, Initialization, IntegratorConfig};
+    use crate::model::InsNoise;
+    IntegratorConfig {
+        lever_arm: Vector3::new(-0.05, 0.0, 0.0),
+        init: Initialization::StaticAlignment {
+            duration: 30.0,
+            heading: None,
+        },
+        noise: InsNoise {
+            gyro_arw: units::deg_per_s_per_sqrt_hz(0.1),
+            accel_vrw: 0.01,
+            gyro_gm: (units::deg_per_h(100.0), 300.0),
+            accel_gm: (0.05, 300.0),
+            gyro_bias_rw: 0.0,
+        },
+        sigma: InitialSigma {
+            gyro_bias: units::deg_per_h(100.0),
+            accel_bias: 0.1,
+            heading: units::deg(10.0),
+            ..InitialSigma::default()
+        },
+        ..IntegratorConfig::default()
+    }
+}
 
 /// What the reader found, next to the samples.
 #[derive(Debug, Clone, PartialEq)]
@@ -149,7 +184,8 @@ pub fn parse(
         let v = numbers(csv_path, i + 1, &f, &names)?;
         let arr = [v[0], v[1], v[2], v[3], v[4], v[5], v[6]];
         if let Some(last) = rows.last() {
-            if last.v == arr {
+            // Logger duplicates repeat the six measurements under a new tick.
+            if last.v[..6] == arr[..6] {
                 dups += 1;
                 continue;
             }

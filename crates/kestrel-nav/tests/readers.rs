@@ -1,0 +1,298 @@
+//! Every reader with a good file and deliberately broken ones: truncated
+//! line, NaN, text in a number field, time going backwards. The error names
+//! the file and the line.
+
+use std::path::{Path, PathBuf};
+
+use kestrel_nav::NavError;
+use kestrel_nav::io::{drive0708, kestrel_csv, kfgins, rtklib};
+
+fn tmp(name: &str, content: &[u8]) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("kestrel-readers-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let p = dir.join(name);
+    std::fs::write(&p, content).expect("write");
+    p
+}
+
+/// Assert a parse error at `line` whose message contains `needle`.
+fn assert_parse_err<T: std::fmt::Debug>(
+    r: Result<T, NavError>,
+    path: &Path,
+    line: usize,
+    needle: &str,
+) {
+    match r {
+        Err(NavError::Parse {
+            path: p,
+            line: l,
+            message,
+        }) => {
+            assert_eq!(p, path);
+            assert_eq!(l, line, "wrong line for '{message}'");
+            assert!(
+                message.contains(needle),
+                "'{message}' does not contain '{needle}'"
+            );
+            let shown = NavError::Parse {
+                path: p,
+                line: l,
+                message,
+            }
+            .to_string();
+            assert!(shown.contains(&format!(":{line}:")), "{shown}");
+        }
+        other => {
+            panic!("expected a parse error at line {line} containing '{needle}', got {other:?}")
+        }
+    }
+}
+
+/// Good text, and the four breakages applied to its data line `k` (1-based
+/// file line), given how to build each broken line.
+struct Case {
+    name: &'static str,
+    good: String,
+    line: usize,
+    truncated: String,
+    nan: String,
+    text: String,
+    backwards: String,
+}
+
+fn replace_line(text: &str, line: usize, new: &str) -> String {
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i + 1 == line {
+                new.to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+        + "\n"
+}
+
+fn run_case<T: std::fmt::Debug>(
+    c: &Case,
+    read: impl Fn(&Path) -> Result<T, NavError>,
+    n_good: usize,
+    len: impl Fn(&T) -> usize,
+) {
+    let p = tmp(&format!("{}-good", c.name), c.good.as_bytes());
+    let ok = read(&p).unwrap_or_else(|e| panic!("{}: good file fails: {e}", c.name));
+    assert_eq!(len(&ok), n_good, "{}", c.name);
+    for (kind, line_text, needle) in [
+        ("truncated", &c.truncated, "columns"),
+        ("nan", &c.nan, "not"),
+        ("text", &c.text, "is not a number"),
+        ("backwards", &c.backwards, "backwards"),
+    ] {
+        let p = tmp(
+            &format!("{}-{kind}", c.name),
+            replace_line(&c.good, c.line, line_text).as_bytes(),
+        );
+        assert_parse_err(read(&p), &p, c.line, needle);
+    }
+    assert!(matches!(
+        read(Path::new("/nonexistent/file")),
+        Err(NavError::Io { .. })
+    ));
+}
+
+#[test]
+fn kestrel_imu_csv() {
+    let good = format!(
+        "{}\n0.00,0.1,0.2,0.3,0.0,0.0,9.8\n0.01,0.1,0.2,0.3,0.0,0.0,9.8\n0.02,0.1,0.2,0.3,0.0,0.0,9.8\n",
+        kestrel_csv::IMU_HEADER
+    );
+    let c = Case {
+        name: "imu",
+        good,
+        line: 3,
+        truncated: "0.01,0.1,0.2".into(),
+        nan: "0.01,NaN,0.2,0.3,0.0,0.0,9.8".into(),
+        text: "0.01,0.1,abc,0.3,0.0,0.0,9.8".into(),
+        backwards: "-0.01,0.1,0.2,0.3,0.0,0.0,9.8".into(),
+    };
+    run_case(&c, kestrel_csv::read_imu, 3, |v| v.len());
+    let p = tmp("imu-empty", b"");
+    assert_parse_err(kestrel_csv::read_imu(&p), &p, 1, "empty");
+    let p = tmp(
+        "imu-dup",
+        replace_line(&c.good, 3, "0.00,0.1,0.2,0.3,0.0,0.0,9.8").as_bytes(),
+    );
+    assert_parse_err(kestrel_csv::read_imu(&p), &p, 3, "duplicated timestamp");
+}
+
+#[test]
+fn kestrel_gnss_and_truth_csv_round_trip() {
+    let good = format!(
+        "{}\n1.0,40.0,-105.0,1600.0,0.5,0.5,1.0\n2.0,40.00001,-105.0,1600.1,0.5,0.5,1.0\n",
+        "t,lat_deg,lon_deg,h,sd_e,sd_n,sd_u"
+    );
+    let c = Case {
+        name: "gnss",
+        good,
+        line: 3,
+        truncated: "2.0,40.0".into(),
+        nan: "2.0,40.0,-105.0,inf,0.5,0.5,1.0".into(),
+        text: "2.0,40.0,-105.0,x,0.5,0.5,1.0".into(),
+        backwards: "0.5,40.0,-105.0,1600.0,0.5,0.5,1.0".into(),
+    };
+    run_case(&c, kestrel_csv::read_gnss, 2, |v| v.len());
+    let p = tmp("gnss-rt", c.good.as_bytes());
+    let fixes = kestrel_csv::read_gnss(&p).expect("reads");
+    let p2 = tmp("gnss-rt2", kestrel_csv::format_gnss(&fixes).as_bytes());
+    let again = kestrel_csv::read_gnss(&p2).expect("reads back");
+    assert!((again[1].lat - fixes[1].lat).abs() < 1e-13 && again.len() == 2);
+    let truth = format!(
+        "{}\n0.0,40,-105,1600,1,2,3,0.5,1.5,90\n",
+        kestrel_csv::TRUTH_HEADER
+    );
+    let p = tmp("truth", truth.as_bytes());
+    let t = kestrel_csv::read_truth(&p).expect("truth reads");
+    assert!((t[0].rpy[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+}
+
+const POS_LINE: &str = "2025/07/08 19:34:18.499 40.0966268 -105.1474483 1601.4740000 1 21 0.0099 0.0099 0.0100 0.0 0.0 0.0 0.0 0.0 0.0100 -0.0020 0.0090 0.05 0.05 0.05 0.0 0.0 0.0";
+
+#[test]
+fn rtklib_pos() {
+    let second = POS_LINE.replace("18.499", "18.749");
+    let good = format!("% header\n%  GPST latitude(deg) ...\n{POS_LINE}\n{second}\n");
+    let c = Case {
+        name: "pos",
+        good,
+        line: 4,
+        truncated: "2025/07/08 19:34:18.749 40.0966268 -105.1474483".into(),
+        nan: second.replace("1601.4740000", "nan"),
+        text: second.replace("1601.4740000", "16O1.47"),
+        backwards: POS_LINE.replace("18.499", "17.000"),
+    };
+    run_case(&c, rtklib::read_pos, 2, |v| v.len());
+    let p = tmp("pos-good2", c.good.as_bytes());
+    let e = rtklib::read_pos(&p).expect("reads");
+    assert_eq!(e[0].q, 1);
+    assert!((e[1].fix.t - e[0].fix.t - 0.25).abs() < 1e-9);
+    let v = e[0].fix.vel.expect("velocity columns");
+    assert!(
+        (v[0] + 0.002).abs() < 1e-12 && (v[1] - 0.01).abs() < 1e-12,
+        "ENU from vn, ve, vu: {v:?}"
+    );
+    let p = tmp(
+        "pos-date",
+        replace_line(&c.good, 3, &POS_LINE.replace("2025/07/08", "2025/13/08")).as_bytes(),
+    );
+    assert_parse_err(rtklib::read_pos(&p), &p, 3, "bad date/time");
+}
+
+#[test]
+fn kfgins_files() {
+    let good = "0.000 0 0 0 0 0 0\n0.005 1e-5 2e-5 3e-5 0.001 0.002 -0.049\n0.010 1e-5 2e-5 3e-5 0.001 0.002 -0.049\n".to_string();
+    let c = Case {
+        name: "kfimu",
+        good,
+        line: 3,
+        truncated: "0.010 1e-5 2e-5".into(),
+        nan: "0.010 NaN 2e-5 3e-5 0.001 0.002 -0.049".into(),
+        text: "0.010 1e-5 2e-5 3e-5 0.001 0.002 g".into(),
+        backwards: "0.001 1e-5 2e-5 3e-5 0.001 0.002 -0.049".into(),
+    };
+    run_case(&c, kfgins::read_imu, 2, |v| v.len());
+    let p = tmp("kfimu-ok", c.good.as_bytes());
+    let s = kfgins::read_imu(&p).expect("reads");
+    // FRD (x fwd, y right, z down) -> RFU: up = -z.
+    assert!((s[0].accel[2] - 9.8).abs() < 1e-9 && (s[0].accel[0] - 0.4).abs() < 1e-9);
+    let good =
+        "100.0 30.5 114.3 20.0 0.01 0.02 0.03\n101.0 30.5 114.3 20.0 0.01 0.02 0.03\n".to_string();
+    let c = Case {
+        name: "kfgnss",
+        good,
+        line: 2,
+        truncated: "101.0 30.5".into(),
+        nan: "101.0 30.5 114.3 NaN 0.01 0.02 0.03".into(),
+        text: "101.0 30.5 114.3 twenty 0.01 0.02 0.03".into(),
+        backwards: "99.0 30.5 114.3 20.0 0.01 0.02 0.03".into(),
+    };
+    run_case(&c, kfgins::read_gnss, 2, |v| v.len());
+    let p = tmp("kfgnss-ok", c.good.as_bytes());
+    let g = kfgins::read_gnss(&p).expect("reads");
+    assert_eq!(
+        g[0].sigma,
+        nalgebra::Vector3::new(0.02, 0.01, 0.03),
+        "NED sigmas to ENU"
+    );
+}
+
+fn tag_file(start: u32, frac: f64, tags: &[(u32, u32)]) -> Vec<u8> {
+    let mut b = b"TIMETAG RTKLIB demo5".to_vec();
+    b.resize(60, 0);
+    b.extend_from_slice(&0u32.to_le_bytes());
+    b.extend_from_slice(&start.to_le_bytes());
+    b.extend_from_slice(&frac.to_le_bytes());
+    for (t, p) in tags {
+        b.extend_from_slice(&t.to_le_bytes());
+        b.extend_from_slice(&p.to_le_bytes());
+    }
+    b
+}
+
+#[test]
+fn drive0708_csv_and_tags() {
+    // Partial first line, five full rows (one a logger duplicate), partial last line.
+    let rows = [
+        "19,0.027,1.013,-0.671,3.082,0.198,1000",
+        "0.116,0.031,0.985,-0.359,0.946,0.168,1010",
+        "0.114,0.032,1.009,0.999,-3.815,0.191,1020",
+        "0.114,0.032,1.009,0.999,-3.815,0.191,1029",
+        "0.128,0.023,1.017,-0.526,1.640,0.031,1040",
+        "0.120,0.026,0.991,-0.458,2.144,0.198,1050",
+        "0.12",
+    ];
+    let text = rows.join("\n");
+    // Byte positions (CRLF counted) at the end of rows 2 and 6, ticks in ms since start.
+    let end = |k: usize| rows[..k].iter().map(|r| r.len() + 2).sum::<usize>() as u32;
+    let tags = tag_file(1_752_003_261, 0.5, &[(10, end(2)), (50, end(6))]);
+    let csv = tmp("drive.csv", text.as_bytes());
+    let tag = tmp("drive.csv.tag", &tags);
+    let d = drive0708::read(&csv, &tag, 0.0).expect("reads");
+    assert_eq!(d.skipped_lines, 2);
+    assert_eq!(d.duplicates_dropped, 1);
+    assert_eq!(d.samples.len(), 4);
+    assert!(
+        (d.samples[0].t - (1_752_003_261.5 + 0.010)).abs() < 1e-9,
+        "t0 = {}",
+        d.samples[0].t
+    );
+    // Sensor x backward, y right, z up -> body right-forward-up.
+    let a = d.samples[0].accel / kestrel_nav::imu::units::G0;
+    assert!(
+        (a[0] - 0.031).abs() < 1e-12
+            && (a[1] + 0.116).abs() < 1e-12
+            && (a[2] - 0.985).abs() < 1e-12
+    );
+    let lines = |k: usize, s: &str| {
+        let mut r: Vec<String> = rows.iter().map(|x| x.to_string()).collect();
+        r[k - 1] = s.to_string();
+        r.join("\n")
+    };
+    for (k, bad, needle) in [
+        (3, "0.114,0.032", "columns"),
+        (3, "0.114,NaN,1.009,0.999,-3.815,0.191,1020", "not finite"),
+        (3, "0.114,0.032,1.009,0.999,x,0.191,1020", "is not a number"),
+        (3, "0.114,0.032,1.009,0.999,-3.815,0.191,1005", "backwards"),
+    ] {
+        let csv = tmp("drive-bad.csv", lines(k, bad).as_bytes());
+        assert_parse_err(drive0708::read(&csv, &tag, 0.0), &csv, k, needle);
+    }
+    let bad_tag = tmp("bad.tag", b"NOT A TAG FILE");
+    assert_parse_err(
+        drive0708::read(&csv, &bad_tag, 0.0),
+        &bad_tag,
+        1,
+        "time-tag",
+    );
+}
