@@ -50,6 +50,7 @@ fn stationary_drift_below_a_millimetre_per_hour() {
     }
     let s = ins.state();
     let d = enu_offset((s0.lat, s0.lon, s0.h), (s.lat, s.lon, s.h));
+    println!("stationary drift after 1 h: {:e} m", d.norm());
     assert!(
         d.norm() < 1e-3,
         "drift after 1 h: {:?} m (|d| = {:e})",
@@ -88,6 +89,11 @@ fn schuler_oscillation_of_a_velocity_error() {
     let (rm, rn) = radii(s0.lat);
     let r = (rm * rn).sqrt() + s0.h;
     let schuler = std::f64::consts::TAU * (r / gravity(s0.lat, s0.h)).sqrt();
+    println!(
+        "Schuler period {:.3} min (theory {:.3} min)",
+        period / 60.0,
+        schuler / 60.0
+    );
     assert!(
         (period / 60.0 - 84.4).abs() < 0.844,
         "period {:.2} min",
