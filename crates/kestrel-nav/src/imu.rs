@@ -8,6 +8,11 @@ use nalgebra::{Matrix3, Vector3};
 
 /// One IMU sample as rates: angular rate (rad/s) and specific force (m/s^2),
 /// body frame, at time `t` (s, in the source's time scale).
+///
+/// Convention: a sample at `t_k` is the mean over the interval
+/// `(t_{k-1}, t_k]` (what an IMU that integrates internally reports at its data
+/// rate, and exactly `increment / dt` for increment files), so the increment
+/// of that interval is `rate * dt`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ImuSample {
     /// Time (s).
@@ -33,14 +38,15 @@ pub struct ImuIncrement {
 }
 
 impl ImuIncrement {
-    /// Increments between two rate samples by the trapezoidal rule.
+    /// The increment of the interval `(prev.t, cur.t]` from the mean rates
+    /// reported at `cur.t` (see [`ImuSample`]).
     pub fn from_rates(prev: &ImuSample, cur: &ImuSample) -> Self {
         let dt = cur.t - prev.t;
         Self {
             t: cur.t,
             dt,
-            dtheta: (prev.gyro + cur.gyro) * (0.5 * dt),
-            dv: (prev.accel + cur.accel) * (0.5 * dt),
+            dtheta: cur.gyro * dt,
+            dv: cur.accel * dt,
         }
     }
 

@@ -1,7 +1,7 @@
 //! The loosely coupled GNSS/INS integrator.
 //!
 //! Data flow per IMU sample: prefilter (any `SignalFilter` per channel) ->
-//! sensor-error compensation -> increments (trapezoid of rates) -> strapdown
+//! sensor-error compensation -> increments (rate times interval) -> strapdown
 //! mechanization -> covariance propagation (every sample or every `k`) ->
 //! at a GNSS epoch: the IMU interval is split at the epoch time (never snapped
 //! to a sample), the filter is propagated to it and updated with

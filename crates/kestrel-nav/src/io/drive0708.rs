@@ -16,6 +16,8 @@
 //!   added (the README measures the IMU lagging GNSS by about 0.26 s).
 //! - Axes: sensor x backward, y right, z up, converted here to body
 //!   right-forward-up: `right = y, forward = -x, up = z`.
+//! - Samples are instantaneous; each output sample is the mean of it and its
+//!   predecessor (the interval-mean convention of `ImuSample`).
 
 use std::path::Path;
 
@@ -245,7 +247,7 @@ pub fn parse(
         .sum::<f64>()
         / m)
         .sqrt();
-    let samples = rows
+    let instantaneous: Vec<ImuSample> = rows
         .iter()
         .map(|r| {
             let t = tags.start + (off + scale * (r.v[6] - x0)) / 1000.0 + time_offset;
@@ -258,6 +260,14 @@ pub fn parse(
             }
         })
         .collect();
+    // The logger's samples are instantaneous; the crate's convention is the
+    // mean over the interval ending at the sample (see `ImuSample`), which the
+    // trapezoid of neighbouring samples gives.
+    let mut samples = instantaneous.clone();
+    for k in 1..samples.len() {
+        samples[k].gyro = (instantaneous[k - 1].gyro + instantaneous[k].gyro) * 0.5;
+        samples[k].accel = (instantaneous[k - 1].accel + instantaneous[k].accel) * 0.5;
+    }
     Ok(DriveImu {
         samples,
         skipped_lines: skipped,
