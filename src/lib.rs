@@ -20,3 +20,4 @@
 pub use kestrel_estimate as estimate;
 pub use kestrel_nav as nav;
 pub use kestrel_signal as signal;
+pub use kestrel_sim as sim;

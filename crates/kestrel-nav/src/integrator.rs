@@ -127,6 +127,9 @@ pub struct IntegratorConfig {
     pub course_speed: f64,
     /// Ignore GNSS after initialisation (INS only).
     pub ins_only: bool,
+    /// Record the position/velocity covariance after every GNSS update (for
+    /// NEES studies).
+    pub record_covariance: bool,
 }
 
 impl Default for IntegratorConfig {
@@ -147,6 +150,7 @@ impl Default for IntegratorConfig {
             sigma: InitialSigma::default(),
             course_speed: 5.0,
             ins_only: false,
+            record_covariance: false,
         }
     }
 }
@@ -193,6 +197,10 @@ pub struct Solution {
     pub gnss_rejected: usize,
     /// Time at which the heading was set from the GNSS course, if it was.
     pub heading_from_course_at: Option<f64>,
+    /// With `record_covariance`: after each GNSS update, the time, the IMU
+    /// position and velocity, and their covariance in ENU metres and m/s
+    /// (order E, N, U, vE, vN, vU).
+    pub pv_covariance: Vec<(f64, NavState, SMatrix<f64, 6, 6>)>,
 }
 
 /// The nominal state an error-state correction is injected into.
@@ -460,6 +468,7 @@ fn run_n<const N: usize>(
         gnss_updates: 0,
         gnss_rejected: 0,
         heading_from_course_at: None,
+        pv_covariance: Vec::new(),
     };
 
     let linearization = |ins: &Strapdown, inc: &ImuIncrement| {
@@ -581,6 +590,10 @@ fn run_n<const N: usize>(
                     source: e,
                 })?;
                 ins.set_state(nav);
+                if cfg.record_covariance {
+                    out.pv_covariance
+                        .push((fix.t, nav, pv_covariance(&nav, kf.covariance())));
+                }
             } else {
                 out.gnss_rejected += 1;
             }
@@ -612,6 +625,19 @@ fn run_n<const N: usize>(
     let _ = last_inc;
     out.heading_from_course_at = heading_from_course_at;
     Ok(out)
+}
+
+/// Position (ENU metres) and velocity covariance from the error-state `P`.
+fn pv_covariance<const N: usize>(nav: &NavState, p: &SMatrix<f64, N, N>) -> SMatrix<f64, 6, 6> {
+    let (rm, rn) = radii(nav.lat);
+    let mut t = SMatrix::<f64, 6, N>::zeros();
+    t[(0, 7)] = (rn + nav.h) * nav.lat.cos();
+    t[(1, 6)] = rm + nav.h;
+    t[(2, 8)] = 1.0;
+    for i in 0..3 {
+        t[(3 + i, 3 + i)] = 1.0;
+    }
+    t * p * t.transpose()
 }
 
 fn record<const N: usize>(

@@ -1,0 +1,259 @@
+//! Seeded Monte Carlo over a scenario, in parallel with rayon. Run `i` uses
+//! seed `base_seed + i`, so results do not depend on the thread count; the
+//! aggregation runs in run order.
+
+use kestrel_estimate::diagnostics::average_chi2_bounds;
+use kestrel_nav::attitude::quat_from_rotvec;
+use kestrel_nav::earth::{enu_difference, radii};
+use kestrel_nav::imu::units;
+use kestrel_nav::integrator::{
+    InitialSigma, Initialization, IntegratorConfig, ModelKind, Solution, run,
+};
+use kestrel_nav::mechanization::NavState;
+use kestrel_nav::model::InsNoise;
+use kestrel_signal::PrefilterSpec;
+use nalgebra::{SMatrix, SVector, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+use crate::SimError;
+use crate::scenario::{CleanData, Scenario, SimData};
+
+/// Errors of one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    /// Seed of the run.
+    pub seed: u64,
+    /// Per-axis position RMS error over all IMU epochs (ENU, m).
+    pub rms: Vector3<f64>,
+    /// Per-axis maximum absolute position error (m).
+    pub max: Vector3<f64>,
+    /// NEES of position and velocity after each GNSS update, with its time.
+    pub nees: Vec<(f64, f64)>,
+    /// ENU position error at every tenth IMU epoch (for plots): `(t, e)`.
+    pub error_trace: Vec<(f64, Vector3<f64>)>,
+}
+
+/// Mean and 95 % confidence half-width of a per-axis quantity over runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisStats {
+    /// Mean over runs.
+    pub mean: Vector3<f64>,
+    /// Half-width of the 95 % confidence interval of the mean (Student t).
+    pub ci95: Vector3<f64>,
+}
+
+/// The outcome of a Monte Carlo study.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MonteCarlo {
+    /// Per-run results, in run order.
+    pub runs: Vec<RunResult>,
+    /// RMS statistics over runs.
+    pub rms: AxisStats,
+    /// Maximum-error statistics over runs.
+    pub max: AxisStats,
+    /// Average NEES over runs at each GNSS update epoch `(t, avg)`.
+    pub avg_nees: Vec<(f64, f64)>,
+    /// Two-sided 95 % bounds of the average NEES (6 degrees of freedom).
+    pub nees_bounds: (f64, f64),
+}
+
+impl MonteCarlo {
+    /// Fraction of epochs whose average NEES lies inside the bounds.
+    pub fn nees_inside_fraction(&self) -> f64 {
+        let n = self.avg_nees.len().max(1) as f64;
+        self.avg_nees
+            .iter()
+            .filter(|(_, v)| (self.nees_bounds.0..=self.nees_bounds.1).contains(v))
+            .count() as f64
+            / n
+    }
+
+    /// Time-average of the average NEES.
+    pub fn mean_nees(&self) -> f64 {
+        self.avg_nees.iter().map(|x| x.1).sum::<f64>() / self.avg_nees.len().max(1) as f64
+    }
+}
+
+/// Student t 0.975 quantile for `df` degrees of freedom (table to 30, then normal).
+pub fn t975(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::INFINITY,
+        1..=30 => T[df - 1],
+        _ => 1.96 + 2.4 / df as f64,
+    }
+}
+
+fn axis_stats(v: &[Vector3<f64>]) -> AxisStats {
+    let n = v.len().max(1) as f64;
+    let mean = v.iter().fold(Vector3::zeros(), |a, x| a + x) / n;
+    let var = v.iter().fold(Vector3::zeros(), |a, x| {
+        a + (x - mean).component_mul(&(x - mean))
+    }) / (n - 1.0).max(1.0);
+    AxisStats {
+        mean,
+        ci95: var.map(f64::sqrt) * (t975(v.len().saturating_sub(1)) / n.sqrt()),
+    }
+}
+
+/// The integrator configuration for a scenario run starting from `truth0`
+/// with initial errors drawn from the scenario's initial sigmas.
+pub fn config_for(
+    s: &Scenario,
+    truth0: &NavState,
+    prefilter: &PrefilterSpec,
+    seed: u64,
+) -> IntegratorConfig {
+    let spec = s.imu.to_spec();
+    let [lvl, hdg, vel, pos] = s.filter.initial_sigma;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x1A17_0000_0000_0000);
+    let mut n = || -> f64 { StandardNormal.sample(&mut rng) };
+    let phi = Vector3::new(n() * lvl, n() * lvl, n() * hdg).map(units::deg);
+    let (rm, rn) = radii(truth0.lat);
+    let mut init = *truth0;
+    init.q_nb = quat_from_rotvec(&(-phi)) * truth0.q_nb;
+    init.vel += Vector3::new(n(), n(), n()) * vel;
+    init.lat += n() * pos / (rm + truth0.h);
+    init.lon += n() * pos / ((rn + truth0.h) * truth0.lat.cos());
+    init.h += n() * pos;
+    // Accelerometer bias = constant + Gauss-Markov: the filter's single
+    // Markov state carries both, with the constant's sigma and a long time.
+    let acc_sigma = (spec.accel.bias.powi(2) + spec.accel.gm_sigma.powi(2)).sqrt();
+    let noise = InsNoise {
+        accel_gm: (acc_sigma, spec.accel.gm_tau.max(3600.0)),
+        ..InsNoise::from_spec(&spec)
+    };
+    IntegratorConfig {
+        prefilter: prefilter.clone(),
+        model: if s.filter.model == 15 {
+            ModelKind::Ins15
+        } else {
+            ModelKind::Ins18
+        },
+        noise,
+        propagate_every: s.filter.propagate_every,
+        lever_arm: Vector3::from(s.lever_arm),
+        init: Initialization::Given(init),
+        sigma: InitialSigma {
+            level: units::deg(lvl.max(1e-6)),
+            heading: units::deg(hdg.max(1e-6)),
+            vel: vel.max(1e-6),
+            pos: pos.max(1e-6),
+            gyro_bias: spec.gyro.bias.max(1e-12),
+            accel_bias: acc_sigma.max(1e-9),
+        },
+        ins_only: s.filter.ins_only,
+        record_covariance: !s.filter.ins_only,
+        ..IntegratorConfig::default()
+    }
+}
+
+/// Score a solution against the truth of its realisation.
+pub fn score(data: &SimData, sol: &Solution) -> RunResult {
+    let mut sq = Vector3::zeros();
+    let mut mx: Vector3<f64> = Vector3::zeros();
+    let mut trace = Vec::new();
+    // Records follow the IMU samples from the second one on (Given init).
+    for (i, r) in sol.records.iter().enumerate() {
+        let t = &data.truth[i + 1];
+        let e = enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h));
+        sq += e.component_mul(&e);
+        mx = mx.zip_map(&e.abs(), f64::max);
+        if i % 10 == 0 {
+            trace.push((r.t, e));
+        }
+    }
+    let n = sol.records.len().max(1) as f64;
+    let dt = data.truth[1].t - data.truth[0].t;
+    let nees = sol
+        .pv_covariance
+        .iter()
+        .filter_map(|(t, nav, p)| {
+            let k = ((t - data.truth[0].t) / dt).round() as usize;
+            let truth =
+                crate::sensors::truth_at(&data.truth, *t).or_else(|| data.truth.get(k).copied())?;
+            let ep = enu_difference((nav.lat, nav.lon, nav.h), (truth.lat, truth.lon, truth.h));
+            let ev = nav.vel - truth.vel;
+            let e = SVector::<f64, 6>::from_iterator(ep.iter().chain(ev.iter()).copied());
+            let chol = nalgebra::Cholesky::new(*p as SMatrix<f64, 6, 6>)?;
+            Some((*t, chol.l().solve_lower_triangular(&e)?.norm_squared()))
+        })
+        .collect();
+    RunResult {
+        seed: data.seed,
+        rms: (sq / n).map(f64::sqrt),
+        max: mx,
+        nees,
+        error_trace: trace,
+    }
+}
+
+/// One run: realise, integrate, score.
+pub fn run_one(
+    s: &Scenario,
+    clean: &CleanData,
+    prefilter: &PrefilterSpec,
+    seed: u64,
+) -> Result<RunResult, SimError> {
+    let data = s.realise(clean, seed)?;
+    let cfg = config_for(s, &data.truth[0], prefilter, seed);
+    let sol = run(&data.imu, &data.gnss, &cfg)?;
+    Ok(score(&data, &sol))
+}
+
+/// `runs` seeded runs (seeds `base_seed..base_seed + runs`) in parallel on the
+/// current rayon pool, optionally reporting progress.
+pub fn monte_carlo(
+    s: &Scenario,
+    clean: &CleanData,
+    prefilter: &PrefilterSpec,
+    runs: usize,
+    base_seed: u64,
+    progress: Option<&(dyn Fn() + Sync)>,
+) -> Result<MonteCarlo, SimError> {
+    let results: Vec<RunResult> = (0..runs as u64)
+        .into_par_iter()
+        .map(|i| {
+            let r = run_one(s, clean, prefilter, base_seed + i);
+            if let Some(p) = progress {
+                p();
+            }
+            r
+        })
+        .collect::<Result<_, _>>()?;
+    aggregate(results)
+}
+
+/// Aggregate per-run results.
+pub fn aggregate(runs: Vec<RunResult>) -> Result<MonteCarlo, SimError> {
+    if runs.is_empty() {
+        return Err(SimError::Scenario(
+            "a Monte Carlo study needs at least one run".into(),
+        ));
+    }
+    let rms = axis_stats(&runs.iter().map(|r| r.rms).collect::<Vec<_>>());
+    let max = axis_stats(&runs.iter().map(|r| r.max).collect::<Vec<_>>());
+    let epochs = runs.iter().map(|r| r.nees.len()).min().unwrap_or(0);
+    let avg_nees = (0..epochs)
+        .map(|k| {
+            (
+                runs[0].nees[k].0,
+                runs.iter().map(|r| r.nees[k].1).sum::<f64>() / runs.len() as f64,
+            )
+        })
+        .collect();
+    Ok(MonteCarlo {
+        nees_bounds: average_chi2_bounds(0.95, 6, runs.len()),
+        runs,
+        rms,
+        max,
+        avg_nees,
+    })
+}

@@ -1,0 +1,266 @@
+//! Scenarios: a motion, a sensor description in datasheet units, the
+//! high-frequency content, the GNSS receiver and the filter set-up, as one
+//! JSON file a user can copy and edit. Built-ins: `paper-uav`,
+//! `paper-vehicle`, `static` (the files under `crates/kestrel-sim/scenarios/`).
+
+use kestrel_nav::imu::{ImuSample, ImuSpec, TriadSpec, units};
+use kestrel_nav::integrator::GnssFix;
+use kestrel_nav::mechanization::NavState;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::SimError;
+use crate::inverse;
+use crate::motion::Motion;
+use crate::sensors::{GnssSpec, HighFrequency, ImuCorruptor, simulate_gnss};
+
+/// Accelerometer errors in datasheet units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccelSheet {
+    /// Bias, 1 sigma (mg).
+    pub bias_mg: f64,
+    /// Scale-factor error, 1 sigma (ppm).
+    pub scale_ppm: f64,
+    /// Cross-coupling, 1 sigma (ppm).
+    #[serde(default)]
+    pub cross_coupling_ppm: f64,
+    /// White noise density (ug/sqrt(Hz)).
+    pub noise_ug_per_sqrt_hz: f64,
+    /// Gauss-Markov sigma (mg).
+    #[serde(default)]
+    pub gm_sigma_mg: f64,
+    /// Gauss-Markov correlation time (s).
+    #[serde(default)]
+    pub gm_tau_s: f64,
+}
+
+/// Gyro errors in datasheet units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GyroSheet {
+    /// Bias (drift), 1 sigma (deg/h).
+    pub bias_deg_h: f64,
+    /// Scale-factor error, 1 sigma (ppm).
+    pub scale_ppm: f64,
+    /// Cross-coupling, 1 sigma (ppm).
+    #[serde(default)]
+    pub cross_coupling_ppm: f64,
+    /// White noise density ((deg/s)/sqrt(Hz); the paper's "deg/sqrt(Hz)").
+    pub noise_deg_s_per_sqrt_hz: f64,
+    /// Gauss-Markov sigma (deg/h).
+    #[serde(default)]
+    pub gm_sigma_deg_h: f64,
+    /// Gauss-Markov correlation time (s).
+    #[serde(default)]
+    pub gm_tau_s: f64,
+}
+
+/// Both triads.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImuSheet {
+    /// Accelerometers.
+    pub accel: AccelSheet,
+    /// Gyroscopes.
+    pub gyro: GyroSheet,
+}
+
+impl ImuSheet {
+    /// To SI.
+    pub fn to_spec(&self) -> ImuSpec {
+        let (a, g) = (&self.accel, &self.gyro);
+        ImuSpec {
+            accel: TriadSpec {
+                bias: units::mg(a.bias_mg),
+                scale: units::ppm(a.scale_ppm),
+                cross_coupling: units::ppm(a.cross_coupling_ppm),
+                noise_density: units::ug_per_sqrt_hz(a.noise_ug_per_sqrt_hz),
+                gm_sigma: units::mg(a.gm_sigma_mg),
+                gm_tau: a.gm_tau_s,
+            },
+            gyro: TriadSpec {
+                bias: units::deg_per_h(g.bias_deg_h),
+                scale: units::ppm(g.scale_ppm),
+                cross_coupling: units::ppm(g.cross_coupling_ppm),
+                noise_density: units::deg_per_s_per_sqrt_hz(g.noise_deg_s_per_sqrt_hz),
+                gm_sigma: units::deg_per_h(g.gm_sigma_deg_h),
+                gm_tau: g.gm_tau_s,
+            },
+        }
+    }
+}
+
+/// How the filter of a scenario run is set up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FilterSetup {
+    /// `18` or `15`.
+    #[serde(default = "default_model")]
+    pub model: u32,
+    /// Ignore GNSS (INS only).
+    #[serde(default)]
+    pub ins_only: bool,
+    /// Initial errors, 1 sigma: level attitude (deg), heading (deg),
+    /// velocity (m/s), position (m). Drawn per run and given to the filter as P0.
+    pub initial_sigma: [f64; 4],
+    /// Propagate the covariance every k samples.
+    #[serde(default = "one")]
+    pub propagate_every: usize,
+}
+
+fn default_model() -> u32 {
+    18
+}
+fn one() -> usize {
+    1
+}
+
+/// A whole scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name.
+    pub name: String,
+    /// What it reproduces.
+    #[serde(default)]
+    pub description: String,
+    /// IMU rate (Hz).
+    pub rate_hz: f64,
+    /// Motion.
+    pub motion: Motion,
+    /// IMU errors.
+    pub imu: ImuSheet,
+    /// High-frequency content.
+    #[serde(default)]
+    pub high_frequency: HighFrequency,
+    /// GNSS receiver.
+    pub gnss: GnssSpec,
+    /// Antenna lever arm, body right-forward-up (m).
+    #[serde(default)]
+    pub lever_arm: [f64; 3],
+    /// Filter set-up.
+    pub filter: FilterSetup,
+}
+
+/// The built-in scenario names.
+pub const BUILT_IN: [&str; 3] = ["paper-uav", "paper-vehicle", "static"];
+
+impl Scenario {
+    /// A built-in scenario by name.
+    pub fn built_in(name: &str) -> Result<Self, SimError> {
+        let text = match name {
+            "paper-uav" => include_str!("../scenarios/paper-uav.json"),
+            "paper-vehicle" => include_str!("../scenarios/paper-vehicle.json"),
+            "static" => include_str!("../scenarios/static.json"),
+            _ => {
+                return Err(SimError::UnknownScenario(format!(
+                    "unknown scenario '{name}': built-ins are {}, or give a JSON file",
+                    BUILT_IN.join(", ")
+                )));
+            }
+        };
+        Self::from_json(text)
+    }
+
+    /// Parse a scenario file's text.
+    pub fn from_json(text: &str) -> Result<Self, SimError> {
+        let s: Scenario =
+            serde_json::from_str(text).map_err(|e| SimError::Scenario(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// The scenario as pretty JSON (the exact parameters, for reproduction).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    fn validate(&self) -> Result<(), SimError> {
+        if !(self.rate_hz > 0.0 && self.rate_hz <= 10_000.0) {
+            return Err(SimError::Scenario(format!(
+                "rate_hz {} must be in (0, 10000]",
+                self.rate_hz
+            )));
+        }
+        if self.filter.model != 18 && self.filter.model != 15 {
+            return Err(SimError::Scenario(format!(
+                "filter.model {} must be 15 or 18",
+                self.filter.model
+            )));
+        }
+        if self.gnss.sigma_m.iter().any(|s| !(*s > 0.0)) {
+            return Err(SimError::Scenario("gnss.sigma_m must be > 0".into()));
+        }
+        self.motion.duration().map(|_| ())
+    }
+}
+
+/// The error-free part of a scenario, computed once and shared by all runs.
+#[derive(Debug, Clone)]
+pub struct CleanData {
+    /// Truth at the IMU rate.
+    pub truth: Vec<NavState>,
+    /// Error-free IMU samples (interval means).
+    pub imu: Vec<ImuSample>,
+}
+
+/// One seeded realisation.
+#[derive(Debug, Clone)]
+pub struct SimData {
+    /// Truth at the IMU rate.
+    pub truth: Vec<NavState>,
+    /// Corrupted IMU samples.
+    pub imu: Vec<ImuSample>,
+    /// GNSS fixes (antenna).
+    pub gnss: Vec<GnssFix>,
+    /// The seed of this realisation.
+    pub seed: u64,
+}
+
+impl Scenario {
+    /// Truth and error-free IMU output, `duration` optionally shortened.
+    pub fn clean(&self, duration: Option<f64>) -> Result<CleanData, SimError> {
+        let truth = self.motion.generate(self.rate_hz, duration)?;
+        let incs = inverse::increments(&truth);
+        let imu = inverse::rates(truth[0].t, &incs);
+        Ok(CleanData { truth, imu })
+    }
+
+    /// A seeded realisation from precomputed clean data.
+    pub fn realise(&self, clean: &CleanData, seed: u64) -> Result<SimData, SimError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut corr = ImuCorruptor::new(
+            &self.imu.to_spec(),
+            &self.high_frequency,
+            self.rate_hz,
+            &mut rng,
+        )?;
+        let dt = 1.0 / self.rate_hz;
+        let imu = clean
+            .imu
+            .iter()
+            .map(|s| corr.corrupt(s, dt, &mut rng))
+            .collect();
+        let mut grng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e55_0000_0000_0001);
+        let gnss = simulate_gnss(
+            &clean.truth,
+            &self.gnss,
+            &nalgebra::Vector3::from(self.lever_arm),
+            &mut grng,
+        );
+        Ok(SimData {
+            truth: clean.truth.clone(),
+            imu,
+            gnss,
+            seed,
+        })
+    }
+
+    /// Truth, IMU and GNSS of one seeded run.
+    pub fn simulate(&self, seed: u64, duration: Option<f64>) -> Result<SimData, SimError> {
+        let clean = self.clean(duration)?;
+        self.realise(&clean, seed)
+    }
+}

@@ -1,0 +1,290 @@
+//! Sensor simulation: the IMU error model of kestrel-nav (bias, scale factor,
+//! cross-coupling, white noise, Gauss-Markov drift, drawn per run from the
+//! specs), explicit high-frequency content (vibration lines with random phase
+//! and slow frequency wander; band-limited noise above a corner), and GNSS
+//! position/velocity with a rate, noise, latency and outage windows.
+//!
+//! All randomness comes from a `ChaCha8Rng` seeded by the caller: the same
+//! seed gives the same data on any machine and thread count.
+
+use kestrel_nav::earth::radii;
+use kestrel_nav::imu::{ImuSample, ImuSpec, TriadErrors, TriadSpec};
+use kestrel_nav::integrator::GnssFix;
+use kestrel_nav::mechanization::NavState;
+use kestrel_signal::SignalFilter;
+use kestrel_signal::design::{BandType, butter};
+use nalgebra::{Matrix3, Vector3};
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::SimError;
+
+fn normal3(rng: &mut ChaCha8Rng) -> Vector3<f64> {
+    Vector3::new(
+        StandardNormal.sample(rng),
+        StandardNormal.sample(rng),
+        StandardNormal.sample(rng),
+    )
+}
+
+/// Draw one triad's realised errors from its spec.
+pub fn draw_triad(spec: &TriadSpec, rng: &mut ChaCha8Rng) -> TriadErrors {
+    let s = normal3(rng) * spec.scale;
+    let mut gain = Matrix3::identity() + Matrix3::from_diagonal(&s);
+    for i in 0..3 {
+        for j in 0..3 {
+            if i != j {
+                let m: f64 = StandardNormal.sample(rng);
+                gain[(i, j)] += m * spec.cross_coupling;
+            }
+        }
+    }
+    TriadErrors {
+        gain,
+        bias: normal3(rng) * spec.bias,
+        gm: normal3(rng) * spec.gm_sigma,
+        gm_tau: spec.gm_tau,
+        gm_sigma: spec.gm_sigma,
+        noise_density: spec.noise_density,
+    }
+}
+
+/// One vibration line.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VibrationLine {
+    /// Centre frequency (Hz).
+    pub freq_hz: f64,
+    /// Amplitude per axis (deg/s for gyros, m/s^2 for accelerometers).
+    pub amplitude: f64,
+    /// Peak frequency wander (Hz), a slow sinusoidal drift of the line.
+    #[serde(default)]
+    pub wander_hz: f64,
+}
+
+/// High-frequency content added on every axis.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HighFrequency {
+    /// Gyro vibration lines.
+    #[serde(default)]
+    pub gyro_lines: Vec<VibrationLine>,
+    /// Accelerometer vibration lines.
+    #[serde(default)]
+    pub accel_lines: Vec<VibrationLine>,
+    /// Corner of the band-limited noise (Hz); 0 disables it.
+    #[serde(default)]
+    pub noise_corner_hz: f64,
+    /// RMS of the band-limited gyro noise (deg/s).
+    #[serde(default)]
+    pub gyro_noise_rms_deg_s: f64,
+    /// RMS of the band-limited accelerometer noise (m/s^2).
+    #[serde(default)]
+    pub accel_noise_rms: f64,
+}
+
+/// GNSS receiver simulation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GnssSpec {
+    /// Output rate (Hz); 0 for no GNSS.
+    pub rate_hz: f64,
+    /// Position noise per ENU axis, 1 sigma (m).
+    pub sigma_m: [f64; 3],
+    /// Velocity noise per ENU axis, 1 sigma (m/s); 0 for position-only fixes.
+    #[serde(default)]
+    pub vel_sigma: f64,
+    /// Latency (s): a fix labelled `t` measures the truth at `t - latency`.
+    #[serde(default)]
+    pub latency_s: f64,
+    /// Outage windows `[start, end)` (s).
+    #[serde(default)]
+    pub outages: Vec<[f64; 2]>,
+}
+
+struct Line {
+    amp: f64,
+    f0: f64,
+    wander: f64,
+    phase: f64,
+    wander_phase: f64,
+}
+
+/// Per-axis high-pass filters (gyro, accel) and their output scales.
+type BandNoise = ([Vec<kestrel_signal::Sos<f64>>; 2], [f64; 2]);
+
+/// The IMU corruption of one run.
+pub struct ImuCorruptor {
+    gyro: TriadErrors,
+    accel: TriadErrors,
+    lines: [Vec<Line>; 2],
+    hf: Option<BandNoise>,
+}
+
+impl ImuCorruptor {
+    /// Draw a run's sensor errors and high-frequency phases.
+    pub fn new(
+        spec: &ImuSpec,
+        hf: &HighFrequency,
+        rate_hz: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Self, SimError> {
+        let gyro = draw_triad(&spec.gyro, rng);
+        let accel = draw_triad(&spec.accel, rng);
+        let mut mk = |ls: &[VibrationLine], scale: f64| -> Vec<Line> {
+            let mut v = Vec::new();
+            for l in ls {
+                for _axis in 0..3 {
+                    v.push(Line {
+                        amp: l.amplitude * scale,
+                        f0: l.freq_hz,
+                        wander: l.wander_hz,
+                        phase: rng.random_range(0.0..std::f64::consts::TAU),
+                        wander_phase: rng.random_range(0.0..std::f64::consts::TAU),
+                    });
+                }
+            }
+            v
+        };
+        let lines = [
+            mk(&hf.gyro_lines, 1f64.to_radians()),
+            mk(&hf.accel_lines, 1.0),
+        ];
+        let hf_filters = if hf.noise_corner_hz > 0.0 {
+            let d = butter(4, &[hf.noise_corner_hz], BandType::Highpass, rate_hz)?;
+            // Unit white noise through the high-pass keeps about 1 - 2 fc / fs of
+            // its variance; scale so the output has the requested RMS.
+            let keep = (1.0 - 2.0 * hf.noise_corner_hz / rate_hz).max(1e-6).sqrt();
+            let f: [Vec<kestrel_signal::Sos<f64>>; 2] = [
+                (0..3).map(|_| d.into_filter()).collect(),
+                (0..3).map(|_| d.into_filter()).collect(),
+            ];
+            Some((
+                f,
+                [
+                    hf.gyro_noise_rms_deg_s.to_radians() / keep,
+                    hf.accel_noise_rms / keep,
+                ],
+            ))
+        } else {
+            None
+        };
+        Ok(Self {
+            gyro,
+            accel,
+            lines,
+            hf: hf_filters,
+        })
+    }
+
+    /// The realised gyro errors.
+    pub fn gyro_errors(&self) -> &TriadErrors {
+        &self.gyro
+    }
+
+    /// The realised accelerometer errors.
+    pub fn accel_errors(&self) -> &TriadErrors {
+        &self.accel
+    }
+
+    fn hf_term(&mut self, which: usize, t: f64, rng: &mut ChaCha8Rng) -> Vector3<f64> {
+        let mut v = Vector3::zeros();
+        let n = self.lines[which].len() / 3;
+        for li in 0..n {
+            for axis in 0..3 {
+                let l = &self.lines[which][li * 3 + axis];
+                // Phase of a line whose frequency wanders sinusoidally with a 20 s period.
+                let wp = std::f64::consts::TAU / 20.0;
+                let phase = std::f64::consts::TAU * l.f0 * t
+                    + l.wander / (wp / std::f64::consts::TAU)
+                        * (1.0 - (wp * t + l.wander_phase).cos())
+                    + l.phase;
+                v[axis] += l.amp * phase.sin();
+            }
+        }
+        if let Some((filters, scale)) = &mut self.hf {
+            for axis in 0..3 {
+                let w: f64 = StandardNormal.sample(rng);
+                v[axis] += filters[which][axis].process(w) * scale[which];
+            }
+        }
+        v
+    }
+
+    /// Corrupt one error-free sample (interval mean over `dt`).
+    pub fn corrupt(&mut self, s: &ImuSample, dt: f64, rng: &mut ChaCha8Rng) -> ImuSample {
+        let (wg, dg, wa, da) = (normal3(rng), normal3(rng), normal3(rng), normal3(rng));
+        let mut gyro = self.gyro.apply(&s.gyro, dt, &wg, &dg);
+        let mut accel = self.accel.apply(&s.accel, dt, &wa, &da);
+        let t_mid = s.t - dt / 2.0;
+        gyro += self.hf_term(0, t_mid, rng);
+        accel += self.hf_term(1, t_mid, rng);
+        ImuSample {
+            t: s.t,
+            gyro,
+            accel,
+        }
+    }
+}
+
+/// Linear interpolation of the truth at `t` (inside the trajectory).
+pub fn truth_at(truth: &[NavState], t: f64) -> Option<NavState> {
+    let i = truth.partition_point(|s| s.t < t);
+    if i == 0 {
+        return truth.first().filter(|s| s.t == t).copied();
+    }
+    let (a, b) = (truth.get(i - 1)?, truth.get(i)?);
+    let w = (t - a.t) / (b.t - a.t);
+    Some(NavState {
+        t,
+        lat: a.lat + w * (b.lat - a.lat),
+        lon: a.lon + w * (b.lon - a.lon),
+        h: a.h + w * (b.h - a.h),
+        vel: a.vel + (b.vel - a.vel) * w,
+        q_nb: a.q_nb.slerp(&b.q_nb, w),
+    })
+}
+
+/// Simulated GNSS fixes of the antenna at `lever` (body frame).
+pub fn simulate_gnss(
+    truth: &[NavState],
+    spec: &GnssSpec,
+    lever: &Vector3<f64>,
+    rng: &mut ChaCha8Rng,
+) -> Vec<GnssFix> {
+    if !(spec.rate_hz > 0.0) || truth.len() < 2 {
+        return Vec::new();
+    }
+    let (t0, t1) = (truth[0].t, truth[truth.len() - 1].t);
+    let mut out = Vec::new();
+    let mut k = 1u64;
+    loop {
+        let t = t0 + k as f64 / spec.rate_hz;
+        k += 1;
+        if t > t1 {
+            break;
+        }
+        let noise = normal3(rng).component_mul(&Vector3::from(spec.sigma_m));
+        let vnoise = normal3(rng) * spec.vel_sigma;
+        if spec.outages.iter().any(|w| t >= w[0] && t < w[1]) {
+            continue;
+        }
+        let Some(s) = truth_at(truth, t - spec.latency_s) else {
+            continue;
+        };
+        let ant = kestrel_nav::gnss::antenna_position(&s, lever);
+        let (rm, rn) = radii(ant.0);
+        out.push(GnssFix {
+            t,
+            lat: ant.0 + noise[1] / (rm + ant.2),
+            lon: ant.1 + noise[0] / ((rn + ant.2) * ant.0.cos()),
+            h: ant.2 + noise[2],
+            sigma: Vector3::from(spec.sigma_m),
+            vel: (spec.vel_sigma > 0.0).then(|| s.vel + vnoise),
+            sigma_vel: Vector3::repeat(spec.vel_sigma.max(1e-3)),
+        });
+    }
+    out
+}
