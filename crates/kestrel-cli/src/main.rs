@@ -2,9 +2,14 @@
 //!
 //! Every failure prints one line `error: ...` on stderr and exits with status 2.
 
+mod compare_cmd;
+mod demo_cmd;
 mod design_cmd;
+mod output;
 mod plot;
 mod response_cmd;
+mod run_cmd;
+mod simulate_cmd;
 
 use std::process::ExitCode;
 
@@ -20,6 +25,27 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the embedded defaults: the paper's two tables as Monte Carlo studies and the bundled real drive.
+    #[command(
+        after_help = "Examples:\n  kestrel demo\n  kestrel demo --runs 50 --prefilter bessel:2:10 --out demo-bessel"
+    )]
+    Demo(demo_cmd::DemoArgs),
+    /// Simulate a scenario into imu.csv, gnss.csv, truth.csv and scenario.json.
+    #[command(
+        after_help = "Examples:\n  kestrel simulate --scenario paper-vehicle --seed 3 --out sim\n  kestrel simulate --scenario my-flight.json --duration 60 --out sim"
+    )]
+    Simulate(simulate_cmd::SimulateArgs),
+    /// Run the loosely coupled GNSS/INS integrator on a recording.
+    #[command(allow_negative_numbers = true)]
+    #[command(
+        after_help = "Examples:\n  kestrel run --imu sim/imu.csv --gnss sim/gnss.csv --truth sim/truth.csv --config sim/scenario.json --seed 3 --out run\n  kestrel run --format drive0708 --imu data/drive_0708/imu_1934.csv --gnss data/drive_0708/gnss_1934_sf.pos --gnss-interval 3 --gnss-noise 2 --prefilter butter:2:10 --out drive\n  kestrel run --format kfgins --imu imu.txt --gnss gnss.txt --out kf"
+    )]
+    Run(run_cmd::RunArgs),
+    /// Compare prefilter designs on a scenario (Monte Carlo) or a recording.
+    #[command(
+        after_help = "Examples:\n  kestrel compare --scenario paper-vehicle --prefilter butter:2:10 --prefilter bessel:4:10 --runs 20\n  kestrel compare --data drive0708 --prefilter butter:2:10 --prefilter ma:5 --out cmp"
+    )]
+    Compare(compare_cmd::CompareArgs),
     /// Design a filter and print its coefficients (scipy's sos / taps layout).
     #[command(allow_negative_numbers = true)]
     #[command(
@@ -67,6 +93,10 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
+        Command::Demo(args) => demo_cmd::run(&args),
+        Command::Simulate(args) => simulate_cmd::run(&args),
+        Command::Run(args) => run_cmd::run(&args),
+        Command::Compare(args) => compare_cmd::run(&args),
         Command::Design(args) => design_cmd::run(&args),
         Command::Response(args) => response_cmd::run(&args),
     };

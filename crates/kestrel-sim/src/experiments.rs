@@ -118,3 +118,63 @@ pub fn best(rows: &[StudyRow]) -> Option<&StudyRow> {
         h(a).total_cmp(&h(b))
     })
 }
+
+/// One prefilter on a recording with an accurate reference, in the README
+/// protocols of drive_0708.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordingResult {
+    /// The spec.
+    pub spec: String,
+    /// Paper protocol (every 12th epoch, 2 m seeded noise): per-axis RMS (m).
+    pub paper_rms: Vector3<f64>,
+    /// Outage protocol: RMS over outages of the maximum horizontal drift (m).
+    pub outage_rms_h: f64,
+    /// Outage protocol: RMS over outages of the maximum vertical drift (m).
+    pub outage_rms_v: f64,
+    /// Outage protocol: maximum horizontal drift per outage (m).
+    pub outage_h: Vec<f64>,
+    /// Wall time of the three runs (s).
+    pub elapsed_s: f64,
+}
+
+/// Run `specs` on a recording in the paper and outage protocols (seeded).
+pub fn recording_comparison(
+    imu: &[kestrel_nav::imu::ImuSample],
+    reference: &[kestrel_nav::integrator::GnssFix],
+    base: &kestrel_nav::integrator::IntegratorConfig,
+    specs: &[String],
+    seed: u64,
+) -> Result<Vec<RecordingResult>, SimError> {
+    use kestrel_nav::protocol::{
+        decimate_with_noise, errors_at, outage_drift, outage_windows, remove_windows, stats,
+    };
+    let (Some(first), Some(last)) = (reference.first(), reference.last()) else {
+        return Err(SimError::Scenario("the reference has no epochs".into()));
+    };
+    let paper = decimate_with_noise(reference, 12, 2.0, seed);
+    let windows = outage_windows(first.t, last.t, 40.0, 15.0, 30.0);
+    let visible = remove_windows(reference, &windows);
+    specs
+        .iter()
+        .map(|s| {
+            let t = std::time::Instant::now();
+            let cfg = kestrel_nav::integrator::IntegratorConfig {
+                prefilter: PrefilterSpec::parse(s)?,
+                ..base.clone()
+            };
+            let sol = kestrel_nav::integrator::run(imu, &paper, &cfg)?;
+            let p = stats(&errors_at(&sol.records, reference));
+            let sol = kestrel_nav::integrator::run(imu, &visible, &cfg)?;
+            let d = outage_drift(&errors_at(&sol.records, reference), &windows);
+            let n = d.len().max(1) as f64;
+            Ok(RecordingResult {
+                spec: s.clone(),
+                paper_rms: p.rms,
+                outage_rms_h: (d.iter().map(|x| x.0 * x.0).sum::<f64>() / n).sqrt(),
+                outage_rms_v: (d.iter().map(|x| x.1 * x.1).sum::<f64>() / n).sqrt(),
+                outage_h: d.iter().map(|x| x.0).collect(),
+                elapsed_s: t.elapsed().as_secs_f64(),
+            })
+        })
+        .collect()
+}

@@ -1,0 +1,488 @@
+//! `kestrel run`: the integrator on a recording.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::{Args, ValueEnum};
+use kestrel_nav::earth::enu_difference;
+use kestrel_nav::imu::ImuSample;
+use kestrel_nav::integrator::{GnssFix, IntegratorConfig, ModelKind, Solution, SolutionRecord};
+use kestrel_nav::io::{drive0708, kestrel_csv, kfgins, rtklib};
+use kestrel_nav::mechanization::NavState;
+use kestrel_nav::protocol::{decimate_with_noise, outage_windows, remove_windows};
+use kestrel_signal::PrefilterSpec;
+use kestrel_sim::scenario::Scenario;
+use nalgebra::Vector3;
+use serde_json::json;
+
+use crate::CliError;
+use crate::output::Outputs;
+use crate::plot::{Series, panels};
+
+/// Input formats of the IMU file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    /// The project's CSV (see kestrel-nav io::kestrel_csv).
+    Kestrel,
+    /// The drive_0708 raw csv (its `.tag` file next to it).
+    Drive0708,
+    /// KF-GINS IMU increments file.
+    Kfgins,
+}
+
+/// Arguments of `kestrel run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// IMU file.
+    #[arg(long)]
+    pub imu: PathBuf,
+    /// GNSS file: kestrel CSV, RTKLIB .pos or KF-GINS (recognised from the content).
+    #[arg(long)]
+    pub gnss: PathBuf,
+    /// Truth file (kestrel truth CSV) to score against.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// Format of the IMU file.
+    #[arg(long, value_enum, default_value_t = Format::Kestrel)]
+    pub format: Format,
+    /// Prefilter spec applied to every IMU channel.
+    #[arg(long, default_value = "none")]
+    pub prefilter: String,
+    /// Error model: 18 or 15 states.
+    #[arg(long)]
+    pub model: Option<u32>,
+    /// Keep one GNSS epoch every S seconds.
+    #[arg(long)]
+    pub gnss_interval: Option<f64>,
+    /// Add seeded Gaussian noise of M metres per axis to the GNSS the filter sees.
+    #[arg(long)]
+    pub gnss_noise: Option<f64>,
+    /// Seed for the GNSS noise and for initial errors of scenario runs.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// GNSS outages OFF/PERIOD seconds (e.g. 15/45: 15 s off in every 45 s, from 40 s on).
+    #[arg(long)]
+    pub outage: Option<String>,
+    /// Ignore GNSS after initialisation.
+    #[arg(long)]
+    pub ins_only: bool,
+    /// Scenario JSON (from `kestrel simulate`) giving the filter set-up.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// No progress output.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn sniff_gnss(path: &Path) -> Result<Vec<GnssFix>, CliError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError(format!("cannot read {}: {e}", path.display())))?;
+    let first = text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty())
+        .unwrap_or("");
+    let fixes = if first.starts_with('%')
+        || first
+            .split_whitespace()
+            .next()
+            .is_some_and(|t| t.contains('/'))
+    {
+        rtklib::parse_pos(path, &text)?
+            .into_iter()
+            .map(|e| e.fix)
+            .collect()
+    } else if first.starts_with("t,") {
+        kestrel_csv::read_gnss(path)?
+    } else if first.is_empty() {
+        return Err(CliError(format!("{}: empty GNSS file", path.display())));
+    } else {
+        kfgins::read_gnss(path)?
+    };
+    Ok(fixes)
+}
+
+fn truth_states(path: &Path) -> Result<Vec<NavState>, CliError> {
+    Ok(kestrel_csv::read_truth(path)?
+        .into_iter()
+        .map(|r| NavState {
+            t: r.t,
+            lat: r.lat,
+            lon: r.lon,
+            h: r.h,
+            vel: r.vel,
+            q_nb: kestrel_nav::attitude::quat_from_euler(r.rpy[0], r.rpy[1], r.rpy[2]),
+        })
+        .collect())
+}
+
+/// Parse `OFF/PERIOD`.
+pub fn parse_outage(s: &str) -> Result<(f64, f64), CliError> {
+    let bad = || {
+        CliError(format!(
+            "invalid --outage '{s}': expected OFF/PERIOD seconds, e.g. 15/45, with 0 < OFF < PERIOD"
+        ))
+    };
+    let (a, b) = s.split_once('/').ok_or_else(bad)?;
+    let (off, period): (f64, f64) = (
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    );
+    if !(off > 0.0 && period > off && period.is_finite()) {
+        return Err(bad());
+    }
+    Ok((off, period))
+}
+
+/// One scored epoch: time, ENU error, 3-sigma envelope.
+pub type TracePoint = (f64, Vector3<f64>, Vector3<f64>);
+/// A scored run: trace, RMS and max per axis (E, N, U, horizontal).
+type Scored = (Vec<TracePoint>, [f64; 4], [f64; 4]);
+
+/// What a run produced, for the summary and the tests.
+pub struct RunOutcome {
+    /// The solution.
+    pub solution: Solution,
+    /// Per-axis RMS and max against the truth, if any: ([E, N, U, H], [E, N, U, H]).
+    pub errors: Option<([f64; 4], [f64; 4])>,
+    /// Error trace `(t, e, 3 sigma)` for plots.
+    pub trace: Vec<TracePoint>,
+    /// Wall time (s).
+    pub elapsed_s: f64,
+}
+
+fn score_truth(records: &[SolutionRecord], truth: &[NavState]) -> Scored {
+    let mut trace = Vec::new();
+    let (mut sq, mut mx) = ([0.0f64; 4], [0.0f64; 4]);
+    let mut n = 0.0;
+    for r in records {
+        let Some(t) = kestrel_sim::sensors::truth_at(truth, r.t) else {
+            continue;
+        };
+        let e = enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h));
+        let h = (e[0] * e[0] + e[1] * e[1]).sqrt();
+        for (i, v) in [e[0], e[1], e[2], h].into_iter().enumerate() {
+            sq[i] += v * v;
+            mx[i] = mx[i].max(v.abs());
+        }
+        n += 1.0;
+        trace.push((r.t, e, r.sd_pos * 3.0));
+    }
+    let n = f64::max(n, 1.0);
+    (trace, sq.map(|v| (v / n).sqrt()), mx)
+}
+
+fn score_reference(records: &[SolutionRecord], reference: &[GnssFix]) -> Scored {
+    let errs = kestrel_nav::protocol::errors_at(records, reference);
+    let s = kestrel_nav::protocol::stats(&errs);
+    let trace = errs
+        .iter()
+        .map(|(t, e)| {
+            let i = records
+                .partition_point(|r| r.t < *t)
+                .min(records.len().saturating_sub(1));
+            (
+                *t,
+                *e,
+                records.get(i).map_or(Vector3::zeros(), |r| r.sd_pos * 3.0),
+            )
+        })
+        .collect();
+    (
+        trace,
+        [s.rms[0], s.rms[1], s.rms[2], s.rms_h],
+        [s.max[0], s.max[1], s.max[2], s.max_h],
+    )
+}
+
+/// Load, degrade, configure and run; no files written.
+pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
+    let imu: Vec<ImuSample> = match a.format {
+        Format::Kestrel => kestrel_csv::read_imu(&a.imu)?,
+        Format::Kfgins => kfgins::read_imu(&a.imu)?,
+        Format::Drive0708 => {
+            let tag = PathBuf::from(format!("{}.tag", a.imu.display()));
+            drive0708::read(&a.imu, &tag, -drive0708::IMU_LAG_S)?.samples
+        }
+    };
+    let gnss_all = sniff_gnss(&a.gnss)?;
+    let truth = a.truth.as_deref().map(truth_states).transpose()?;
+    let spec = PrefilterSpec::parse(&a.prefilter)?;
+    if a.ins_only && (a.outage.is_some() || a.gnss_interval.is_some() || a.gnss_noise.is_some()) {
+        return Err(CliError(
+            "--ins-only cannot be combined with --outage, --gnss-interval or --gnss-noise".into(),
+        ));
+    }
+    // What the filter sees.
+    let mut gnss = gnss_all.clone();
+    if a.gnss_interval.is_some() || a.gnss_noise.is_some() {
+        let every = match a.gnss_interval {
+            Some(s) if !(s > 0.0 && s.is_finite()) => {
+                return Err(CliError(format!(
+                    "invalid --gnss-interval {s}: expected > 0 s"
+                )));
+            }
+            Some(s) => {
+                let mut d: Vec<f64> = gnss.windows(2).map(|w| w[1].t - w[0].t).collect();
+                d.sort_by(f64::total_cmp);
+                let med = d.get(d.len() / 2).copied().unwrap_or(1.0);
+                ((s / med).round() as usize).max(1)
+            }
+            None => 1,
+        };
+        let sigma = a.gnss_noise.unwrap_or(0.0);
+        if !(sigma >= 0.0 && sigma.is_finite()) {
+            return Err(CliError(format!(
+                "invalid --gnss-noise {sigma}: expected >= 0 m"
+            )));
+        }
+        gnss = if sigma > 0.0 {
+            decimate_with_noise(&gnss, every, sigma, a.seed)
+        } else {
+            gnss.iter().step_by(every).copied().collect()
+        };
+    }
+    if let Some(o) = &a.outage {
+        let (off, period) = parse_outage(o)?;
+        if let (Some(f), Some(l)) = (gnss.first(), gnss.last()) {
+            let w = outage_windows(f.t, l.t, 40.0, off, period - off);
+            gnss = remove_windows(&gnss, &w);
+        }
+    }
+    // Configuration.
+    let mut cfg: IntegratorConfig = match (&a.config, &truth) {
+        (Some(path), Some(tr)) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| CliError(format!("cannot read {}: {e}", path.display())))?;
+            let s = Scenario::from_json(&text)
+                .map_err(|e| CliError(format!("{}: {e}", path.display())))?;
+            let t0 = imu.first().map_or(0.0, |s| s.t);
+            let tr0 = kestrel_sim::sensors::truth_at(tr, t0)
+                .ok_or_else(|| CliError("the truth does not cover the first IMU sample".into()))?;
+            kestrel_sim::monte_carlo::config_for(&s, &tr0, &spec, a.seed)
+        }
+        (Some(_), None) => {
+            return Err(CliError(
+                "--config (a scenario file) needs --truth for the initial state".into(),
+            ));
+        }
+        (None, _) if a.format == Format::Drive0708 => drive0708::recommended_config(),
+        (None, _) => IntegratorConfig::default(),
+    };
+    cfg.prefilter = spec;
+    if let Some(m) = a.model {
+        cfg.model = match m {
+            18 => ModelKind::Ins18,
+            15 => ModelKind::Ins15,
+            _ => return Err(CliError(format!("invalid --model {m}: expected 18 or 15"))),
+        };
+    }
+    if a.ins_only {
+        cfg.ins_only = true;
+    }
+    let t = Instant::now();
+    let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg)?;
+    let elapsed_s = t.elapsed().as_secs_f64();
+    let (trace, errors) = match (&truth, a.format) {
+        (Some(tr), _) => {
+            let (trace, rms, max) = score_truth(&solution.records, tr);
+            (trace, Some((rms, max)))
+        }
+        (None, Format::Drive0708) => {
+            // The RTK-fixed solution is the reference (README of drive_0708).
+            let pos = rtklib::read_pos(&a.gnss)
+                .map(|v| {
+                    v.into_iter()
+                        .filter(|e| e.q == 1)
+                        .map(|e| e.fix)
+                        .collect::<Vec<_>>()
+                })
+                .unwrap_or(gnss_all);
+            let (trace, rms, max) = score_reference(&solution.records, &pos);
+            (trace, Some((rms, max)))
+        }
+        _ => (Vec::new(), None),
+    };
+    Ok(RunOutcome {
+        solution,
+        errors,
+        trace,
+        elapsed_s,
+    })
+}
+
+/// The solution as CSV with a header naming each column and its unit.
+pub fn solution_csv(records: &[SolutionRecord]) -> String {
+    let mut s = String::from(
+        "t_s,lat_deg,lon_deg,h_m,ve_mps,vn_mps,vu_mps,roll_deg,pitch_deg,yaw_deg,sd_e_m,sd_n_m,sd_u_m,sd_ve_mps,sd_vn_mps,sd_vu_mps,sd_phi_e_deg,sd_phi_n_deg,sd_phi_u_deg,gyro_bias_x_dph,gyro_bias_y_dph,gyro_bias_z_dph,accel_bias_x_mps2,accel_bias_y_mps2,accel_bias_z_mps2\n",
+    );
+    let dph = 180.0 / std::f64::consts::PI * 3600.0;
+    for r in records {
+        let _ = writeln!(
+            s,
+            "{:.4},{:.10},{:.10},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.3},{:.3},{:.3},{:.6},{:.6},{:.6}",
+            r.t,
+            r.lat.to_degrees(),
+            r.lon.to_degrees(),
+            r.h,
+            r.vel[0],
+            r.vel[1],
+            r.vel[2],
+            r.rpy[0].to_degrees(),
+            r.rpy[1].to_degrees(),
+            r.rpy[2].to_degrees(),
+            r.sd_pos[0],
+            r.sd_pos[1],
+            r.sd_pos[2],
+            r.sd_vel[0],
+            r.sd_vel[1],
+            r.sd_vel[2],
+            r.sd_att[0].to_degrees(),
+            r.sd_att[1].to_degrees(),
+            r.sd_att[2].to_degrees(),
+            r.gyro_bias[0] * dph,
+            r.gyro_bias[1] * dph,
+            r.gyro_bias[2] * dph,
+            r.accel_bias[0],
+            r.accel_bias[1],
+            r.accel_bias[2]
+        );
+    }
+    s
+}
+
+/// The axes object of a summary.
+pub fn axes_json(v: &[f64; 4]) -> serde_json::Value {
+    json!({"east": v[0], "north": v[1], "up": v[2], "horizontal": v[3]})
+}
+
+pub fn run(a: &RunArgs) -> Result<(), CliError> {
+    let pb = crate::output::progress(1, "integrating", a.quiet);
+    pb.tick();
+    let o = execute(a)?;
+    pb.finish_and_clear();
+    let sol = &o.solution;
+    let mut summary = json!({
+        "imu_samples": sol.imu_samples,
+        "gnss_updates": sol.gnss_updates,
+        "gnss_rejected": sol.gnss_rejected,
+        "elapsed_s": o.elapsed_s,
+        "prefilter": a.prefilter,
+    });
+    if let Some((rms, max)) = &o.errors {
+        summary["rms_m"] = axes_json(rms);
+        summary["max_m"] = axes_json(max);
+    }
+    let mut out = Outputs::default();
+    out.add(a.out.join("solution.csv"), solution_csv(&sol.records));
+    out.add(
+        a.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary).unwrap_or_default(),
+    );
+    out.commit(&a.out)?;
+    plots(&a.out, sol, &o.trace)?;
+    if !a.quiet {
+        println!(
+            "{} IMU samples, {} GNSS updates in {:.2} s -> {}",
+            sol.imu_samples,
+            sol.gnss_updates,
+            o.elapsed_s,
+            a.out.display()
+        );
+        if let Some((rms, max)) = &o.errors {
+            println!(
+                "position error RMS E/N/U/H {:.3}/{:.3}/{:.3}/{:.3} m, max {:.3}/{:.3}/{:.3}/{:.3} m",
+                rms[0], rms[1], rms[2], rms[3], max[0], max[1], max[2], max[3]
+            );
+        }
+    }
+    Ok(())
+}
+
+fn plots(
+    dir: &Path,
+    sol: &Solution,
+    trace: &[(f64, Vector3<f64>, Vector3<f64>)],
+) -> Result<(), CliError> {
+    let Some(first) = sol.records.first() else {
+        return Ok(());
+    };
+    let o = (first.lat, first.lon, first.h);
+    let path: Vec<(f64, f64)> = sol
+        .records
+        .iter()
+        .step_by(10)
+        .map(|r| {
+            let d = enu_difference((r.lat, r.lon, r.h), o);
+            (d[0], d[1])
+        })
+        .collect();
+    panels(
+        &dir.join("trajectory.svg"),
+        "trajectory (east/north from the start)",
+        "east [m]",
+        &[(
+            "north [m]",
+            vec![Series {
+                name: "solution".into(),
+                points: path,
+                color: 0,
+                light: false,
+            }],
+        )],
+        true,
+    )?;
+    if trace.is_empty() {
+        return Ok(());
+    }
+    let t0 = trace[0].0;
+    let step = (trace.len() / 4000).max(1);
+    let mk = |i: usize, name: &str| -> (&'static str, Vec<Series>) {
+        let pts = |f: &dyn Fn(&TracePoint) -> f64| {
+            trace
+                .iter()
+                .step_by(step)
+                .map(|x| (x.0 - t0, f(x)))
+                .collect::<Vec<_>>()
+        };
+        let label: &'static str = match i {
+            0 => "east error [m]",
+            1 => "north error [m]",
+            _ => "up error [m]",
+        };
+        (
+            label,
+            vec![
+                Series {
+                    name: name.into(),
+                    points: pts(&|x| x.1[i]),
+                    color: 0,
+                    light: false,
+                },
+                Series {
+                    name: "+3 sigma".into(),
+                    points: pts(&|x| x.2[i]),
+                    color: 1,
+                    light: true,
+                },
+                Series {
+                    name: "-3 sigma".into(),
+                    points: pts(&|x| -x.2[i]),
+                    color: 1,
+                    light: true,
+                },
+            ],
+        )
+    };
+    panels(
+        &dir.join("errors.svg"),
+        "position error and the filter's 3-sigma envelope",
+        "time [s]",
+        &[mk(0, "error"), mk(1, "error"), mk(2, "error")],
+        false,
+    )
+}

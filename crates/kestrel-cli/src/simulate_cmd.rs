@@ -1,0 +1,88 @@
+//! `kestrel simulate`: a seeded realisation of a scenario as files.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use kestrel_nav::io::kestrel_csv::{TruthRecord, format_gnss, format_imu, format_truth};
+use kestrel_sim::scenario::Scenario;
+
+use crate::CliError;
+use crate::output::Outputs;
+
+/// Arguments of `kestrel simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Built-in scenario (paper-uav, paper-vehicle, static) or a scenario JSON file.
+    #[arg(long)]
+    pub scenario: String,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Shorten the scenario to this many seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// No progress output.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// A built-in name or a file.
+pub fn load_scenario(s: &str) -> Result<Scenario, CliError> {
+    if kestrel_sim::scenario::BUILT_IN.contains(&s) {
+        return Ok(Scenario::built_in(s)?);
+    }
+    let p = std::path::Path::new(s);
+    if !p.exists() {
+        return Err(CliError(format!(
+            "unknown scenario '{s}': built-ins are {}, or give a scenario JSON file",
+            kestrel_sim::scenario::BUILT_IN.join(", ")
+        )));
+    }
+    let text = std::fs::read_to_string(p).map_err(|e| CliError(format!("cannot read {s}: {e}")))?;
+    Scenario::from_json(&text).map_err(|e| CliError(format!("{s}: {e}")))
+}
+
+pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
+    let s = load_scenario(&a.scenario)?;
+    if let Some(d) = a.duration
+        && !(d > 0.0 && d.is_finite())
+    {
+        return Err(CliError(format!("invalid --duration {d}: expected > 0 s")));
+    }
+    let data = s.simulate(a.seed, a.duration)?;
+    let truth: Vec<TruthRecord> = data
+        .truth
+        .iter()
+        .map(|t| {
+            let (r, p, y) = t.euler();
+            TruthRecord {
+                t: t.t,
+                lat: t.lat,
+                lon: t.lon,
+                h: t.h,
+                vel: t.vel,
+                rpy: nalgebra::Vector3::new(r, p, y),
+            }
+        })
+        .collect();
+    let mut out = Outputs::default();
+    out.add(a.out.join("imu.csv"), format_imu(&data.imu));
+    out.add(a.out.join("gnss.csv"), format_gnss(&data.gnss));
+    out.add(a.out.join("truth.csv"), format_truth(&truth));
+    out.add(a.out.join("scenario.json"), s.to_json());
+    out.commit(&a.out)?;
+    if !a.quiet {
+        println!(
+            "{}: {} IMU samples, {} GNSS fixes, seed {} -> {}",
+            s.name,
+            data.imu.len(),
+            data.gnss.len(),
+            a.seed,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
