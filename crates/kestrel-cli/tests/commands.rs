@@ -1,0 +1,367 @@
+//! demo, simulate, run and compare, run as a user would.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use kestrel_signal::PrefilterSpec;
+use kestrel_sim::monte_carlo::run_one;
+use kestrel_sim::scenario::Scenario;
+use serde_json::Value;
+
+fn kestrel(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_kestrel"))
+        .args(args)
+        .output()
+        .expect("the kestrel binary runs")
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("kestrel-cmd-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "failed ({:?}): {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn json_file(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).expect("file exists")).expect("valid JSON")
+}
+
+#[test]
+fn reduced_demo_writes_tables_plots_and_summary() {
+    let d = dir("demo");
+    let out = kestrel(&["demo", "--runs", "2", "--out", d.to_str().expect("utf-8")]);
+    ok(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    for needle in [
+        "Table 1 analogue",
+        "Table 2 analogue",
+        "drive_0708",
+        "paper INS",
+        "paper GPS/INS",
+    ] {
+        assert!(text.contains(needle), "missing '{needle}' in:\n{text}");
+    }
+    for f in [
+        "summary.json",
+        "table1.svg",
+        "table2.svg",
+        "drive0708.svg",
+        "vehicle_error.svg",
+    ] {
+        assert!(d.join(f).exists(), "missing {f}");
+    }
+    let s = json_file(&d.join("summary.json"));
+    for t in ["table1", "table2"] {
+        assert_eq!(s[t]["runs"], 2);
+        assert_eq!(s[t]["rms_none_m"].as_array().map(|a| a.len()), Some(3));
+        assert_eq!(s[t]["improvement_pct"].as_array().map(|a| a.len()), Some(3));
+    }
+    assert_eq!(s["drive0708"].as_array().map(|a| a.len()), Some(2));
+    assert!(
+        s["drive0708"][0]["outage_rms_h_m"]
+            .as_f64()
+            .is_some_and(|v| v > 0.0)
+    );
+    assert!(s["elapsed_s"].as_f64().is_some());
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn simulate_then_run_reproduces_the_library() {
+    let d = dir("sim");
+    let ds = d.to_str().expect("utf-8");
+    ok(&kestrel(&[
+        "simulate",
+        "--scenario",
+        "paper-vehicle",
+        "--seed",
+        "5",
+        "--duration",
+        "120",
+        "--out",
+        ds,
+    ]));
+    for f in ["imu.csv", "gnss.csv", "truth.csv", "scenario.json"] {
+        assert!(d.join(f).exists(), "missing {f}");
+    }
+    let header = std::fs::read_to_string(d.join("imu.csv")).expect("imu");
+    assert!(header.starts_with("t,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n"));
+    let r = d.join("run");
+    let rs = r.to_str().expect("utf-8");
+    let p = |f: &str| d.join(f).to_str().expect("utf-8").to_string();
+    ok(&kestrel(&[
+        "run",
+        "--imu",
+        &p("imu.csv"),
+        "--gnss",
+        &p("gnss.csv"),
+        "--truth",
+        &p("truth.csv"),
+        "--config",
+        &p("scenario.json"),
+        "--seed",
+        "5",
+        "--prefilter",
+        "butter:2:10",
+        "--out",
+        rs,
+        "--quiet",
+    ]));
+    let s = json_file(&r.join("summary.json"));
+    for k in ["imu_samples", "gnss_updates", "elapsed_s"] {
+        assert!(s.get(k).is_some(), "summary lacks {k}");
+    }
+    let sol = std::fs::read_to_string(r.join("solution.csv")).expect("solution");
+    assert!(sol.starts_with("t_s,lat_deg,lon_deg,h_m,"));
+    for f in ["trajectory.svg", "errors.svg"] {
+        assert!(r.join(f).exists(), "missing {f}");
+    }
+    // The library on the same seed and duration.
+    let sc = Scenario::built_in("paper-vehicle").expect("built-in");
+    let clean = sc.clean(Some(120.0)).expect("clean");
+    let lib = run_one(
+        &sc,
+        &clean,
+        &PrefilterSpec::parse("butter:2:10").expect("spec"),
+        5,
+    )
+    .expect("runs");
+    for (i, axis) in ["east", "north", "up"].iter().enumerate() {
+        let cli = s["rms_m"][axis].as_f64().expect("rms");
+        assert!(
+            (cli - lib.rms[i]).abs() <= 1e-4 * lib.rms[i],
+            "{axis}: cli {cli} vs library {}",
+            lib.rms[i]
+        );
+    }
+    assert!(s["max_m"]["horizontal"].as_f64().is_some());
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn compare_prints_a_table_and_writes_a_plot() {
+    let d = dir("cmp");
+    let out = kestrel(&[
+        "compare",
+        "--scenario",
+        "paper-uav",
+        "--prefilter",
+        "butter:2:10",
+        "--runs",
+        "2",
+        "--out",
+        d.to_str().expect("utf-8"),
+    ]);
+    ok(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("none") && text.contains("butter:2:10") && text.contains("delay"),
+        "{text}"
+    );
+    assert!(d.join("compare.svg").exists() && d.join("compare.json").exists());
+    let out = kestrel(&[
+        "compare",
+        "--data",
+        "drive0708",
+        "--prefilter",
+        "ma:3",
+        "--json",
+    ]);
+    ok(&out);
+    let v: Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["rows"].as_array().map(|a| a.len()), Some(2));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Broken inputs: one clear line, status 2, no panic.
+#[test]
+fn broken_inputs_give_one_line_and_status_2() {
+    let d = dir("broken");
+    std::fs::create_dir_all(&d).expect("dir");
+    let w = |name: &str, text: &str| {
+        let p = d.join(name);
+        std::fs::write(&p, text).expect("write");
+        p.to_str().expect("utf-8").to_string()
+    };
+    let imu_ok = w(
+        "imu.csv",
+        "t,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n0,0,0,0,0,0,9.8\n0.01,0,0,0,0,0,9.8\n",
+    );
+    let gnss_ok = w(
+        "gnss.csv",
+        "t,lat_deg,lon_deg,h,sd_e,sd_n,sd_u\n0.005,40,-105,1600,1,1,1\n",
+    );
+    let empty = w("empty.csv", "");
+    let truncated = w(
+        "trunc.csv",
+        "t,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n0,0,0,0,0,0,9.8\n0.01,0,0\n",
+    );
+    let nan = w(
+        "nan.csv",
+        "t,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n0,0,0,0,0,0,9.8\n0.01,NaN,0,0,0,0,9.8\n",
+    );
+    let back = w(
+        "back.csv",
+        "t,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n0,0,0,0,0,0,9.8\n-0.01,0,0,0,0,0,9.8\n",
+    );
+    let out = d.join("o");
+    let o = out.to_str().expect("utf-8");
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec![
+                "run",
+                "--imu",
+                "/nonexistent/imu.csv",
+                "--gnss",
+                &gnss_ok,
+                "--out",
+                o,
+            ],
+            "cannot read",
+        ),
+        (
+            vec!["run", "--imu", &empty, "--gnss", &gnss_ok, "--out", o],
+            "empty",
+        ),
+        (
+            vec!["run", "--imu", &truncated, "--gnss", &gnss_ok, "--out", o],
+            ":3:",
+        ),
+        (
+            vec!["run", "--imu", &nan, "--gnss", &gnss_ok, "--out", o],
+            ":3:",
+        ),
+        (
+            vec!["run", "--imu", &back, "--gnss", &gnss_ok, "--out", o],
+            "backwards",
+        ),
+        (
+            vec![
+                "run",
+                "--imu",
+                &imu_ok,
+                "--gnss",
+                &gnss_ok,
+                "--prefilter",
+                "butter:four:10",
+                "--out",
+                o,
+            ],
+            "prefilter spec",
+        ),
+        (
+            vec![
+                "run",
+                "--imu",
+                &imu_ok,
+                "--gnss",
+                &gnss_ok,
+                "--prefilter",
+                "butter:4:80",
+                "--out",
+                o,
+            ],
+            "cutoff",
+        ),
+        (
+            vec![
+                "run", "--imu", &imu_ok, "--gnss", &gnss_ok, "--outage", "45/15", "--out", o,
+            ],
+            "--outage",
+        ),
+        (
+            vec![
+                "run",
+                "--imu",
+                &imu_ok,
+                "--gnss",
+                &gnss_ok,
+                "--ins-only",
+                "--outage",
+                "15/45",
+                "--out",
+                o,
+            ],
+            "cannot be combined",
+        ),
+        (
+            vec![
+                "run", "--imu", &imu_ok, "--gnss", &gnss_ok, "--model", "12", "--out", o,
+            ],
+            "--model",
+        ),
+        (
+            vec!["simulate", "--scenario", "moon-lander", "--out", o],
+            "unknown scenario",
+        ),
+        (
+            vec!["simulate", "--scenario", &empty, "--out", o],
+            "scenario",
+        ),
+        (
+            vec![
+                "compare",
+                "--scenario",
+                "paper-uav",
+                "--prefilter",
+                "bessel:30:10",
+                "--runs",
+                "1",
+            ],
+            "order",
+        ),
+        (
+            vec!["compare", "--data", "drive0709", "--prefilter", "ma:3"],
+            "drive0708",
+        ),
+        (vec!["demo", "--runs", "1", "--out", o], "--runs"),
+        (vec!["demo", "--prefilter", "ma:0", "--out", o], "len"),
+        (vec!["response", "butter:4:60", "--fs", "100"], "cutoff"),
+    ];
+    for (args, needle) in &cases {
+        let r = kestrel(args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(
+            r.status.code(),
+            Some(2),
+            "{args:?}: status {:?}, stderr {err}",
+            r.status
+        );
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{args:?}: not one line: {err}"
+        );
+        assert!(
+            err.starts_with("error: ") && err.contains(needle),
+            "{args:?}: '{err}' lacks '{needle}'"
+        );
+        assert!(!err.contains("panicked"));
+    }
+    assert!(
+        !out.join("summary.json").exists(),
+        "a failed run left output behind"
+    );
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn every_command_help_shows_an_example() {
+    for cmd in ["demo", "simulate", "run", "compare", "design", "response"] {
+        let out = kestrel(&[cmd, "--help"]);
+        ok(&out);
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            text.contains("Examples:") && text.contains(&format!("kestrel {cmd}")),
+            "{cmd}: {text}"
+        );
+    }
+}
