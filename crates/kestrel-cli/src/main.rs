@@ -7,6 +7,7 @@ mod demo_cmd;
 mod design_cmd;
 mod output;
 mod plot;
+mod report_cmd;
 mod response_cmd;
 mod run_cmd;
 mod simulate_cmd;
@@ -46,6 +47,11 @@ enum Command {
         after_help = "Examples:\n  kestrel compare --scenario paper-vehicle --prefilter butter:2:10 --prefilter bessel:4:10 --runs 20\n  kestrel compare --data drive0708 --prefilter butter:2:10 --prefilter ma:5 --out cmp"
     )]
     Compare(compare_cmd::CompareArgs),
+    /// Regenerate docs/results.md and its figures (the full studies; minutes).
+    #[command(
+        after_help = "Examples:\n  kestrel report --out docs\n  kestrel report --runs 20 --study-runs 5 --out /tmp/report"
+    )]
+    Report(report_cmd::ReportArgs),
     /// Design a filter and print its coefficients (scipy's sos / taps layout).
     #[command(allow_negative_numbers = true)]
     #[command(
@@ -97,6 +103,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate_cmd::run(&args),
         Command::Run(args) => run_cmd::run(&args),
         Command::Compare(args) => compare_cmd::run(&args),
+        Command::Report(args) => report_cmd::run(&args),
         Command::Design(args) => design_cmd::run(&args),
         Command::Response(args) => response_cmd::run(&args),
     };

@@ -355,7 +355,9 @@ fn broken_inputs_give_one_line_and_status_2() {
 
 #[test]
 fn every_command_help_shows_an_example() {
-    for cmd in ["demo", "simulate", "run", "compare", "design", "response"] {
+    for cmd in [
+        "demo", "simulate", "run", "compare", "report", "design", "response",
+    ] {
         let out = kestrel(&[cmd, "--help"]);
         ok(&out);
         let text = String::from_utf8_lossy(&out.stdout);
@@ -364,4 +366,39 @@ fn every_command_help_shows_an_example() {
             "{cmd}: {text}"
         );
     }
+}
+
+#[test]
+fn reduced_report_writes_results_and_figures() {
+    let d = dir("report");
+    ok(&kestrel(&[
+        "report",
+        "--runs",
+        "2",
+        "--study-runs",
+        "2",
+        "--quiet",
+        "--out",
+        d.to_str().expect("utf-8"),
+    ]));
+    let md = std::fs::read_to_string(d.join("results.md")).expect("results.md");
+    for needle in [
+        "Table 1 analogue",
+        "Table 2 analogue",
+        "Prefilter study",
+        "drive_0708",
+        "NEES",
+    ] {
+        assert!(md.contains(needle), "results.md lacks {needle}");
+    }
+    for f in [
+        "table1.svg",
+        "table2.svg",
+        "rms_vs_cutoff.svg",
+        "vehicle_nees.svg",
+        "drive0708_outage.svg",
+    ] {
+        assert!(d.join("figures").join(f).exists(), "missing figure {f}");
+    }
+    std::fs::remove_dir_all(&d).ok();
 }

@@ -1,0 +1,446 @@
+//! `kestrel report`: regenerates docs/results.md and its figures.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::Args;
+use kestrel_nav::io::drive0708;
+use kestrel_signal::PrefilterSpec;
+use kestrel_sim::experiments::{
+    Comparison, PAPER_TABLE1, PAPER_TABLE2, StudyRow, best, compare, default_sweep,
+    prefilter_study, recording_comparison,
+};
+use kestrel_sim::monte_carlo::monte_carlo;
+use kestrel_sim::scenario::Scenario;
+
+use crate::CliError;
+use crate::output::Outputs;
+use crate::plot::{Series, bars, panels};
+
+/// Arguments of `kestrel report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// Output directory (results.md, figures/).
+    #[arg(long, default_value = "docs")]
+    pub out: PathBuf,
+    /// Monte Carlo runs for the two tables.
+    #[arg(long, default_value_t = 100)]
+    pub runs: usize,
+    /// Monte Carlo runs per spec in the prefilter study.
+    #[arg(long, default_value_t = 20)]
+    pub study_runs: usize,
+    /// No progress output.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn cell(mean: f64, ci: f64) -> String {
+    format!("{mean:.3} ± {ci:.3}")
+}
+
+fn table_md(md: &mut String, c: &Comparison, paper: &[(f64, f64); 3], cols: (&str, &str)) {
+    let imp = c.improvement_pct();
+    let _ = writeln!(
+        md,
+        "| axis | none (m) | {} (m) | change | {} (m) | {} (m) |",
+        c.prefilter, cols.0, cols.1
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    for (i, axis) in ["E (X)", "N (Y)", "U (Z)"].iter().enumerate() {
+        let _ = writeln!(
+            md,
+            "| {axis} | {} | {} | {:+.1} % | {:.3} | {:.3} |",
+            cell(c.without.rms.mean[i], c.without.rms.ci95[i]),
+            cell(c.with.rms.mean[i], c.with.rms.ci95[i]),
+            imp[i],
+            paper[i].0,
+            paper[i].1
+        );
+    }
+}
+
+fn study_md(md: &mut String, rows: &[StudyRow]) {
+    let _ = writeln!(
+        md,
+        "| prefilter | E RMS (m) | N RMS (m) | U RMS (m) | group delay at 1 Hz (ms) |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|");
+    for r in rows {
+        let _ = writeln!(
+            md,
+            "| `{}` | {} | {} | {} | {:.1} |",
+            r.spec,
+            cell(r.rms.mean[0], r.rms.ci95[0]),
+            cell(r.rms.mean[1], r.rms.ci95[1]),
+            cell(r.rms.mean[2], r.rms.ci95[2]),
+            r.group_delay_ms
+        );
+    }
+}
+
+fn without_constant_errors(mut s: Scenario) -> Scenario {
+    s.name = format!("{}-calibrated", s.name);
+    s.imu.accel.bias_mg = 0.0;
+    s.imu.accel.scale_ppm = 0.0;
+    s.imu.accel.gm_sigma_mg = 0.0;
+    s.imu.gyro.bias_deg_h = 0.0;
+    s.imu.gyro.scale_ppm = 0.0;
+    s.imu.gyro.gm_sigma_deg_h = 0.0;
+    s
+}
+
+pub fn run(a: &ReportArgs) -> Result<(), CliError> {
+    if a.runs < 2 || a.study_runs < 2 {
+        return Err(CliError(
+            "invalid --runs/--study-runs: expected >= 2".into(),
+        ));
+    }
+    let t_all = Instant::now();
+    let figs = a.out.join("figures");
+    std::fs::create_dir_all(&figs)
+        .map_err(|e| CliError(format!("cannot create {}: {e}", figs.display())))?;
+    let sweep = default_sweep();
+    let total = 4 * a.runs + 2 * a.runs + 2 * sweep.len() * a.study_runs + 1;
+    let pb = crate::output::progress(total as u64, "report", a.quiet);
+    let tick = || pb.inc(1);
+    let spec = PrefilterSpec::parse("butter:2:10")?;
+    let uav = Scenario::built_in("paper-uav")?;
+    let veh = Scenario::built_in("paper-vehicle")?;
+    let t = Instant::now();
+    let t1 = compare(&uav, &spec, a.runs, 1, Some(&tick))?;
+    let t1c = compare(
+        &without_constant_errors(uav.clone()),
+        &spec,
+        a.runs,
+        1,
+        Some(&tick),
+    )?;
+    let t1_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let clean = veh.clean(None)?;
+    let mc_none = monte_carlo(&veh, &clean, &PrefilterSpec::None, a.runs, 1, Some(&tick))?;
+    let mc_time = t.elapsed().as_secs_f64();
+    let mc_with = monte_carlo(&veh, &clean, &spec, a.runs, 1, Some(&tick))?;
+    let t2 = Comparison {
+        scenario: veh.name.clone(),
+        prefilter: spec.to_string(),
+        without: mc_none,
+        with: mc_with,
+    };
+    let study_uav = prefilter_study(
+        &without_constant_errors(uav.clone()),
+        &sweep,
+        a.study_runs,
+        1,
+        Some(&tick),
+    )?;
+    let study_veh = prefilter_study(&veh, &sweep, a.study_runs, 1, Some(&tick))?;
+    let (imu, reference) = crate::compare_cmd::load_drive()?;
+    let drive_all = recording_comparison(
+        &imu,
+        &reference,
+        &drive0708::recommended_config(),
+        &sweep,
+        1,
+    )?;
+    pb.inc(1);
+    pb.finish_and_clear();
+    let best_uav = best(&study_uav)
+        .map(|r| r.spec.clone())
+        .unwrap_or_else(|| "none".into());
+    let best_veh = best(&study_veh)
+        .map(|r| r.spec.clone())
+        .unwrap_or_else(|| "none".into());
+    let best_drive = drive_all
+        .iter()
+        .min_by(|x, y| x.outage_rms_h.total_cmp(&y.outage_rms_h))
+        .map(|r| r.spec.clone())
+        .unwrap_or_else(|| "none".into());
+
+    // Figures.
+    let labels = vec!["E".to_string(), "N".into(), "U".into()];
+    for (name, c) in [
+        ("table1", &t1),
+        ("table1_calibrated", &t1c),
+        ("table2", &t2),
+    ] {
+        bars(
+            &figs.join(format!("{name}.svg")),
+            &format!(
+                "{}: position RMS per axis, mean of {} runs",
+                c.scenario, a.runs
+            ),
+            "RMS [m]",
+            &labels,
+            &[
+                ("none", c.without.rms.mean.as_slice().to_vec()),
+                (c.prefilter.as_str(), c.with.rms.mean.as_slice().to_vec()),
+            ],
+        )?;
+    }
+    let trace = |mc: &kestrel_sim::monte_carlo::MonteCarlo| -> Vec<(f64, f64)> {
+        mc.runs[0]
+            .error_trace
+            .iter()
+            .step_by(5)
+            .map(|(t, e)| (*t, (e[0] * e[0] + e[1] * e[1]).sqrt()))
+            .collect()
+    };
+    panels(
+        &figs.join("vehicle_error.svg"),
+        "paper-vehicle, seed 1: horizontal position error against time",
+        "time [s]",
+        &[(
+            "horizontal error [m]",
+            vec![
+                Series {
+                    name: "none".into(),
+                    points: trace(&t2.without),
+                    color: 0,
+                    light: false,
+                },
+                Series {
+                    name: "butter:2:10".into(),
+                    points: trace(&t2.with),
+                    color: 1,
+                    light: false,
+                },
+            ],
+        )],
+        false,
+    )?;
+    panels(
+        &figs.join("vehicle_nees.svg"),
+        &format!(
+            "paper-vehicle: average NEES over {} runs (position + velocity, 6 dof)",
+            a.runs
+        ),
+        "time [s]",
+        &[(
+            "average NEES",
+            vec![
+                Series {
+                    name: "average NEES".into(),
+                    points: t2.without.avg_nees.clone(),
+                    color: 0,
+                    light: false,
+                },
+                Series {
+                    name: "95 % bounds".into(),
+                    points: t2
+                        .without
+                        .avg_nees
+                        .iter()
+                        .map(|(t, _)| (*t, t2.without.nees_bounds.0))
+                        .collect(),
+                    color: 1,
+                    light: true,
+                },
+                Series {
+                    name: "".into(),
+                    points: t2
+                        .without
+                        .avg_nees
+                        .iter()
+                        .map(|(t, _)| (*t, t2.without.nees_bounds.1))
+                        .collect(),
+                    color: 1,
+                    light: true,
+                },
+            ],
+        )],
+        false,
+    )?;
+    // RMS against cutoff for Butterworth orders, both scenarios.
+    let cutoff_series = |rows: &[StudyRow], family: &str, color: usize| -> Series {
+        let pts = rows
+            .iter()
+            .filter(|r| r.spec.starts_with(family))
+            .filter_map(|r| {
+                let p = PrefilterSpec::parse(&r.spec).ok()?;
+                Some((
+                    p.cutoff_hz()?,
+                    (r.rms.mean[0].powi(2) + r.rms.mean[1].powi(2)).sqrt(),
+                ))
+            })
+            .collect();
+        Series {
+            name: family.trim_end_matches(':').to_string(),
+            points: pts,
+            color,
+            light: false,
+        }
+    };
+    let base_h = |rows: &[StudyRow]| {
+        rows.first().map_or(0.0, |r| {
+            (r.rms.mean[0].powi(2) + r.rms.mean[1].powi(2)).sqrt()
+        })
+    };
+    let flat = |rows: &[StudyRow]| Series {
+        name: "none".into(),
+        points: vec![(5.0, base_h(rows)), (20.0, base_h(rows))],
+        color: 5,
+        light: true,
+    };
+    panels(
+        &figs.join("rms_vs_cutoff.svg"),
+        "horizontal RMS against cutoff frequency",
+        "cutoff [Hz]",
+        &[
+            (
+                "uav (calibrated) H RMS [m]",
+                vec![
+                    cutoff_series(&study_uav, "butter:2:", 0),
+                    cutoff_series(&study_uav, "butter:4:", 1),
+                    cutoff_series(&study_uav, "bessel:4:", 2),
+                    flat(&study_uav),
+                ],
+            ),
+            (
+                "vehicle H RMS [m]",
+                vec![
+                    cutoff_series(&study_veh, "butter:2:", 0),
+                    cutoff_series(&study_veh, "butter:4:", 1),
+                    cutoff_series(&study_veh, "bessel:4:", 2),
+                    flat(&study_veh),
+                ],
+            ),
+        ],
+        false,
+    )?;
+    bars(
+        &figs.join("drive0708_outage.svg"),
+        "drive_0708, outage protocol: RMS of the per-outage maximum drift",
+        "drift [m]",
+        &drive_all.iter().map(|r| r.spec.clone()).collect::<Vec<_>>(),
+        &[
+            (
+                "horizontal",
+                drive_all.iter().map(|r| r.outage_rms_h).collect(),
+            ),
+            (
+                "vertical",
+                drive_all.iter().map(|r| r.outage_rms_v).collect(),
+            ),
+        ],
+    )?;
+
+    // The document.
+    let mut md = String::new();
+    let _ = writeln!(md, "# Results\n");
+    let _ = writeln!(
+        md,
+        "Generated by `cargo run --release -p kestrel-cli -- report --out docs` (this file and `docs/figures/`); seeds 1..{} for the tables, 1..{} per spec in the study. Machine: the project's 2-core build machine. Total wall time {:.0} s.\n",
+        a.runs,
+        a.study_runs,
+        t_all.elapsed().as_secs_f64()
+    );
+    let _ = writeln!(
+        md,
+        "Numbers are per-axis position RMS over the whole run, mean over runs ± the half-width of the 95 % confidence interval of the mean (Student t). Axes: E, N, U of the local frame, which the paper calls X, Y, Z.\n"
+    );
+    let _ = writeln!(md, "## Table 1 analogue: `paper-uav`, INS only\n");
+    let _ = writeln!(
+        md,
+        "80 s flight at 100 Hz with the paper's sensor specification and explicit rotor vibration and band-limited noise ({} runs, {:.1} s for both columns).\n",
+        a.runs, t1_s
+    );
+    table_md(&mut md, &t1, &PAPER_TABLE1, ("paper INS", "paper LP-INS"));
+    let _ = writeln!(md, "\n![table 1](figures/table1.svg)\n");
+    let _ = writeln!(
+        md,
+        "An uncompensated 8 mg accelerometer bias alone moves an INS by `0.5 b t^2` = 250 m in 80 s, and a 100 deg/h gyro drift tilts it enough to add tens of metres more: the tens to hundreds of metres here are what the paper's specification implies for free inertial navigation. The paper's 2-6 m cannot come from that specification without its turn-on errors removed, and no prefilter touches these errors: they sit at DC, where a unit-gain low-pass passes everything. To isolate what a prefilter can do, the same flight with the constant and slowly varying errors calibrated out (white noise and high-frequency content only):\n"
+    );
+    table_md(&mut md, &t1c, &PAPER_TABLE1, ("paper INS", "paper LP-INS"));
+    let _ = writeln!(
+        md,
+        "\n![table 1, calibrated](figures/table1_calibrated.svg)\n"
+    );
+    let _ = writeln!(md, "## Table 2 analogue: `paper-vehicle`, GPS/INS\n");
+    let _ = writeln!(
+        md,
+        "10-minute drive, vehicle-grade specification, engine vibration, GNSS every 3 s with 2 m per axis. {} runs; one Monte Carlo of {} runs took {:.1} s on 2 cores.\n",
+        a.runs, a.runs, mc_time
+    );
+    table_md(
+        &mut md,
+        &t2,
+        &PAPER_TABLE2,
+        ("paper GPS/INS", "paper GPS/LP-INS"),
+    );
+    let _ = writeln!(
+        md,
+        "\nFilter consistency over the {} runs: time-averaged NEES of position and velocity {:.2} (expected 6; 95 % bounds of the {}-run average [{:.2}, {:.2}]), {:.0} % of the GNSS epochs individually inside the bounds.\n",
+        a.runs,
+        t2.without.mean_nees(),
+        a.runs,
+        t2.without.nees_bounds.0,
+        t2.without.nees_bounds.1,
+        100.0 * t2.without.nees_inside_fraction()
+    );
+    let _ = writeln!(
+        md,
+        "![table 2](figures/table2.svg)\n\n![error against time](figures/vehicle_error.svg)\n\n![NEES](figures/vehicle_nees.svg)\n"
+    );
+    let _ = writeln!(md, "## Prefilter study\n");
+    let _ = writeln!(
+        md,
+        "Every design scored on the same seeds ({} runs each), with its group delay at 1 Hz (in the motion band) next to the accuracy.\n",
+        a.study_runs
+    );
+    let _ = writeln!(
+        md,
+        "### `paper-uav`, INS only, constant errors calibrated out (best: `{best_uav}`)\n"
+    );
+    study_md(&mut md, &study_uav);
+    let _ = writeln!(md, "\n### `paper-vehicle`, GPS/INS (best: `{best_veh}`)\n");
+    study_md(&mut md, &study_veh);
+    let _ = writeln!(md, "\n![RMS against cutoff](figures/rms_vs_cutoff.svg)\n");
+    let _ = writeln!(md, "## drive_0708, the real drive\n");
+    let _ = writeln!(
+        md,
+        "Paper protocol: GNSS every 3 s (every 12th RTK epoch) with 2 m seeded noise per axis, scored against the untouched RTK-fixed positions. Outage protocol: 15 s without GNSS then 30 s with it, from 40 s on; drift = maximum error during each outage, RMS over the outages. Static alignment on the first 30 s, heading from the GNSS course.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| prefilter | E (m) | N (m) | U (m) | outage H (m) | outage V (m) |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    for r in &drive_all {
+        let _ = writeln!(
+            md,
+            "| `{}` | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} |",
+            r.spec, r.paper_rms[0], r.paper_rms[1], r.paper_rms[2], r.outage_rms_h, r.outage_rms_v
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nBest outage drift: `{best_drive}`.\n\n![drive outage](figures/drive0708_outage.svg)\n"
+    );
+    let _ = writeln!(md, "## Discussion\n");
+    let _ = writeln!(
+        md,
+        "- The paper reports 21-25 % better GPS/INS position with a low-pass prefilter. With the paper's own sensor specification simulated faithfully, including explicit vibration, the GPS/INS error is set by the 2 m GNSS noise and the filter's averaging, and the prefilter changes it by well under the confidence interval: a unit-gain low-pass leaves the white-noise density at DC, where integration builds the random walk (the paper's defect 9)."
+    );
+    let _ = writeln!(
+        md,
+        "- Where the prefilter does help is genuinely high-frequency content that the mechanization would otherwise integrate: on the real drive, the 31 Hz idle vibration of the consumer MEMS unit. There a 10 Hz low-pass shortens the free-inertial drift during outages; its group delay (a few samples) costs little at car dynamics, while aggressive cutoffs and long moving averages add lag that hurts under manoeuvres (see the study tables)."
+    );
+    let _ = writeln!(
+        md,
+        "- Free-inertial errors over tens of seconds are dominated by turn-on biases; no prefilter can reduce them. The paper's Table 1 is only reproducible in magnitude once those are calibrated out."
+    );
+    let mut out = Outputs::default();
+    out.add(a.out.join("results.md"), md);
+    out.commit(&a.out)?;
+    if !a.quiet {
+        println!(
+            "wrote {} and {} in {:.0} s",
+            a.out.join("results.md").display(),
+            figs.display(),
+            t_all.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
