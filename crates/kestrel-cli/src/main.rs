@@ -2,6 +2,7 @@
 //!
 //! Every failure prints one line `error: ...` on stderr and exits with status 2.
 
+mod analyze_cmd;
 mod compare_cmd;
 mod demo_cmd;
 mod design_cmd;
@@ -47,6 +48,11 @@ enum Command {
         after_help = "Examples:\n  kestrel compare --scenario paper-vehicle --prefilter butter:2:10 --prefilter bessel:4:10 --runs 20\n  kestrel compare --data drive0708 --prefilter butter:2:10 --prefilter ma:5 --out cmp"
     )]
     Compare(compare_cmd::CompareArgs),
+    /// Spectra, vibration lines, Allan deviation and noise parameters of an IMU recording.
+    #[command(
+        after_help = "Examples:\n  kestrel analyze --format drive0708 --imu data/drive_0708/imu_1934.csv --to 30 --prefilter butter:2:10 --out static\n  kestrel analyze --imu sim/imu.csv --json --out noise"
+    )]
+    Analyze(analyze_cmd::AnalyzeArgs),
     /// Regenerate docs/results.md and its figures (the full studies; minutes).
     #[command(
         after_help = "Examples:\n  kestrel report --out docs\n  kestrel report --runs 20 --study-runs 5 --out /tmp/report"
@@ -104,6 +110,7 @@ fn main() -> ExitCode {
         Command::Run(args) => run_cmd::run(&args),
         Command::Compare(args) => compare_cmd::run(&args),
         Command::Report(args) => report_cmd::run(&args),
+        Command::Analyze(args) => analyze_cmd::run(&args),
         Command::Design(args) => design_cmd::run(&args),
         Command::Response(args) => response_cmd::run(&args),
     };

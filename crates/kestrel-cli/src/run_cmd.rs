@@ -70,6 +70,9 @@ pub struct RunArgs {
     /// Scenario JSON (from `kestrel simulate`) giving the filter set-up.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Noise parameters identified by `kestrel analyze` (its noise.json).
+    #[arg(long)]
+    pub noise: Option<PathBuf>,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -199,16 +202,47 @@ fn score_reference(records: &[SolutionRecord], reference: &[GnssFix]) -> Scored 
     )
 }
 
+/// Read an IMU file in `format` (drive_0708: its `.tag` next to it).
+pub fn load_imu(path: &Path, format: Format) -> Result<Vec<ImuSample>, CliError> {
+    Ok(match format {
+        Format::Kestrel => kestrel_csv::read_imu(path)?,
+        Format::Kfgins => kfgins::read_imu(path)?,
+        Format::Drive0708 => {
+            let tag = PathBuf::from(format!("{}.tag", path.display()));
+            drive0708::read(path, &tag, -drive0708::IMU_LAG_S)?.samples
+        }
+    })
+}
+
+/// The `ins_noise` object of a `noise.json` written by `kestrel analyze`.
+pub fn load_noise(path: &Path) -> Result<kestrel_nav::model::InsNoise, CliError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError(format!("cannot read {}: {e}", path.display())))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| CliError(format!("{}: {e}", path.display())))?;
+    let n = &v["ins_noise"];
+    let get = |k: &str| -> Result<f64, CliError> {
+        n[k].as_f64()
+            .filter(|x| x.is_finite() && *x >= 0.0)
+            .ok_or_else(|| {
+                CliError(format!(
+                    "{}: ins_noise.{k} missing or not a number >= 0",
+                    path.display()
+                ))
+            })
+    };
+    Ok(kestrel_nav::model::InsNoise {
+        gyro_arw: get("gyro_arw")?,
+        accel_vrw: get("accel_vrw")?,
+        gyro_gm: (get("gyro_gm_sigma")?, get("gyro_gm_tau_s")?),
+        accel_gm: (get("accel_gm_sigma")?, get("accel_gm_tau_s")?),
+        gyro_bias_rw: 0.0,
+    })
+}
+
 /// Load, degrade, configure and run; no files written.
 pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
-    let imu: Vec<ImuSample> = match a.format {
-        Format::Kestrel => kestrel_csv::read_imu(&a.imu)?,
-        Format::Kfgins => kfgins::read_imu(&a.imu)?,
-        Format::Drive0708 => {
-            let tag = PathBuf::from(format!("{}.tag", a.imu.display()));
-            drive0708::read(&a.imu, &tag, -drive0708::IMU_LAG_S)?.samples
-        }
-    };
+    let imu = load_imu(&a.imu, a.format)?;
     let gnss_all = sniff_gnss(&a.gnss)?;
     let truth = a.truth.as_deref().map(truth_states).transpose()?;
     let spec = PrefilterSpec::parse(&a.prefilter)?;
@@ -283,6 +317,9 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     }
     if a.ins_only {
         cfg.ins_only = true;
+    }
+    if let Some(p) = &a.noise {
+        cfg.noise = load_noise(p)?;
     }
     let t = Instant::now();
     let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg)?;

@@ -402,3 +402,90 @@ fn reduced_report_writes_results_and_figures() {
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn analyze_finds_the_idle_vibration_and_feeds_run() {
+    let d = dir("analyze");
+    let ds = d.to_str().expect("utf-8");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/drive_0708");
+    let imu = data.join("imu_1934.csv");
+    let imu = imu.to_str().expect("utf-8");
+    let out = kestrel(&[
+        "analyze",
+        "--format",
+        "drive0708",
+        "--imu",
+        imu,
+        "--to",
+        "30",
+        "--prefilter",
+        "butter:2:10",
+        "--out",
+        ds,
+    ]);
+    ok(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("strongest vibration line"), "{text}");
+    for f in ["spectrum.svg", "allan.svg", "noise.json"] {
+        assert!(d.join(f).exists(), "missing {f}");
+    }
+    let n = json_file(&d.join("noise.json"));
+    let line = n["channels"][0]["lines"][0]["freq_hz"]
+        .as_f64()
+        .expect("a gyro_x line");
+    assert!((line - 31.0).abs() < 1.0, "idle vibration at {line} Hz");
+    let spec = n["suggested_prefilter"].as_str().expect("a suggestion");
+    assert!(spec.starts_with("butter:2:"), "{spec}");
+    for k in [
+        "gyro_arw_deg_per_sqrt_h",
+        "gyro_bias_instability_deg_per_h",
+        "accel_vrw_m_per_s_per_sqrt_h",
+        "accel_bias_instability_mg",
+    ] {
+        assert_eq!(
+            n["datasheet"][k].as_array().map(|a| a.len()),
+            Some(3),
+            "{k}"
+        );
+    }
+    let noise = d.join("noise.json");
+    let pos = data.join("gnss_1934_sf.pos");
+    let r = d.join("run");
+    ok(&kestrel(&[
+        "run",
+        "--format",
+        "drive0708",
+        "--imu",
+        imu,
+        "--gnss",
+        pos.to_str().expect("utf-8"),
+        "--gnss-interval",
+        "3",
+        "--gnss-noise",
+        "2",
+        "--noise",
+        noise.to_str().expect("utf-8"),
+        "--out",
+        r.to_str().expect("utf-8"),
+        "--quiet",
+    ]));
+    let s = json_file(&r.join("summary.json"));
+    assert!(s["rms_m"]["up"].as_f64().is_some_and(|v| v < 2.0), "{s}");
+    std::fs::write(d.join("bad.json"), "{\"ins_noise\": {\"gyro_arw\": -1}}").expect("write");
+    let bad = kestrel(&[
+        "run",
+        "--format",
+        "drive0708",
+        "--imu",
+        imu,
+        "--gnss",
+        pos.to_str().expect("utf-8"),
+        "--noise",
+        d.join("bad.json").to_str().expect("utf-8"),
+        "--out",
+        r.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("ins_noise.gyro_arw"));
+    std::fs::remove_dir_all(&d).ok();
+}

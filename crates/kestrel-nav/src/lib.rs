@@ -35,5 +35,6 @@ pub mod io;
 pub mod mechanization;
 pub mod model;
 pub mod protocol;
+pub mod sensor_noise;
 
 pub use error::NavError;

@@ -32,6 +32,8 @@
 
 extern crate alloc;
 
+#[cfg(feature = "analysis")]
+pub mod analysis;
 pub mod bank;
 pub mod chain;
 pub mod design;
