@@ -38,12 +38,17 @@
 //! Build with `--no-default-features`: math then comes from `libm`.
 #![cfg_attr(not(feature = "std"), no_std)]
 
+extern crate alloc;
+
 pub mod backend;
 pub mod diagnostics;
 pub mod error;
 pub mod jacobian;
 pub mod kalman;
 pub mod model;
+pub mod smoother;
+pub mod sqrt;
+pub mod ukf;
 
 pub use backend::{Backend, CovarianceForm, GainUpdate, Nalgebra};
 pub use diagnostics::{Gate, UpdateReport, average_chi2_bounds, chi2_cdf, chi2_quantile, nees};
@@ -57,3 +62,6 @@ pub use model::{
     ConstantVelocity, LinearMeasurement, LinearProcess, MeasurementModel, ProcessModel,
 };
 pub use nalgebra;
+pub use smoother::{RtsLog, RtsStep};
+pub use sqrt::SqrtKalmanFilter;
+pub use ukf::{UkfParams, UnscentedKalmanFilter};

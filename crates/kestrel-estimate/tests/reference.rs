@@ -5,98 +5,32 @@ use kestrel_estimate::{
     ConstantVelocity, KalmanFilter, LinearMeasurement, LinearProcess, ProcessModel,
     average_chi2_bounds, nees,
 };
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-use rand::{RngExt, SeedableRng};
+use nalgebra::{SMatrix, SVector};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
 
-fn mat<const R: usize, const C: usize>(rng: &mut ChaCha8Rng) -> SMatrix<f64, R, C> {
-    SMatrix::from_fn(|_, _| rng.random_range(-1.0..1.0))
-}
+mod common;
 
-fn spd<const N: usize>(rng: &mut ChaCha8Rng, scale: f64) -> SMatrix<f64, N, N> {
-    let a = mat::<N, N>(rng);
-    (a * a.transpose() + SMatrix::identity() * 0.5) * scale
-}
-
-fn gaussian<const N: usize>(rng: &mut ChaCha8Rng, cov: &SMatrix<f64, N, N>) -> SVector<f64, N> {
-    let l = nalgebra::Cholesky::new(*cov).expect("SPD").l();
-    let w = SVector::<f64, N>::from_fn(|_, _| rng.sample(StandardNormal));
-    l * w
-}
-
-fn rel_err(a: &[f64], b: &[f64]) -> f64 {
-    let num: f64 = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    let den: f64 = b.iter().map(|y| y * y).sum::<f64>().sqrt();
-    num / den
-}
+use common::{batch, gaussian, problem, rel_err};
 
 /// Final filtered estimate and covariance equal the last block of the batch
 /// (whole-trajectory) weighted least-squares solution, whose information matrix
 /// is assembled densely from the prior, every transition and every measurement.
 #[test]
 fn kalman_filter_equals_batch_least_squares() {
-    const N: usize = 4;
-    const M: usize = 2;
-    const K: usize = 25;
     for seed in 0..5u64 {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let f = SMatrix::<f64, N, N>::identity() + mat::<N, N>(&mut rng) * 0.3;
-        let q = spd::<N>(&mut rng, 0.1);
-        let h = mat::<M, N>(&mut rng);
-        let r = spd::<M>(&mut rng, 0.5);
-        let m0 = SVector::<f64, N>::from_fn(|_, _| rng.random_range(-1.0..1.0));
-        let p0 = spd::<N>(&mut rng, 2.0);
-        // Simulate.
-        let mut x = m0 + gaussian(&mut rng, &p0);
-        let mut zs = Vec::new();
-        for _ in 0..K {
-            x = f * x + gaussian(&mut rng, &q);
-            zs.push(h * x + gaussian(&mut rng, &r));
-        }
-        // Kalman filter.
-        let process = LinearProcess { phi: f, q };
-        let meas = LinearMeasurement { h, r };
-        let mut kf = KalmanFilter::new(m0, p0).expect("valid");
-        for z in &zs {
+        let p = problem::<4, 2>(seed, 25);
+        let process = LinearProcess { phi: p.f, q: p.q };
+        let meas = LinearMeasurement { h: p.h, r: p.r };
+        let mut kf = KalmanFilter::new(p.m0, p.p0).expect("valid");
+        for z in &p.zs {
             kf.predict(&process, 1.0).expect("finite");
             kf.update(&meas, z).expect("update");
         }
-        // Batch information form over x_0..x_K.
-        let dim = N * (K + 1);
-        let mut lam = DMatrix::<f64>::zeros(dim, dim);
-        let mut eta = DVector::<f64>::zeros(dim);
-        let p0i = p0.try_inverse().expect("invertible");
-        let qi = q.try_inverse().expect("invertible");
-        let ri = r.try_inverse().expect("invertible");
-        let add = |lam: &mut DMatrix<f64>, i: usize, j: usize, b: &SMatrix<f64, N, N>| {
-            let mut v = lam.view_mut((i * N, j * N), (N, N));
-            v += b;
-        };
-        add(&mut lam, 0, 0, &p0i);
-        eta.rows_mut(0, N).copy_from(&(p0i * m0));
-        for k in 1..=K {
-            // (x_k - F x_{k-1})^T Q^-1 (x_k - F x_{k-1})
-            add(&mut lam, k - 1, k - 1, &(f.transpose() * qi * f));
-            add(&mut lam, k - 1, k, &(-f.transpose() * qi));
-            add(&mut lam, k, k - 1, &(-qi * f));
-            add(&mut lam, k, k, &qi);
-            add(&mut lam, k, k, &(h.transpose() * ri * h));
-            let mut e = eta.rows_mut(k * N, N);
-            e += h.transpose() * ri * zs[k - 1];
-        }
-        let chol = lam.cholesky().expect("information matrix SPD");
-        let sol = chol.solve(&eta);
-        let cov = chol.inverse();
-        let x_batch: Vec<f64> = sol.rows(K * N, N).iter().copied().collect();
-        let p_batch: Vec<f64> = cov.view((K * N, K * N), (N, N)).iter().copied().collect();
-        let ex = rel_err(kf.state().as_slice(), &x_batch);
-        let ep = rel_err(kf.covariance().as_slice(), &p_batch);
+        let reference = batch(&p);
+        let (x_batch, p_batch) = reference.last().expect("epochs");
+        let ex = rel_err(kf.state().as_slice(), x_batch);
+        let ep = rel_err(kf.covariance().as_slice(), p_batch);
         assert!(ex < 1e-9, "seed {seed}: state relative error {ex:e}");
         assert!(ep < 1e-9, "seed {seed}: covariance relative error {ep:e}");
     }

@@ -1,0 +1,239 @@
+//! A square-root (covariance factor) Kalman filter: `P = S S^T` is never
+//! formed as the filter state, so it stays positive semi-definite by
+//! construction, also in `f32`.
+//!
+//! - Predict: `S <- tria([Phi S, sqrt(Q)])`, the lower-triangular factor of the
+//!   `N x 2N` array by Householder reflections from the right (Grewal &
+//!   Andrews 2008, sec. 6.5, "triangularization").
+//! - Update: the measurement is whitened with the Cholesky factor of `R`
+//!   (`z' = L^-1 z`, `H' = L^-1 H`) and processed one scalar at a time with
+//!   Potter's algorithm (Bierman 1977, ch. V):
+//!   `phi = S^T h`, `a = 1 / (phi^T phi + 1)`, `K = a S phi`,
+//!   `S <- S - (a / (1 + sqrt(a))) S phi phi^T`.
+//!
+//! Same models, same API as [`KalmanFilter`](crate::KalmanFilter).
+
+use nalgebra::{RealField, SMatrix, SVector};
+
+use crate::backend::all_finite;
+use crate::diagnostics::UpdateReport;
+use crate::error::{EstimateError, Quantity};
+use crate::model::{MeasurementModel, ProcessModel};
+
+/// Lower-triangular `L` with `L L^T = A A^T + B B^T` (Householder from the right
+/// on the rows of `[A B]`).
+pub fn triangularize<T: RealField + Copy, const N: usize>(
+    a: &SMatrix<T, N, N>,
+    b: &SMatrix<T, N, N>,
+) -> SMatrix<T, N, N> {
+    let mut a = *a;
+    let mut b = *b;
+    let get = |a: &SMatrix<T, N, N>, b: &SMatrix<T, N, N>, r: usize, c: usize| {
+        if c < N { a[(r, c)] } else { b[(r, c - N)] }
+    };
+    for i in 0..N {
+        // Householder vector v on columns i..2N of row i.
+        let mut norm2 = T::zero();
+        for c in i..2 * N {
+            let v = get(&a, &b, i, c);
+            norm2 += v * v;
+        }
+        let norm = norm2.sqrt();
+        if norm == T::zero() {
+            continue;
+        }
+        let x0 = get(&a, &b, i, i);
+        let alpha = if x0 >= T::zero() { -norm } else { norm };
+        // v = x - alpha e_i, stored in a scratch over columns i..2N.
+        let mut v = [T::zero(); 64];
+        let mut vv: alloc::vec::Vec<T>;
+        let vbuf: &mut [T] = if 2 * N - i <= 64 {
+            &mut v[..2 * N - i]
+        } else {
+            vv = alloc::vec![T::zero(); 2 * N - i];
+            &mut vv[..]
+        };
+        for c in i..2 * N {
+            vbuf[c - i] = get(&a, &b, i, c);
+        }
+        vbuf[0] -= alpha;
+        let vnorm2: T = vbuf.iter().fold(T::zero(), |s, x| s + *x * *x);
+        if vnorm2 == T::zero() {
+            continue;
+        }
+        let two = T::one() + T::one();
+        for r in i..N {
+            let mut dot = T::zero();
+            for c in i..2 * N {
+                dot += get(&a, &b, r, c) * vbuf[c - i];
+            }
+            let f = two * dot / vnorm2;
+            for c in i..2 * N {
+                let nv = get(&a, &b, r, c) - f * vbuf[c - i];
+                if c < N {
+                    a[(r, c)] = nv;
+                } else {
+                    b[(r, c - N)] = nv;
+                }
+            }
+        }
+    }
+    // Row i now reads (L_i0 .. L_ii, 0 ..); make the diagonal positive.
+    let mut l = a;
+    for i in 0..N {
+        for c in (i + 1)..N {
+            l[(i, c)] = T::zero();
+        }
+        if l[(i, i)] < T::zero() {
+            for r in i..N {
+                l[(r, i)] = -l[(r, i)];
+            }
+        }
+    }
+    l
+}
+
+/// A Kalman filter carrying a square root `S` of the covariance.
+#[derive(Debug, Clone)]
+pub struct SqrtKalmanFilter<T: RealField + Copy, const N: usize> {
+    x: SVector<T, N>,
+    s: SMatrix<T, N, N>,
+}
+
+fn chol_or<T: RealField + Copy, const N: usize>(
+    m: &SMatrix<T, N, N>,
+    what: Quantity,
+) -> Result<SMatrix<T, N, N>, EstimateError> {
+    if m.iter().all(|v| *v == T::zero()) {
+        return Ok(SMatrix::zeros());
+    }
+    nalgebra::Cholesky::new(*m)
+        .map(|c| c.l())
+        .ok_or(EstimateError::NotPositiveDefinite { what })
+}
+
+impl<T: RealField + Copy, const N: usize> SqrtKalmanFilter<T, N> {
+    /// A filter with state `x0` and covariance `p0` (must be positive definite).
+    pub fn new(x0: SVector<T, N>, p0: SMatrix<T, N, N>) -> Result<Self, EstimateError> {
+        if !all_finite(&x0) || !all_finite(&p0) {
+            return Err(EstimateError::NonFinite {
+                what: Quantity::State,
+            });
+        }
+        Ok(Self {
+            x: x0,
+            s: chol_or(&p0, Quantity::Covariance)?,
+        })
+    }
+
+    /// State estimate.
+    pub fn state(&self) -> &SVector<T, N> {
+        &self.x
+    }
+
+    /// The factor `S` (`P = S S^T`).
+    pub fn factor(&self) -> &SMatrix<T, N, N> {
+        &self.s
+    }
+
+    /// The covariance `S S^T`.
+    pub fn covariance(&self) -> SMatrix<T, N, N> {
+        self.s * self.s.transpose()
+    }
+
+    /// Predict with `model` over `dt` (`Q` must be positive definite or zero).
+    pub fn predict<P: ProcessModel<T, N> + ?Sized>(
+        &mut self,
+        model: &P,
+        dt: T,
+    ) -> Result<(), EstimateError> {
+        if !dt.is_finite() || dt < T::zero() {
+            return Err(EstimateError::NonFinite {
+                what: Quantity::TimeStep,
+            });
+        }
+        let phi = model.transition(&self.x, dt);
+        let q = chol_or(&model.noise(&self.x, dt), Quantity::ProcessNoise)?;
+        let x = model.propagate(&self.x, dt);
+        let s = triangularize(&(phi * self.s), &q);
+        if !all_finite(&x) || !all_finite(&s) {
+            return Err(EstimateError::NonFinite {
+                what: Quantity::PropagatedState,
+            });
+        }
+        self.x = x;
+        self.s = s;
+        Ok(())
+    }
+
+    /// Update with `model` and `z` (Potter's scalar updates on the whitened measurement).
+    pub fn update<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
+        &mut self,
+        model: &Mm,
+        z: &SVector<T, M>,
+    ) -> Result<UpdateReport<T, M>, EstimateError> {
+        if !all_finite(z) {
+            return Err(EstimateError::NonFinite {
+                what: Quantity::Measurement,
+            });
+        }
+        let y = model.residual(z, &model.predict(&self.x));
+        let h = model.jacobian(&self.x);
+        let r = model.noise(&self.x);
+        let lr = nalgebra::Cholesky::new(r)
+            .ok_or(EstimateError::NotPositiveDefinite {
+                what: Quantity::MeasurementNoise,
+            })?
+            .l();
+        let yw = lr
+            .solve_lower_triangular(&y)
+            .ok_or(EstimateError::InnovationNotPositiveDefinite)?;
+        let hw = lr
+            .solve_lower_triangular(&h)
+            .ok_or(EstimateError::InnovationNotPositiveDefinite)?;
+        // Diagnostics from the factor: S = H S S^T H^T + R.
+        let hs = h * self.s;
+        let s_innov = hs * hs.transpose() + r;
+        let chol =
+            nalgebra::Cholesky::new(s_innov).ok_or(EstimateError::InnovationNotPositiveDefinite)?;
+        let w = chol
+            .l()
+            .solve_lower_triangular(&y)
+            .ok_or(EstimateError::InnovationNotPositiveDefinite)?;
+        let nis = w.norm_squared();
+        let (mut x, mut s) = (self.x, self.s);
+        let x0 = self.x;
+        for i in 0..M {
+            let hi = hw.row(i).transpose();
+            let phi = s.transpose() * hi;
+            let a = T::one() / (phi.norm_squared() + T::one());
+            let k = s * phi * a;
+            let innov = yw[i] - (hi.transpose() * (x - x0))[0];
+            x += k * innov;
+            let gamma = a / (T::one() + a.sqrt());
+            s -= s * phi * phi.transpose() * gamma;
+        }
+        if !all_finite(&x) || !all_finite(&s) {
+            return Err(EstimateError::NonFinite {
+                what: Quantity::UpdatedState,
+            });
+        }
+        self.x = x;
+        self.s = s;
+        let two = T::one() + T::one();
+        let mut log_det = T::zero();
+        let l = chol.l();
+        for i in 0..M {
+            log_det += l[(i, i)].ln() * two;
+        }
+        let m_t: T = nalgebra::convert(M as f64);
+        Ok(UpdateReport {
+            innovation: y,
+            innovation_cov: s_innov,
+            nis,
+            log_likelihood: -(nis + log_det + m_t * T::two_pi().ln()) / two,
+            accepted: true,
+            gate_threshold: None,
+        })
+    }
+}
