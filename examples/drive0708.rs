@@ -61,6 +61,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let paper = decimate_with_noise(&reference, 12, 2.0, 1);
         let sol = run(&imu.samples, &paper, &cfg)?;
         let s = stats(&errors_at(&sol.records, &reference));
+        let sm = run(
+            &imu.samples,
+            &paper,
+            &IntegratorConfig {
+                smooth: true,
+                ..cfg.clone()
+            },
+        )?;
+        let ss = stats(&errors_at(&sm.smoothed, &reference));
+        println!(
+            "[{spec}] paper protocol smoothed: rms E/N/U {:.3}/{:.3}/{:.3} m",
+            ss.rms[0], ss.rms[1], ss.rms[2]
+        );
         println!(
             "[{spec}] paper protocol: rms E/N/U {:.3}/{:.3}/{:.3} m (max {:.2}/{:.2}/{:.2})",
             s.rms[0], s.rms[1], s.rms[2], s.max[0], s.max[1], s.max[2]
@@ -75,6 +88,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let out = remove_windows(&reference, &w);
         let sol = run(&imu.samples, &out, &cfg)?;
         let d = outage_drift(&errors_at(&sol.records, &reference), &w);
+        let smoothed = run(
+            &imu.samples,
+            &out,
+            &IntegratorConfig {
+                smooth: true,
+                ..cfg.clone()
+            },
+        )?;
+        let ds = outage_drift(&errors_at(&smoothed.smoothed, &reference), &w);
+        let rms = |d: &[(f64, f64)]| {
+            (d.iter().map(|x| x.0 * x.0).sum::<f64>() / d.len().max(1) as f64).sqrt()
+        };
+        println!(
+            "[{spec}] outage protocol smoothed: RMS of max drift h {:.2} m (forward {:.2} m), {} nodes",
+            rms(&ds),
+            rms(&d),
+            smoothed.smoothed.len()
+        );
         let rms_h = (d.iter().map(|x| x.0 * x.0).sum::<f64>() / d.len() as f64).sqrt();
         let rms_v = (d.iter().map(|x| x.1 * x.1).sum::<f64>() / d.len() as f64).sqrt();
         println!(

@@ -144,6 +144,22 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         &sweep,
         1,
     )?;
+    let best_drive_spec = drive_all
+        .iter()
+        .min_by(|x, y| x.outage_rms_h.total_cmp(&y.outage_rms_h))
+        .map(|r| r.spec.clone())
+        .unwrap_or_else(|| "none".into());
+    let smooth_cfg = kestrel_nav::integrator::IntegratorConfig {
+        smooth: true,
+        ..drive0708::recommended_config()
+    };
+    let drive_smoothed = recording_comparison(
+        &imu,
+        &reference,
+        &smooth_cfg,
+        &["none".to_string(), best_drive_spec],
+        1,
+    )?;
     pb.inc(1);
     pb.finish_and_clear();
     let best_uav = best(&study_uav)
@@ -418,6 +434,33 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         md,
         "\nBest outage drift: `{best_drive}`.\n\n![drive outage](figures/drive0708_outage.svg)\n"
     );
+    let _ = writeln!(md, "### Forward filter and RTS smoother\n");
+    let _ = writeln!(
+        md,
+        "The same protocols post-processed with the Rauch-Tung-Striebel smoother (nodes at every GNSS epoch and every 0.1 s, closed-loop resets accounted for):\n"
+    );
+    let _ = writeln!(
+        md,
+        "| prefilter | paper E/N/U forward (m) | paper E/N/U smoothed (m) | outage H forward (m) | outage H smoothed (m) |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|");
+    for r in &drive_smoothed {
+        let sp = r.smoothed_paper_rms.unwrap_or_default();
+        let _ = writeln!(
+            md,
+            "| `{}` | {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} | {:.2} | {:.2} |",
+            r.spec,
+            r.paper_rms[0],
+            r.paper_rms[1],
+            r.paper_rms[2],
+            sp[0],
+            sp[1],
+            sp[2],
+            r.outage_rms_h,
+            r.smoothed_outage_rms_h.unwrap_or(f64::NAN)
+        );
+    }
+    let _ = writeln!(md);
     let _ = writeln!(md, "## Discussion\n");
     let _ = writeln!(
         md,

@@ -73,6 +73,9 @@ pub struct RunArgs {
     /// Noise parameters identified by `kestrel analyze` (its noise.json).
     #[arg(long)]
     pub noise: Option<PathBuf>,
+    /// Also write the RTS-smoothed solution (solution_smoothed.csv).
+    #[arg(long)]
+    pub smooth: bool,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -152,6 +155,8 @@ pub struct RunOutcome {
     pub solution: Solution,
     /// Per-axis RMS and max against the truth, if any: ([E, N, U, H], [E, N, U, H]).
     pub errors: Option<([f64; 4], [f64; 4])>,
+    /// The same for the smoothed solution, with `--smooth`.
+    pub smoothed_errors: Option<([f64; 4], [f64; 4])>,
     /// Error trace `(t, e, 3 sigma)` for plots.
     pub trace: Vec<TracePoint>,
     /// Wall time (s).
@@ -321,32 +326,41 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     if let Some(p) = &a.noise {
         cfg.noise = load_noise(p)?;
     }
+    cfg.smooth = a.smooth;
     let t = Instant::now();
     let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg)?;
     let elapsed_s = t.elapsed().as_secs_f64();
-    let (trace, errors) = match (&truth, a.format) {
-        (Some(tr), _) => {
-            let (trace, rms, max) = score_truth(&solution.records, tr);
-            (trace, Some((rms, max)))
+    let score = |records: &[SolutionRecord]| -> Option<Scored> {
+        match (&truth, a.format) {
+            (Some(tr), _) => Some(score_truth(records, tr)),
+            (None, Format::Drive0708) => {
+                // The RTK-fixed solution is the reference (README of drive_0708).
+                let pos = rtklib::read_pos(&a.gnss)
+                    .map(|v| {
+                        v.into_iter()
+                            .filter(|e| e.q == 1)
+                            .map(|e| e.fix)
+                            .collect::<Vec<_>>()
+                    })
+                    .unwrap_or_else(|_| gnss_all.clone());
+                Some(score_reference(records, &pos))
+            }
+            _ => None,
         }
-        (None, Format::Drive0708) => {
-            // The RTK-fixed solution is the reference (README of drive_0708).
-            let pos = rtklib::read_pos(&a.gnss)
-                .map(|v| {
-                    v.into_iter()
-                        .filter(|e| e.q == 1)
-                        .map(|e| e.fix)
-                        .collect::<Vec<_>>()
-                })
-                .unwrap_or(gnss_all);
-            let (trace, rms, max) = score_reference(&solution.records, &pos);
-            (trace, Some((rms, max)))
-        }
-        _ => (Vec::new(), None),
+    };
+    let (trace, errors) = match score(&solution.records) {
+        Some((trace, rms, max)) => (trace, Some((rms, max))),
+        None => (Vec::new(), None),
+    };
+    let smoothed_errors = if a.smooth {
+        score(&solution.smoothed).map(|(_, r, m)| (r, m))
+    } else {
+        None
     };
     Ok(RunOutcome {
         solution,
         errors,
+        smoothed_errors,
         trace,
         elapsed_s,
     })
@@ -414,8 +428,18 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
         summary["rms_m"] = axes_json(rms);
         summary["max_m"] = axes_json(max);
     }
+    if let Some((rms, max)) = &o.smoothed_errors {
+        summary["smoothed_rms_m"] = axes_json(rms);
+        summary["smoothed_max_m"] = axes_json(max);
+    }
     let mut out = Outputs::default();
     out.add(a.out.join("solution.csv"), solution_csv(&sol.records));
+    if a.smooth {
+        out.add(
+            a.out.join("solution_smoothed.csv"),
+            solution_csv(&sol.smoothed),
+        );
+    }
     out.add(
         a.out.join("summary.json"),
         serde_json::to_string_pretty(&summary).unwrap_or_default(),
@@ -430,6 +454,12 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
             o.elapsed_s,
             a.out.display()
         );
+        if let Some((rms, _)) = &o.smoothed_errors {
+            println!(
+                "smoothed position error RMS E/N/U/H {:.3}/{:.3}/{:.3}/{:.3} m",
+                rms[0], rms[1], rms[2], rms[3]
+            );
+        }
         if let Some((rms, max)) = &o.errors {
             println!(
                 "position error RMS E/N/U/H {:.3}/{:.3}/{:.3}/{:.3} m, max {:.3}/{:.3}/{:.3}/{:.3} m",

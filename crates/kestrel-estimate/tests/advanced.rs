@@ -245,3 +245,40 @@ fn smoothing_an_unfinished_log_is_an_error() {
     let _ = SMatrix::<f64, 2, 2>::identity();
     let _ = SVector::<f64, 2>::zeros();
 }
+
+/// The error-state form with closed-loop resets, smoothed with the recorded
+/// injections, equals the plain RTS smoother (and so the batch solution) on a
+/// linear system: nominal `m` propagated by `F`, error `e = m - x`
+/// ("computed minus true"), measurement `z - H m = -H e + v`.
+#[test]
+fn error_state_rts_with_resets_equals_plain_rts() {
+    let p = problem::<4, 2>(3, 25);
+    let process = LinearProcess { phi: p.f, q: p.q };
+    let reference = batch(&p);
+    let mut m = p.m0;
+    let mut kf = KalmanFilter::new(SVector::<f64, 4>::zeros(), p.p0).expect("valid");
+    let mut log = RtsLog::new();
+    let mut nominals = vec![m];
+    for z in &p.zs {
+        log.predict(&mut kf, &process, 1.0).expect("finite");
+        m = p.f * m;
+        let meas = LinearMeasurement { h: -p.h, r: p.r };
+        kf.update(&meas, &(z - p.h * m)).expect("update");
+        let dx = *kf.state();
+        m -= dx; // inject: corrections subtract
+        kf.set_state(SVector::zeros()).expect("reset");
+        log.record_injection(&dx);
+        nominals.push(m);
+    }
+    log.finish(*kf.state(), *kf.covariance());
+    let smoothed = log.smooth().expect("smooth");
+    for (k, ((s, ps), (xb, pb))) in smoothed.iter().zip(&reference).enumerate() {
+        let x = nominals[k] - s;
+        assert!(
+            rel_err(x.as_slice(), xb) < 1e-9,
+            "epoch {k}: {:e}",
+            rel_err(x.as_slice(), xb)
+        );
+        assert!(rel_err(ps.as_slice(), pb) < 1e-9, "epoch {k} covariance");
+    }
+}

@@ -11,7 +11,7 @@
 //! Error convention: "computed minus true"; corrections subtract (attitude:
 //! `C <- exp([phi x]) C`).
 
-use kestrel_estimate::{ErrorInjection, ErrorStateFilter, Gate};
+use kestrel_estimate::{ErrorInjection, ErrorStateFilter, Gate, ProcessModel, RtsLog, RtsStep};
 use kestrel_signal::{PrefilterSpec, SignalFilter};
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -130,6 +130,8 @@ pub struct IntegratorConfig {
     /// Record the position/velocity covariance after every GNSS update (for
     /// NEES studies).
     pub record_covariance: bool,
+    /// Also compute the Rauch-Tung-Striebel smoothed solution (post-processing).
+    pub smooth: bool,
 }
 
 impl Default for IntegratorConfig {
@@ -151,6 +153,7 @@ impl Default for IntegratorConfig {
             course_speed: 5.0,
             ins_only: false,
             record_covariance: false,
+            smooth: false,
         }
     }
 }
@@ -201,6 +204,68 @@ pub struct Solution {
     /// position and velocity, and their covariance in ENU metres and m/s
     /// (order E, N, U, vE, vN, vU).
     pub pv_covariance: Vec<(f64, NavState, SMatrix<f64, 6, 6>)>,
+    /// With `smooth`: the RTS-smoothed solution at the smoother's nodes (every
+    /// GNSS epoch and every 10 covariance propagations, from the moment the
+    /// heading is known).
+    pub smoothed: Vec<SolutionRecord>,
+}
+
+/// Nodes of the fixed-interval smoother: the corrected nominal state at each
+/// node and one RTS step (accumulated transition) between consecutive nodes.
+struct Smoother<const N: usize> {
+    log: RtsLog<f64, N>,
+    nodes: Vec<(NavState, Vector3<f64>, Vector3<f64>)>,
+    phi: SMatrix<f64, N, N>,
+    p_start: SMatrix<f64, N, N>,
+    count: usize,
+}
+
+impl<const N: usize> Smoother<N> {
+    fn new() -> Self {
+        Self {
+            log: RtsLog::new(),
+            nodes: Vec::new(),
+            phi: SMatrix::identity(),
+            p_start: SMatrix::zeros(),
+            count: 0,
+        }
+    }
+
+    fn start(
+        &mut self,
+        nav: &NavState,
+        gb: &Vector3<f64>,
+        ab: &Vector3<f64>,
+        p: &SMatrix<f64, N, N>,
+    ) {
+        self.nodes.push((*nav, *gb, *ab));
+        self.p_start = *p;
+        self.phi = SMatrix::identity();
+        self.count = 0;
+    }
+
+    fn accumulate(&mut self, phi: &SMatrix<f64, N, N>) {
+        self.phi = phi * self.phi;
+        self.count += 1;
+    }
+
+    fn close(&mut self, p_pred: &SMatrix<f64, N, N>) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        self.log.push(RtsStep {
+            x_filt: SVector::zeros(),
+            p_filt: self.p_start,
+            phi: self.phi,
+            x_pred: SVector::zeros(),
+            p_pred: *p_pred,
+            injected: SVector::zeros(),
+        });
+    }
+
+    fn reset(&mut self) {
+        *self = Self::new();
+    }
 }
 
 /// The nominal state an error-state correction is injected into.
@@ -469,7 +534,12 @@ fn run_n<const N: usize>(
         gnss_rejected: 0,
         heading_from_course_at: None,
         pv_covariance: Vec::new(),
+        smoothed: Vec::new(),
     };
+    let mut sm = Smoother::<N>::new();
+    if cfg.smooth && heading_known {
+        sm.start(ins.state(), &gyro_bias, &accel_bias, kf.covariance());
+    }
 
     let linearization = |ins: &Strapdown, inc: &ImuIncrement| {
         let n = ins.state();
@@ -503,12 +573,18 @@ fn run_n<const N: usize>(
             pending_dt += a.dt;
             if pending_dt > 0.0 {
                 let m = model_at(linearization(&ins, &a));
+                if cfg.smooth {
+                    sm.accumulate(&m.transition(&SVector::zeros(), pending_dt));
+                }
                 kf.predict(&m, pending_dt).map_err(|e| NavError::Filter {
                     t: fix.t,
                     source: e,
                 })?;
                 pending_dt = 0.0;
                 steps_since = 0;
+            }
+            if cfg.smooth {
+                sm.close(kf.covariance());
             }
             // Heading from the GNSS course, once moving.
             if !heading_known && let Some(lf) = last_fix {
@@ -541,6 +617,8 @@ fn run_n<const N: usize>(
                     })?;
                     heading_known = true;
                     heading_from_course_at = Some(fix.t);
+                    // The reset breaks the linear chain: smooth from here on.
+                    sm.reset();
                 }
             }
             last_fix = Some(fix);
@@ -585,17 +663,23 @@ fn run_n<const N: usize>(
                     gyro_bias: &mut gyro_bias,
                     accel_bias: &mut accel_bias,
                 };
-                kf.inject(&mut nominal).map_err(|e| NavError::Filter {
+                let dx = kf.inject(&mut nominal).map_err(|e| NavError::Filter {
                     t: fix.t,
                     source: e,
                 })?;
                 ins.set_state(nav);
+                if cfg.smooth {
+                    sm.log.record_injection(&dx);
+                }
                 if cfg.record_covariance {
                     out.pv_covariance
                         .push((fix.t, nav, pv_covariance(&nav, kf.covariance())));
                 }
             } else {
                 out.gnss_rejected += 1;
+            }
+            if cfg.smooth && heading_known {
+                sm.start(ins.state(), &gyro_bias, &accel_bias, kf.covariance());
             }
             inc = b;
         }
@@ -604,12 +688,19 @@ fn run_n<const N: usize>(
         steps_since += 1;
         if steps_since >= cfg.propagate_every && pending_dt > 0.0 {
             let m = model_at(linearization(&ins, &inc));
+            if cfg.smooth {
+                sm.accumulate(&m.transition(&SVector::zeros(), pending_dt));
+            }
             kf.predict(&m, pending_dt).map_err(|e| NavError::Filter {
                 t: cur.t,
                 source: e,
             })?;
             pending_dt = 0.0;
             steps_since = 0;
+            if cfg.smooth && !sm.nodes.is_empty() && sm.count >= 10 {
+                sm.close(kf.covariance());
+                sm.start(ins.state(), &gyro_bias, &accel_bias, kf.covariance());
+            }
         }
         last_inc = Some(inc);
         prev = cur;
@@ -624,6 +715,27 @@ fn run_n<const N: usize>(
     }
     let _ = last_inc;
     out.heading_from_course_at = heading_from_course_at;
+    if cfg.smooth && !sm.nodes.is_empty() {
+        sm.close(kf.covariance());
+        sm.start(ins.state(), &gyro_bias, &accel_bias, kf.covariance());
+        sm.log.finish(SVector::zeros(), *kf.covariance());
+        let t_end = ins.state().t;
+        let smoothed = sm.log.smooth().map_err(|e| NavError::Filter {
+            t: t_end,
+            source: e,
+        })?;
+        for ((nav, gb, ab), (dx, p)) in sm.nodes.iter().zip(&smoothed) {
+            let (mut nav, mut gb, mut ab) = (*nav, *gb, *ab);
+            let mut nominal = Nominal::<N> {
+                nav: &mut nav,
+                gyro_bias: &mut gb,
+                accel_bias: &mut ab,
+            };
+            nominal.inject(dx);
+            out.smoothed
+                .push(record_from::<N>(&nav, p, &gb, &ab, &cfg.lever_arm));
+        }
+    }
     Ok(out)
 }
 
@@ -647,8 +759,16 @@ fn record<const N: usize>(
     accel_bias: &Vector3<f64>,
     lever: &Vector3<f64>,
 ) -> SolutionRecord {
-    let n = ins.state();
-    let p = kf.covariance();
+    record_from::<N>(ins.state(), kf.covariance(), gyro_bias, accel_bias, lever)
+}
+
+fn record_from<const N: usize>(
+    n: &NavState,
+    p: &SMatrix<f64, N, N>,
+    gyro_bias: &Vector3<f64>,
+    accel_bias: &Vector3<f64>,
+    lever: &Vector3<f64>,
+) -> SolutionRecord {
     let (rm, rn) = radii(n.lat);
     let (r, pch, y) = n.euler();
     SolutionRecord {

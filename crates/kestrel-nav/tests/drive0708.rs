@@ -103,3 +103,41 @@ fn outage_protocol_recovers_after_each_outage() {
         }
     }
 }
+
+/// The RTS-smoothed solution of the outage protocol drifts far less during
+/// the outages than the forward filter (measured: 0.20 m against 6.7 m, RMS
+/// of the per-outage maxima); asserted: smoothed below 1 m and below a fifth
+/// of the forward drift.
+#[test]
+fn smoothing_shrinks_the_outage_drift() {
+    let (imu, reference) = data();
+    let t0 = reference[0].t;
+    let t_end = reference.last().map(|r| r.t).unwrap_or(t0);
+    let windows = outage_windows(t0, t_end, 40.0, 15.0, 30.0);
+    let visible = remove_windows(&reference, &windows);
+    let sol = run(
+        &imu,
+        &visible,
+        &IntegratorConfig {
+            smooth: true,
+            ..cfg("none")
+        },
+    )
+    .expect("runs");
+    assert!(sol.smoothed.len() > 5000, "{} nodes", sol.smoothed.len());
+    let rms = |d: &[(f64, f64)]| {
+        (d.iter().map(|x| x.0 * x.0).sum::<f64>() / d.len().max(1) as f64).sqrt()
+    };
+    let forward = rms(&outage_drift(
+        &errors_at(&sol.records, &reference),
+        &windows,
+    ));
+    let smoothed = rms(&outage_drift(
+        &errors_at(&sol.smoothed, &reference),
+        &windows,
+    ));
+    assert!(
+        smoothed < 1.0 && smoothed < forward / 5.0,
+        "smoothed {smoothed} m vs forward {forward} m"
+    );
+}

@@ -133,11 +133,16 @@ pub struct RecordingResult {
     pub outage_rms_v: f64,
     /// Outage protocol: maximum horizontal drift per outage (m).
     pub outage_h: Vec<f64>,
-    /// Wall time of the three runs (s).
+    /// With smoothing: the RTS-smoothed paper-protocol RMS (m).
+    pub smoothed_paper_rms: Option<Vector3<f64>>,
+    /// With smoothing: the smoothed outage drift, RMS of the maxima (m).
+    pub smoothed_outage_rms_h: Option<f64>,
+    /// Wall time of the runs (s).
     pub elapsed_s: f64,
 }
 
-/// Run `specs` on a recording in the paper and outage protocols (seeded).
+/// Run `specs` on a recording in the paper and outage protocols (seeded);
+/// with `base.smooth`, the RTS-smoothed figures too.
 pub fn recording_comparison(
     imu: &[kestrel_nav::imu::ImuSample],
     reference: &[kestrel_nav::integrator::GnssFix],
@@ -164,15 +169,24 @@ pub fn recording_comparison(
             };
             let sol = kestrel_nav::integrator::run(imu, &paper, &cfg)?;
             let p = stats(&errors_at(&sol.records, reference));
+            let smoothed_paper_rms = cfg
+                .smooth
+                .then(|| stats(&errors_at(&sol.smoothed, reference)).rms);
             let sol = kestrel_nav::integrator::run(imu, &visible, &cfg)?;
             let d = outage_drift(&errors_at(&sol.records, reference), &windows);
             let n = d.len().max(1) as f64;
+            let smoothed_outage_rms_h = cfg.smooth.then(|| {
+                let ds = outage_drift(&errors_at(&sol.smoothed, reference), &windows);
+                (ds.iter().map(|x| x.0 * x.0).sum::<f64>() / ds.len().max(1) as f64).sqrt()
+            });
             Ok(RecordingResult {
                 spec: s.clone(),
                 paper_rms: p.rms,
                 outage_rms_h: (d.iter().map(|x| x.0 * x.0).sum::<f64>() / n).sqrt(),
                 outage_rms_v: (d.iter().map(|x| x.1 * x.1).sum::<f64>() / n).sqrt(),
                 outage_h: d.iter().map(|x| x.0).collect(),
+                smoothed_paper_rms,
+                smoothed_outage_rms_h,
                 elapsed_s: t.elapsed().as_secs_f64(),
             })
         })
