@@ -1,12 +1,16 @@
-//! Predict and update of the Kalman filter for N = 6 and 18 (M = 6), nalgebra backend.
+//! Predict and update of the Kalman filter for N = 6, 9, 15, 18, 36, 72, 150
+//! (M = 6): nalgebra const-generic (the default backend), nalgebra dynamic
+//! (`DMatrix`, the same kernels) and faer (feature `faer`).
 //!
-//! Run: `cargo bench --bench estimate`.
-use criterion::{Criterion, criterion_group, criterion_main};
+//! Run: `cargo bench --bench estimate --features faer`.
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use kestrel::estimate::nalgebra::{DMatrix, SMatrix, SVector};
 use kestrel::estimate::{KalmanFilter, LinearMeasurement, LinearProcess};
-use nalgebra::{SMatrix, SVector};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
+
+const M: usize = 6;
 
 fn random_matrix<const R: usize, const C: usize>(rng: &mut ChaCha8Rng) -> SMatrix<f64, R, C> {
     SMatrix::from_fn(|_, _| rng.random_range(-1.0..1.0))
@@ -17,51 +21,124 @@ fn spd<const N: usize>(rng: &mut ChaCha8Rng) -> SMatrix<f64, N, N> {
     a * a.transpose() + SMatrix::identity() * (N as f64)
 }
 
-fn bench_size<const N: usize>(c: &mut Criterion) {
-    const M: usize = 6;
+struct Inputs<const N: usize> {
+    process: LinearProcess<f64, N>,
+    meas: LinearMeasurement<f64, N, M>,
+    z: SVector<f64, M>,
+    p0: SMatrix<f64, N, N>,
+}
+
+fn inputs<const N: usize>() -> Box<Inputs<N>> {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let process = LinearProcess {
-        // A contraction, so that P converges instead of overflowing over
-        // millions of iterations.
-        phi: SMatrix::<f64, N, N>::identity() * 0.9
-            + random_matrix::<N, N>(&mut rng) * (0.05 / N as f64),
-        q: spd::<N>(&mut rng) * 1e-3,
-    };
-    let meas = LinearMeasurement {
-        h: random_matrix::<M, N>(&mut rng),
-        r: spd::<M>(&mut rng),
-    };
-    let z = SVector::<f64, M>::from_fn(|_, _| rng.random_range(-1.0..1.0));
-    let kf0 = KalmanFilter::new(SVector::<f64, N>::zeros(), spd::<N>(&mut rng)).expect("valid");
-    let mut group = c.benchmark_group(format!("kalman_nalgebra_N{N}_M{M}"));
-    group.bench_function("predict", |b| {
+    Box::new(Inputs {
+        // A contraction, so that P converges instead of overflowing.
+        process: LinearProcess {
+            phi: SMatrix::<f64, N, N>::identity() * 0.9
+                + random_matrix::<N, N>(&mut rng) * (0.05 / N as f64),
+            q: spd::<N>(&mut rng) * 1e-3,
+        },
+        meas: LinearMeasurement {
+            h: random_matrix::<M, N>(&mut rng),
+            r: spd::<M>(&mut rng),
+        },
+        z: SVector::<f64, M>::from_fn(|_, _| rng.random_range(-1.0..1.0)),
+        p0: spd::<N>(&mut rng),
+    })
+}
+
+fn bench_size<const N: usize>(c: &mut Criterion) {
+    let inp = inputs::<N>();
+    let mut g = c.benchmark_group("kalman");
+    let kf0 = Box::new(KalmanFilter::new(SVector::<f64, N>::zeros(), inp.p0).expect("valid"));
+    g.bench_function(BenchmarkId::new("predict/nalgebra", N), |b| {
         let mut kf = kf0.clone();
         b.iter(|| {
-            kf.predict(black_box(&process), black_box(0.01))
+            kf.predict(black_box(&inp.process), black_box(0.01))
                 .expect("finite")
         })
     });
-    group.bench_function("update_joseph", |b| {
+    g.bench_function(BenchmarkId::new("update/nalgebra", N), |b| {
         b.iter_batched_ref(
             || kf0.clone(),
-            |kf| kf.update(black_box(&meas), black_box(&z)).expect("pd"),
+            |kf| {
+                kf.update(black_box(&inp.meas), black_box(&inp.z))
+                    .expect("pd")
+            },
             criterion::BatchSize::SmallInput,
         )
     });
-    group.bench_function("predict_update", |b| {
+    g.bench_function(BenchmarkId::new("predict_update/nalgebra", N), |b| {
         let mut kf = kf0.clone();
         b.iter(|| {
-            kf.predict(black_box(&process), black_box(0.01))
+            kf.predict(black_box(&inp.process), black_box(0.01))
                 .expect("finite");
-            kf.update(black_box(&meas), black_box(&z)).expect("pd")
+            kf.update(black_box(&inp.meas), black_box(&inp.z))
+                .expect("pd")
         })
     });
-    group.finish();
+    // nalgebra dynamic: the dense predict kernel Phi P Phi^T + Q on DMatrix.
+    let (phi, q, p) = (
+        DMatrix::from_column_slice(N, N, inp.process.phi.as_slice()),
+        DMatrix::from_column_slice(N, N, inp.process.q.as_slice()),
+        DMatrix::from_column_slice(N, N, inp.p0.as_slice()),
+    );
+    g.bench_function(BenchmarkId::new("predict/nalgebra-dynamic", N), |b| {
+        let mut pm = p.clone();
+        let mut tmp = DMatrix::<f64>::zeros(N, N);
+        let mut out = DMatrix::<f64>::zeros(N, N);
+        b.iter(|| {
+            tmp.gemm(1.0, &phi, &pm, 0.0);
+            out.copy_from(&q);
+            out.gemm(1.0, &tmp, &phi.transpose(), 1.0);
+            std::mem::swap(&mut pm, &mut out);
+            black_box(&pm);
+        })
+    });
+    #[cfg(feature = "faer")]
+    {
+        use kestrel::estimate::Faer;
+        let kf0 = Box::new(
+            KalmanFilter::with_backend(SVector::<f64, N>::zeros(), inp.p0, Faer::new())
+                .expect("valid"),
+        );
+        g.bench_function(BenchmarkId::new("predict/faer", N), |b| {
+            let mut kf = kf0.clone();
+            b.iter(|| {
+                kf.predict(black_box(&inp.process), black_box(0.01))
+                    .expect("finite")
+            })
+        });
+        g.bench_function(BenchmarkId::new("update/faer", N), |b| {
+            b.iter_batched_ref(
+                || kf0.clone(),
+                |kf| {
+                    kf.update(black_box(&inp.meas), black_box(&inp.z))
+                        .expect("pd")
+                },
+                criterion::BatchSize::SmallInput,
+            )
+        });
+        g.bench_function(BenchmarkId::new("predict_update/faer", N), |b| {
+            let mut kf = kf0.clone();
+            b.iter(|| {
+                kf.predict(black_box(&inp.process), black_box(0.01))
+                    .expect("finite");
+                kf.update(black_box(&inp.meas), black_box(&inp.z))
+                    .expect("pd")
+            })
+        });
+    }
+    g.finish();
 }
 
 fn benches(c: &mut Criterion) {
     bench_size::<6>(c);
+    bench_size::<9>(c);
+    bench_size::<15>(c);
     bench_size::<18>(c);
+    bench_size::<36>(c);
+    bench_size::<72>(c);
+    bench_size::<150>(c);
 }
 
 criterion_group!(estimate, benches);

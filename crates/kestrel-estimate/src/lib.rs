@@ -43,6 +43,8 @@ extern crate alloc;
 pub mod backend;
 pub mod diagnostics;
 pub mod error;
+#[cfg(feature = "faer")]
+pub mod faer_backend;
 pub mod jacobian;
 pub mod kalman;
 pub mod model;
@@ -53,6 +55,8 @@ pub mod ukf;
 pub use backend::{Backend, CovarianceForm, GainUpdate, Nalgebra};
 pub use diagnostics::{Gate, UpdateReport, average_chi2_bounds, chi2_cdf, chi2_quantile, nees};
 pub use error::{EstimateError, Quantity};
+#[cfg(feature = "faer")]
+pub use faer_backend::Faer;
 pub use jacobian::{
     JacobianReport, check_jacobian, check_measurement_jacobian, check_process_jacobian,
     numerical_jacobian,
