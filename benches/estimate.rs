@@ -131,7 +131,53 @@ fn bench_size<const N: usize>(c: &mut Criterion) {
     g.finish();
 }
 
+/// The 18-state INS model: dense `Phi P Phi^T + Q` against its structured override.
+fn bench_ins(c: &mut Criterion) {
+    use kestrel::estimate::{Backend, Nalgebra, ProcessModel};
+    use kestrel::nav::model::{Discretization, Ins18, InsNoise, Linearization};
+    let lin = Linearization {
+        lat: 0.7,
+        h: 100.0,
+        vel: SVector::<f64, 3>::new(10.0, 5.0, 0.1),
+        c_bn: SMatrix::<f64, 3, 3>::identity(),
+        f_n: SVector::<f64, 3>::new(0.2, 0.1, 9.8),
+    };
+    let m = Ins18::new(
+        lin,
+        InsNoise::from_spec(&kestrel::nav::imu::ImuSpec::paper_vehicle()),
+        Discretization::FirstOrder,
+    );
+    let x = SVector::<f64, 18>::zeros();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let p0 = spd::<18>(&mut rng) * 1e-3;
+    let (phi, q) = (m.transition(&x, 0.01), m.noise(&x, 0.01));
+    let mut g = c.benchmark_group("ins18_covariance");
+    g.bench_function("dense_kernel", |b| {
+        b.iter_batched_ref(
+            || p0,
+            |p| Nalgebra.propagate(p, black_box(&phi), black_box(&q)),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    g.bench_function("structured_kernel", |b| {
+        b.iter_batched_ref(
+            || p0,
+            |p| kestrel::nav::model::structured_propagate(p, black_box(&phi), black_box(&q)),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    g.bench_function("model_propagate_covariance_with_phi_q", |b| {
+        b.iter_batched_ref(
+            || p0,
+            |p| m.propagate_covariance(&mut Nalgebra, p, &x, black_box(0.01)),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    g.finish();
+}
+
 fn benches(c: &mut Criterion) {
+    bench_ins(c);
     bench_size::<6>(c);
     bench_size::<9>(c);
     bench_size::<15>(c);

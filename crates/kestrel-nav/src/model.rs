@@ -305,10 +305,72 @@ impl<const N: usize> ProcessModel<f64, N> for InsErrorModel<N> {
         _x: &SVector<f64, N>,
         dt: f64,
     ) {
-        // One evaluation of F for both Phi and Q.
+        // One evaluation of F for both Phi and Q; both products structured:
+        // Q = (Phi W Phi^T + W) dt / 2 is itself a propagation of W = G Qc G^T.
         let (f, gqg) = self.continuous();
         let phi = self.phi_of(&f, dt);
-        let q = (phi * gqg * phi.transpose() + gqg) * (0.5 * dt);
-        backend.propagate(p, &phi, &q);
+        let mut q = gqg;
+        structured_propagate(&mut q, &phi, &gqg);
+        q *= 0.5 * dt;
+        let _ = backend;
+        structured_propagate(p, &phi, &q);
     }
+}
+
+/// `P <- Phi P Phi^T + Q` for the INS block structure
+/// `Phi = [[Phi_11 (9 x 9), Phi_12], [0, Phi_22 diagonal]]` (both
+/// discretisations keep it: the sensor states only decay), with
+/// `P = [[A, B], [B^T, D]]`:
+/// `A' = Phi_11 A Phi_11^T + Phi_11 B Phi_12^T + (..)^T + Phi_12 D Phi_12^T`,
+/// `B' = (Phi_11 B + Phi_12 D) Phi_22`, `D' = Phi_22 D Phi_22` (element-wise
+/// `d_i d_j`). Tested equal to the dense product (`tests/error_model.rs`).
+pub fn structured_propagate<const N: usize>(
+    p: &mut SMatrix<f64, N, N>,
+    phi: &SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+) {
+    match N {
+        18 => structured_inner::<N, 9>(p, phi, q),
+        15 => structured_inner::<N, 6>(p, phi, q),
+        _ => {
+            let out = phi * *p * phi.transpose() + q;
+            *p = out;
+        }
+    }
+}
+
+fn structured_inner<const N: usize, const S: usize>(
+    p: &mut SMatrix<f64, N, N>,
+    phi: &SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+) {
+    let a = p.fixed_view::<9, 9>(0, 0).into_owned();
+    let b = p.fixed_view::<9, S>(0, 9).into_owned();
+    let d = p.fixed_view::<S, S>(9, 9).into_owned();
+    let p11 = phi.fixed_view::<9, 9>(0, 0).into_owned();
+    let p12 = phi.fixed_view::<9, S>(0, 9).into_owned();
+    let g: SVector<f64, S> = SVector::from_fn(|i, _| phi[(9 + i, 9 + i)]);
+    // T = Phi_11 B + Phi_12 D (9 x S).
+    let t = p11 * b + p12 * d;
+    // A' = Phi_11 A Phi_11^T + (Phi_11 B) Phi_12^T + Phi_12 (Phi_11 B)^T + Phi_12 D Phi_12^T
+    //    = Phi_11 A Phi_11^T + T Phi_12^T + Phi_12 (Phi_11 B)^T
+    let p11b = p11 * b;
+    let a_new = p11 * a * p11.transpose() + t * p12.transpose() + p12 * p11b.transpose();
+    let mut out = *q;
+    {
+        let mut v = out.fixed_view_mut::<9, 9>(0, 0);
+        v += a_new;
+    }
+    for j in 0..S {
+        for i in 0..9 {
+            let v = t[(i, j)] * g[j];
+            out[(i, 9 + j)] += v;
+            out[(9 + j, i)] += v;
+        }
+        for i in 0..S {
+            out[(9 + i, 9 + j)] += g[i] * d[(i, j)] * g[j];
+        }
+    }
+    kestrel_estimate::backend::symmetrize(&mut out);
+    *p = out;
 }

@@ -302,3 +302,36 @@ fn discretisation() {
     let eig = nalgebra::DMatrix::from_column_slice(18, 18, q.as_slice()).symmetric_eigenvalues();
     assert!(eig.min() >= -1e-14 * q.amax(), "Q not PSD: {:e}", eig.min());
 }
+
+/// The structured covariance propagation of the INS models equals the dense
+/// `Phi P Phi^T + Q` (1e-12 relative), for both sizes and discretisations.
+#[test]
+fn structured_propagation_equals_dense() {
+    use kestrel_estimate::{Backend, Nalgebra};
+    let n = nominal(0.6, 25.0, (0.4, 0.05), (0.1, -0.05, 2.5), 300.0);
+    let c = n.q_nb.to_rotation_matrix().into_inner();
+    let lin = Linearization {
+        lat: n.lat,
+        h: n.h,
+        vel: n.vel,
+        c_bn: c,
+        f_n: Vector3::new(0.3, -0.2, 9.8),
+    };
+    let noise = InsNoise::from_spec(&kestrel_nav::imu::ImuSpec::paper_vehicle());
+    fn check<const N: usize>(m: &InsErrorModel<N>) {
+        let mut p = SMatrix::<f64, N, N>::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 1e-3);
+        p = p * p.transpose() + SMatrix::identity() * 1e-2;
+        let x = SVector::<f64, N>::zeros();
+        let (phi, q) = (m.transition(&x, 0.01), m.noise(&x, 0.01));
+        let mut dense = p;
+        Nalgebra.propagate(&mut dense, &phi, &q);
+        let mut structured = p;
+        m.propagate_covariance(&mut Nalgebra, &mut structured, &x, 0.01);
+        let err = (structured - dense).norm() / dense.norm();
+        assert!(err < 1e-12, "N = {N}: relative difference {err:e}");
+    }
+    for d in [Discretization::FirstOrder, Discretization::SecondOrder] {
+        check(&Ins18::new(lin, noise, d));
+        check(&Ins15::new(lin, noise, d));
+    }
+}
