@@ -51,6 +51,40 @@ fn benches(c: &mut Criterion) {
             })
         });
     }
+    // SIMD across channels: the lockstep bank of one IIR design.
+    for spec in ["butter:2:10", "butter:4:10", "bessel:4:10"] {
+        let p = PrefilterSpec::parse(spec).expect("valid spec");
+        let (order, cutoff) = match p {
+            PrefilterSpec::Butter { order, cutoff_hz }
+            | PrefilterSpec::Bessel { order, cutoff_hz } => (order, cutoff_hz),
+            _ => unreachable!("IIR specs above"),
+        };
+        let d = if spec.starts_with("butter") {
+            kestrel::signal::design::butter(
+                order,
+                &[cutoff],
+                kestrel::signal::design::BandType::Lowpass,
+                FS,
+            )
+        } else {
+            kestrel::signal::design::bessel(
+                order,
+                &[cutoff],
+                kestrel::signal::design::BandType::Lowpass,
+                FS,
+            )
+        }
+        .expect("design");
+        let sos: kestrel::signal::Sos<f64> = d.into_filter();
+        let mut bank = kestrel::signal::SosBank::<f64, 6>::new(sos.sections()).expect("bank");
+        group.bench_function(format!("{spec}/bank_lockstep"), |b| {
+            b.iter(|| {
+                for fr in &frames {
+                    black_box(bank.process(black_box(*fr)));
+                }
+            })
+        });
+    }
     group.finish();
 }
 

@@ -128,3 +128,45 @@ if os.path.exists(os.path.join(e2e, "new")):
     per = median_ns(e2e) / 1e3 / 53720
     print(f"- drive_0708 end to end, target <= 2.4 us per IMU epoch (10x KF-GINS as shipped, 24 us): {per:.2f} us = {24 / per:.1f}x KF-GINS: missed. "
           "The 18-state covariance propagation at every IMU epoch (F, Phi, Q and the structured products) costs about 3.8 us of it; `propagate_every` > 1 trades accuracy for speed.")
+
+
+def svg_plot(path, series, title):
+    """A small log-log SVG line plot: series = [(label, colour, [(n, us), ...])]."""
+    import math
+    W, H, L, B = 720, 420, 70, 50
+    xs = [p[0] for _, _, pts in series for p in pts]
+    ys = [p[1] for _, _, pts in series for p in pts]
+    if not xs:
+        return
+    x0, x1 = math.log10(min(xs)), math.log10(max(xs))
+    y0, y1 = math.floor(math.log10(min(ys))), math.ceil(math.log10(max(ys)))
+    fx = lambda v: L + (math.log10(v) - x0) / (x1 - x0) * (W - L - 20)
+    fy = lambda v: H - B - (math.log10(v) - y0) / (y1 - y0) * (H - B - 40)
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" font-family="sans-serif" font-size="12">',
+           f'<rect width="{W}" height="{H}" fill="white"/>',
+           f'<text x="{W/2}" y="20" text-anchor="middle" font-size="15">{title}</text>']
+    for e in range(int(y0), int(y1) + 1):
+        y = fy(10**e)
+        out.append(f'<line x1="{L}" y1="{y:.1f}" x2="{W-20}" y2="{y:.1f}" stroke="#ddd"/><text x="{L-6}" y="{y+4:.1f}" text-anchor="end">1e{e}</text>')
+    for n in sorted(set(xs)):
+        x = fx(n)
+        out.append(f'<line x1="{x:.1f}" y1="40" x2="{x:.1f}" y2="{H-B}" stroke="#eee"/><text x="{x:.1f}" y="{H-B+16}" text-anchor="middle">{n}</text>')
+    out.append(f'<text x="{W/2}" y="{H-10}" text-anchor="middle">N (states), M = 6</text>')
+    out.append(f'<text x="16" y="{H/2}" transform="rotate(-90 16 {H/2})" text-anchor="middle">time per call (us)</text>')
+    for i, (label, col, pts) in enumerate(series):
+        d = " ".join(f"{fx(n):.1f},{fy(v):.1f}" for n, v in pts)
+        out.append(f'<polyline points="{d}" fill="none" stroke="{col}" stroke-width="2"/>')
+        out.append(f'<rect x="{L+10}" y="{44+16*i}" width="14" height="3" fill="{col}"/><text x="{L+30}" y="{49+16*i}">{label}</text>')
+    out.append("</svg>")
+    with open(path, "w") as f:
+        f.write("\n".join(out))
+
+
+series = []
+for label, key, col in (("predict nalgebra (const)", "predict/nalgebra", "#1f77b4"), ("predict nalgebra (dynamic)", "predict/nalgebra-dynamic", "#2ca02c"),
+                        ("predict faer", "predict/faer", "#d62728"), ("update nalgebra (const)", "update/nalgebra", "#9ecae1"), ("update faer", "update/faer", "#ff9896")):
+    pts = [(n, find("kalman", f"{key}/{n}") / 1000) for n in (6, 9, 15, 18, 36, 72, 150) if find("kalman", f"{key}/{n}")]
+    series.append((label, col, pts))
+os.makedirs("docs/figures", exist_ok=True)
+svg_plot("docs/figures/time_vs_n.svg", series, "Kalman predict and update against N, per backend")
+print("\n![time against N](figures/time_vs_n.svg)")

@@ -259,3 +259,75 @@ impl<T: Real, const S: usize> SignalFilter<T> for SosFixed<T, S> {
         sos_group_delay(&self.sections, f)
     }
 }
+
+/// One design run over `C` channels in lockstep: shared coefficients, one
+/// state per channel and section, channels innermost so that the compiler
+/// vectorises across them (SIMD across channels, the 6-axis IMU case) while the
+/// per-sample API stays: `[T; C]` in, `[T; C]` out. Equal, channel by channel,
+/// to `C` independent [`Sos`] filters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SosBank<T, const C: usize> {
+    sections: Vec<Biquad<T>>,
+    state: Vec<[[T; C]; 2]>,
+}
+
+impl<T: Real, const C: usize> SosBank<T, C> {
+    /// A bank of `C` channels of the given sections.
+    pub fn new(sections: &[Biquad<T>]) -> Result<Self, SignalError> {
+        if sections.is_empty() {
+            return Err(invalid("sections", 0, "at least one second-order section"));
+        }
+        Ok(Self {
+            sections: sections.to_vec(),
+            state: vec![[[T::zero(); C]; 2]; sections.len()],
+        })
+    }
+
+    /// Filter one frame.
+    #[inline]
+    pub fn process(&mut self, x: [T; C]) -> [T; C] {
+        let mut y = x;
+        for (c, s) in self.sections.iter().zip(self.state.iter_mut()) {
+            let mut out = [T::zero(); C];
+            for k in 0..C {
+                let v = c.b0 * y[k] + s[0][k];
+                s[0][k] = c.b1 * y[k] - c.a1 * v + s[1][k];
+                s[1][k] = c.b2 * y[k] - c.a2 * v;
+                out[k] = v;
+            }
+            y = out;
+        }
+        y
+    }
+
+    /// Filter frames in place.
+    pub fn process_frames(&mut self, frames: &mut [[T; C]]) {
+        for f in frames {
+            *f = self.process(*f);
+        }
+    }
+
+    /// Zero state.
+    pub fn reset(&mut self) {
+        self.state.fill([[T::zero(); C]; 2]);
+    }
+
+    /// Steady state for the constant frame `x0` (per channel, as [`Sos::settle`]).
+    pub fn settle(&mut self, x0: [T; C]) {
+        let mut x = x0;
+        for (c, s) in self.sections.iter().zip(self.state.iter_mut()) {
+            let g = T::from_f64(c.dc_gain_f64());
+            for k in 0..C {
+                let st = c.steady_state(x[k]);
+                s[0][k] = st[0];
+                s[1][k] = st[1];
+                x[k] = g * x[k];
+            }
+        }
+    }
+
+    /// The sections.
+    pub fn sections(&self) -> &[Biquad<T>] {
+        &self.sections
+    }
+}

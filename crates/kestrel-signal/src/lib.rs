@@ -52,7 +52,7 @@ pub use chain::{Cascade, Chain};
 pub use error::SignalError;
 pub use filtfilt::{filtfilt, filtfilt_padlen_fir, filtfilt_padlen_sos};
 pub use fir::{Fir, FirFixed};
-pub use iir::{Biquad, Sos, SosFixed};
+pub use iir::{Biquad, Sos, SosBank, SosFixed};
 pub use moving_average::{MovingAverage, MovingAverageFixed};
 pub use num_complex::Complex;
 pub use real::Real;

@@ -275,3 +275,28 @@ fn f32_filters_track_f64() {
         assert!((ya - f64::from(yb)).abs() < 1e-4, "{ya} vs {yb}");
     }
 }
+
+/// The lockstep bank equals independent filters channel by channel, bit for
+/// bit, from zero and from settled states.
+#[test]
+fn sos_bank_equals_independent_channels() {
+    use kestrel_signal::SosBank;
+    let d = butter(4, &[10.0], BandType::Lowpass, FS).expect("design");
+    let proto: Sos<f64> = d.into_filter();
+    let mut bank = SosBank::<f64, 6>::new(proto.sections()).expect("bank");
+    let mut chans: Vec<Sos<f64>> = (0..6).map(|_| proto.clone()).collect();
+    let x0 = [0.1, -0.2, 9.81, 0.0, 1.0, -3.0];
+    bank.settle(x0);
+    for (c, v) in chans.iter_mut().zip(x0) {
+        c.settle(v);
+    }
+    let sig: Vec<[f64; 6]> = (0..500)
+        .map(|k| std::array::from_fn(|c| ((k * (c + 3)) as f64 * 0.37).sin() + x0[c]))
+        .collect();
+    for f in &sig {
+        let y = bank.process(*f);
+        for c in 0..6 {
+            assert_eq!(y[c], chans[c].process(f[c]));
+        }
+    }
+}
