@@ -181,3 +181,24 @@ pub fn nees<T: RealField + Copy, const N: usize>(
     let w = chol.l().solve_lower_triangular(error)?;
     Some(w.norm_squared())
 }
+
+/// NIS `|L^-1 y|^2` and the Gaussian log-likelihood
+/// `-(NIS + 2 sum ln L_ii + M ln 2 pi) / 2` of an innovation `y` whose
+/// covariance has the lower Cholesky factor `l`.
+pub(crate) fn innovation_stats<T: RealField + Copy, const M: usize>(
+    y: &SVector<T, M>,
+    l: &SMatrix<T, M, M>,
+) -> Result<(T, T), crate::error::EstimateError> {
+    let w = l
+        .solve_lower_triangular(y)
+        .ok_or(crate::error::EstimateError::InnovationNotPositiveDefinite)?;
+    let nis = w.norm_squared();
+    let two = T::one() + T::one();
+    let mut log_det = T::zero();
+    for i in 0..M {
+        log_det += l[(i, i)].ln();
+    }
+    log_det *= two;
+    let m_t: T = nalgebra::convert(M as f64);
+    Ok((nis, -(nis + log_det + m_t * T::two_pi().ln()) / two))
+}

@@ -249,19 +249,7 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
         }
         let upd = self.backend.update(&self.p, &h, &r, self.form)?;
         // NIS = |L^-1 y|^2 and ln det S = 2 sum ln L_ii from the Cholesky factor.
-        let w = upd
-            .innovation_chol
-            .solve_lower_triangular(&y)
-            .ok_or(EstimateError::InnovationNotPositiveDefinite)?;
-        let nis = w.norm_squared();
-        let two = T::one() + T::one();
-        let mut log_det = T::zero();
-        for i in 0..M {
-            log_det += upd.innovation_chol[(i, i)].ln();
-        }
-        log_det *= two;
-        let m_t: T = nalgebra::convert(M as f64);
-        let log_likelihood = -(nis + log_det + m_t * T::two_pi().ln()) / two;
+        let (nis, log_likelihood) = crate::diagnostics::innovation_stats(&y, &upd.innovation_chol)?;
         let threshold = gate.threshold(M).map(nalgebra::convert::<f64, T>);
         let accepted = threshold.is_none_or(|t| nis <= t);
         let x_new = self.x + upd.gain * y;

@@ -196,11 +196,7 @@ impl<T: RealField + Copy, const N: usize> SqrtKalmanFilter<T, N> {
         let s_innov = hs * hs.transpose() + r;
         let chol =
             nalgebra::Cholesky::new(s_innov).ok_or(EstimateError::InnovationNotPositiveDefinite)?;
-        let w = chol
-            .l()
-            .solve_lower_triangular(&y)
-            .ok_or(EstimateError::InnovationNotPositiveDefinite)?;
-        let nis = w.norm_squared();
+        let (nis, log_likelihood) = crate::diagnostics::innovation_stats(&y, &chol.l())?;
         let (mut x, mut s) = (self.x, self.s);
         let x0 = self.x;
         for i in 0..M {
@@ -220,18 +216,11 @@ impl<T: RealField + Copy, const N: usize> SqrtKalmanFilter<T, N> {
         }
         self.x = x;
         self.s = s;
-        let two = T::one() + T::one();
-        let mut log_det = T::zero();
-        let l = chol.l();
-        for i in 0..M {
-            log_det += l[(i, i)].ln() * two;
-        }
-        let m_t: T = nalgebra::convert(M as f64);
         Ok(UpdateReport {
             innovation: y,
             innovation_cov: s_innov,
             nis,
-            log_likelihood: -(nis + log_det + m_t * T::two_pi().ln()) / two,
+            log_likelihood,
             accepted: true,
             gate_threshold: None,
         })

@@ -198,24 +198,14 @@ impl<T: RealField + Copy, const N: usize> UnscentedKalmanFilter<T, N> {
                 what: Quantity::UpdatedState,
             });
         }
-        let l = chol.l();
-        let w = l
-            .solve_lower_triangular(&y)
-            .ok_or(EstimateError::InnovationNotPositiveDefinite)?;
-        let nis = w.norm_squared();
-        let two = T::one() + T::one();
-        let mut log_det = T::zero();
-        for i in 0..M {
-            log_det += l[(i, i)].ln() * two;
-        }
-        let m_t: T = nalgebra::convert(M as f64);
+        let (nis, log_likelihood) = crate::diagnostics::innovation_stats(&y, &chol.l())?;
         self.x = x;
         self.p = p;
         Ok(UpdateReport {
             innovation: y,
             innovation_cov: s,
             nis,
-            log_likelihood: -(nis + log_det + m_t * T::two_pi().ln()) / two,
+            log_likelihood,
             accepted: true,
             gate_threshold: None,
         })

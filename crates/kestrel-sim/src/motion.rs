@@ -122,6 +122,18 @@ struct Kin {
 }
 
 impl Kin {
+    fn from_start(st: &Start) -> Self {
+        Kin {
+            lat: st.lat_deg.to_radians(),
+            lon: st.lon_deg.to_radians(),
+            h: st.h,
+            s: st.speed,
+            psi: st.heading_deg.to_radians(),
+            theta: st.pitch_deg.to_radians(),
+            phi: st.roll_deg.to_radians(),
+        }
+    }
+
     fn vel(&self) -> Vector3<f64> {
         Vector3::new(
             self.psi.sin() * self.theta.cos(),
@@ -252,16 +264,7 @@ impl Motion {
         if !(rate_hz > 0.0 && rate_hz.is_finite()) {
             return Err(SimError::Motion(format!("rate {rate_hz} Hz must be > 0")));
         }
-        let st = &self.start;
-        let mut k = Kin {
-            lat: st.lat_deg.to_radians(),
-            lon: st.lon_deg.to_radians(),
-            h: st.h,
-            s: st.speed,
-            psi: st.heading_deg.to_radians(),
-            theta: st.pitch_deg.to_radians(),
-            phi: st.roll_deg.to_radians(),
-        };
+        let mut k = Kin::from_start(&self.start);
         if !(k.lat.abs() < 89f64.to_radians()) {
             return Err(SimError::Motion(
                 "start latitude must be within +-89 deg".into(),
@@ -310,16 +313,7 @@ impl Motion {
 
     /// Total length of the motion (s), evaluating `reach_*` segments in order.
     pub fn duration(&self) -> Result<f64, SimError> {
-        let st = &self.start;
-        let mut k = Kin {
-            lat: st.lat_deg.to_radians(),
-            lon: st.lon_deg.to_radians(),
-            h: st.h,
-            s: st.speed,
-            psi: st.heading_deg.to_radians(),
-            theta: st.pitch_deg.to_radians(),
-            phi: st.roll_deg.to_radians(),
-        };
+        let mut k = Kin::from_start(&self.start);
         let mut total = 0.0;
         for seg in &self.segments {
             let (len, r) = rates(seg, &k)?;
