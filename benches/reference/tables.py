@@ -73,17 +73,18 @@ if ref.get("filterpy_18_predict_update_us"):
     print(f"\nfilterpy {ref['filterpy']} (numpy {ref['numpy']}), 18 states, predict + update: {fp:.1f} us per step, "
           f"{fp / (best18/1000):.1f}x slower than the best backend here ({best18/1000:.2f} us).")
 print("\n## Prefilters (6 channels at 100 Hz)\n")
-print("| spec | per sample (M samples/s) | per block (M samples/s) |")
-print("|---|---|---|")
+print("| spec | per sample, boxed per channel (M samples/s) | per block (M samples/s) | lockstep `SosBank<6>` (M samples/s) |")
+print("|---|---|---|---|")
 base = os.path.join(ROOT, "prefilter_6ch")
 if os.path.exists(base):
     specs = sorted({d.rsplit("_per_", 1)[0] for d in os.listdir(base) if "_per_" in d})
     for spec in specs:
         vals = []
-        for kind in ("per_sample", "per_block"):
+        for kind in ("per_sample", "per_block", "bank_lockstep"):
             p = os.path.join(base, f"{spec}_{kind}")
-            vals.append(4096 * 6 / (median_ns(p) * 1e-9) / 1e6 if os.path.exists(os.path.join(p, "new")) else float("nan"))
-        print(f"| `{spec.replace('_', ':')}` | {vals[0]:.0f} | {vals[1]:.0f} |")
+            vals.append(4096 * 6 / (median_ns(p) * 1e-9) / 1e6 if os.path.exists(os.path.join(p, "new")) else None)
+        cell = lambda v: f"{v:.0f}" if v else "-"
+        print(f"| `{spec.replace('_', ':')}` | {cell(vals[0])} | {cell(vals[1])} | {cell(vals[2])} |")
 if ref.get("sosfilt_butter4_6ch_msamples_per_s"):
     print(f"\nscipy {ref['scipy']} `sosfilt`, 4th-order Butterworth, 6 channels x 100k samples: {ref['sosfilt_butter4_6ch_msamples_per_s']:.0f} M samples/s.")
 ins = {k: find("ins18_covariance", f"{k}/x") for k in ()}
@@ -118,11 +119,11 @@ print(f"- 18-state predict, target <= 0.5 us (2x the 0.24 us roofline): best den
       "the products are too small for faer's blocked kernels to reach their throughput, and nalgebra's const-generic product is scalar code in a portable build.")
 if ref.get("filterpy_18_predict_update_us"):
     print(f"- 18-state predict + update, target >= 15x filterpy: {ref['filterpy_18_predict_update_us'] / (best18/1000):.1f}x: missed (the update's Joseph form costs 4 N^3 flops more than the predict).")
-b4 = os.path.join(ROOT, "prefilter_6ch", "butter_4_10_per_sample")
+b4 = os.path.join(ROOT, "prefilter_6ch", "butter_4_10_bank_lockstep")
 if os.path.exists(os.path.join(b4, "new")) and ref.get("sosfilt_butter4_6ch_msamples_per_s"):
     ours = 4096 * 6 / (median_ns(b4) * 1e-9) / 1e6
     print(f"- 6-channel 4th-order Butterworth, target >= 10x scipy sosfilt: {ours:.0f} vs {ref['sosfilt_butter4_6ch_msamples_per_s']:.0f} M samples/s = {ours / ref['sosfilt_butter4_6ch_msamples_per_s']:.1f}x: missed. "
-          "Each channel is a chain of dependent multiply-adds (latency bound) behind a `Box<dyn SignalFilter>` call per sample; SIMD across channels is not implemented yet.")
+          "With the channels in lockstep (`SosBank`, SIMD across channels) each sample is still a chain of two dependent multiply-adds per section (latency bound), and a portable build vectorises with SSE2 (two f64 lanes) only.")
 e2e = os.path.join(ROOT, "pipeline", "drive0708_end_to_end_none")
 if os.path.exists(os.path.join(e2e, "new")):
     per = median_ns(e2e) / 1e3 / 53720
