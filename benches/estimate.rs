@@ -5,7 +5,7 @@
 //! Run: `cargo bench --bench estimate --features faer`.
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use kestrel::estimate::nalgebra::{DMatrix, SMatrix, SVector};
-use kestrel::estimate::{KalmanFilter, LinearMeasurement, LinearProcess};
+use kestrel::estimate::{Backend, KalmanFilter, LinearMeasurement, LinearProcess, Nalgebra};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -46,18 +46,24 @@ fn inputs<const N: usize>() -> Box<Inputs<N>> {
     })
 }
 
-fn bench_size<const N: usize>(c: &mut Criterion) {
-    let inp = inputs::<N>();
-    let mut g = c.benchmark_group("kalman");
-    let kf0 = Box::new(KalmanFilter::new(SVector::<f64, N>::zeros(), inp.p0).expect("valid"));
-    g.bench_function(BenchmarkId::new("predict/nalgebra", N), |b| {
+/// predict, update and predict + update of a filter on `backend`.
+fn filter_benches<const N: usize, B: Backend<f64> + Clone>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    inp: &Inputs<N>,
+    backend: B,
+) {
+    let kf0 = Box::new(
+        KalmanFilter::with_backend(SVector::<f64, N>::zeros(), inp.p0, backend).expect("valid"),
+    );
+    g.bench_function(BenchmarkId::new(format!("predict/{name}"), N), |b| {
         let mut kf = kf0.clone();
         b.iter(|| {
             kf.predict(black_box(&inp.process), black_box(0.01))
                 .expect("finite")
         })
     });
-    g.bench_function(BenchmarkId::new("update/nalgebra", N), |b| {
+    g.bench_function(BenchmarkId::new(format!("update/{name}"), N), |b| {
         b.iter_batched_ref(
             || kf0.clone(),
             |kf| {
@@ -67,7 +73,7 @@ fn bench_size<const N: usize>(c: &mut Criterion) {
             criterion::BatchSize::SmallInput,
         )
     });
-    g.bench_function(BenchmarkId::new("predict_update/nalgebra", N), |b| {
+    g.bench_function(BenchmarkId::new(format!("predict_update/{name}"), N), |b| {
         let mut kf = kf0.clone();
         b.iter(|| {
             kf.predict(black_box(&inp.process), black_box(0.01))
@@ -76,6 +82,12 @@ fn bench_size<const N: usize>(c: &mut Criterion) {
                 .expect("pd")
         })
     });
+}
+
+fn bench_size<const N: usize>(c: &mut Criterion) {
+    let inp = inputs::<N>();
+    let mut g = c.benchmark_group("kalman");
+    filter_benches(&mut g, "nalgebra", &inp, Nalgebra);
     // nalgebra dynamic: the dense predict kernel Phi P Phi^T + Q on DMatrix.
     let (phi, q, p) = (
         DMatrix::from_column_slice(N, N, inp.process.phi.as_slice()),
@@ -95,45 +107,13 @@ fn bench_size<const N: usize>(c: &mut Criterion) {
         })
     });
     #[cfg(feature = "faer")]
-    {
-        use kestrel::estimate::Faer;
-        let kf0 = Box::new(
-            KalmanFilter::with_backend(SVector::<f64, N>::zeros(), inp.p0, Faer::new())
-                .expect("valid"),
-        );
-        g.bench_function(BenchmarkId::new("predict/faer", N), |b| {
-            let mut kf = kf0.clone();
-            b.iter(|| {
-                kf.predict(black_box(&inp.process), black_box(0.01))
-                    .expect("finite")
-            })
-        });
-        g.bench_function(BenchmarkId::new("update/faer", N), |b| {
-            b.iter_batched_ref(
-                || kf0.clone(),
-                |kf| {
-                    kf.update(black_box(&inp.meas), black_box(&inp.z))
-                        .expect("pd")
-                },
-                criterion::BatchSize::SmallInput,
-            )
-        });
-        g.bench_function(BenchmarkId::new("predict_update/faer", N), |b| {
-            let mut kf = kf0.clone();
-            b.iter(|| {
-                kf.predict(black_box(&inp.process), black_box(0.01))
-                    .expect("finite");
-                kf.update(black_box(&inp.meas), black_box(&inp.z))
-                    .expect("pd")
-            })
-        });
-    }
+    filter_benches(&mut g, "faer", &inp, kestrel::estimate::Faer::new());
     g.finish();
 }
 
 /// The 18-state INS model: dense `Phi P Phi^T + Q` against its structured override.
 fn bench_ins(c: &mut Criterion) {
-    use kestrel::estimate::{Backend, Nalgebra, ProcessModel};
+    use kestrel::estimate::ProcessModel;
     use kestrel::nav::model::{Discretization, Ins18, InsNoise, Linearization};
     let lin = Linearization {
         lat: 0.7,
