@@ -6,8 +6,8 @@
 use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use kestrel::nav::integrator::{GnssFix, IntegratorConfig, run};
-use kestrel::nav::io::{drive0708, kestrel_csv, rtklib};
+use kestrel::nav::integrator::{IntegratorConfig, run};
+use kestrel::nav::io::{drive0708, kestrel_csv};
 use kestrel::signal::PrefilterSpec;
 use kestrel::sim::monte_carlo::config_for;
 use kestrel::sim::scenario::Scenario;
@@ -15,12 +15,7 @@ use std::hint::black_box;
 
 fn benches(c: &mut Criterion) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/drive_0708");
-    let imu = drive0708::read(
-        &dir.join("imu_1934.csv"),
-        &dir.join("imu_1934.csv.tag"),
-        -drive0708::IMU_LAG_S,
-    )
-    .expect("data");
+    let (imu, fixes) = drive0708::read_recording(&dir).expect("data");
     let n = imu.samples.len() as u64;
     let mut g = c.benchmark_group("pipeline");
     g.sample_size(10);
@@ -28,34 +23,17 @@ fn benches(c: &mut Criterion) {
     for spec in ["none", "butter:2:10"] {
         g.bench_function(format!("drive0708_end_to_end/{spec}"), |b| {
             b.iter(|| {
-                let imu = drive0708::read(
-                    &dir.join("imu_1934.csv"),
-                    &dir.join("imu_1934.csv.tag"),
-                    -drive0708::IMU_LAG_S,
-                )
-                .expect("data");
-                let pos = rtklib::read_pos(&dir.join("gnss_1934_sf.pos")).expect("gnss");
-                let fixes: Vec<GnssFix> = pos.iter().filter(|e| e.q == 1).map(|e| e.fix).collect();
+                let (imu, fixes) = drive0708::read_recording(&dir).expect("data");
                 let cfg = IntegratorConfig {
                     prefilter: PrefilterSpec::parse(spec).expect("spec"),
                     ..drive0708::recommended_config()
                 };
                 let sol = run(&imu.samples, &fixes, &cfg).expect("runs");
-                let mut csv = String::with_capacity(sol.records.len() * 200);
-                for r in &sol.records {
-                    use std::fmt::Write;
-                    let _ = writeln!(
-                        csv,
-                        "{:.4},{:.10},{:.10},{:.4},{:.4},{:.4},{:.4}",
-                        r.t, r.lat, r.lon, r.h, r.vel[0], r.vel[1], r.vel[2]
-                    );
-                }
+                let csv = kestrel_csv::format_solution(&sol.records);
                 black_box(csv.len())
             })
         });
     }
-    let pos = rtklib::read_pos(&dir.join("gnss_1934_sf.pos")).expect("gnss");
-    let fixes: Vec<GnssFix> = pos.iter().filter(|e| e.q == 1).map(|e| e.fix).collect();
     g.bench_function("drive0708_filter_only/none", |b| {
         let cfg = drive0708::recommended_config();
         b.iter(|| black_box(run(&imu.samples, &fixes, &cfg).expect("runs").records.len()))
@@ -74,7 +52,6 @@ fn benches(c: &mut Criterion) {
             )
         })
     });
-    let _ = kestrel_csv::IMU_HEADER;
     g.finish();
 }
 

@@ -5,8 +5,8 @@
 use std::path::Path;
 use std::time::Instant;
 
-use kestrel::nav::integrator::{GnssFix, IntegratorConfig, run};
-use kestrel::nav::io::{drive0708, rtklib};
+use kestrel::nav::integrator::{IntegratorConfig, run};
+use kestrel::nav::io::drive0708;
 use kestrel::nav::protocol::{
     decimate_with_noise, errors_at, outage_drift, outage_windows, remove_windows, stats,
 };
@@ -14,26 +14,19 @@ use kestrel::signal::PrefilterSpec;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/drive_0708");
-    let offset = -drive0708::IMU_LAG_S;
     let t0 = Instant::now();
-    let imu = drive0708::read(
-        &dir.join("imu_1934.csv"),
-        &dir.join("imu_1934.csv.tag"),
-        offset,
-    )?;
-    let pos = rtklib::read_pos(&dir.join("gnss_1934_sf.pos"))?;
+    let (imu, reference) = drive0708::read_recording(&dir)?;
     println!(
-        "IMU: {} samples, {} skipped lines, {} duplicates dropped, fit scale {:.8} (rms {:.2} ms, {} tags); GNSS: {} epochs, read in {:.2?}",
+        "IMU: {} samples, {} skipped lines, {} duplicates dropped, fit scale {:.8} (rms {:.2} ms, {} tags); GNSS: {} RTK-fixed epochs, read in {:.2?}",
         imu.samples.len(),
         imu.skipped_lines,
         imu.duplicates_dropped,
         imu.fit.1,
         imu.fit_rms_ms,
         imu.tags_used,
-        pos.len(),
+        reference.len(),
         t0.elapsed()
     );
-    let reference: Vec<GnssFix> = pos.iter().filter(|e| e.q == 1).map(|e| e.fix).collect();
     let specs: Vec<String> = std::env::args().skip(1).collect();
     let specs = if specs.is_empty() {
         vec!["none".to_string(), "butter:2:10".to_string()]

@@ -70,20 +70,8 @@ pub fn drive_dir() -> Result<PathBuf, CliError> {
 
 /// drive_0708's IMU samples and RTK-fixed reference.
 pub fn load_drive() -> Result<(Vec<kestrel_nav::imu::ImuSample>, Vec<GnssFix>), CliError> {
-    let d = drive_dir()?;
-    let imu = drive0708::read(
-        &d.join("imu_1934.csv"),
-        &d.join("imu_1934.csv.tag"),
-        -drive0708::IMU_LAG_S,
-    )?;
-    let pos = rtklib::read_pos(&d.join("gnss_1934_sf.pos"))?;
-    Ok((
-        imu.samples,
-        pos.into_iter()
-            .filter(|e| e.q == 1)
-            .map(|e| e.fix)
-            .collect(),
-    ))
+    let (imu, fixed) = drive0708::read_recording(&drive_dir()?)?;
+    Ok((imu.samples, fixed))
 }
 
 fn specs_with_baseline(list: &[String]) -> Result<Vec<String>, CliError> {

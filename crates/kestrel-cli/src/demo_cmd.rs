@@ -14,7 +14,7 @@ use serde_json::json;
 
 use crate::CliError;
 use crate::output::Outputs;
-use crate::plot::{Series, bars, panels};
+use crate::plot::{Series, axis_labels, bars, comparison_bars, horizontal_trace, panels};
 
 /// Arguments of `kestrel demo`.
 #[derive(Debug, Args)]
@@ -146,21 +146,9 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
         serde_json::to_string_pretty(&summary).unwrap_or_default(),
     );
     out.commit(&a.out)?;
-    let labels = vec!["E".to_string(), "N".into(), "U".into()];
+    let labels = axis_labels();
     for (name, c) in [("table1", &t1), ("table2", &t2)] {
-        bars(
-            &a.out.join(format!("{name}.svg")),
-            &format!(
-                "{}: position RMS per axis, mean of {} runs",
-                c.scenario, a.runs
-            ),
-            "RMS [m]",
-            &labels,
-            &[
-                ("none", c.without.rms.mean.as_slice().to_vec()),
-                (c.prefilter.as_str(), c.with.rms.mean.as_slice().to_vec()),
-            ],
-        )?;
+        comparison_bars(&a.out.join(format!("{name}.svg")), c)?;
     }
     bars(
         &a.out.join("drive0708.svg"),
@@ -173,14 +161,6 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
             .collect::<Vec<_>>(),
     )?;
     // Horizontal error against time of the first vehicle run, without and with.
-    let trace = |c: &kestrel_sim::monte_carlo::MonteCarlo| -> Vec<(f64, f64)> {
-        c.runs[0]
-            .error_trace
-            .iter()
-            .step_by(10)
-            .map(|(t, e)| (*t, (e[0] * e[0] + e[1] * e[1]).sqrt()))
-            .collect()
-    };
     panels(
         &a.out.join("vehicle_error.svg"),
         &format!("paper-vehicle, seed {}: horizontal position error", a.seed),
@@ -190,13 +170,13 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
             vec![
                 Series {
                     name: "none".into(),
-                    points: trace(&t2.without),
+                    points: horizontal_trace(&t2.without, 10),
                     color: 0,
                     light: false,
                 },
                 Series {
                     name: t2.prefilter.clone(),
-                    points: trace(&t2.with),
+                    points: horizontal_trace(&t2.with, 10),
                     color: 1,
                     light: false,
                 },

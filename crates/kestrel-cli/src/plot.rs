@@ -245,3 +245,40 @@ pub fn bars(
         Ok(())
     })
 }
+
+/// The E/N/U axis labels of per-axis bar charts.
+pub fn axis_labels() -> Vec<String> {
+    vec!["E".to_string(), "N".into(), "U".into()]
+}
+
+/// Per-axis RMS bars of a without/with comparison (mean over its runs).
+pub fn comparison_bars(
+    path: &Path,
+    c: &kestrel_sim::experiments::Comparison,
+) -> Result<(), CliError> {
+    bars(
+        path,
+        &format!(
+            "{}: position RMS per axis, mean of {} runs",
+            c.scenario,
+            c.without.runs.len()
+        ),
+        "RMS [m]",
+        &axis_labels(),
+        &[
+            ("none", c.without.rms.mean.as_slice().to_vec()),
+            (c.prefilter.as_str(), c.with.rms.mean.as_slice().to_vec()),
+        ],
+    )
+}
+
+/// Horizontal position error against time of a study's first run, every
+/// `step`-th traced point.
+pub fn horizontal_trace(mc: &kestrel_sim::monte_carlo::MonteCarlo, step: usize) -> Vec<(f64, f64)> {
+    mc.runs[0]
+        .error_trace
+        .iter()
+        .step_by(step)
+        .map(|(t, e)| (*t, (e[0] * e[0] + e[1] * e[1]).sqrt()))
+        .collect()
+}

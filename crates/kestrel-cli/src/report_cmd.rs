@@ -16,7 +16,7 @@ use kestrel_sim::scenario::Scenario;
 
 use crate::CliError;
 use crate::output::Outputs;
-use crate::plot::{Series, bars, panels};
+use crate::plot::{Series, bars, comparison_bars, horizontal_trace, panels};
 
 /// Arguments of `kestrel report`.
 #[derive(Debug, Args)]
@@ -175,34 +175,13 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         .unwrap_or_else(|| "none".into());
 
     // Figures.
-    let labels = vec!["E".to_string(), "N".into(), "U".into()];
     for (name, c) in [
         ("table1", &t1),
         ("table1_calibrated", &t1c),
         ("table2", &t2),
     ] {
-        bars(
-            &figs.join(format!("{name}.svg")),
-            &format!(
-                "{}: position RMS per axis, mean of {} runs",
-                c.scenario, a.runs
-            ),
-            "RMS [m]",
-            &labels,
-            &[
-                ("none", c.without.rms.mean.as_slice().to_vec()),
-                (c.prefilter.as_str(), c.with.rms.mean.as_slice().to_vec()),
-            ],
-        )?;
+        comparison_bars(&figs.join(format!("{name}.svg")), c)?;
     }
-    let trace = |mc: &kestrel_sim::monte_carlo::MonteCarlo| -> Vec<(f64, f64)> {
-        mc.runs[0]
-            .error_trace
-            .iter()
-            .step_by(5)
-            .map(|(t, e)| (*t, (e[0] * e[0] + e[1] * e[1]).sqrt()))
-            .collect()
-    };
     panels(
         &figs.join("vehicle_error.svg"),
         "paper-vehicle, seed 1: horizontal position error against time",
@@ -212,13 +191,13 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
             vec![
                 Series {
                     name: "none".into(),
-                    points: trace(&t2.without),
+                    points: horizontal_trace(&t2.without, 5),
                     color: 0,
                     light: false,
                 },
                 Series {
                     name: "butter:2:10".into(),
-                    points: trace(&t2.with),
+                    points: horizontal_trace(&t2.with, 5),
                     color: 1,
                     light: false,
                 },

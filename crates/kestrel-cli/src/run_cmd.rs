@@ -1,6 +1,5 @@
 //! `kestrel run`: the integrator on a recording.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -330,21 +329,25 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     let t = Instant::now();
     let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg)?;
     let elapsed_s = t.elapsed().as_secs_f64();
+    // The reference, read once: the truth file, or for drive_0708 the
+    // RTK-fixed solution itself (its README's protocol).
+    let reference = match (&truth, a.format) {
+        (None, Format::Drive0708) => Some(
+            rtklib::read_pos(&a.gnss)
+                .map(|v| {
+                    v.into_iter()
+                        .filter(|e| e.q == 1)
+                        .map(|e| e.fix)
+                        .collect::<Vec<_>>()
+                })
+                .unwrap_or_else(|_| gnss_all.clone()),
+        ),
+        _ => None,
+    };
     let score = |records: &[SolutionRecord]| -> Option<Scored> {
-        match (&truth, a.format) {
+        match (&truth, &reference) {
             (Some(tr), _) => Some(score_truth(records, tr)),
-            (None, Format::Drive0708) => {
-                // The RTK-fixed solution is the reference (README of drive_0708).
-                let pos = rtklib::read_pos(&a.gnss)
-                    .map(|v| {
-                        v.into_iter()
-                            .filter(|e| e.q == 1)
-                            .map(|e| e.fix)
-                            .collect::<Vec<_>>()
-                    })
-                    .unwrap_or_else(|_| gnss_all.clone());
-                Some(score_reference(records, &pos))
-            }
+            (None, Some(pos)) => Some(score_reference(records, pos)),
             _ => None,
         }
     };
@@ -364,46 +367,6 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         trace,
         elapsed_s,
     })
-}
-
-/// The solution as CSV with a header naming each column and its unit.
-pub fn solution_csv(records: &[SolutionRecord]) -> String {
-    let mut s = String::from(
-        "t_s,lat_deg,lon_deg,h_m,ve_mps,vn_mps,vu_mps,roll_deg,pitch_deg,yaw_deg,sd_e_m,sd_n_m,sd_u_m,sd_ve_mps,sd_vn_mps,sd_vu_mps,sd_phi_e_deg,sd_phi_n_deg,sd_phi_u_deg,gyro_bias_x_dph,gyro_bias_y_dph,gyro_bias_z_dph,accel_bias_x_mps2,accel_bias_y_mps2,accel_bias_z_mps2\n",
-    );
-    let dph = 180.0 / std::f64::consts::PI * 3600.0;
-    for r in records {
-        let _ = writeln!(
-            s,
-            "{:.4},{:.10},{:.10},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.3},{:.3},{:.3},{:.6},{:.6},{:.6}",
-            r.t,
-            r.lat.to_degrees(),
-            r.lon.to_degrees(),
-            r.h,
-            r.vel[0],
-            r.vel[1],
-            r.vel[2],
-            r.rpy[0].to_degrees(),
-            r.rpy[1].to_degrees(),
-            r.rpy[2].to_degrees(),
-            r.sd_pos[0],
-            r.sd_pos[1],
-            r.sd_pos[2],
-            r.sd_vel[0],
-            r.sd_vel[1],
-            r.sd_vel[2],
-            r.sd_att[0].to_degrees(),
-            r.sd_att[1].to_degrees(),
-            r.sd_att[2].to_degrees(),
-            r.gyro_bias[0] * dph,
-            r.gyro_bias[1] * dph,
-            r.gyro_bias[2] * dph,
-            r.accel_bias[0],
-            r.accel_bias[1],
-            r.accel_bias[2]
-        );
-    }
-    s
 }
 
 /// The axes object of a summary.
@@ -433,11 +396,14 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
         summary["smoothed_max_m"] = axes_json(max);
     }
     let mut out = Outputs::default();
-    out.add(a.out.join("solution.csv"), solution_csv(&sol.records));
+    out.add(
+        a.out.join("solution.csv"),
+        kestrel_csv::format_solution(&sol.records),
+    );
     if a.smooth {
         out.add(
             a.out.join("solution_smoothed.csv"),
-            solution_csv(&sol.smoothed),
+            kestrel_csv::format_solution(&sol.smoothed),
         );
     }
     out.add(

@@ -25,12 +25,7 @@ use kestrel_signal::PrefilterSpec;
 
 fn data() -> (Vec<kestrel_nav::imu::ImuSample>, Vec<GnssFix>) {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/drive_0708");
-    let imu = drive0708::read(
-        &dir.join("imu_1934.csv"),
-        &dir.join("imu_1934.csv.tag"),
-        -drive0708::IMU_LAG_S,
-    )
-    .expect("bundled IMU data reads");
+    let (imu, fixed) = drive0708::read_recording(&dir).expect("bundled data reads");
     assert_eq!(imu.skipped_lines, 2);
     assert_eq!(imu.duplicates_dropped, 1138);
     assert!(
@@ -38,9 +33,8 @@ fn data() -> (Vec<kestrel_nav::imu::ImuSample>, Vec<GnssFix>) {
         "tick scale {}",
         imu.fit.1
     );
-    let pos = rtklib::read_pos(&dir.join("gnss_1934_sf.pos")).expect("bundled GNSS reads");
+    let pos = rtklib::read_pos(&dir.join(drive0708::POS_FILE)).expect("bundled GNSS reads");
     assert_eq!(pos.len(), 2197);
-    let fixed: Vec<GnssFix> = pos.iter().filter(|e| e.q == 1).map(|e| e.fix).collect();
     assert_eq!(fixed.len(), 2189);
     (imu.samples, fixed)
 }

@@ -278,6 +278,26 @@ pub fn parse(
     })
 }
 
+/// The file names of the recording inside its directory.
+pub const IMU_FILE: &str = "imu_1934.csv";
+/// The time-tag file.
+pub const TAG_FILE: &str = "imu_1934.csv.tag";
+/// The RTKLIB solution file.
+pub const POS_FILE: &str = "gnss_1934_sf.pos";
+
+/// The whole recording from its directory: the IMU (with the measured
+/// [`IMU_LAG_S`] removed) and the RTK-fixed epochs (Q = 1) that serve as the
+/// reference.
+pub fn read_recording(dir: &Path) -> Result<(DriveImu, Vec<crate::integrator::GnssFix>), NavError> {
+    let imu = read(&dir.join(IMU_FILE), &dir.join(TAG_FILE), -IMU_LAG_S)?;
+    let fixed = super::rtklib::read_pos(&dir.join(POS_FILE))?
+        .into_iter()
+        .filter(|e| e.q == 1)
+        .map(|e| e.fix)
+        .collect();
+    Ok((imu, fixed))
+}
+
 /// Read `imu_1934.csv` and its `.tag` file.
 pub fn read(csv: &Path, tag: &Path, time_offset: f64) -> Result<DriveImu, NavError> {
     let text = super::read_text(csv)?;

@@ -16,7 +16,7 @@ use nalgebra::Vector3;
 use super::{check_time, numbers, parse_err, read_text};
 use crate::error::NavError;
 use crate::imu::ImuSample;
-use crate::integrator::GnssFix;
+use crate::integrator::{GnssFix, SolutionRecord};
 
 /// IMU header line.
 pub const IMU_HEADER: &str = "t,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z";
@@ -235,6 +235,48 @@ pub fn format_truth(records: &[TruthRecord]) -> String {
             r.rpy[0].to_degrees(),
             r.rpy[1].to_degrees(),
             r.rpy[2].to_degrees()
+        );
+    }
+    s
+}
+
+/// A solution as CSV with a header naming each column and its unit (time,
+/// position, ENU velocity, attitude, their standard deviations, and the
+/// estimated sensor errors in deg/h and m/s^2).
+pub fn format_solution(records: &[SolutionRecord]) -> String {
+    let mut s = String::from(
+        "t_s,lat_deg,lon_deg,h_m,ve_mps,vn_mps,vu_mps,roll_deg,pitch_deg,yaw_deg,sd_e_m,sd_n_m,sd_u_m,sd_ve_mps,sd_vn_mps,sd_vu_mps,sd_phi_e_deg,sd_phi_n_deg,sd_phi_u_deg,gyro_bias_x_dph,gyro_bias_y_dph,gyro_bias_z_dph,accel_bias_x_mps2,accel_bias_y_mps2,accel_bias_z_mps2\n",
+    );
+    let dph = 180.0 / std::f64::consts::PI * 3600.0;
+    for r in records {
+        let _ = writeln!(
+            s,
+            "{:.4},{:.10},{:.10},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.3},{:.3},{:.3},{:.6},{:.6},{:.6}",
+            r.t,
+            r.lat.to_degrees(),
+            r.lon.to_degrees(),
+            r.h,
+            r.vel[0],
+            r.vel[1],
+            r.vel[2],
+            r.rpy[0].to_degrees(),
+            r.rpy[1].to_degrees(),
+            r.rpy[2].to_degrees(),
+            r.sd_pos[0],
+            r.sd_pos[1],
+            r.sd_pos[2],
+            r.sd_vel[0],
+            r.sd_vel[1],
+            r.sd_vel[2],
+            r.sd_att[0].to_degrees(),
+            r.sd_att[1].to_degrees(),
+            r.sd_att[2].to_degrees(),
+            r.gyro_bias[0] * dph,
+            r.gyro_bias[1] * dph,
+            r.gyro_bias[2] * dph,
+            r.accel_bias[0],
+            r.accel_bias[1],
+            r.accel_bias[2]
         );
     }
     s
