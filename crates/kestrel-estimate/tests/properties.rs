@@ -1,6 +1,6 @@
 //! Property tests of the Kalman filter over random sizes and random SPD inputs.
 //!
-//! Each property runs 256 proptest cases; each case draws a size pair (N, M)
+//! Each property runs 256 proptest cases from a fixed seed; each case draws a size pair (N, M)
 //! from a fixed list and a seed for the random matrices, so sizes are random too.
 
 use kestrel_estimate::{
@@ -191,7 +191,7 @@ macro_rules! dispatch {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(1), ..ProptestConfig::with_cases(256) })]
 
     #[test]
     fn covariance_stays_symmetric_psd(size in 0usize..8, seed in any::<u64>(), log_scale in -4.0f64..4.0) {

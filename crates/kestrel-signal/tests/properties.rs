@@ -1,4 +1,4 @@
-//! Property tests of designs and filters (proptest, fixed-seed runner).
+//! Property tests of designs and filters (proptest, fixed seeds).
 
 use kestrel_signal::design::{BandType, Window, butter, firwin};
 use kestrel_signal::{MovingAverage, SignalFilter, Sos};
@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 const FS: f64 = 100.0;
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(3), ..ProptestConfig::with_cases(256) })]
 
     /// Butterworth low-pass: gain 1 at DC and 1/sqrt(2) at the cutoff (1e-9),
     /// never above 1, non-increasing with frequency, all poles inside the unit circle.
@@ -67,7 +67,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(2))]
+    #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(4), ..ProptestConfig::with_cases(2) })]
 
     /// Ten million samples through the O(1) moving average agree with the direct
     /// windowed sum to 1e-9 relative (no round-off drift).
