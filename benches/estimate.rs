@@ -1,11 +1,12 @@
 //! Predict and update of the Kalman filter for N = 6, 9, 15, 18, 36, 72, 150
 //! (M = 6): nalgebra const-generic (the default backend), nalgebra dynamic
-//! (`DMatrix`, the same kernels) and faer (feature `faer`).
+//! (`DMatrix`, the same kernels), the hand-written fixed-size kernels (`Simd`)
+//! and faer (feature `faer`).
 //!
 //! Run: `cargo bench --bench estimate --features faer`.
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use kestrel::estimate::nalgebra::{DMatrix, SMatrix, SVector};
-use kestrel::estimate::{Backend, KalmanFilter, LinearMeasurement, LinearProcess, Nalgebra};
+use kestrel::estimate::{Backend, KalmanFilter, LinearMeasurement, LinearProcess, Nalgebra, Simd};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -88,6 +89,7 @@ fn bench_size<const N: usize>(c: &mut Criterion) {
     let inp = inputs::<N>();
     let mut g = c.benchmark_group("kalman");
     filter_benches(&mut g, "nalgebra", &inp, Nalgebra);
+    filter_benches(&mut g, "simd", &inp, Simd);
     // nalgebra dynamic: the dense predict kernel Phi P Phi^T + Q on DMatrix.
     let (phi, q, p) = (
         DMatrix::from_column_slice(N, N, inp.process.phi.as_slice()),

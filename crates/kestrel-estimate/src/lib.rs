@@ -32,7 +32,9 @@
 //!
 //! # Backends
 //! Covariance kernels go through [`Backend`]; [`Nalgebra`] (stack matrices) is
-//! the default and the reference.
+//! the default and the reference. [`Simd`] runs the same algorithms as
+//! hand-written fixed-size kernels (AVX2 + FMA chosen at run time); `Faer`
+//! (feature `faer`) uses faer's products.
 //!
 //! # `no_std`
 //! Build with `--no-default-features`: math then comes from `libm`.
@@ -48,6 +50,7 @@ pub mod faer_backend;
 pub mod jacobian;
 pub mod kalman;
 pub mod model;
+pub mod simd_backend;
 pub mod smoother;
 pub mod sqrt;
 pub mod ukf;
@@ -66,6 +69,7 @@ pub use model::{
     ConstantVelocity, LinearMeasurement, LinearProcess, MeasurementModel, ProcessModel,
 };
 pub use nalgebra;
+pub use simd_backend::Simd;
 pub use smoother::{RtsLog, RtsStep};
 pub use sqrt::SqrtKalmanFilter;
 pub use ukf::{UkfParams, UnscentedKalmanFilter};

@@ -1,18 +1,22 @@
-//! The faer backend against the nalgebra reference: every filter operation of
-//! the other tests (predict, Joseph and standard updates, gating, the
-//! constant-velocity model, a nonlinear model) on both, to 1e-12 relative.
-#![cfg(feature = "faer")]
+//! Every backend against the nalgebra reference: the filter operations of the
+//! other tests (predict, Joseph and standard updates, the constant-velocity
+//! model in the error-state filter, rejection of a bad update) on `Simd` and,
+//! with feature `faer`, on `Faer`, to 1e-12 relative.
 
 mod common;
 
 use common::{problem, rel_err};
 use kestrel_estimate::{
-    ConstantVelocity, CovarianceForm, ErrorStateFilter, Faer, KalmanFilter, LinearMeasurement,
-    LinearProcess,
+    Backend, ConstantVelocity, CovarianceForm, ErrorStateFilter, KalmanFilter, LinearMeasurement,
+    LinearProcess, Simd,
 };
 use nalgebra::{SMatrix, SVector};
 
-fn agree<const N: usize, const M: usize>(seed: u64, form: CovarianceForm) {
+fn agree<const N: usize, const M: usize, B: Backend<f64>>(
+    seed: u64,
+    form: CovarianceForm,
+    backend: B,
+) {
     let p = problem::<N, M>(seed, 30);
     // A contractive transition keeps P well conditioned over the run, so that
     // the comparison measures the kernels, not the amplification of round-off
@@ -24,7 +28,7 @@ fn agree<const N: usize, const M: usize>(seed: u64, form: CovarianceForm) {
     let mut a = KalmanFilter::new(p.m0, p.p0)
         .expect("valid")
         .with_covariance_form(form);
-    let mut b = KalmanFilter::with_backend(p.m0, p.p0, Faer::new())
+    let mut b = KalmanFilter::with_backend(p.m0, p.p0, backend)
         .expect("valid")
         .with_covariance_form(form);
     for z in &p.zs {
@@ -48,21 +52,21 @@ fn agree<const N: usize, const M: usize>(seed: u64, form: CovarianceForm) {
     );
 }
 
-#[test]
-fn faer_and_nalgebra_agree_on_random_linear_systems() {
+fn agree_on_random_linear_systems<B: Backend<f64>>(make: impl Fn() -> B) {
     for seed in 0..4 {
         for form in [CovarianceForm::Joseph, CovarianceForm::Standard] {
-            agree::<2, 1>(seed, form);
-            agree::<6, 3>(seed, form);
-            agree::<9, 6>(seed, form);
-            agree::<18, 6>(seed, form);
-            agree::<36, 6>(seed, form);
+            agree::<2, 1, B>(seed, form, make());
+            agree::<5, 3, B>(seed, form, make());
+            agree::<6, 3, B>(seed, form, make());
+            agree::<9, 6, B>(seed, form, make());
+            agree::<18, 6, B>(seed, form, make());
+            agree::<19, 5, B>(seed, form, make());
+            agree::<36, 6, B>(seed, form, make());
         }
     }
 }
 
-#[test]
-fn faer_and_nalgebra_agree_on_the_constant_velocity_model_and_error_state() {
+fn agree_on_the_constant_velocity_model<B: Backend<f64>>(backend: B) {
     let model = ConstantVelocity::<f64, 4>::new(0.1);
     let meas = LinearMeasurement {
         h: SMatrix::<f64, 2, 4>::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
@@ -70,7 +74,7 @@ fn faer_and_nalgebra_agree_on_the_constant_velocity_model_and_error_state() {
     };
     let p0 = SMatrix::<f64, 4, 4>::identity() * 10.0;
     let mut a = ErrorStateFilter::new(p0).expect("valid");
-    let mut b = ErrorStateFilter::with_backend(p0, Faer::new()).expect("valid");
+    let mut b = ErrorStateFilter::with_backend(p0, backend).expect("valid");
     for k in 0..50 {
         let z = SVector::<f64, 2>::new(k as f64, -0.5 * k as f64);
         a.predict(&model, 0.5).expect("finite");
@@ -82,10 +86,9 @@ fn faer_and_nalgebra_agree_on_the_constant_velocity_model_and_error_state() {
     assert!(rel_err(b.covariance().as_slice(), a.covariance().as_slice()) < 1e-12);
 }
 
-#[test]
-fn faer_rejects_what_nalgebra_rejects() {
+fn rejects_what_nalgebra_rejects<B: Backend<f64>>(backend: B) {
     let mut b =
-        KalmanFilter::with_backend(SVector::<f64, 2>::zeros(), SMatrix::identity(), Faer::new())
+        KalmanFilter::with_backend(SVector::<f64, 2>::zeros(), SMatrix::identity(), backend)
             .expect("valid");
     let bad = LinearMeasurement {
         h: SMatrix::<f64, 1, 2>::new(1.0, 0.0),
@@ -94,4 +97,34 @@ fn faer_rejects_what_nalgebra_rejects() {
     let before = *b.covariance();
     assert!(b.update(&bad, &SVector::<f64, 1>::new(1.0)).is_err());
     assert_eq!(b.covariance(), &before);
+}
+
+#[test]
+fn simd_and_nalgebra_agree() {
+    agree_on_random_linear_systems(|| Simd);
+    agree_on_the_constant_velocity_model(Simd);
+    rejects_what_nalgebra_rejects(Simd);
+}
+
+/// The f32 instantiation of the `Simd` kernels tracks the f64 reference.
+#[test]
+fn simd_f32_tracks_f64() {
+    let p = problem::<18, 6>(3, 10);
+    let phi = SMatrix::<f64, 18, 18>::identity() * 0.9
+        + (p.f - SMatrix::<f64, 18, 18>::identity()) * (0.3 / 18f64.sqrt());
+    let mut p64 = p.p0;
+    let mut p32: SMatrix<f32, 18, 18> = p.p0.cast();
+    Simd.propagate(&mut p64, &phi, &p.q);
+    Simd.propagate(&mut p32, &phi.cast(), &p.q.cast());
+    let e = rel_err(p32.cast::<f64>().as_slice(), p64.as_slice());
+    assert!(e < 1e-5, "f32 vs f64: {e:e}");
+}
+
+#[cfg(feature = "faer")]
+#[test]
+fn faer_and_nalgebra_agree() {
+    use kestrel_estimate::Faer;
+    agree_on_random_linear_systems(Faer::new);
+    agree_on_the_constant_velocity_model(Faer::new());
+    rejects_what_nalgebra_rejects(Faer::new());
 }

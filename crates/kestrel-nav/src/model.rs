@@ -306,11 +306,12 @@ impl<const N: usize> ProcessModel<f64, N> for InsErrorModel<N> {
         dt: f64,
     ) {
         // One evaluation of F for both Phi and Q; both products structured:
-        // Q = (Phi W Phi^T + W) dt / 2 is itself a propagation of W = G Qc G^T.
+        // Q = (Phi W Phi^T + W) dt / 2 is itself a propagation of the
+        // block-diagonal W = G Qc G^T.
         let (f, gqg) = self.continuous();
         let phi = self.phi_of(&f, dt);
         let mut q = gqg;
-        structured_propagate(&mut q, &phi, &gqg);
+        structured_core(&mut q, &phi, &gqg, true);
         q *= 0.5 * dt;
         let _ = backend;
         structured_propagate(p, &phi, &q);
@@ -319,58 +320,77 @@ impl<const N: usize> ProcessModel<f64, N> for InsErrorModel<N> {
 
 /// `P <- Phi P Phi^T + Q` for the INS block structure
 /// `Phi = [[Phi_11 (9 x 9), Phi_12], [0, Phi_22 diagonal]]` (both
-/// discretisations keep it: the sensor states only decay), with
-/// `P = [[A, B], [B^T, D]]`:
-/// `A' = Phi_11 A Phi_11^T + Phi_11 B Phi_12^T + (..)^T + Phi_12 D Phi_12^T`,
-/// `B' = (Phi_11 B + Phi_12 D) Phi_22`, `D' = Phi_22 D Phi_22` (element-wise
-/// `d_i d_j`). Tested equal to the dense product (`tests/error_model.rs`).
+/// discretisations keep it: the sensor states only decay). Costs
+/// `9 N^2 + 81 N` multiply-adds instead of the dense `2 N^3` (see
+/// `structured_core`); other sizes fall back to the dense product. Tested
+/// equal to the dense product (`tests/error_model.rs`).
 pub fn structured_propagate<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     phi: &SMatrix<f64, N, N>,
     q: &SMatrix<f64, N, N>,
 ) {
-    match N {
-        18 => structured_inner::<N, 9>(p, phi, q),
-        15 => structured_inner::<N, 6>(p, phi, q),
-        _ => {
-            let out = phi * *p * phi.transpose() + q;
-            *p = out;
-        }
+    if N == 18 || N == 15 {
+        let src = *p;
+        *p = *q;
+        structured_core(p, phi, &src, false);
+    } else {
+        let out = phi * *p * phi.transpose() + q;
+        *p = out;
     }
 }
 
-fn structured_inner<const N: usize, const S: usize>(
-    p: &mut SMatrix<f64, N, N>,
+/// `out <- out + Phi P Phi^T` for `N = 9 + S` with `Phi_21 = 0` and `Phi_22`
+/// diagonal, in two fixed-size products (`kestrel_estimate`'s `Simd` kernels):
+/// `T = Phi_top P` (`Phi_top` = the first 9 rows, `9 x N`), the navigation
+/// block `T Phi_top^T`, the cross block `T_{:,9+s} g_s`, the sensor block
+/// `g_r g_s P_rs` (`g` the diagonal of `Phi_22`). With `block_diagonal`, `P`
+/// is taken as `[[P_11, 0], [0, diagonal]]` (the noise `G Qc G^T`) and `T`
+/// costs one `9 x 9 x 9` product. The result is exactly symmetric when `out`
+/// and `P` are.
+fn structured_core<const N: usize>(
+    out: &mut SMatrix<f64, N, N>,
     phi: &SMatrix<f64, N, N>,
-    q: &SMatrix<f64, N, N>,
+    p: &SMatrix<f64, N, N>,
+    block_diagonal: bool,
 ) {
-    let a = p.fixed_view::<9, 9>(0, 0).into_owned();
-    let b = p.fixed_view::<9, S>(0, 9).into_owned();
-    let d = p.fixed_view::<S, S>(9, 9).into_owned();
-    let p11 = phi.fixed_view::<9, 9>(0, 0).into_owned();
-    let p12 = phi.fixed_view::<9, S>(0, 9).into_owned();
-    let g: SVector<f64, S> = SVector::from_fn(|i, _| phi[(9 + i, 9 + i)]);
-    // T = Phi_11 B + Phi_12 D (9 x S).
-    let t = p11 * b + p12 * d;
-    // A' = Phi_11 A Phi_11^T + (Phi_11 B) Phi_12^T + Phi_12 (Phi_11 B)^T + Phi_12 D Phi_12^T
-    //    = Phi_11 A Phi_11^T + T Phi_12^T + Phi_12 (Phi_11 B)^T
-    let p11b = p11 * b;
-    let a_new = p11 * a * p11.transpose() + t * p12.transpose() + p12 * p11b.transpose();
-    let mut out = *q;
-    {
-        let mut v = out.fixed_view_mut::<9, 9>(0, 0);
-        v += a_new;
+    use kestrel_estimate::simd_backend::{gemm_nn_into, gemm_nt_into};
+    let top: SMatrix<f64, 9, N> = phi.fixed_rows::<9>(0).into_owned();
+    let mut t = SMatrix::<f64, 9, N>::zeros();
+    if block_diagonal {
+        let p11: SMatrix<f64, 9, 9> = p.fixed_view::<9, 9>(0, 0).into_owned();
+        let phi11: SMatrix<f64, 9, 9> = top.fixed_columns::<9>(0).into_owned();
+        let mut t11 = SMatrix::<f64, 9, 9>::zeros();
+        gemm_nn_into(&mut t11, 1.0, &phi11, &p11);
+        t.fixed_columns_mut::<9>(0).copy_from(&t11);
+        for s in 9..N {
+            let w = p[(s, s)];
+            for i in 0..9 {
+                t[(i, s)] = top[(i, s)] * w;
+            }
+        }
+    } else {
+        gemm_nn_into(&mut t, 1.0, &top, p);
     }
-    for j in 0..S {
+    let mut nav = SMatrix::<f64, 9, 9>::zeros();
+    gemm_nt_into(&mut nav, 1.0, &t, &top);
+    for j in 0..9 {
         for i in 0..9 {
-            let v = t[(i, j)] * g[j];
-            out[(i, 9 + j)] += v;
-            out[(9 + j, i)] += v;
-        }
-        for i in 0..S {
-            out[(9 + i, 9 + j)] += g[i] * d[(i, j)] * g[j];
+            out[(i, j)] += 0.5 * (nav[(i, j)] + nav[(j, i)]);
         }
     }
-    kestrel_estimate::backend::symmetrize(&mut out);
-    *p = out;
+    for s in 9..N {
+        let gs = phi[(s, s)];
+        for i in 0..9 {
+            let v = t[(i, s)] * gs;
+            out[(i, s)] += v;
+            out[(s, i)] += v;
+        }
+        if block_diagonal {
+            out[(s, s)] += gs * gs * p[(s, s)];
+        } else {
+            for r in 9..N {
+                out[(r, s)] += (phi[(r, r)] * gs) * p[(r, s)];
+            }
+        }
+    }
 }

@@ -296,3 +296,58 @@ fn drive0708_csv_and_tags() {
         "time-tag",
     );
 }
+
+/// The solution writer's fast fixed-point formatter writes exactly what the
+/// standard formatter writes: ties, negative values rounding to zero, signed
+/// zero, huge and non-finite values, and 200,000 random values over 30 decades
+/// at every precision the writer uses.
+#[test]
+fn fixed_point_formatter_matches_std() {
+    use rand::{RngExt, SeedableRng};
+    let check = |x: f64, d: u32| {
+        let mut s = String::new();
+        kestrel_csv::push_fixed(&mut s, x, d);
+        let want = format!("{x:.prec$}", prec = d as usize);
+        assert_eq!(s, want, "x = {x:e}, decimals {d}");
+    };
+    for x in [
+        0.0,
+        -0.0,
+        0.5,
+        1.5,
+        2.5,
+        0.125,
+        -0.125,
+        0.375,
+        1e-9,
+        -1e-9,
+        -0.00001,
+        123.456,
+        9.99995,
+        -9.99995,
+        1e14,
+        1e15,
+        1e16,
+        1e300,
+        -1e300,
+        f64::NAN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::MIN_POSITIVE,
+        5e-324,
+    ] {
+        for d in [0, 1, 2, 3, 4, 5, 6, 10, 15, 16] {
+            check(x, d);
+        }
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    for _ in 0..200_000 {
+        let mag = 10f64.powf(rng.random_range(-12.0..18.0));
+        let x = if rng.random_bool(0.5) { mag } else { -mag };
+        let d = [3, 4, 5, 6, 10][rng.random_range(0..5)];
+        check(x, d);
+        // Values on a decimal grid: exact ties at d + 1 digits are common.
+        let grid = (x * 1e4).round() / 1e4 + 5e-5;
+        check(grid, 4);
+    }
+}

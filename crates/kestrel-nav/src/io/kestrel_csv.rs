@@ -244,40 +244,113 @@ pub fn format_truth(records: &[TruthRecord]) -> String {
 /// position, ENU velocity, attitude, their standard deviations, and the
 /// estimated sensor errors in deg/h and m/s^2).
 pub fn format_solution(records: &[SolutionRecord]) -> String {
-    let mut s = String::from(
+    let mut s = String::with_capacity(64 + records.len() * 224);
+    s.push_str(
         "t_s,lat_deg,lon_deg,h_m,ve_mps,vn_mps,vu_mps,roll_deg,pitch_deg,yaw_deg,sd_e_m,sd_n_m,sd_u_m,sd_ve_mps,sd_vn_mps,sd_vu_mps,sd_phi_e_deg,sd_phi_n_deg,sd_phi_u_deg,gyro_bias_x_dph,gyro_bias_y_dph,gyro_bias_z_dph,accel_bias_x_mps2,accel_bias_y_mps2,accel_bias_z_mps2\n",
     );
     let dph = 180.0 / std::f64::consts::PI * 3600.0;
     for r in records {
-        let _ = writeln!(
-            s,
-            "{:.4},{:.10},{:.10},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.3},{:.3},{:.3},{:.6},{:.6},{:.6}",
-            r.t,
-            r.lat.to_degrees(),
-            r.lon.to_degrees(),
-            r.h,
-            r.vel[0],
-            r.vel[1],
-            r.vel[2],
-            r.rpy[0].to_degrees(),
-            r.rpy[1].to_degrees(),
-            r.rpy[2].to_degrees(),
-            r.sd_pos[0],
-            r.sd_pos[1],
-            r.sd_pos[2],
-            r.sd_vel[0],
-            r.sd_vel[1],
-            r.sd_vel[2],
-            r.sd_att[0].to_degrees(),
-            r.sd_att[1].to_degrees(),
-            r.sd_att[2].to_degrees(),
-            r.gyro_bias[0] * dph,
-            r.gyro_bias[1] * dph,
-            r.gyro_bias[2] * dph,
-            r.accel_bias[0],
-            r.accel_bias[1],
-            r.accel_bias[2]
-        );
+        let fields: [(f64, u32); 25] = [
+            (r.t, 4),
+            (r.lat.to_degrees(), 10),
+            (r.lon.to_degrees(), 10),
+            (r.h, 4),
+            (r.vel[0], 4),
+            (r.vel[1], 4),
+            (r.vel[2], 4),
+            (r.rpy[0].to_degrees(), 5),
+            (r.rpy[1].to_degrees(), 5),
+            (r.rpy[2].to_degrees(), 5),
+            (r.sd_pos[0], 4),
+            (r.sd_pos[1], 4),
+            (r.sd_pos[2], 4),
+            (r.sd_vel[0], 4),
+            (r.sd_vel[1], 4),
+            (r.sd_vel[2], 4),
+            (r.sd_att[0].to_degrees(), 5),
+            (r.sd_att[1].to_degrees(), 5),
+            (r.sd_att[2].to_degrees(), 5),
+            (r.gyro_bias[0] * dph, 3),
+            (r.gyro_bias[1] * dph, 3),
+            (r.gyro_bias[2] * dph, 3),
+            (r.accel_bias[0], 6),
+            (r.accel_bias[1], 6),
+            (r.accel_bias[2], 6),
+        ];
+        for (k, (v, d)) in fields.into_iter().enumerate() {
+            if k > 0 {
+                s.push(',');
+            }
+            push_fixed(&mut s, v, d);
+        }
+        s.push('\n');
     }
     s
+}
+
+/// Append `x` with `decimals` digits after the point, byte for byte what
+/// `format!("{x:.decimals$}")` writes, at a fraction of its cost: the value is
+/// scaled to an integer and written digit by digit. Values whose scaled form
+/// is near a rounding tie, beyond `1e15`, or not finite take the standard
+/// formatter (`decimals <= 15`).
+pub fn push_fixed(s: &mut String, x: f64, decimals: u32) {
+    const POW10: [f64; 16] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+    ];
+    let d = decimals as usize;
+    let fallback = |s: &mut String| {
+        let _ = write!(s, "{x:.d$}");
+    };
+    if d >= POW10.len() || !x.is_finite() {
+        return fallback(s);
+    }
+    let scaled = x.abs() * POW10[d];
+    if !(scaled < 1e15) {
+        return fallback(s);
+    }
+    let floor = scaled.floor();
+    let frac = scaled - floor;
+    // The product is within an ulp of the exact decimal value: only a
+    // fraction near one half can round differently from the exact value.
+    if (frac - 0.5).abs() <= scaled * 4.0 * f64::EPSILON + f64::MIN_POSITIVE {
+        return fallback(s);
+    }
+    let n = if frac > 0.5 {
+        floor as u64 + 1
+    } else {
+        floor as u64
+    };
+    if x.is_sign_negative() {
+        s.push('-');
+    }
+    let p = 10u64.pow(decimals);
+    push_u64(s, n / p);
+    if d > 0 {
+        s.push('.');
+        let mut buf = [b'0'; 16];
+        let mut f = n % p;
+        for i in (0..d).rev() {
+            buf[i] = b'0' + (f % 10) as u8;
+            f /= 10;
+        }
+        for &b in &buf[..d] {
+            s.push(b as char);
+        }
+    }
+}
+
+fn push_u64(s: &mut String, mut v: u64) {
+    let mut buf = [0u8; 20];
+    let mut i = buf.len();
+    loop {
+        i -= 1;
+        buf[i] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    for &b in &buf[i..] {
+        s.push(b as char);
+    }
 }

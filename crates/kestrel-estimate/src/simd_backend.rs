@@ -1,0 +1,346 @@
+//! The `Simd` backend: the covariance kernels of [`Nalgebra`](crate::Nalgebra)
+//! written out for fixed sizes, on the filter's own column-major storage.
+//!
+//! Every product is a sequence of column updates `c_j += a_k b_kj` over whole
+//! columns: with `N` a const generic, the compiler unrolls the row loop, keeps
+//! the output column in vector registers and vectorises across rows. On
+//! `x86_64` with `std` the kernels are compiled twice, portable (SSE2) and with
+//! AVX2 + FMA, and the second is chosen at run time when the CPU has those
+//! features (a build with `-C target-feature=+avx2,+fma` or
+//! `-C target-cpu=native` that includes them uses it without a check).
+//! `no_std` and other architectures get the portable kernels.
+//!
+//! With FMA the products round once per multiply-add instead of twice: results
+//! differ from [`Nalgebra`](crate::Nalgebra) at the round-off level (tested to
+//! 1e-12 relative, `tests/backends.rs`), never in the algorithm: the Joseph
+//! form is the product `(I - K H) P (I - K H)^T + K R K^T`, as in the
+//! reference.
+//!
+//! # Symbols
+//! As in [`backend`](crate::backend): `P`, `Phi`, `Q`, `H`, `R`, `S`, `K`.
+
+use nalgebra::{RealField, SMatrix};
+
+use crate::backend::{Backend, CovarianceForm, GainUpdate, all_finite, symmetrize};
+use crate::error::{EstimateError, Quantity};
+
+/// Hand-written fixed-size kernels, vectorised across rows, AVX2 + FMA chosen
+/// at run time where available. Zero-sized: no workspace, no allocation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Simd;
+
+impl Simd {
+    /// Whether this process runs the AVX2 + FMA kernels.
+    pub fn uses_fma() -> bool {
+        fma_available()
+    }
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma")))]
+fn fma_available() -> bool {
+    std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+}
+
+#[cfg(all(target_arch = "x86_64", target_feature = "fma"))]
+fn fma_available() -> bool {
+    true
+}
+
+#[cfg(not(any(
+    all(feature = "std", target_arch = "x86_64"),
+    all(target_arch = "x86_64", target_feature = "fma")
+)))]
+fn fma_available() -> bool {
+    false
+}
+
+/// `acc + a b`, fused when `FMA`.
+#[inline(always)]
+fn madd<T: RealField + Copy, const FMA: bool>(acc: T, a: T, b: T) -> T {
+    if FMA { a.mul_add(b, acc) } else { acc + a * b }
+}
+
+/// `c <- c + alpha a b` (`a`: `R x K`, `b`: `K x C`, column-major arrays).
+#[inline(always)]
+fn gemm_nn<T: RealField + Copy, const R: usize, const K: usize, const C: usize, const FMA: bool>(
+    c: &mut [[T; R]; C],
+    alpha: T,
+    a: &[[T; R]; K],
+    b: &[[T; K]; C],
+) {
+    gemm::<T, R, K, C, FMA>(c, alpha, a, |k, j| b[j][k]);
+}
+
+/// `c <- c + alpha a b^T` (`a`: `R x K`, `b`: `C x K`).
+#[inline(always)]
+fn gemm_nt<T: RealField + Copy, const R: usize, const K: usize, const C: usize, const FMA: bool>(
+    c: &mut [[T; R]; C],
+    alpha: T,
+    a: &[[T; R]; K],
+    b: &[[T; C]; K],
+) {
+    gemm::<T, R, K, C, FMA>(c, alpha, a, |k, j| b[k][j]);
+}
+
+/// `c <- c + alpha a B` with `B(k, j) = b(k, j)`, one output column at a
+/// time with the sum over `k` split in two (even and odd terms): two
+/// independent chains of multiply-adds per row vector keep enough of them in
+/// flight to cover the FMA latency.
+#[inline(always)]
+fn gemm<T: RealField + Copy, const R: usize, const K: usize, const C: usize, const FMA: bool>(
+    c: &mut [[T; R]; C],
+    alpha: T,
+    a: &[[T; R]; K],
+    b: impl Fn(usize, usize) -> T,
+) {
+    for j in 0..C {
+        let mut even = c[j];
+        let mut odd = [T::zero(); R];
+        let mut k = 0;
+        while k + 1 < K {
+            let s0 = alpha * b(k, j);
+            let s1 = alpha * b(k + 1, j);
+            for i in 0..R {
+                even[i] = madd::<T, FMA>(even[i], a[k][i], s0);
+                odd[i] = madd::<T, FMA>(odd[i], a[k + 1][i], s1);
+            }
+            k += 2;
+        }
+        if k < K {
+            let s = alpha * b(k, j);
+            for i in 0..R {
+                even[i] = madd::<T, FMA>(even[i], a[k][i], s);
+            }
+        }
+        for i in 0..R {
+            c[j][i] = even[i] + odd[i];
+        }
+    }
+}
+
+/// `Phi P Phi^T + Q`, symmetrised.
+#[inline(always)]
+fn propagate_kernel<T: RealField + Copy, const N: usize, const FMA: bool>(
+    p: &SMatrix<T, N, N>,
+    phi: &SMatrix<T, N, N>,
+    q: &SMatrix<T, N, N>,
+) -> SMatrix<T, N, N> {
+    let mut t = SMatrix::<T, N, N>::zeros();
+    gemm_nn::<T, N, N, N, FMA>(&mut t.data.0, T::one(), &phi.data.0, &p.data.0);
+    let mut out = *q;
+    gemm_nt::<T, N, N, N, FMA>(&mut out.data.0, T::one(), &t.data.0, &phi.data.0);
+    symmetrize(&mut out);
+    out
+}
+
+/// `P H^T`, `S = H P H^T + R` (symmetrised).
+#[inline(always)]
+fn innovation_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
+    p: &SMatrix<T, N, N>,
+    h: &SMatrix<T, M, N>,
+    r: &SMatrix<T, M, M>,
+) -> (SMatrix<T, N, M>, SMatrix<T, M, M>) {
+    let mut pht = SMatrix::<T, N, M>::zeros();
+    gemm_nt::<T, N, N, M, FMA>(&mut pht.data.0, T::one(), &p.data.0, &h.data.0);
+    let mut s = *r;
+    gemm_nn::<T, M, N, M, FMA>(&mut s.data.0, T::one(), &h.data.0, &pht.data.0);
+    symmetrize(&mut s);
+    (pht, s)
+}
+
+/// Posterior covariance from the gain, symmetrised.
+#[inline(always)]
+fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
+    p: &SMatrix<T, N, N>,
+    h: &SMatrix<T, M, N>,
+    r: &SMatrix<T, M, M>,
+    gain: &SMatrix<T, N, M>,
+    pht: &SMatrix<T, N, M>,
+    form: CovarianceForm,
+) -> SMatrix<T, N, N> {
+    let mut out = match form {
+        CovarianceForm::Joseph => {
+            // A = I - K H; P+ = (A P) A^T + (K R) K^T.
+            let mut a = SMatrix::<T, N, N>::identity();
+            gemm_nn::<T, N, M, N, FMA>(&mut a.data.0, -T::one(), &gain.data.0, &h.data.0);
+            let mut ap = SMatrix::<T, N, N>::zeros();
+            gemm_nn::<T, N, N, N, FMA>(&mut ap.data.0, T::one(), &a.data.0, &p.data.0);
+            let mut kr = SMatrix::<T, N, M>::zeros();
+            gemm_nn::<T, N, M, M, FMA>(&mut kr.data.0, T::one(), &gain.data.0, &r.data.0);
+            let mut out = SMatrix::<T, N, N>::zeros();
+            gemm_nt::<T, N, N, N, FMA>(&mut out.data.0, T::one(), &ap.data.0, &a.data.0);
+            gemm_nt::<T, N, M, N, FMA>(&mut out.data.0, T::one(), &kr.data.0, &gain.data.0);
+            out
+        }
+        CovarianceForm::Standard => {
+            let mut out = *p;
+            gemm_nt::<T, N, M, N, FMA>(&mut out.data.0, -T::one(), &gain.data.0, &pht.data.0);
+            out
+        }
+    };
+    symmetrize(&mut out);
+    out
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma")))]
+mod dispatch {
+    //! The AVX2 + FMA instantiations. Each is a `#[target_feature]` function
+    //! whose body is the portable kernel inlined: calling one is sound only on
+    //! a CPU with both features, which [`super::fma_available`] checks.
+    use super::*;
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn gemm_nn<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
+        c: &mut [[T; R]; C],
+        alpha: T,
+        a: &[[T; R]; K],
+        b: &[[T; K]; C],
+    ) {
+        super::gemm_nn::<T, R, K, C, true>(c, alpha, a, b)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn gemm_nt<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
+        c: &mut [[T; R]; C],
+        alpha: T,
+        a: &[[T; R]; K],
+        b: &[[T; C]; K],
+    ) {
+        super::gemm_nt::<T, R, K, C, true>(c, alpha, a, b)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn propagate<T: RealField + Copy, const N: usize>(
+        p: &SMatrix<T, N, N>,
+        phi: &SMatrix<T, N, N>,
+        q: &SMatrix<T, N, N>,
+    ) -> SMatrix<T, N, N> {
+        propagate_kernel::<T, N, true>(p, phi, q)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn innovation<T: RealField + Copy, const N: usize, const M: usize>(
+        p: &SMatrix<T, N, N>,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+    ) -> (SMatrix<T, N, M>, SMatrix<T, M, M>) {
+        innovation_kernel::<T, N, M, true>(p, h, r)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn posterior<T: RealField + Copy, const N: usize, const M: usize>(
+        p: &SMatrix<T, N, N>,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        gain: &SMatrix<T, N, M>,
+        pht: &SMatrix<T, N, M>,
+        form: CovarianceForm,
+    ) -> SMatrix<T, N, N> {
+        posterior_kernel::<T, N, M, true>(p, h, r, gain, pht, form)
+    }
+}
+
+/// Run `$fma` when the CPU has AVX2 + FMA, `$portable` otherwise.
+macro_rules! dispatch {
+    ($fma:expr, $portable:expr) => {{
+        #[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma")))]
+        {
+            if fma_available() {
+                // SAFETY: the CPU supports AVX2 and FMA (checked at run time
+                // just above), the only requirement of the `#[target_feature]`
+                // functions in `dispatch`.
+                #[allow(unsafe_code)]
+                let out = unsafe { $fma };
+                out
+            } else {
+                $portable
+            }
+        }
+        #[cfg(not(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma"))))]
+        {
+            $portable
+        }
+    }};
+}
+
+/// The portable instantiation: FMA only where the build target has it.
+const BUILD_FMA: bool = cfg!(all(target_arch = "x86_64", target_feature = "fma"));
+
+/// `c <- c + alpha a b` for fixed-size matrices, with the kernels of this
+/// backend (AVX2 + FMA where the CPU has them). For models that write their
+/// own structured covariance propagation.
+pub fn gemm_nn_into<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
+    c: &mut SMatrix<T, R, C>,
+    alpha: T,
+    a: &SMatrix<T, R, K>,
+    b: &SMatrix<T, K, C>,
+) {
+    dispatch!(
+        dispatch::gemm_nn(&mut c.data.0, alpha, &a.data.0, &b.data.0),
+        gemm_nn::<T, R, K, C, BUILD_FMA>(&mut c.data.0, alpha, &a.data.0, &b.data.0)
+    )
+}
+
+/// `c <- c + alpha a b^T` for fixed-size matrices (see [`gemm_nn_into`]).
+pub fn gemm_nt_into<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
+    c: &mut SMatrix<T, R, C>,
+    alpha: T,
+    a: &SMatrix<T, R, K>,
+    b: &SMatrix<T, C, K>,
+) {
+    dispatch!(
+        dispatch::gemm_nt(&mut c.data.0, alpha, &a.data.0, &b.data.0),
+        gemm_nt::<T, R, K, C, BUILD_FMA>(&mut c.data.0, alpha, &a.data.0, &b.data.0)
+    )
+}
+
+impl<T: RealField + Copy> Backend<T> for Simd {
+    fn propagate<const N: usize>(
+        &mut self,
+        p: &mut SMatrix<T, N, N>,
+        phi: &SMatrix<T, N, N>,
+        q: &SMatrix<T, N, N>,
+    ) {
+        *p = dispatch!(
+            dispatch::propagate(p, phi, q),
+            propagate_kernel::<T, N, BUILD_FMA>(p, phi, q)
+        );
+    }
+
+    fn update<const N: usize, const M: usize>(
+        &mut self,
+        p: &SMatrix<T, N, N>,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        form: CovarianceForm,
+    ) -> Result<GainUpdate<T, N, M>, EstimateError> {
+        let (pht, s) = dispatch!(
+            dispatch::innovation(p, h, r),
+            innovation_kernel::<T, N, M, BUILD_FMA>(p, h, r)
+        );
+        if !all_finite(&s) {
+            return Err(EstimateError::NonFinite {
+                what: Quantity::UpdatedState,
+            });
+        }
+        let chol =
+            nalgebra::Cholesky::new(s).ok_or(EstimateError::InnovationNotPositiveDefinite)?;
+        // K^T = S^-1 (P H^T)^T, solved with the factor (M x M, small).
+        let gain: SMatrix<T, N, M> = chol.solve(&pht.transpose()).transpose();
+        let covariance = dispatch!(
+            dispatch::posterior(p, h, r, &gain, &pht, form),
+            posterior_kernel::<T, N, M, BUILD_FMA>(p, h, r, &gain, &pht, form)
+        );
+        if !all_finite(&covariance) || !all_finite(&gain) {
+            return Err(EstimateError::NonFinite {
+                what: Quantity::UpdatedState,
+            });
+        }
+        Ok(GainUpdate {
+            gain,
+            innovation_cov: s,
+            innovation_chol: chol.l(),
+            covariance,
+        })
+    }
+}
