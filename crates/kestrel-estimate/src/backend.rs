@@ -66,11 +66,14 @@ pub trait Backend<T: RealField + Copy> {
 /// Make a square matrix exactly symmetric: `A <- (A + A^T) / 2`.
 pub fn symmetrize<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>) {
     let half = T::one() / (T::one() + T::one());
+    // On the raw column-major storage (`d[j][i]` is `a(i, j)`): indices the
+    // compiler can check once, instead of per element.
+    let d = &mut a.data.0;
     for j in 0..N {
         for i in (j + 1)..N {
-            let v = (a[(i, j)] + a[(j, i)]) * half;
-            a[(i, j)] = v;
-            a[(j, i)] = v;
+            let v = (d[j][i] + d[i][j]) * half;
+            d[j][i] = v;
+            d[i][j] = v;
         }
     }
 }

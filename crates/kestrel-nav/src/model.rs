@@ -275,16 +275,28 @@ impl<const N: usize> InsErrorModel<N> {
     }
 
     fn phi_of(&self, f: &SMatrix<f64, N, N>, dt: f64) -> SMatrix<f64, N, N> {
-        let fdt = f * dt;
-        let mut phi = SMatrix::<f64, N, N>::identity() + fdt;
+        let mut phi = *f;
+        phi *= dt;
         if self.discretization == Discretization::SecondOrder {
-            phi += fdt * fdt * 0.5;
+            phi += phi * phi * 0.5;
+        }
+        for i in 0..N {
+            phi[(i, i)] += 1.0;
         }
         phi
     }
 }
 
 impl<const N: usize> ProcessModel<f64, N> for InsErrorModel<N> {
+    /// `Phi dx`; a zero error state (the closed-loop filter's, after every
+    /// injection) stays zero without building `Phi`.
+    fn propagate(&self, x: &SVector<f64, N>, dt: f64) -> SVector<f64, N> {
+        if x.iter().all(|v| *v == 0.0) {
+            return *x;
+        }
+        self.transition(x, dt) * x
+    }
+
     fn transition(&self, _x: &SVector<f64, N>, dt: f64) -> SMatrix<f64, N, N> {
         let (f, _) = self.continuous();
         self.phi_of(&f, dt)
@@ -354,18 +366,29 @@ fn structured_core<const N: usize>(
     block_diagonal: bool,
 ) {
     use kestrel_estimate::simd_backend::{gemm_nn_into, gemm_nt_into};
-    let top: SMatrix<f64, 9, N> = phi.fixed_rows::<9>(0).into_owned();
+    // Column-major raw storage: `m.data.0[j][i]` is `m(i, j)`. Plain loops on
+    // it (nalgebra's view-to-owned copies are iterator based and cost more
+    // than the products here).
+    let (ph, pp) = (&phi.data.0, &p.data.0);
+    let mut top = SMatrix::<f64, 9, N>::zeros();
+    for (tc, pc) in top.data.0.iter_mut().zip(ph.iter()) {
+        tc.copy_from_slice(&pc[..9]);
+    }
     let mut t = SMatrix::<f64, 9, N>::zeros();
     if block_diagonal {
-        let p11: SMatrix<f64, 9, 9> = p.fixed_view::<9, 9>(0, 0).into_owned();
-        let phi11: SMatrix<f64, 9, 9> = top.fixed_columns::<9>(0).into_owned();
+        let mut phi11 = SMatrix::<f64, 9, 9>::zeros();
+        let mut p11 = SMatrix::<f64, 9, 9>::zeros();
+        for j in 0..9 {
+            phi11.data.0[j] = top.data.0[j];
+            p11.data.0[j].copy_from_slice(&pp[j][..9]);
+        }
         let mut t11 = SMatrix::<f64, 9, 9>::zeros();
         gemm_nn_into(&mut t11, 1.0, &phi11, &p11);
-        t.fixed_columns_mut::<9>(0).copy_from(&t11);
+        t.data.0[..9].copy_from_slice(&t11.data.0);
         for s in 9..N {
-            let w = p[(s, s)];
+            let w = pp[s][s];
             for i in 0..9 {
-                t[(i, s)] = top[(i, s)] * w;
+                t.data.0[s][i] = top.data.0[s][i] * w;
             }
         }
     } else {
@@ -373,23 +396,25 @@ fn structured_core<const N: usize>(
     }
     let mut nav = SMatrix::<f64, 9, 9>::zeros();
     gemm_nt_into(&mut nav, 1.0, &t, &top);
+    let o = &mut out.data.0;
+    let nv = &nav.data.0;
     for j in 0..9 {
         for i in 0..9 {
-            out[(i, j)] += 0.5 * (nav[(i, j)] + nav[(j, i)]);
+            o[j][i] += 0.5 * (nv[j][i] + nv[i][j]);
         }
     }
     for s in 9..N {
-        let gs = phi[(s, s)];
+        let gs = ph[s][s];
         for i in 0..9 {
-            let v = t[(i, s)] * gs;
-            out[(i, s)] += v;
-            out[(s, i)] += v;
+            let v = t.data.0[s][i] * gs;
+            o[s][i] += v;
+            o[i][s] += v;
         }
         if block_diagonal {
-            out[(s, s)] += gs * gs * p[(s, s)];
+            o[s][s] += gs * gs * pp[s][s];
         } else {
             for r in 9..N {
-                out[(r, s)] += (phi[(r, r)] * gs) * p[(r, s)];
+                o[s][r] += (ph[r][r] * gs) * pp[s][r];
             }
         }
     }

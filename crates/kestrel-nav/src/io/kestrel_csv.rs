@@ -244,9 +244,9 @@ pub fn format_truth(records: &[TruthRecord]) -> String {
 /// position, ENU velocity, attitude, their standard deviations, and the
 /// estimated sensor errors in deg/h and m/s^2).
 pub fn format_solution(records: &[SolutionRecord]) -> String {
-    let mut s = String::with_capacity(64 + records.len() * 224);
-    s.push_str(
-        "t_s,lat_deg,lon_deg,h_m,ve_mps,vn_mps,vu_mps,roll_deg,pitch_deg,yaw_deg,sd_e_m,sd_n_m,sd_u_m,sd_ve_mps,sd_vn_mps,sd_vu_mps,sd_phi_e_deg,sd_phi_n_deg,sd_phi_u_deg,gyro_bias_x_dph,gyro_bias_y_dph,gyro_bias_z_dph,accel_bias_x_mps2,accel_bias_y_mps2,accel_bias_z_mps2\n",
+    let mut out = Vec::with_capacity(320 + records.len() * 224);
+    out.extend_from_slice(
+        b"t_s,lat_deg,lon_deg,h_m,ve_mps,vn_mps,vu_mps,roll_deg,pitch_deg,yaw_deg,sd_e_m,sd_n_m,sd_u_m,sd_ve_mps,sd_vn_mps,sd_vu_mps,sd_phi_e_deg,sd_phi_n_deg,sd_phi_u_deg,gyro_bias_x_dph,gyro_bias_y_dph,gyro_bias_z_dph,accel_bias_x_mps2,accel_bias_y_mps2,accel_bias_z_mps2\n",
     );
     let dph = 180.0 / std::f64::consts::PI * 3600.0;
     for r in records {
@@ -279,13 +279,14 @@ pub fn format_solution(records: &[SolutionRecord]) -> String {
         ];
         for (k, (v, d)) in fields.into_iter().enumerate() {
             if k > 0 {
-                s.push(',');
+                out.push(b',');
             }
-            push_fixed(&mut s, v, d);
+            write_fixed(&mut out, v, d);
         }
-        s.push('\n');
+        out.push(b'\n');
     }
-    s
+    // Only ASCII was written; the lossy conversion never replaces anything.
+    String::from_utf8(out).unwrap_or_else(|e| String::from_utf8_lossy(e.as_bytes()).into_owned())
 }
 
 /// Append `x` with `decimals` digits after the point, byte for byte what
@@ -294,63 +295,54 @@ pub fn format_solution(records: &[SolutionRecord]) -> String {
 /// is near a rounding tie, beyond `1e15`, or not finite take the standard
 /// formatter (`decimals <= 15`).
 pub fn push_fixed(s: &mut String, x: f64, decimals: u32) {
+    let mut buf = Vec::with_capacity(32);
+    write_fixed(&mut buf, x, decimals);
+    s.push_str(&String::from_utf8_lossy(&buf));
+}
+
+fn write_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
     const POW10: [f64; 16] = [
         1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
     ];
     let d = decimals as usize;
-    let fallback = |s: &mut String| {
-        let _ = write!(s, "{x:.d$}");
+    let fallback = |out: &mut Vec<u8>| {
+        out.extend_from_slice(format!("{x:.d$}").as_bytes());
     };
     if d >= POW10.len() || !x.is_finite() {
-        return fallback(s);
+        return fallback(out);
     }
     let scaled = x.abs() * POW10[d];
     if !(scaled < 1e15) {
-        return fallback(s);
+        return fallback(out);
     }
-    let floor = scaled.floor();
-    let frac = scaled - floor;
+    // Truncation is the floor here (0 <= scaled < 2^63).
+    let whole = scaled as u64;
+    let frac = scaled - whole as f64;
     // The product is within an ulp of the exact decimal value: only a
     // fraction near one half can round differently from the exact value.
     if (frac - 0.5).abs() <= scaled * 4.0 * f64::EPSILON + f64::MIN_POSITIVE {
-        return fallback(s);
+        return fallback(out);
     }
-    let n = if frac > 0.5 {
-        floor as u64 + 1
-    } else {
-        floor as u64
-    };
+    let n = if frac > 0.5 { whole + 1 } else { whole };
     if x.is_sign_negative() {
-        s.push('-');
+        out.push(b'-');
     }
-    let p = 10u64.pow(decimals);
-    push_u64(s, n / p);
-    if d > 0 {
-        s.push('.');
-        let mut buf = [b'0'; 16];
-        let mut f = n % p;
-        for i in (0..d).rev() {
-            buf[i] = b'0' + (f % 10) as u8;
-            f /= 10;
-        }
-        for &b in &buf[..d] {
-            s.push(b as char);
-        }
-    }
-}
-
-fn push_u64(s: &mut String, mut v: u64) {
-    let mut buf = [0u8; 20];
+    // Digits of n, then the point inserted `d` digits from the right, with
+    // leading zeros so that there is at least one digit before the point.
+    let mut buf = [b'0'; 24];
     let mut i = buf.len();
-    loop {
+    let mut v = n;
+    while v > 0 {
         i -= 1;
         buf[i] = b'0' + (v % 10) as u8;
         v /= 10;
-        if v == 0 {
-            break;
-        }
     }
-    for &b in &buf[i..] {
-        s.push(b as char);
+    let ndig = (buf.len() - i).max(d + 1);
+    let digits = &buf[buf.len() - ndig..];
+    let (int, fracd) = digits.split_at(ndig - d);
+    out.extend_from_slice(int);
+    if d > 0 {
+        out.push(b'.');
+        out.extend_from_slice(fracd);
     }
 }
