@@ -84,6 +84,14 @@ fn benches(c: &mut Criterion) {
                 }
             })
         });
+        // The same bank over a block of frames (states in registers).
+        group.bench_function(format!("{spec}/bank_block"), |b| {
+            b.iter_batched_ref(
+                || frames.clone(),
+                |block| bank.process_frames(black_box(block)),
+                criterion::BatchSize::LargeInput,
+            )
+        });
     }
     group.finish();
 }

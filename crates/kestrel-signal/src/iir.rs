@@ -80,7 +80,10 @@ impl<T: Real> Biquad<T> {
     #[inline(always)]
     fn step(&self, s: &mut [T; 2], x: T) -> T {
         let y = self.b0 * x + s[0];
-        s[0] = self.b1 * x - self.a1 * y + s[1];
+        // `(b1 x + s1) - a1 y`: the loop-carried chain y -> s0 -> y is one
+        // multiply, one subtraction and one addition (scipy: `b1 x - a1 y + s1`,
+        // the same to round-off).
+        s[0] = (self.b1 * x + s[1]) - self.a1 * y;
         s[1] = self.b2 * x - self.a2 * y;
         y
     }
@@ -260,6 +263,70 @@ impl<T: Real, const S: usize> SignalFilter<T> for SosFixed<T, S> {
     }
 }
 
+/// [`run_group`] compiled with AVX (256-bit vectors, no FMA: the same
+/// roundings, so the same bits) when the CPU has it, portable otherwise.
+#[inline(always)]
+fn run_group_dispatch<T: Real, const C: usize, const S: usize>(
+    sections: &[Biquad<T>],
+    state: &mut [[[T; C]; 2]],
+    frames: &mut [[T; C]],
+) {
+    #[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "avx")))]
+    if std::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU supports AVX (checked just above), the only
+        // requirement of the `#[target_feature]` function.
+        #[allow(unsafe_code)]
+        unsafe {
+            avx::run_group::<T, C, S>(sections, state, frames)
+        };
+        return;
+    }
+    run_group::<T, C, S>(sections, state, frames)
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "avx")))]
+mod avx {
+    use super::{Biquad, Real};
+
+    /// [`super::run_group`] with AVX enabled; sound to call only on a CPU
+    /// with AVX.
+    #[target_feature(enable = "avx")]
+    pub(super) fn run_group<T: Real, const C: usize, const S: usize>(
+        sections: &[Biquad<T>],
+        state: &mut [[[T; C]; 2]],
+        frames: &mut [[T; C]],
+    ) {
+        super::run_group::<T, C, S>(sections, state, frames)
+    }
+}
+
+/// `S` sections of a bank over a block of frames, states in locals.
+#[inline(always)]
+fn run_group<T: Real, const C: usize, const S: usize>(
+    sections: &[Biquad<T>],
+    state: &mut [[[T; C]; 2]],
+    frames: &mut [[T; C]],
+) {
+    let coef: [Biquad<T>; S] = core::array::from_fn(|s| sections[s].clone());
+    let mut st: [[[T; C]; 2]; S] = core::array::from_fn(|s| state[s]);
+    for f in frames.iter_mut() {
+        let mut y = *f;
+        for s in 0..S {
+            let c = &coef[s];
+            let mut out = [T::zero(); C];
+            for k in 0..C {
+                let v = c.b0 * y[k] + st[s][0][k];
+                st[s][0][k] = (c.b1 * y[k] + st[s][1][k]) - c.a1 * v;
+                st[s][1][k] = c.b2 * y[k] - c.a2 * v;
+                out[k] = v;
+            }
+            y = out;
+        }
+        *f = y;
+    }
+    state[..S].copy_from_slice(&st);
+}
+
 /// One design run over `C` channels in lockstep: shared coefficients, one
 /// state per channel and section, channels innermost so that the compiler
 /// vectorises across them (SIMD across channels, the 6-axis IMU case) while the
@@ -291,7 +358,7 @@ impl<T: Real, const C: usize> SosBank<T, C> {
             let mut out = [T::zero(); C];
             for k in 0..C {
                 let v = c.b0 * y[k] + s[0][k];
-                s[0][k] = c.b1 * y[k] - c.a1 * v + s[1][k];
+                s[0][k] = (c.b1 * y[k] + s[1][k]) - c.a1 * v;
                 s[1][k] = c.b2 * y[k] - c.a2 * v;
                 out[k] = v;
             }
@@ -300,10 +367,24 @@ impl<T: Real, const C: usize> SosBank<T, C> {
         y
     }
 
-    /// Filter frames in place.
+    /// Filter frames in place: the same result as [`process`](Self::process)
+    /// frame by frame (bit for bit), faster. The sections run in groups of up
+    /// to four with their coefficients and states in locals (registers) for
+    /// the whole block, every section of a group advancing in the same frame
+    /// loop, so that the dependency chains of the sections and channels
+    /// overlap instead of queueing.
     pub fn process_frames(&mut self, frames: &mut [[T; C]]) {
-        for f in frames {
-            *f = self.process(*f);
+        let mut start = 0;
+        while start < self.sections.len() {
+            let n = (self.sections.len() - start).min(4);
+            let (sec, st) = (&self.sections[start..], &mut self.state[start..]);
+            match n {
+                1 => run_group_dispatch::<T, C, 1>(sec, st, frames),
+                2 => run_group_dispatch::<T, C, 2>(sec, st, frames),
+                3 => run_group_dispatch::<T, C, 3>(sec, st, frames),
+                _ => run_group_dispatch::<T, C, 4>(sec, st, frames),
+            }
+            start += n;
         }
     }
 

@@ -300,3 +300,30 @@ fn sos_bank_equals_independent_channels() {
         }
     }
 }
+
+/// The bank's block path equals its per-sample path bit for bit, for every
+/// number of sections the grouping distinguishes (1 to 9: groups of four and
+/// a remainder), across several calls (state carried between blocks).
+#[test]
+fn sos_bank_block_equals_per_sample() {
+    use kestrel_signal::SosBank;
+    for order in 1..=18 {
+        let d = butter(order, &[7.0], BandType::Lowpass, FS).expect("design");
+        let proto: Sos<f64> = d.into_filter();
+        let mut a = SosBank::<f64, 6>::new(proto.sections()).expect("bank");
+        let mut b = a.clone();
+        let x0 = [0.1, -0.2, 9.81, 0.0, 1.0, -3.0];
+        a.settle(x0);
+        b.settle(x0);
+        let sig: Vec<[f64; 6]> = (0..300)
+            .map(|k| std::array::from_fn(|c| ((k * (c + 2)) as f64 * 0.29).sin() + x0[c]))
+            .collect();
+        let want: Vec<[f64; 6]> = sig.iter().map(|f| a.process(*f)).collect();
+        let mut got = sig.clone();
+        let (first, rest) = got.split_at_mut(77);
+        b.process_frames(first);
+        b.process_frames(rest);
+        assert_eq!(got, want, "order {order}");
+        assert_eq!(a, b, "order {order}: final states");
+    }
+}
