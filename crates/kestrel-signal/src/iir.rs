@@ -307,7 +307,7 @@ fn run_group<T: Real, const C: usize, const S: usize>(
     state: &mut [[[T; C]; 2]],
     frames: &mut [[T; C]],
 ) {
-    let coef: [Biquad<T>; S] = core::array::from_fn(|s| sections[s].clone());
+    let coef: [Biquad<T>; S] = core::array::from_fn(|s| sections[s]);
     let mut st: [[[T; C]; 2]; S] = core::array::from_fn(|s| state[s]);
     for f in frames.iter_mut() {
         let mut y = *f;
