@@ -82,10 +82,12 @@ fn gemm_nt<T: RealField + Copy, const R: usize, const K: usize, const C: usize, 
     gemm::<T, R, K, C, FMA>(c, alpha, a, |k, j| b[k][j]);
 }
 
-/// `c <- c + alpha a B` with `B(k, j) = b(k, j)`, one output column at a
-/// time with the sum over `k` split in two (even and odd terms): two
-/// independent chains of multiply-adds per row vector keep enough of them in
-/// flight to cover the FMA latency.
+/// `c <- c + alpha a B` with `B(k, j) = b(k, j)`. Output columns go in
+/// pairs `(j, j + C/2)`: two independent chains of multiply-adds per row
+/// vector (enough in flight to cover the FMA latency) sharing the loads of
+/// `a`'s columns. The pair is not adjacent in memory, so the vectoriser keeps
+/// each column's rows aligned with `a`'s instead of fusing the two columns
+/// into one misaligned run.
 #[inline(always)]
 fn gemm<T: RealField + Copy, const R: usize, const K: usize, const C: usize, const FMA: bool>(
     c: &mut [[T; R]; C],
@@ -93,7 +95,24 @@ fn gemm<T: RealField + Copy, const R: usize, const K: usize, const C: usize, con
     a: &[[T; R]; K],
     b: impl Fn(usize, usize) -> T,
 ) {
-    for j in 0..C {
+    let half = C / 2;
+    for j in 0..half {
+        let (j0, j1) = (j, j + half);
+        let mut acc0 = c[j0];
+        let mut acc1 = c[j1];
+        for k in 0..K {
+            let s0 = alpha * b(k, j0);
+            let s1 = alpha * b(k, j1);
+            for i in 0..R {
+                acc0[i] = madd::<T, FMA>(acc0[i], a[k][i], s0);
+                acc1[i] = madd::<T, FMA>(acc1[i], a[k][i], s1);
+            }
+        }
+        c[j0] = acc0;
+        c[j1] = acc1;
+    }
+    if C % 2 == 1 {
+        let j = C - 1;
         let mut even = c[j];
         let mut odd = [T::zero(); R];
         let mut k = 0;
