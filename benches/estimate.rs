@@ -141,6 +141,13 @@ fn bench_ins(c: &mut Criterion) {
             criterion::BatchSize::SmallInput,
         )
     });
+    g.bench_function("simd_dense_kernel", |b| {
+        b.iter_batched_ref(
+            || p0,
+            |p| Simd.propagate(p, black_box(&phi), black_box(&q)),
+            criterion::BatchSize::SmallInput,
+        )
+    });
     g.bench_function("structured_kernel", |b| {
         b.iter_batched_ref(
             || p0,

@@ -20,12 +20,21 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("pipeline");
     g.sample_size(10);
     g.throughput(Throughput::Elements(n));
-    for spec in ["none", "butter:2:10"] {
-        g.bench_function(format!("drive0708_end_to_end/{spec}"), |b| {
+    // Covariance propagated at every IMU epoch (as KF-GINS does), and every
+    // 4th (25 Hz, 6x the GNSS rate: the drive's protocol errors are the same
+    // to the millimetre, docs/performance.md).
+    for (spec, every) in [("none", 1), ("butter:2:10", 1), ("none", 4)] {
+        let name = if every == 1 {
+            format!("drive0708_end_to_end/{spec}")
+        } else {
+            format!("drive0708_end_to_end/{spec}_cov_every_{every}")
+        };
+        g.bench_function(name, |b| {
             b.iter(|| {
                 let (imu, fixes) = drive0708::read_recording(&dir).expect("data");
                 let cfg = IntegratorConfig {
                     prefilter: PrefilterSpec::parse(spec).expect("spec"),
+                    propagate_every: every,
                     ..drive0708::recommended_config()
                 };
                 let sol = run(&imu.samples, &fixes, &cfg).expect("runs");

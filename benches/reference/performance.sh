@@ -1,12 +1,22 @@
 #!/usr/bin/env bash
-# Regenerate docs/performance.md: all criterion targets, the Python references
-# (scipy sosfilt, filterpy), then the tables. Run from the repository root:
+# Regenerate docs/performance.md: all criterion targets (portable build), the
+# headline benchmarks again in a `-C target-cpu=native` build (its own target
+# directory), the Python references (scipy sosfilt, filterpy), then the
+# tables. Run from the repository root (about 20 minutes on 2 cores):
 #   bash benches/reference/performance.sh
+# Set SKIP_NATIVE=1 to leave the native build out.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 cargo bench --features faer --bench estimate -- --warm-up-time 1 --measurement-time 3
 cargo bench --bench signal -- --warm-up-time 1 --measurement-time 2
 cargo bench --bench pipeline
+if [ -z "${SKIP_NATIVE:-}" ]; then
+  export CARGO_TARGET_DIR=target/native RUSTFLAGS="-C target-cpu=native"
+  cargo bench --features faer --bench estimate -- --warm-up-time 1 --measurement-time 3 'kalman/.*/18$|ins18'
+  cargo bench --bench signal -- --warm-up-time 1 --measurement-time 2 'butter:4:10/bank'
+  cargo bench --bench pipeline -- 'drive0708_end_to_end/none'
+  unset CARGO_TARGET_DIR RUSTFLAGS
+fi
 python3 benches/reference/measure.py > target/criterion/reference.json
 python3 benches/reference/tables.py > docs/performance.md
 echo "wrote docs/performance.md"
