@@ -69,18 +69,24 @@ for n in NS:
         "predict_update/nalgebra", "predict_update/simd", "predict_update/faer")}
     best = min(x for k, x in v.items() if k.startswith("predict/") and x)
     gf = flops_predict(n) / (best * 1e-9) / 1e9
-    if cross is None and v["predict/faer"] and v["predict/nalgebra"] and v["predict/faer"] < v["predict/nalgebra"]:
-        cross = n
     f = lambda x: f"{x/1000:.3f}" if x else "-"
     rows.append((n, v))
     print(f"| {n} | {f(v['predict/nalgebra'])} | {f(v['predict/nalgebra-dynamic'])} | {f(v['predict/simd'])} | {f(v['predict/faer'])} | {gf:.1f} | {100*gf*1e9/ROOFLINE:.1f} % | "
           f"{f(v['update/nalgebra'])} | {f(v['update/simd'])} | {f(v['update/faer'])} | {f(v['predict_update/nalgebra'])} | {f(v['predict_update/simd'])} | {f(v['predict_update/faer'])} |")
-print(f"\nfaer overtakes the const-generic nalgebra predict from N = {cross}." if cross else "\nfaer does not overtake nalgebra's predict in this range.")
-for n, v in rows:
-    pf, ps = v["predict/faer"], v["predict/simd"]
-    if pf and ps and pf < ps:
-        print(f"faer overtakes the `Simd` kernels from N = {n} (the fixed-size kernels keep whole columns in registers; beyond a few dozen rows they spill and faer's blocking wins).")
+for i, (n, v) in enumerate(rows):
+    if all(w["predict/faer"] and w["predict/nalgebra"] and w["predict/faer"] < w["predict/nalgebra"] for _, w in rows[i:]):
+        cross = n
         break
+print(f"\nfaer's predict is faster than the const-generic nalgebra one from N = {cross} on." if cross else "\nfaer does not overtake nalgebra's predict in this range.")
+# Crossover: the smallest N from which faer's predict stays faster for every larger N measured.
+sx = None
+for i, (n, v) in enumerate(rows):
+    if all(w["predict/faer"] and w["predict/simd"] and w["predict/faer"] < w["predict/simd"] for _, w in rows[i:]):
+        sx = n
+        break
+if sx:
+    print(f"faer's predict is faster than the `Simd` kernels from N = {sx} on (the fixed-size kernels keep whole columns in registers; "
+          "at a few dozen rows they spill, and faer's cache blocking wins).")
 v18 = dict(rows)[18]
 pu18 = {k.split("/")[1]: x for k, x in v18.items() if k.startswith("predict_update/") and x}
 best18_name, best18 = min(pu18.items(), key=lambda kv: kv[1])
@@ -131,7 +137,9 @@ if os.path.exists(pb):
 
 if os.path.exists(NATIVE):
     print("\n## Native build (`RUSTFLAGS=\"-C target-cpu=native\"`, headline benchmarks)\n")
-    print("Everything compiled for this CPU (AVX-512, FMA): nalgebra's products vectorise, the run-time dispatch is compiled out.\n")
+    print("Everything compiled for this CPU (AVX-512, FMA): nalgebra's products vectorise, the run-time dispatch is compiled out. "
+          "It buys little or nothing here: the portable build already runs the hot kernels with AVX2 + FMA, and the 2-core machine's run-to-run noise "
+          "(10-20 % between runs of the pipeline) is of the size of the differences.\n")
     print("| benchmark | portable | native |")
     print("|---|---|---|")
     for label, parts, unit in (
@@ -143,7 +151,7 @@ if os.path.exists(NATIVE):
         ("predict+update faer, N = 18 (us)", ("kalman", "predict_update_faer", "18"), 1e3),
         ("INS structured kernel (us)", ("ins18_covariance", "structured_kernel"), 1e3),
         ("INS model propagate_covariance (us)", ("ins18_covariance", "model_propagate_covariance_with_phi_q"), 1e3),
-        ("butter:4:10 bank per block (M samples/s)", ("prefilter_6ch", "butter_4_10_bank_block"), None),
+        ("butter:4:10 bank per block (M samples/s; AVX-512 build, 6 lanes of 8)", ("prefilter_6ch", "butter_4_10_bank_block"), None),
         ("drive0708 end to end, none (us/epoch)", ("pipeline", "drive0708_end_to_end_none"), 53720e3),
         ("drive0708 end to end, cov every 4 (us/epoch)", ("pipeline", "drive0708_end_to_end_none_cov_every_4"), 53720e3),
     ):
