@@ -21,8 +21,8 @@ fn benches(c: &mut Criterion) {
     g.sample_size(10);
     g.throughput(Throughput::Elements(n));
     // Covariance propagated at every IMU epoch (as KF-GINS does), and every
-    // 4th (25 Hz, 6x the GNSS rate: the drive's protocol errors are the same
-    // to the millimetre, docs/performance.md).
+    // 4th (25 Hz, 6x the GNSS rate: all-RTK and paper-protocol errors the
+    // same to the millimetre, outage drift 6.71 vs 6.74 m; docs/performance.md).
     for (spec, every) in [("none", 1), ("butter:2:10", 1), ("none", 4)] {
         let name = if every == 1 {
             format!("drive0708_end_to_end/{spec}")

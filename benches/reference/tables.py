@@ -122,8 +122,8 @@ if os.path.exists(base_ins):
             print(f"| `{k}` | {m/1000:.2f} |")
 print("\n## Pipeline\n")
 print("drive_0708: 53,720 IMU epochs (parse the csv, .tag and .pos files, prefilter, mechanize, filter, format the solution CSV); "
-      "`_cov_every_4`: the covariance propagated every 4th IMU epoch (25 Hz), which leaves the drive's figures unchanged to the millimetre "
-      "(all-RTK 0.0082/0.0077/0.0120 m, paper protocol 2.465/2.003/1.322 m, outage drift 6.71 vs 6.74 m; every 10th: 6.83 m).\n")
+      "`_cov_every_4`: the covariance propagated every 4th IMU epoch (25 Hz), which leaves the all-RTK and paper-protocol figures unchanged to the millimetre "
+      "(0.0082/0.0077/0.0120 m and 2.465/2.003/1.322 m) and moves the outage drift from 6.74 to 6.71 m (every 10th epoch: 6.83 m).\n")
 print("| benchmark | median (ms) | per IMU epoch (us) |")
 print("|---|---|---|")
 pb = os.path.join(ROOT, "pipeline")
@@ -170,8 +170,10 @@ bp = min(p18.values())
 print(f"- 18-state predict, target <= 0.5 us (2x the 0.24 us roofline time of the dense 23.7k-flop predict): best dense filter predict {bp/1000:.2f} us "
       f"(`{min(p18, key=p18.get).split('/')[1]}`, {verdict(bp <= 500)})"
       + (f"; the INS model's structured kernel {s18/1000:.2f} us ({verdict(s18 <= 500)}), which needs 9 N^2 + 81 N multiply-adds instead of 2 N^3" if s18 else "")
-      + ". The dense kernels run at about half the FMA peak: an 18-row column is 4.5 AVX2 vectors, the products are too short to hide the loads, "
-      "and the filter call adds the model's Phi and Q copies, the finiteness checks and a symmetrisation (about 0.1 us each).")
+      + (lambda k: f". The bare `Simd` kernel (`simd_dense_kernel`) takes {k/1000:.2f} us = {flops_predict(18) / k:.0f} GFLOP/s, "
+         f"{100 * flops_predict(18) / k / 56:.0f} % of this core's FMA peak (about 56 GFLOP/s: 3.5 GHz x 2 x 256-bit FMA; Zen 4 runs AVX-512 as two 256-bit halves, "
+         "so the issue's 100 GFLOP/s is not reachable); the filter call adds the rest: the model's Phi and Q copies, Phi x, the finiteness checks and a second symmetrisation "
+         "(84-100 ns measured)" if k else "")(median_at(ROOT, "ins18_covariance", "simd_dense_kernel")) + ".")
 if ref.get("filterpy_18_predict_update_us"):
     ratio = ref["filterpy_18_predict_update_us"] / (best18 / 1000)
     print(f"- 18-state predict + update, target >= 15x filterpy: {ratio:.1f}x with `{best18_name}` ({verdict(ratio >= 15)}). "
@@ -193,7 +195,7 @@ if e2e:
             f"{per:.2f} us = {24 / per:.1f}x ({verdict(per <= 2.4)})")
     if e2e4:
         per4 = e2e4 / 1e3 / 53720
-        line += f"; covariance every 4th epoch, same accuracy, {per4:.2f} us = {24 / per4:.1f}x ({verdict(per4 <= 2.4)})"
+        line += f"; covariance every 4th epoch (same all-RTK and paper-protocol errors), {per4:.2f} us = {24 / per4:.1f}x ({verdict(per4 <= 2.4)})"
     mp = median_at(ROOT, "ins18_covariance", "model_propagate_covariance_with_phi_q")
     if mp:
         line += f". Per covariance epoch the model's F, Phi and Q and the structured products cost {mp/1000:.2f} us"
