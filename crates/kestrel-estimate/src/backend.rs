@@ -113,15 +113,7 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
         let pht: SMatrix<T, N, M> = p * h.transpose();
         let mut s: SMatrix<T, M, M> = h * pht + r;
         symmetrize(&mut s);
-        if !all_finite(&s) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::UpdatedState,
-            });
-        }
-        let chol =
-            nalgebra::Cholesky::new(s).ok_or(EstimateError::InnovationNotPositiveDefinite)?;
-        // K^T = S^-1 (P H^T)^T, solved with the factor instead of an inverse.
-        let gain: SMatrix<T, N, M> = chol.solve(&pht.transpose()).transpose();
+        let (chol, gain) = gain_from(&pht, &s)?;
         let mut covariance = match form {
             CovarianceForm::Joseph => {
                 let a = SMatrix::<T, N, N>::identity() - gain * h;
@@ -131,16 +123,44 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
             CovarianceForm::Standard => p - gain * pht.transpose(),
         };
         symmetrize(&mut covariance);
-        if !all_finite(&covariance) || !all_finite(&gain) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::UpdatedState,
-            });
-        }
-        Ok(GainUpdate {
-            gain,
-            innovation_cov: s,
-            innovation_chol: chol.l(),
-            covariance,
-        })
+        finish_update(gain, s, &chol, covariance)
     }
+}
+
+/// The gain from `P H^T` and the (symmetrised) `S`, with the factor of `S`:
+/// `S` must be finite and positive definite; `K^T = S^-1 (P H^T)^T` is solved
+/// with the factor instead of an inverse. Shared by the backends.
+pub(crate) fn gain_from<T: RealField + Copy, const N: usize, const M: usize>(
+    pht: &SMatrix<T, N, M>,
+    s: &SMatrix<T, M, M>,
+) -> Result<(nalgebra::Cholesky<T, nalgebra::Const<M>>, SMatrix<T, N, M>), EstimateError> {
+    if !all_finite(s) {
+        return Err(EstimateError::NonFinite {
+            what: Quantity::UpdatedState,
+        });
+    }
+    let chol = nalgebra::Cholesky::new(*s).ok_or(EstimateError::InnovationNotPositiveDefinite)?;
+    let gain = chol.solve(&pht.transpose()).transpose();
+    Ok((chol, gain))
+}
+
+/// Check the gain and the (symmetrised) posterior for finiteness and
+/// assemble the result. Shared by the backends.
+pub(crate) fn finish_update<T: RealField + Copy, const N: usize, const M: usize>(
+    gain: SMatrix<T, N, M>,
+    s: SMatrix<T, M, M>,
+    chol: &nalgebra::Cholesky<T, nalgebra::Const<M>>,
+    covariance: SMatrix<T, N, N>,
+) -> Result<GainUpdate<T, N, M>, EstimateError> {
+    if !all_finite(&covariance) || !all_finite(&gain) {
+        return Err(EstimateError::NonFinite {
+            what: Quantity::UpdatedState,
+        });
+    }
+    Ok(GainUpdate {
+        gain,
+        innovation_cov: s,
+        innovation_chol: chol.l(),
+        covariance,
+    })
 }

@@ -15,8 +15,8 @@ use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::SMatrix;
 
-use crate::backend::{Backend, CovarianceForm, GainUpdate, all_finite, symmetrize};
-use crate::error::{EstimateError, Quantity};
+use crate::backend::{Backend, CovarianceForm, GainUpdate, finish_update, gain_from, symmetrize};
+use crate::error::EstimateError;
 
 /// The faer backend with its reusable workspace.
 #[derive(Debug, Clone, Default)]
@@ -104,14 +104,7 @@ impl Backend<f64> for Faer {
             Par::Seq,
         );
         symmetrize(&mut s);
-        if !all_finite(&s) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::UpdatedState,
-            });
-        }
-        let chol =
-            nalgebra::Cholesky::new(s).ok_or(EstimateError::InnovationNotPositiveDefinite)?;
-        let gain: SMatrix<f64, N, M> = chol.solve(&pht.transpose()).transpose();
+        let (chol, gain) = gain_from(&pht, &s)?;
         let mut covariance = *p;
         match form {
             CovarianceForm::Joseph => {
@@ -174,16 +167,6 @@ impl Backend<f64> for Faer {
             }
         }
         symmetrize(&mut covariance);
-        if !all_finite(&covariance) || !all_finite(&gain) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::UpdatedState,
-            });
-        }
-        Ok(GainUpdate {
-            gain,
-            innovation_cov: s,
-            innovation_chol: chol.l(),
-            covariance,
-        })
+        finish_update(gain, s, &chol, covariance)
     }
 }

@@ -21,8 +21,8 @@
 
 use nalgebra::{RealField, SMatrix};
 
-use crate::backend::{Backend, CovarianceForm, GainUpdate, all_finite, symmetrize};
-use crate::error::{EstimateError, Quantity};
+use crate::backend::{Backend, CovarianceForm, GainUpdate, finish_update, gain_from, symmetrize};
+use crate::error::EstimateError;
 
 /// Hand-written fixed-size kernels, vectorised across rows, AVX2 + FMA chosen
 /// at run time where available. Zero-sized: no workspace, no allocation.
@@ -337,29 +337,12 @@ impl<T: RealField + Copy> Backend<T> for Simd {
             dispatch::innovation(p, h, r),
             innovation_kernel::<T, N, M, BUILD_FMA>(p, h, r)
         );
-        if !all_finite(&s) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::UpdatedState,
-            });
-        }
-        let chol =
-            nalgebra::Cholesky::new(s).ok_or(EstimateError::InnovationNotPositiveDefinite)?;
-        // K^T = S^-1 (P H^T)^T, solved with the factor (M x M, small).
-        let gain: SMatrix<T, N, M> = chol.solve(&pht.transpose()).transpose();
+        // The M x M factorisation and solve are small: nalgebra's, shared.
+        let (chol, gain) = gain_from(&pht, &s)?;
         let covariance = dispatch!(
             dispatch::posterior(p, h, r, &gain, &pht, form),
             posterior_kernel::<T, N, M, BUILD_FMA>(p, h, r, &gain, &pht, form)
         );
-        if !all_finite(&covariance) || !all_finite(&gain) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::UpdatedState,
-            });
-        }
-        Ok(GainUpdate {
-            gain,
-            innovation_cov: s,
-            innovation_chol: chol.l(),
-            covariance,
-        })
+        finish_update(gain, s, &chol, covariance)
     }
 }
