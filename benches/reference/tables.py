@@ -18,17 +18,16 @@ def median_ns(path):
 def find(group, name):
     # criterion stores BenchmarkId("predict/faer", 18) as predict_faer/18
     func, param = name.rsplit("/", 1)
-    base = os.path.join(ROOT, group, func.replace("/", "_"), param)
-    return median_ns(base) if os.path.exists(os.path.join(base, "new")) else None
+    return median_at(ROOT, group, func.replace("/", "_"), param)
+
+
+def median_at(root, *parts):
+    p = os.path.join(root, *parts)
+    return median_ns(p) if os.path.exists(os.path.join(p, "new")) else None
 
 
 def flops_predict(n):
     return 4 * n**3  # two N x N x N products
-
-
-def flops_update(n, m=6):
-    # P H^T, H (P H^T), solve, A = I - K H, A P, (A P) A^T, K R, (K R) K^T
-    return 2 * n * n * m + 2 * n * m * m + 2 * n * m * m + 2 * n * n * m + 4 * n**3 + 2 * n * m * m + 2 * n * n * m
 
 
 cpu = platform.processor() or platform.machine()
@@ -41,11 +40,6 @@ if os.path.exists(os.path.join(ROOT, "reference.json")):
     ref = json.load(open(os.path.join(ROOT, "reference.json")))
 
 NATIVE = "target/native/criterion"
-
-
-def median_at(root, *parts):
-    p = os.path.join(root, *parts)
-    return median_ns(p) if os.path.exists(os.path.join(p, "new")) else None
 
 
 print("# Performance\n")
@@ -238,7 +232,7 @@ series = []
 for label, key, col in (("predict nalgebra (const)", "predict/nalgebra", "#1f77b4"), ("predict nalgebra (dynamic)", "predict/nalgebra-dynamic", "#2ca02c"),
                         ("predict simd", "predict/simd", "#9467bd"), ("predict faer", "predict/faer", "#d62728"),
                         ("update nalgebra (const)", "update/nalgebra", "#9ecae1"), ("update simd", "update/simd", "#c5b0d5"), ("update faer", "update/faer", "#ff9896")):
-    pts = [(n, find("kalman", f"{key}/{n}") / 1000) for n in (6, 9, 15, 18, 36, 72, 150) if find("kalman", f"{key}/{n}")]
+    pts = [(n, find("kalman", f"{key}/{n}") / 1000) for n in NS if find("kalman", f"{key}/{n}")]
     series.append((label, col, pts))
 os.makedirs("docs/figures", exist_ok=True)
 svg_plot("docs/figures/time_vs_n.svg", series, "Kalman predict and update against N, per backend")
