@@ -82,7 +82,16 @@ pub fn symmetrize<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>)
 pub fn all_finite<T: RealField + Copy, const R: usize, const C: usize>(
     a: &SMatrix<T, R, C>,
 ) -> bool {
-    a.iter().all(|v| v.is_finite())
+    // `v * 0` is zero for finite `v` and NaN for infinities and NaN; summed
+    // per row over the columns (lane-wise, no reassociation), the check
+    // vectorises instead of branching on every entry.
+    let mut acc = [T::zero(); R];
+    for col in &a.data.0 {
+        for (s, v) in acc.iter_mut().zip(col) {
+            *s += *v * T::zero();
+        }
+    }
+    acc.iter().all(|s| *s == T::zero())
 }
 
 /// The default backend: nalgebra's stack-allocated const-generic matrices.
@@ -123,25 +132,32 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
             CovarianceForm::Standard => p - gain * pht.transpose(),
         };
         symmetrize(&mut covariance);
-        finish_update(gain, s, &chol, covariance)
+        finish_update(gain, s, chol, covariance)
     }
 }
 
-/// The gain from `P H^T` and the (symmetrised) `S`, with the factor of `S`:
-/// `S` must be finite and positive definite; `K^T = S^-1 (P H^T)^T` is solved
-/// with the factor instead of an inverse. Shared by the backends.
-pub(crate) fn gain_from<T: RealField + Copy, const N: usize, const M: usize>(
-    pht: &SMatrix<T, N, M>,
+/// The Cholesky factor of the (symmetrised) `S`, which must be finite and
+/// positive definite. Shared by the backends.
+pub(crate) fn factor<T: RealField + Copy, const M: usize>(
     s: &SMatrix<T, M, M>,
-) -> Result<(nalgebra::Cholesky<T, nalgebra::Const<M>>, SMatrix<T, N, M>), EstimateError> {
+) -> Result<nalgebra::Cholesky<T, nalgebra::Const<M>>, EstimateError> {
     if !all_finite(s) {
         return Err(EstimateError::NonFinite {
             what: Quantity::UpdatedState,
         });
     }
-    let chol = nalgebra::Cholesky::new(*s).ok_or(EstimateError::InnovationNotPositiveDefinite)?;
+    nalgebra::Cholesky::new(*s).ok_or(EstimateError::InnovationNotPositiveDefinite)
+}
+
+/// The gain from `P H^T` and `S`, with the factor of `S` ([`factor`]):
+/// `K^T = S^-1 (P H^T)^T` is solved with the factor instead of an inverse.
+pub(crate) fn gain_from<T: RealField + Copy, const N: usize, const M: usize>(
+    pht: &SMatrix<T, N, M>,
+    s: &SMatrix<T, M, M>,
+) -> Result<(SMatrix<T, M, M>, SMatrix<T, N, M>), EstimateError> {
+    let chol = factor(s)?;
     let gain = chol.solve(&pht.transpose()).transpose();
-    Ok((chol, gain))
+    Ok((chol.l(), gain))
 }
 
 /// Check the gain and the (symmetrised) posterior for finiteness and
@@ -149,7 +165,7 @@ pub(crate) fn gain_from<T: RealField + Copy, const N: usize, const M: usize>(
 pub(crate) fn finish_update<T: RealField + Copy, const N: usize, const M: usize>(
     gain: SMatrix<T, N, M>,
     s: SMatrix<T, M, M>,
-    chol: &nalgebra::Cholesky<T, nalgebra::Const<M>>,
+    chol: SMatrix<T, M, M>,
     covariance: SMatrix<T, N, N>,
 ) -> Result<GainUpdate<T, N, M>, EstimateError> {
     if !all_finite(&covariance) || !all_finite(&gain) {
@@ -160,7 +176,7 @@ pub(crate) fn finish_update<T: RealField + Copy, const N: usize, const M: usize>
     Ok(GainUpdate {
         gain,
         innovation_cov: s,
-        innovation_chol: chol.l(),
+        innovation_chol: chol,
         covariance,
     })
 }

@@ -167,6 +167,6 @@ impl Backend<f64> for Faer {
             }
         }
         symmetrize(&mut covariance);
-        finish_update(gain, s, &chol, covariance)
+        finish_update(gain, s, chol, covariance)
     }
 }

@@ -88,6 +88,19 @@ impl<T: RealField + Copy, const N: usize> ProcessModel<T, N> for LinearProcess<T
     fn noise(&self, _x: &SVector<T, N>, _dt: T) -> SMatrix<T, N, N> {
         self.q
     }
+    fn propagate(&self, x: &SVector<T, N>, _dt: T) -> SVector<T, N> {
+        self.phi * x
+    }
+    /// The backend's kernel on the model's own `Phi` and `Q` (no copies).
+    fn propagate_covariance<B: Backend<T>>(
+        &self,
+        backend: &mut B,
+        p: &mut SMatrix<T, N, N>,
+        _x: &SVector<T, N>,
+        _dt: T,
+    ) {
+        backend.propagate(p, &self.phi, &self.q);
+    }
 }
 
 /// A linear measurement `z = H x + v`, `v ~ N(0, R)`.

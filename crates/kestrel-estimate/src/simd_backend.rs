@@ -21,7 +21,7 @@
 
 use nalgebra::{RealField, SMatrix};
 
-use crate::backend::{Backend, CovarianceForm, GainUpdate, finish_update, gain_from, symmetrize};
+use crate::backend::{Backend, CovarianceForm, GainUpdate, factor, finish_update, symmetrize};
 use crate::error::EstimateError;
 
 /// Hand-written fixed-size kernels, vectorised across rows, AVX2 + FMA chosen
@@ -140,16 +140,16 @@ fn gemm<T: RealField + Copy, const R: usize, const K: usize, const C: usize, con
 /// `Phi P Phi^T + Q`, symmetrised.
 #[inline(always)]
 fn propagate_kernel<T: RealField + Copy, const N: usize, const FMA: bool>(
-    p: &SMatrix<T, N, N>,
+    p: &mut SMatrix<T, N, N>,
     phi: &SMatrix<T, N, N>,
     q: &SMatrix<T, N, N>,
-) -> SMatrix<T, N, N> {
+) {
+    // T = Phi P reads P once; P is then overwritten in place (no copies out).
     let mut t = SMatrix::<T, N, N>::zeros();
     gemm_nn::<T, N, N, N, FMA>(&mut t.data.0, T::one(), &phi.data.0, &p.data.0);
-    let mut out = *q;
-    gemm_nt::<T, N, N, N, FMA>(&mut out.data.0, T::one(), &t.data.0, &phi.data.0);
-    symmetrize(&mut out);
-    out
+    *p = *q;
+    gemm_nt::<T, N, N, N, FMA>(&mut p.data.0, T::one(), &t.data.0, &phi.data.0);
+    symmetrize(p);
 }
 
 /// `P H^T`, `S = H P H^T + R` (symmetrised).
@@ -165,6 +165,51 @@ fn innovation_kernel<T: RealField + Copy, const N: usize, const M: usize, const 
     gemm_nn::<T, M, N, M, FMA>(&mut s.data.0, T::one(), &h.data.0, &pht.data.0);
     symmetrize(&mut s);
     (pht, s)
+}
+
+/// `K = (P H^T) S^-1` with `S = L L^T`: `W L^T = P H^T` forward over the
+/// columns of `W`, then `K L = W` backward over the columns of `K`; every
+/// step is a whole-column multiply-add (Golub & Van Loan, *Matrix
+/// Computations*, 3.1, column-oriented triangular solves).
+#[inline(always)]
+fn gain_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
+    pht: &SMatrix<T, N, M>,
+    l: &SMatrix<T, M, M>,
+) -> SMatrix<T, N, M> {
+    let (u, l) = (&pht.data.0, &l.data.0);
+    // l[k][j] is L(j, k).
+    let mut w = [[T::zero(); N]; M];
+    for j in 0..M {
+        let mut col = u[j];
+        for k in 0..j {
+            let c = -l[k][j];
+            for i in 0..N {
+                col[i] = madd::<T, FMA>(col[i], w[k][i], c);
+            }
+        }
+        let d = T::one() / l[j][j];
+        for v in col.iter_mut() {
+            *v *= d;
+        }
+        w[j] = col;
+    }
+    let mut k_out = SMatrix::<T, N, M>::zeros();
+    let kk = &mut k_out.data.0;
+    for j in (0..M).rev() {
+        let mut col = w[j];
+        for k in (j + 1)..M {
+            let c = -l[j][k];
+            for i in 0..N {
+                col[i] = madd::<T, FMA>(col[i], kk[k][i], c);
+            }
+        }
+        let d = T::one() / l[j][j];
+        for v in col.iter_mut() {
+            *v *= d;
+        }
+        kk[j] = col;
+    }
+    k_out
 }
 
 /// Posterior covariance from the gain, symmetrised.
@@ -230,10 +275,10 @@ mod dispatch {
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn propagate<T: RealField + Copy, const N: usize>(
-        p: &SMatrix<T, N, N>,
+        p: &mut SMatrix<T, N, N>,
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
-    ) -> SMatrix<T, N, N> {
+    ) {
         propagate_kernel::<T, N, true>(p, phi, q)
     }
 
@@ -244,6 +289,14 @@ mod dispatch {
         r: &SMatrix<T, M, M>,
     ) -> (SMatrix<T, N, M>, SMatrix<T, M, M>) {
         innovation_kernel::<T, N, M, true>(p, h, r)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn gain<T: RealField + Copy, const N: usize, const M: usize>(
+        pht: &SMatrix<T, N, M>,
+        l: &SMatrix<T, M, M>,
+    ) -> SMatrix<T, N, M> {
+        gain_kernel::<T, N, M, true>(pht, l)
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -320,7 +373,7 @@ impl<T: RealField + Copy> Backend<T> for Simd {
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
     ) {
-        *p = dispatch!(
+        dispatch!(
             dispatch::propagate(p, phi, q),
             propagate_kernel::<T, N, BUILD_FMA>(p, phi, q)
         );
@@ -337,12 +390,17 @@ impl<T: RealField + Copy> Backend<T> for Simd {
             dispatch::innovation(p, h, r),
             innovation_kernel::<T, N, M, BUILD_FMA>(p, h, r)
         );
-        // The M x M factorisation and solve are small: nalgebra's, shared.
-        let (chol, gain) = gain_from(&pht, &s)?;
+        // The M x M factorisation is small: nalgebra's, shared. The solve for
+        // K runs over whole columns of K.
+        let l = factor(&s)?.l();
+        let gain = dispatch!(
+            dispatch::gain(&pht, &l),
+            gain_kernel::<T, N, M, BUILD_FMA>(&pht, &l)
+        );
         let covariance = dispatch!(
             dispatch::posterior(p, h, r, &gain, &pht, form),
             posterior_kernel::<T, N, M, BUILD_FMA>(p, h, r, &gain, &pht, form)
         );
-        finish_update(gain, s, &chol, covariance)
+        finish_update(gain, s, l, covariance)
     }
 }
