@@ -23,7 +23,7 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::{numbers, parse_err};
+use super::{numbers_into, parse_err};
 use crate::error::NavError;
 use crate::imu::{ImuSample, units};
 
@@ -175,16 +175,24 @@ pub fn parse(
             skipped += 1;
             continue;
         }
-        let f: Vec<&str> = s.split(',').collect();
-        if f.len() != 7 {
+        // Fields and values in fixed arrays: no allocation per line.
+        let mut f = [""; 7];
+        let mut count = 0;
+        for part in s.split(',') {
+            if let Some(slot) = f.get_mut(count) {
+                *slot = part;
+            }
+            count += 1;
+        }
+        if count != 7 {
             return Err(parse_err(
                 csv_path,
                 i + 1,
-                format!("expected 7 columns, found {} (truncated line?)", f.len()),
+                format!("expected 7 columns, found {count} (truncated line?)"),
             ));
         }
-        let v = numbers(csv_path, i + 1, &f, &names)?;
-        let arr = [v[0], v[1], v[2], v[3], v[4], v[5], v[6]];
+        let mut arr = [0.0; 7];
+        numbers_into(csv_path, i + 1, &f, &names, &mut arr)?;
         if let Some(last) = rows.last() {
             // Logger duplicates repeat the six measurements under a new tick.
             if last.v[..6] == arr[..6] {

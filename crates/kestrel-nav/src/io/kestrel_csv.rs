@@ -327,22 +327,50 @@ fn write_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
     if x.is_sign_negative() {
         out.push(b'-');
     }
-    // Digits of n, then the point inserted `d` digits from the right, with
-    // leading zeros so that there is at least one digit before the point.
-    let mut buf = [b'0'; 24];
+    // Digits of n written from the right, two at a time, with the point
+    // inserted `d` digits from the right and leading zeros so that there is
+    // at least one digit before it; then one copy into `out`.
+    const PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
+        2021222324252627282930313233343536373839\
+        4041424344454647484950515253545556575859\
+        6061626364656667686970717273747576777879\
+        8081828384858687888990919293949596979899";
+    let p = 10u64.pow(decimals);
+    let (whole_part, frac_part) = (n / p, n % p);
+    let mut buf = [b'0'; 40];
     let mut i = buf.len();
-    let mut v = n;
-    while v > 0 {
-        i -= 1;
-        buf[i] = b'0' + (v % 10) as u8;
-        v /= 10;
-    }
-    let ndig = (buf.len() - i).max(d + 1);
-    let digits = &buf[buf.len() - ndig..];
-    let (int, fracd) = digits.split_at(ndig - d);
-    out.extend_from_slice(int);
     if d > 0 {
-        out.push(b'.');
-        out.extend_from_slice(fracd);
+        let mut v = frac_part;
+        let stop = buf.len() - d;
+        while i > stop + 1 {
+            let r = (v % 100) as usize;
+            v /= 100;
+            buf[i - 2..i].copy_from_slice(&PAIRS[2 * r..2 * r + 2]);
+            i -= 2;
+        }
+        if i > stop {
+            buf[i - 1] = b'0' + (v % 10) as u8;
+            i -= 1;
+        }
+        i -= 1;
+        buf[i] = b'.';
     }
+    let mut v = whole_part;
+    loop {
+        if v >= 10 {
+            let r = (v % 100) as usize;
+            v /= 100;
+            buf[i - 2..i].copy_from_slice(&PAIRS[2 * r..2 * r + 2]);
+            i -= 2;
+            if v == 0 {
+                // v was 10..=99 here: the pair leads with a non-zero digit.
+                break;
+            }
+        } else {
+            i -= 1;
+            buf[i] = b'0' + v as u8;
+            break;
+        }
+    }
+    out.extend_from_slice(&buf[i..]);
 }

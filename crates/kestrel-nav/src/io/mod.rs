@@ -42,28 +42,38 @@ pub(crate) fn numbers(
     fields: &[&str],
     names: &[&str],
 ) -> Result<Vec<f64>, NavError> {
-    fields
-        .iter()
-        .enumerate()
-        .map(|(i, f)| {
-            let name = names.get(i).copied().unwrap_or("value");
-            let v: f64 = f.trim().parse().map_err(|_| {
-                parse_err(
-                    path,
-                    line,
-                    format!("column {} ({name}): '{}' is not a number", i + 1, f.trim()),
-                )
-            })?;
-            if !v.is_finite() {
-                return Err(parse_err(
-                    path,
-                    line,
-                    format!("column {} ({name}): {v} is not finite", i + 1),
-                ));
-            }
-            Ok(v)
-        })
-        .collect()
+    let mut out = vec![0.0; fields.len()];
+    numbers_into(path, line, fields, names, &mut out)?;
+    Ok(out)
+}
+
+/// [`numbers`] into `out` (as long as `fields`), without allocating.
+pub(crate) fn numbers_into(
+    path: &Path,
+    line: usize,
+    fields: &[&str],
+    names: &[&str],
+    out: &mut [f64],
+) -> Result<(), NavError> {
+    for (i, (f, o)) in fields.iter().zip(out.iter_mut()).enumerate() {
+        let name = names.get(i).copied().unwrap_or("value");
+        let v: f64 = f.trim().parse().map_err(|_| {
+            parse_err(
+                path,
+                line,
+                format!("column {} ({name}): '{}' is not a number", i + 1, f.trim()),
+            )
+        })?;
+        if !v.is_finite() {
+            return Err(parse_err(
+                path,
+                line,
+                format!("column {} ({name}): {v} is not finite", i + 1),
+            ));
+        }
+        *o = v;
+    }
+    Ok(())
 }
 
 /// Check that a new timestamp increases strictly.
