@@ -166,13 +166,14 @@ print(f"- 18-state predict, target <= 0.5 us (2x the 0.24 us roofline time of th
       + (f"; the INS model's structured kernel {s18/1000:.2f} us ({verdict(s18 <= 500)}), which needs 9 N^2 + 81 N multiply-adds instead of 2 N^3" if s18 else "")
       + (lambda k: f". The bare `Simd` kernel (`simd_dense_kernel`) takes {k/1000:.2f} us = {flops_predict(18) / k:.0f} GFLOP/s, "
          f"{100 * flops_predict(18) / k / 56:.0f} % of this core's FMA peak (about 56 GFLOP/s: 3.5 GHz x 2 x 256-bit FMA; Zen 4 runs AVX-512 as two 256-bit halves, "
-         "so the issue's 100 GFLOP/s is not reachable); the filter call adds the rest: the model's Phi and Q copies, Phi x, the finiteness checks and a second symmetrisation "
-         "(84-100 ns measured)" if k else "")(median_at(ROOT, "ins18_covariance", "simd_dense_kernel")) + ".")
+         "so the issue's 100 GFLOP/s is not reachable); the filter call adds the rest: Phi x, the finiteness checks, the copies of P in and out "
+         "(the call leaves the filter unchanged on failure) and a second symmetrisation (84-100 ns measured)" if k else "")(median_at(ROOT, "ins18_covariance", "simd_dense_kernel")) + ".")
 if ref.get("filterpy_18_predict_update_us"):
     ratio = ref["filterpy_18_predict_update_us"] / (best18 / 1000)
     print(f"- 18-state predict + update, target >= 15x filterpy: {ratio:.1f}x with `{best18_name}` ({verdict(ratio >= 15)}). "
           "The Joseph update is the product (I - K H) P (I - K H)^T + K R K^T (two more N x N x N products, kept for its round-off behaviour; "
-          "the reassociated form P - K (H P) would save them and lose what the Joseph form is for), plus the M x M Cholesky and triangular solves in nalgebra's scalar code.")
+          "the reassociated form P - K (H P) would save them and lose what the Joseph form is for), plus the M x M Cholesky (nalgebra's) and the column solves for K. "
+          "The reference's own timing moves by up to 50 % between runs on this machine (22-34 us in this session), and so does the ratio.")
 b4 = median_at(ROOT, "prefilter_6ch", "butter_4_10_bank_block")
 b4s = median_at(ROOT, "prefilter_6ch", "butter_4_10_bank_lockstep")
 if b4 and ref.get("sosfilt_butter4_6ch_msamples_per_s"):

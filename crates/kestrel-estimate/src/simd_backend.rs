@@ -10,6 +10,9 @@
 //! `-C target-cpu=native` that includes them uses it without a check).
 //! `no_std` and other architectures get the portable kernels.
 //!
+//! The `M x M` innovation covariance is factorised by nalgebra's Cholesky;
+//! the solve for the gain `K = P H^T S^-1` runs over whole columns of `K`.
+//!
 //! With FMA the products round once per multiply-add instead of twice: results
 //! differ from [`Nalgebra`](crate::Nalgebra) at the round-off level (tested to
 //! 1e-12 relative, `tests/backends.rs`), never in the algorithm: the Joseph
