@@ -1,5 +1,5 @@
 //! The whole pipeline: drive_0708 end to end (parse, prefilter, mechanize,
-//! filter, write the solution CSV) and a simulated 10-minute 100 Hz run, per
+//! filter, write the solution CSV) and a simulated 1-hour 100 Hz run, per
 //! IMU epoch.
 //!
 //! Run: `cargo bench --bench pipeline`.
@@ -47,10 +47,15 @@ fn benches(c: &mut Criterion) {
         let cfg = drive0708::recommended_config();
         b.iter(|| black_box(run(&imu.samples, &fixes, &cfg).expect("runs").records.len()))
     });
-    let s = Scenario::built_in("paper-vehicle").expect("scenario");
+    // One hour at 100 Hz: the paper-vehicle drive (10 minutes) six times over.
+    let mut s = Scenario::built_in("paper-vehicle").expect("scenario");
+    let lap = s.motion.segments.clone();
+    for _ in 1..6 {
+        s.motion.segments.extend(lap.iter().cloned());
+    }
     let data = s.simulate(1, None).expect("simulate");
     g.throughput(Throughput::Elements(data.imu.len() as u64));
-    g.bench_function("paper_vehicle_10min/none", |b| {
+    g.bench_function("paper_vehicle_1h/none", |b| {
         let cfg = config_for(&s, &data.truth[0], &PrefilterSpec::None, 1);
         b.iter(|| {
             black_box(

@@ -126,7 +126,8 @@ if os.path.exists(pb):
         m = median_at(pb, name)
         if name == "report" or not m:
             continue
-        epochs = 53720 if name.startswith("drive") else 60001
+        with open(os.path.join(pb, name, "new", "benchmark.json")) as f:
+            epochs = (json.load(f).get("throughput") or {}).get("Elements") or (53720 if name.startswith("drive") else 1)
         print(f"| `{name}` | {m/1e6:.1f} | {m/1e3/epochs:.2f} |")
 
 if os.path.exists(NATIVE):
