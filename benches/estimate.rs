@@ -3,10 +3,15 @@
 //! (`DMatrix`, the same kernels), the hand-written fixed-size kernels (`Simd`)
 //! and faer (feature `faer`).
 //!
+//! At N = 18 the update and predict + update also run with
+//! `CovarianceForm::JosephFactored` (`update_factored/...`).
+//!
 //! Run: `cargo bench --bench estimate --features faer`.
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use kestrel::estimate::nalgebra::{DMatrix, SMatrix, SVector};
-use kestrel::estimate::{Backend, KalmanFilter, LinearMeasurement, LinearProcess, Nalgebra, Simd};
+use kestrel::estimate::{
+    Backend, CovarianceForm, KalmanFilter, LinearMeasurement, LinearProcess, Nalgebra, Simd,
+};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -47,7 +52,8 @@ fn inputs<const N: usize>() -> Box<Inputs<N>> {
     })
 }
 
-/// predict, update and predict + update of a filter on `backend`.
+/// predict, update and predict + update of a filter on `backend`; at N = 18
+/// also update and predict + update with the factored Joseph form.
 fn filter_benches<const N: usize, B: Backend<f64> + Clone>(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     name: &str,
@@ -57,6 +63,20 @@ fn filter_benches<const N: usize, B: Backend<f64> + Clone>(
     let kf0 = Box::new(
         KalmanFilter::with_backend(SVector::<f64, N>::zeros(), inp.p0, backend).expect("valid"),
     );
+    if N == 18 {
+        let kff = Box::new(
+            kf0.as_ref()
+                .clone()
+                .with_covariance_form(CovarianceForm::JosephFactored),
+        );
+        update_benches(
+            g,
+            &format!("update_factored/{name}"),
+            &format!("predict_update_factored/{name}"),
+            inp,
+            &kff,
+        );
+    }
     g.bench_function(BenchmarkId::new(format!("predict/{name}"), N), |b| {
         let mut kf = kf0.clone();
         b.iter(|| {
@@ -76,6 +96,35 @@ fn filter_benches<const N: usize, B: Backend<f64> + Clone>(
     });
     g.bench_function(BenchmarkId::new(format!("predict_update/{name}"), N), |b| {
         let mut kf = kf0.clone();
+        b.iter(|| {
+            kf.predict(black_box(&inp.process), black_box(0.01))
+                .expect("finite");
+            kf.update(black_box(&inp.meas), black_box(&inp.z))
+                .expect("pd")
+        })
+    });
+}
+
+/// update and predict + update of a prepared filter.
+fn update_benches<const N: usize, B: Backend<f64> + Clone>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    update: &str,
+    predict_update: &str,
+    inp: &Inputs<N>,
+    kf0: &KalmanFilter<f64, N, B>,
+) {
+    g.bench_function(BenchmarkId::new(update, N), |b| {
+        b.iter_batched_ref(
+            || Box::new(kf0.clone()),
+            |kf| {
+                kf.update(black_box(&inp.meas), black_box(&inp.z))
+                    .expect("pd")
+            },
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    g.bench_function(BenchmarkId::new(predict_update, N), |b| {
+        let mut kf = Box::new(kf0.clone());
         b.iter(|| {
             kf.predict(black_box(&inp.process), black_box(0.01))
                 .expect("finite");

@@ -20,6 +20,15 @@ pub enum CovarianceForm {
     /// symmetric and positive semi-definite by construction, valid for any gain.
     #[default]
     Joseph,
+    /// The Joseph expression evaluated by associativity with rank-`M` factors,
+    /// never forming `I - K H`: `B = P - K (H P)`, then
+    /// `P+ = B + (K R - B H^T) K^T`. About `3 N^2 M` multiply-adds instead of
+    /// the product's `2 N^3`; like [`Joseph`](Self::Joseph) it is exact for any
+    /// gain (it does not use `K S = P H^T`), so a gain error still enters `P+`
+    /// only to second order. Its round-off lies between the two others: for a
+    /// near-perfect measurement in `f32` about 10x the product's and 100x
+    /// below the standard form's (`tests/backends.rs`).
+    JosephFactored,
     /// `P+ = P - K S K^T = (I - K H) P`: cheaper, exact only for the optimal gain,
     /// and the form whose round-off breaks positive definiteness first.
     Standard,
@@ -128,6 +137,12 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
                 let a = SMatrix::<T, N, N>::identity() - gain * h;
                 let kr = gain * r;
                 a * p * a.transpose() + kr * gain.transpose()
+            }
+            CovarianceForm::JosephFactored => {
+                // H P = (P H^T)^T: P is symmetric.
+                let b = p - gain * pht.transpose();
+                let d = gain * r - b * h.transpose();
+                b + d * gain.transpose()
             }
             CovarianceForm::Standard => p - gain * pht.transpose(),
         };

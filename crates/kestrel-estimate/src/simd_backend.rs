@@ -15,9 +15,8 @@
 //!
 //! With FMA the products round once per multiply-add instead of twice: results
 //! differ from [`Nalgebra`](crate::Nalgebra) at the round-off level (tested to
-//! 1e-12 relative, `tests/backends.rs`), never in the algorithm: the Joseph
-//! form is the product `(I - K H) P (I - K H)^T + K R K^T`, as in the
-//! reference.
+//! 1e-12 relative, `tests/backends.rs`), never in the algorithm: each
+//! [`CovarianceForm`] is evaluated as in the reference.
 //!
 //! # Symbols
 //! As in [`backend`](crate::backend): `P`, `Phi`, `Q`, `H`, `R`, `S`, `K`.
@@ -238,6 +237,17 @@ fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
             gemm_nt::<T, N, N, N, FMA>(&mut out.data.0, T::one(), &ap.data.0, &a.data.0);
             gemm_nt::<T, N, M, N, FMA>(&mut out.data.0, T::one(), &kr.data.0, &gain.data.0);
             out
+        }
+        CovarianceForm::JosephFactored => {
+            // B = P - K (H P) with H P = (P H^T)^T (P is symmetric);
+            // P+ = B + (K R - B H^T) K^T.
+            let mut b = *p;
+            gemm_nt::<T, N, M, N, FMA>(&mut b.data.0, -T::one(), &gain.data.0, &pht.data.0);
+            let mut d = SMatrix::<T, N, M>::zeros();
+            gemm_nn::<T, N, M, M, FMA>(&mut d.data.0, T::one(), &gain.data.0, &r.data.0);
+            gemm_nt::<T, N, N, M, FMA>(&mut d.data.0, -T::one(), &b.data.0, &h.data.0);
+            gemm_nt::<T, N, M, N, FMA>(&mut b.data.0, T::one(), &d.data.0, &gain.data.0);
+            b
         }
         CovarianceForm::Standard => {
             let mut out = *p;

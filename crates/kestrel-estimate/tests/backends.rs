@@ -54,7 +54,11 @@ fn agree<const N: usize, const M: usize, B: Backend<f64>>(
 
 fn agree_on_random_linear_systems<B: Backend<f64>>(make: impl Fn() -> B) {
     for seed in 0..4 {
-        for form in [CovarianceForm::Joseph, CovarianceForm::Standard] {
+        for form in [
+            CovarianceForm::Joseph,
+            CovarianceForm::JosephFactored,
+            CovarianceForm::Standard,
+        ] {
             agree::<2, 1, B>(seed, form, make());
             agree::<5, 3, B>(seed, form, make());
             agree::<6, 3, B>(seed, form, make());
@@ -127,4 +131,59 @@ fn faer_and_nalgebra_agree() {
     agree_on_random_linear_systems(Faer::new);
     agree_on_the_constant_velocity_model(Faer::new());
     rejects_what_nalgebra_rejects(Faer::new());
+}
+
+/// Relative error of an f32 update's posterior against the f64 reference.
+fn f32_posterior_error<B: Backend<f32>>(
+    mut backend: B,
+    form: CovarianceForm,
+    p: &SMatrix<f64, 18, 18>,
+    h: &SMatrix<f64, 6, 18>,
+    r: &SMatrix<f64, 6, 6>,
+) -> (f64, f64) {
+    let exact = kestrel_estimate::Nalgebra
+        .update(p, h, r, CovarianceForm::Joseph)
+        .expect("pd")
+        .covariance;
+    let got = backend
+        .update(&p.cast::<f32>(), &h.cast(), &r.cast(), form)
+        .expect("pd")
+        .covariance
+        .cast::<f64>();
+    let min_eig = got.symmetric_eigenvalues().min();
+    let scale = exact.symmetric_eigenvalues().max();
+    (rel_err(got.as_slice(), exact.as_slice()), min_eig / scale)
+}
+
+/// The Joseph form evaluated with rank-`M` factors keeps most of the explicit
+/// product's accuracy where it matters: a near-perfect measurement of a
+/// widely spread prior, in f32 against an f64 reference, on every backend.
+/// The standard form is the control that must do far worse.
+fn joseph_factored_accuracy<B: Backend<f32>>(make: impl Fn() -> B) {
+    for seed in 0..8 {
+        let pr = problem::<18, 6>(100 + seed, 1);
+        // Prior variances spread over six decades; measurement noise 1e-8 of
+        // the measured variance: K H is close to a projector.
+        let d = SMatrix::<f64, 18, 18>::from_diagonal(&SVector::from_fn(|i, _| {
+            10f64.powf(i as f64 / 3.0 - 3.0)
+        }));
+        let p = d * pr.p0 * d;
+        let hph = pr.h * p * pr.h.transpose();
+        let r = SMatrix::<f64, 6, 6>::from_diagonal(&hph.diagonal()) * 1e-8;
+        let (product, _) = f32_posterior_error(make(), CovarianceForm::Joseph, &p, &pr.h, &r);
+        let (factored, min_eig) =
+            f32_posterior_error(make(), CovarianceForm::JosephFactored, &p, &pr.h, &r);
+        let (standard, _) = f32_posterior_error(make(), CovarianceForm::Standard, &p, &pr.h, &r);
+        assert!(
+            factored < 30.0 * product && factored * 20.0 < standard,
+            "seed {seed}: product {product:e} factored {factored:e} standard {standard:e}"
+        );
+        assert!(min_eig > -1e-6, "seed {seed}: min eigenvalue {min_eig:e}");
+    }
+}
+
+#[test]
+fn joseph_factored_keeps_the_products_accuracy() {
+    joseph_factored_accuracy(|| Simd);
+    joseph_factored_accuracy(|| kestrel_estimate::Nalgebra);
 }

@@ -76,7 +76,11 @@ fn psd_after_every_step<const N: usize, const M: usize>(
         meas,
         z,
     } = case::<N, M>(seed, log_scale);
-    for form in [CovarianceForm::Joseph, CovarianceForm::Standard] {
+    for form in [
+        CovarianceForm::Joseph,
+        CovarianceForm::JosephFactored,
+        CovarianceForm::Standard,
+    ] {
         let mut kf = kf.clone().with_covariance_form(form);
         for _ in 0..5 {
             kf.predict(&process, 1.0).expect("finite");
