@@ -159,7 +159,7 @@ if ref.get("sosfilt_butter4_6ch_msamples_per_s"):
 base_ins = os.path.join(ROOT, "ins18_covariance")
 if os.path.exists(base_ins):
     print("\n## 18-state INS covariance propagation\n")
-    print("`dense_kernel`: `Nalgebra::propagate`; `simd_dense_kernel`: `Simd::propagate`; `structured_kernel`: the model's block-structured `Phi P Phi^T + Q`; "
+    print("`dense_kernel`: `Nalgebra::propagate`; `simd_dense_kernel`: `Simd::propagate` (both without the symmetrisation, which the filter does once); `structured_kernel`: the model's block-structured `Phi P Phi^T + Q`; "
           "`model_propagate_covariance_with_phi_q`: what the integrator runs per covariance epoch (build F, Phi, Q by the trapezoidal rule, both structured).\n")
     print("| kernel | median (us) |")
     print("|---|---|")
@@ -221,7 +221,7 @@ print(f"- 18-state predict, target <= 0.5 us (2x the 0.24 us roofline time of th
       + (lambda k: f". The bare `Simd` kernel (`simd_dense_kernel`) takes {k/1000:.2f} us = {flops_predict(18) / k:.0f} GFLOP/s, "
          f"{100 * flops_predict(18) / k / 56:.0f} % of this core's FMA peak (about 56 GFLOP/s: 3.5 GHz x 2 x 256-bit FMA; Zen 4 runs AVX-512 as two 256-bit halves, "
          "so the issue's 100 GFLOP/s is not reachable); the filter call adds the rest: Phi x, the finiteness checks, the copies of P in and out "
-         "(the call leaves the filter unchanged on failure) and a second symmetrisation (84-100 ns measured)" if k else "")(median_at(ROOT, "ins18_covariance", "simd_dense_kernel")) + ".")
+         "(the call leaves the filter unchanged on failure) and the symmetrisation, fused with the finiteness check (about 90 ns: a strided pass over the 153 pairs)" if k else "")(median_at(ROOT, "ins18_covariance", "simd_dense_kernel")) + ".")
 span = lambda xs: f"{min(xs):.1f}-{max(xs):.1f}x" if xs else ""
 if ROUNDS:
     rp = [r["filterpy_us"] / r["pu_us"] for r in ROUNDS if r["filterpy_us"] and r["pu_us"]]

@@ -49,12 +49,16 @@ pub struct GainUpdate<T: RealField + Copy, const N: usize, const M: usize> {
 
 /// Covariance kernels of the Kalman family.
 ///
-/// Implementations must symmetrise what they return, must not allocate per
-/// call on the hot path, and must return an error (not garbage) when `S` is not
-/// positive definite. The reference implementation is [`Nalgebra`]; others are
-/// tested against it.
+/// Implementations must not allocate per call on the hot path, must
+/// symmetrise the posterior of [`update`](Self::update), and must return an
+/// error (not garbage) when `S` is not positive definite. The reference
+/// implementation is [`Nalgebra`]; others are tested against it.
 pub trait Backend<T: RealField + Copy> {
-    /// `P <- Phi P Phi^T + Q`, symmetrised. `P` is only written on return.
+    /// `P <- Phi P Phi^T + Q`. `P` is only written on return. The result is
+    /// symmetric up to round-off, not necessarily exactly: the filters
+    /// symmetrise once after any model's
+    /// [`propagate_covariance`](crate::ProcessModel::propagate_covariance),
+    /// so the kernels do not do it twice.
     fn propagate<const N: usize>(
         &mut self,
         p: &mut SMatrix<T, N, N>,
@@ -87,6 +91,26 @@ pub fn symmetrize<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>)
     }
 }
 
+/// [`symmetrize`] and report whether every entry is finite, in one pass.
+pub fn symmetrize_finite<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>) -> bool {
+    let half = T::one() / (T::one() + T::one());
+    let d = &mut a.data.0;
+    // `v * 0` is zero for finite `v`, NaN otherwise (see `all_finite`); the
+    // average of a non-finite pair is non-finite, so checking the averages
+    // and the diagonal covers every entry.
+    let mut acc = T::zero();
+    for j in 0..N {
+        acc += d[j][j] * T::zero();
+        for i in (j + 1)..N {
+            let v = (d[j][i] + d[i][j]) * half;
+            acc += v * T::zero();
+            d[j][i] = v;
+            d[i][j] = v;
+        }
+    }
+    acc == T::zero()
+}
+
 /// True when every entry is finite.
 pub fn all_finite<T: RealField + Copy, const R: usize, const C: usize>(
     a: &SMatrix<T, R, C>,
@@ -117,7 +141,6 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
         let phi_p = phi * *p;
         let mut out = q.clone_owned();
         out.gemm(T::one(), &phi_p, &phi.transpose(), T::one());
-        symmetrize(&mut out);
         *p = out;
     }
 
@@ -132,7 +155,7 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
         let mut s: SMatrix<T, M, M> = h * pht + r;
         symmetrize(&mut s);
         let (chol, gain) = gain_from(&pht, &s)?;
-        let mut covariance = match form {
+        let mut covariance: SMatrix<T, N, N> = match form {
             CovarianceForm::Joseph => {
                 let a = SMatrix::<T, N, N>::identity() - gain * h;
                 let kr = gain * r;
@@ -146,8 +169,8 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
             }
             CovarianceForm::Standard => p - gain * pht.transpose(),
         };
-        symmetrize(&mut covariance);
-        finish_update(gain, s, chol, covariance)
+        let finite = symmetrize_finite(&mut covariance);
+        finish_update(gain, s, chol, covariance, finite)
     }
 }
 
@@ -175,23 +198,36 @@ pub(crate) fn gain_from<T: RealField + Copy, const N: usize, const M: usize>(
     Ok((chol.l(), gain))
 }
 
-/// Check the gain and the (symmetrised) posterior for finiteness and
-/// assemble the result. Shared by the backends.
+/// Check the gain for finiteness, take the posterior's check
+/// (`covariance_finite`, from [`symmetrize_finite`]) and assemble the result.
+/// Shared by the backends.
 pub(crate) fn finish_update<T: RealField + Copy, const N: usize, const M: usize>(
     gain: SMatrix<T, N, M>,
     s: SMatrix<T, M, M>,
     chol: SMatrix<T, M, M>,
     covariance: SMatrix<T, N, N>,
+    covariance_finite: bool,
 ) -> Result<GainUpdate<T, N, M>, EstimateError> {
-    if !all_finite(&covariance) || !all_finite(&gain) {
+    check_update(
+        GainUpdate {
+            gain,
+            innovation_cov: s,
+            innovation_chol: chol,
+            covariance,
+        },
+        covariance_finite,
+    )
+}
+
+/// [`finish_update`] for a result assembled in place.
+pub(crate) fn check_update<T: RealField + Copy, const N: usize, const M: usize>(
+    upd: GainUpdate<T, N, M>,
+    covariance_finite: bool,
+) -> Result<GainUpdate<T, N, M>, EstimateError> {
+    if !covariance_finite || !all_finite(&upd.gain) {
         return Err(EstimateError::NonFinite {
             what: Quantity::UpdatedState,
         });
     }
-    Ok(GainUpdate {
-        gain,
-        innovation_cov: s,
-        innovation_chol: chol,
-        covariance,
-    })
+    Ok(upd)
 }

@@ -15,7 +15,9 @@ use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::SMatrix;
 
-use crate::backend::{Backend, CovarianceForm, GainUpdate, finish_update, gain_from, symmetrize};
+use crate::backend::{
+    Backend, CovarianceForm, GainUpdate, finish_update, gain_from, symmetrize, symmetrize_finite,
+};
 use crate::error::EstimateError;
 
 /// The faer backend with its reusable workspace.
@@ -53,29 +55,26 @@ impl Backend<f64> for Faer {
         phi: &SMatrix<f64, N, N>,
         q: &SMatrix<f64, N, N>,
     ) {
-        let mut out = *q;
-        {
-            let tmp = self.scratch(N * N);
-            let mut t = MatMut::from_column_major_slice_mut(tmp, N, N);
-            matmul(
-                t.rb_mut(),
-                Accum::Replace,
-                view(phi),
-                view(p),
-                1.0,
-                Par::Seq,
-            );
-            matmul(
-                view_mut(&mut out),
-                Accum::Add,
-                t.rb(),
-                view(phi).transpose(),
-                1.0,
-                Par::Seq,
-            );
-        }
-        symmetrize(&mut out);
-        *p = out;
+        // T = Phi P in the workspace; P is then overwritten in place.
+        let tmp = self.scratch(N * N);
+        let mut t = MatMut::from_column_major_slice_mut(tmp, N, N);
+        matmul(
+            t.rb_mut(),
+            Accum::Replace,
+            view(phi),
+            view(p),
+            1.0,
+            Par::Seq,
+        );
+        *p = *q;
+        matmul(
+            view_mut(p),
+            Accum::Add,
+            t.rb(),
+            view(phi).transpose(),
+            1.0,
+            Par::Seq,
+        );
     }
 
     fn update<const N: usize, const M: usize>(
@@ -202,7 +201,7 @@ impl Backend<f64> for Faer {
                 );
             }
         }
-        symmetrize(&mut covariance);
-        finish_update(gain, s, chol, covariance)
+        let finite = symmetrize_finite(&mut covariance);
+        finish_update(gain, s, chol, covariance, finite)
     }
 }

@@ -11,7 +11,9 @@
 
 use nalgebra::{RealField, SMatrix, SVector};
 
-use crate::backend::{Backend, CovarianceForm, Nalgebra, all_finite, symmetrize};
+use crate::backend::{
+    Backend, CovarianceForm, Nalgebra, all_finite, symmetrize, symmetrize_finite,
+};
 use crate::diagnostics::{Gate, UpdateReport};
 use crate::error::{EstimateError, Quantity};
 use crate::model::{MeasurementModel, ProcessModel};
@@ -174,12 +176,13 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
         }
         let mut p_new = self.p;
         model.propagate_covariance(&mut self.backend, &mut p_new, &self.x, dt);
-        if !all_finite(&p_new) {
+        // The one symmetrisation after any model's propagation (the backends
+        // leave it to the filter), fused with the finiteness check.
+        if !symmetrize_finite(&mut p_new) {
             return Err(EstimateError::NonFinite {
                 what: Quantity::PropagatedState,
             });
         }
-        symmetrize(&mut p_new);
         self.x = x_new;
         self.p = p_new;
         Ok(())

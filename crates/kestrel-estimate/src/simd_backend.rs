@@ -23,7 +23,9 @@
 
 use nalgebra::{RealField, SMatrix};
 
-use crate::backend::{Backend, CovarianceForm, GainUpdate, factor, finish_update, symmetrize};
+use crate::backend::{
+    Backend, CovarianceForm, GainUpdate, check_update, factor, symmetrize, symmetrize_finite,
+};
 use crate::error::EstimateError;
 
 /// Hand-written fixed-size kernels, vectorised across rows, AVX2 + FMA chosen
@@ -84,6 +86,73 @@ fn gemm_nt<T: RealField + Copy, const R: usize, const K: usize, const C: usize, 
     gemm::<T, R, K, C, FMA>(c, alpha, a, |k, j| b[k][j]);
 }
 
+/// `c <- init + alpha a b^T` (`a`: `R x K`, `b`: `C x K`): [`gemm_nt`] with
+/// the accumulators started from `init` instead of `c`, saving a copy.
+#[inline(always)]
+fn gemm_nt_from<
+    T: RealField + Copy,
+    const R: usize,
+    const K: usize,
+    const C: usize,
+    const FMA: bool,
+>(
+    c: &mut [[T; R]; C],
+    init: &[[T; R]; C],
+    alpha: T,
+    a: &[[T; R]; K],
+    b: &[[T; C]; K],
+) {
+    gemm_init::<T, R, K, C, FMA>(c, Start::From(init), alpha, a, |k, j| b[k][j]);
+}
+
+/// `c <- alpha a b` (`a`: `R x K`, `b`: `K x C`), `c` not read.
+#[inline(always)]
+fn gemm_nn_set<
+    T: RealField + Copy,
+    const R: usize,
+    const K: usize,
+    const C: usize,
+    const FMA: bool,
+>(
+    c: &mut [[T; R]; C],
+    alpha: T,
+    a: &[[T; R]; K],
+    b: &[[T; K]; C],
+) {
+    gemm_init::<T, R, K, C, FMA>(c, Start::Zero, alpha, a, |k, j| b[j][k]);
+}
+
+/// `c <- alpha a b^T` (`a`: `R x K`, `b`: `C x K`), `c` not read.
+#[inline(always)]
+fn gemm_nt_set<
+    T: RealField + Copy,
+    const R: usize,
+    const K: usize,
+    const C: usize,
+    const FMA: bool,
+>(
+    c: &mut [[T; R]; C],
+    alpha: T,
+    a: &[[T; R]; K],
+    b: &[[T; C]; K],
+) {
+    gemm_init::<T, R, K, C, FMA>(c, Start::Zero, alpha, a, |k, j| b[k][j]);
+}
+
+/// Where the accumulators of [`gemm_init`] start. `Zero` and `From` do not
+/// read `c`: a product into freshly zeroed storage would otherwise load
+/// right behind the zeroing stores, which the CPU cannot forward (measured:
+/// a quarter of an 18-state update).
+#[derive(Clone, Copy)]
+enum Start<'a, T, const R: usize, const C: usize> {
+    /// From `c` itself (`c += ...`).
+    Acc,
+    /// From zero (`c = ...`).
+    Zero,
+    /// From another matrix (`c = init + ...`).
+    From(&'a [[T; R]; C]),
+}
+
 /// `c <- c + alpha a B` with `B(k, j) = b(k, j)`. Output columns go in
 /// pairs `(j, j + C/2)`: two independent chains of multiply-adds per row
 /// vector (enough in flight to cover the FMA latency) sharing the loads of
@@ -97,11 +166,34 @@ fn gemm<T: RealField + Copy, const R: usize, const K: usize, const C: usize, con
     a: &[[T; R]; K],
     b: impl Fn(usize, usize) -> T,
 ) {
+    gemm_init::<T, R, K, C, FMA>(c, Start::Acc, alpha, a, b);
+}
+
+/// [`gemm`] with the accumulators started as `init` says.
+#[inline(always)]
+fn gemm_init<
+    T: RealField + Copy,
+    const R: usize,
+    const K: usize,
+    const C: usize,
+    const FMA: bool,
+>(
+    c: &mut [[T; R]; C],
+    init: Start<'_, T, R, C>,
+    alpha: T,
+    a: &[[T; R]; K],
+    b: impl Fn(usize, usize) -> T,
+) {
+    let start = |c: &[[T; R]; C], j: usize| match init {
+        Start::Acc => c[j],
+        Start::Zero => [T::zero(); R],
+        Start::From(v) => v[j],
+    };
     let half = C / 2;
     for j in 0..half {
         let (j0, j1) = (j, j + half);
-        let mut acc0 = c[j0];
-        let mut acc1 = c[j1];
+        let mut acc0 = start(c, j0);
+        let mut acc1 = start(c, j1);
         for k in 0..K {
             let s0 = alpha * b(k, j0);
             let s1 = alpha * b(k, j1);
@@ -115,7 +207,7 @@ fn gemm<T: RealField + Copy, const R: usize, const K: usize, const C: usize, con
     }
     if C % 2 == 1 {
         let j = C - 1;
-        let mut even = c[j];
+        let mut even = start(c, j);
         let mut odd = [T::zero(); R];
         let mut k = 0;
         while k + 1 < K {
@@ -139,19 +231,18 @@ fn gemm<T: RealField + Copy, const R: usize, const K: usize, const C: usize, con
     }
 }
 
-/// `Phi P Phi^T + Q`, symmetrised.
+/// `Phi P Phi^T + Q` (symmetrised by the filter, see [`Backend::propagate`]).
 #[inline(always)]
 fn propagate_kernel<T: RealField + Copy, const N: usize, const FMA: bool>(
     p: &mut SMatrix<T, N, N>,
     phi: &SMatrix<T, N, N>,
     q: &SMatrix<T, N, N>,
 ) {
-    // T = Phi P reads P once; P is then overwritten in place (no copies out).
+    // T = Phi P reads P once; P is then overwritten in place, the products
+    // accumulating onto Q's columns (no copies in or out).
     let mut t = SMatrix::<T, N, N>::zeros();
-    gemm_nn::<T, N, N, N, FMA>(&mut t.data.0, T::one(), &phi.data.0, &p.data.0);
-    *p = *q;
-    gemm_nt::<T, N, N, N, FMA>(&mut p.data.0, T::one(), &t.data.0, &phi.data.0);
-    symmetrize(p);
+    gemm_nn_set::<T, N, N, N, FMA>(&mut t.data.0, T::one(), &phi.data.0, &p.data.0);
+    gemm_nt_from::<T, N, N, N, FMA>(&mut p.data.0, &q.data.0, T::one(), &t.data.0, &phi.data.0);
 }
 
 /// `P H^T`, `S = H P H^T + R` (symmetrised).
@@ -162,9 +253,15 @@ fn innovation_kernel<T: RealField + Copy, const N: usize, const M: usize, const 
     r: &SMatrix<T, M, M>,
 ) -> (SMatrix<T, N, M>, SMatrix<T, M, M>) {
     let mut pht = SMatrix::<T, N, M>::zeros();
-    gemm_nt::<T, N, N, M, FMA>(&mut pht.data.0, T::one(), &p.data.0, &h.data.0);
-    let mut s = *r;
-    gemm_nn::<T, M, N, M, FMA>(&mut s.data.0, T::one(), &h.data.0, &pht.data.0);
+    gemm_nt_set::<T, N, N, M, FMA>(&mut pht.data.0, T::one(), &p.data.0, &h.data.0);
+    let mut s = SMatrix::<T, M, M>::zeros();
+    gemm_init::<T, M, N, M, FMA>(
+        &mut s.data.0,
+        Start::From(&r.data.0),
+        T::one(),
+        &h.data.0,
+        |k, j| pht.data.0[j][k],
+    );
     symmetrize(&mut s);
     (pht, s)
 }
@@ -214,7 +311,8 @@ fn gain_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: b
     k_out
 }
 
-/// Posterior covariance from the gain, symmetrised.
+/// Posterior covariance from the gain, written into `out` and symmetrised;
+/// returns whether it is finite.
 #[inline(always)]
 fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
     p: &SMatrix<T, N, N>,
@@ -223,40 +321,44 @@ fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
     gain: &SMatrix<T, N, M>,
     pht: &SMatrix<T, N, M>,
     form: CovarianceForm,
-) -> SMatrix<T, N, N> {
-    let mut out = match form {
+    out: &mut SMatrix<T, N, N>,
+) -> bool {
+    match form {
         CovarianceForm::Joseph => {
             // A = I - K H; P+ = (A P) A^T + (K R) K^T.
-            let mut a = SMatrix::<T, N, N>::identity();
-            gemm_nn::<T, N, M, N, FMA>(&mut a.data.0, -T::one(), &gain.data.0, &h.data.0);
+            let mut a = SMatrix::<T, N, N>::zeros();
+            gemm_nn_set::<T, N, M, N, FMA>(&mut a.data.0, -T::one(), &gain.data.0, &h.data.0);
+            for i in 0..N {
+                a.data.0[i][i] += T::one();
+            }
             let mut ap = SMatrix::<T, N, N>::zeros();
-            gemm_nn::<T, N, N, N, FMA>(&mut ap.data.0, T::one(), &a.data.0, &p.data.0);
+            gemm_nn_set::<T, N, N, N, FMA>(&mut ap.data.0, T::one(), &a.data.0, &p.data.0);
             let mut kr = SMatrix::<T, N, M>::zeros();
-            gemm_nn::<T, N, M, M, FMA>(&mut kr.data.0, T::one(), &gain.data.0, &r.data.0);
-            let mut out = SMatrix::<T, N, N>::zeros();
-            gemm_nt::<T, N, N, N, FMA>(&mut out.data.0, T::one(), &ap.data.0, &a.data.0);
+            gemm_nn_set::<T, N, M, M, FMA>(&mut kr.data.0, T::one(), &gain.data.0, &r.data.0);
+            gemm_nt_set::<T, N, N, N, FMA>(&mut out.data.0, T::one(), &ap.data.0, &a.data.0);
             gemm_nt::<T, N, M, N, FMA>(&mut out.data.0, T::one(), &kr.data.0, &gain.data.0);
-            out
         }
         CovarianceForm::JosephFactored => {
             // B = P - K (H P) with H P = (P H^T)^T (P is symmetric);
             // P+ = B + (K R - B H^T) K^T.
-            let mut b = *p;
-            gemm_nt::<T, N, M, N, FMA>(&mut b.data.0, -T::one(), &gain.data.0, &pht.data.0);
+            let b = &mut out.data.0;
+            gemm_nt_from::<T, N, M, N, FMA>(b, &p.data.0, -T::one(), &gain.data.0, &pht.data.0);
             let mut d = SMatrix::<T, N, M>::zeros();
-            gemm_nn::<T, N, M, M, FMA>(&mut d.data.0, T::one(), &gain.data.0, &r.data.0);
-            gemm_nt::<T, N, N, M, FMA>(&mut d.data.0, -T::one(), &b.data.0, &h.data.0);
-            gemm_nt::<T, N, M, N, FMA>(&mut b.data.0, T::one(), &d.data.0, &gain.data.0);
-            b
+            gemm_nn_set::<T, N, M, M, FMA>(&mut d.data.0, T::one(), &gain.data.0, &r.data.0);
+            gemm_nt::<T, N, N, M, FMA>(&mut d.data.0, -T::one(), b, &h.data.0);
+            gemm_nt::<T, N, M, N, FMA>(b, T::one(), &d.data.0, &gain.data.0);
         }
         CovarianceForm::Standard => {
-            let mut out = *p;
-            gemm_nt::<T, N, M, N, FMA>(&mut out.data.0, -T::one(), &gain.data.0, &pht.data.0);
-            out
+            gemm_nt_from::<T, N, M, N, FMA>(
+                &mut out.data.0,
+                &p.data.0,
+                -T::one(),
+                &gain.data.0,
+                &pht.data.0,
+            );
         }
-    };
-    symmetrize(&mut out);
-    out
+    }
+    symmetrize_finite(out)
 }
 
 #[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma")))]
@@ -320,8 +422,9 @@ mod dispatch {
         gain: &SMatrix<T, N, M>,
         pht: &SMatrix<T, N, M>,
         form: CovarianceForm,
-    ) -> SMatrix<T, N, N> {
-        posterior_kernel::<T, N, M, true>(p, h, r, gain, pht, form)
+        out: &mut SMatrix<T, N, N>,
+    ) -> bool {
+        posterior_kernel::<T, N, M, true>(p, h, r, gain, pht, form, out)
     }
 }
 
@@ -410,10 +513,25 @@ impl<T: RealField + Copy> Backend<T> for Simd {
             dispatch::gain(&pht, &l),
             gain_kernel::<T, N, M, BUILD_FMA>(&pht, &l)
         );
-        let covariance = dispatch!(
-            dispatch::posterior(p, h, r, &gain, &pht, form),
-            posterior_kernel::<T, N, M, BUILD_FMA>(p, h, r, &gain, &pht, form)
+        // The result is assembled in place: the posterior is written into it.
+        let mut upd = GainUpdate {
+            gain,
+            innovation_cov: s,
+            innovation_chol: l,
+            covariance: SMatrix::zeros(),
+        };
+        let finite = dispatch!(
+            dispatch::posterior(p, h, r, &upd.gain, &pht, form, &mut upd.covariance),
+            posterior_kernel::<T, N, M, BUILD_FMA>(
+                p,
+                h,
+                r,
+                &upd.gain,
+                &pht,
+                form,
+                &mut upd.covariance
+            )
         );
-        finish_update(gain, s, l, covariance)
+        check_update(upd, finite)
     }
 }
