@@ -43,6 +43,26 @@ pub fn gravity(lat: f64, h: f64) -> f64 {
     g0 * (1.0 - 2.0 / A * (1.0 + F + m - 2.0 * F * s2) * h + 3.0 * h * h / (A * A))
 }
 
+/// Normal gravity with its partial derivatives, `(g, dg/dL, dg/dh)`: the
+/// analytic derivatives of [`gravity`] (tested against central differences).
+pub fn gravity_with_derivatives(lat: f64, h: f64) -> (f64, f64, f64) {
+    let (sl, cl) = lat.sin_cos();
+    let s2 = sl * sl;
+    let w = 1.0 - E2 * s2;
+    let sw = w.sqrt();
+    let num = 1.0 + SOMIGLIANA_K * s2;
+    let g0 = G_EQUATOR * num / sw;
+    // d g0 / d(sin^2 L).
+    let dg0 = G_EQUATOR * (SOMIGLIANA_K / sw + num * 0.5 * E2 / (w * sw));
+    let m = OMEGA_IE * OMEGA_IE * A * A * (1.0 - F) / GM;
+    let k1 = 2.0 / A * (1.0 + F + m - 2.0 * F * s2);
+    let corr = 1.0 - k1 * h + 3.0 * h * h / (A * A);
+    // d(sin^2 L)/dL = 2 sin L cos L; d corr / d(sin^2 L) = 4 F h / A.
+    let dgdl = 2.0 * sl * cl * (dg0 * corr + g0 * 4.0 * F * h / A);
+    let dgdh = g0 * (-k1 + 6.0 * h / (A * A));
+    (g0 * corr, dgdl, dgdh)
+}
+
 /// Gravity vector in ENU: `[0, 0, -g]`.
 pub fn gravity_n(lat: f64, h: f64) -> Vector3<f64> {
     Vector3::new(0.0, 0.0, -gravity(lat, h))

@@ -43,7 +43,7 @@ use kestrel_estimate::{Backend, ProcessModel};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 use crate::attitude::skew;
-use crate::earth::{OMEGA_IE, earth_rate_n, gravity, radii, transport_rate_n};
+use crate::earth::{A, E2, OMEGA_IE, gravity_with_derivatives};
 
 /// Transition-matrix order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -158,13 +158,17 @@ impl<const N: usize> InsErrorModel<N> {
     /// The 9 x 9 navigation block `F_N` of the continuous model.
     pub fn nav_block(at: &Linearization) -> SMatrix<f64, 9, 9> {
         let (lat, h, v) = (at.lat, at.h, at.vel);
-        let (rm, rn) = radii(lat);
-        let (rmh, rnh) = (rm + h, rn + h);
+        // One sin/cos for the radii (Groves eqs. 2.105, 2.106), the earth and
+        // transport rates and the secant/tangent terms.
         let (sl, cl) = lat.sin_cos();
+        let w = 1.0 - E2 * sl * sl;
+        let rn = A / w.sqrt();
+        let rm = A * (1.0 - E2) / (w * w.sqrt());
+        let (rmh, rnh) = (rm + h, rn + h);
         let tl = sl / cl;
         let sec = 1.0 / cl;
-        let wie = earth_rate_n(lat);
-        let wen = transport_rate_n(lat, h, &v);
+        let wie = Vector3::new(0.0, OMEGA_IE * cl, OMEGA_IE * sl);
+        let wen = Vector3::new(-v[1] / rmh, v[0] / rnh, v[0] * tl / rnh);
         let win = wie + wen;
         // d omega_en / d dv and / d dp (columns dL, dlambda, dh).
         let den_dv = Matrix3::new(
@@ -200,9 +204,8 @@ impl<const N: usize> InsErrorModel<N> {
             0.0,
             0.0,
         );
-        // Gravity error: dg_U = -(dg/dL dL + dg/dh dh), by central differences.
-        let dgdl = (gravity(lat + 1e-6, h) - gravity(lat - 1e-6, h)) / 2e-6;
-        let dgdh = (gravity(lat, h + 1.0) - gravity(lat, h - 1.0)) / 2.0;
+        // Gravity error: dg_U = -(dg/dL dL + dg/dh dh), analytic derivatives.
+        let (_, dgdl, dgdh) = gravity_with_derivatives(lat, h);
         let mut dg_dp = Matrix3::zeros();
         dg_dp[(2, 0)] = -dgdl;
         dg_dp[(2, 2)] = -dgdh;
@@ -274,6 +277,86 @@ impl<const N: usize> InsErrorModel<N> {
         (f, gqg)
     }
 
+    /// The nonzero blocks of `Phi` without forming `F` or `Phi`: the first 9
+    /// rows `[Phi_11, Phi_12]` and the diagonal of `Phi_22` (entries `9..N`
+    /// of the vector; `Phi_21 = 0`). With `A = F dt = [[A_11, A_12], [0, D]]`
+    /// (`D` diagonal): first order `Phi = I + A`; second order adds
+    /// `A^2 / 2 = [[A_11^2, A_11 A_12 + A_12 D], [0, D^2]] / 2`. Equal to the
+    /// rows of [`transition`](ProcessModel::transition) (tested).
+    pub fn transition_blocks(&self, dt: f64) -> (SMatrix<f64, 9, N>, SVector<f64, N>) {
+        let lay = Self::LAYOUT;
+        let c = self.at.c_bn;
+        let a11 = Self::nav_block(&self.at) * dt;
+        let mut top = SMatrix::<f64, 9, N>::zeros();
+        let mut d = SVector::<f64, N>::zeros();
+        let (tg, ta) = (self.noise.gyro_gm.1, self.noise.accel_gm.1);
+        for i in 0..3 {
+            // (-1 / T) dt, rounded as F dt is.
+            if tg > 0.0 {
+                d[lay.gyro_gm + i] = (-1.0 / tg) * dt;
+            }
+            if ta > 0.0 {
+                d[lay.accel_gm + i] = (-1.0 / ta) * dt;
+            }
+            for j in 0..3 {
+                let v = c[(i, j)] * dt;
+                if let Some(g0) = lay.gyro_const {
+                    top[(i, g0 + j)] = -v;
+                }
+                top[(i, lay.gyro_gm + j)] = -v;
+                top[(3 + i, lay.accel_gm + j)] = v;
+            }
+        }
+        let mut phi11 = a11;
+        if self.discretization == Discretization::SecondOrder {
+            let a11_a12 = a11 * top;
+            for j in 9..N {
+                for i in 0..9 {
+                    top[(i, j)] += (a11_a12[(i, j)] + top[(i, j)] * d[j]) * 0.5;
+                }
+                d[j] += d[j] * d[j] * 0.5;
+            }
+            phi11 += a11 * a11 * 0.5;
+        }
+        for j in 0..9 {
+            for i in 0..9 {
+                top[(i, j)] = phi11[(i, j)];
+            }
+            top[(j, j)] += 1.0;
+        }
+        let mut g = d;
+        for j in 9..N {
+            g[j] += 1.0;
+        }
+        (top, g)
+    }
+
+    /// The nonzero blocks of `W = G Qc G^T` (see [`continuous`](Self::continuous)):
+    /// the attitude and velocity `3 x 3` blocks and the sensor diagonal
+    /// (entries `9..N`).
+    pub fn noise_blocks(&self) -> (Matrix3<f64>, Matrix3<f64>, SVector<f64, N>) {
+        let lay = Self::LAYOUT;
+        let c = self.at.c_bn;
+        let cc = c * c.transpose();
+        let (sg, tg) = self.noise.gyro_gm;
+        let (sa, ta) = self.noise.accel_gm;
+        let qg = if tg > 0.0 { 2.0 * sg * sg / tg } else { 0.0 };
+        let qa = if ta > 0.0 { 2.0 * sa * sa / ta } else { 0.0 };
+        let mut w = SVector::<f64, N>::zeros();
+        for i in 0..3 {
+            w[lay.gyro_gm + i] = qg;
+            w[lay.accel_gm + i] = qa;
+            if let Some(g0) = lay.gyro_const {
+                w[g0 + i] = self.noise.gyro_bias_rw.powi(2);
+            }
+        }
+        (
+            cc * self.noise.gyro_arw.powi(2),
+            cc * self.noise.accel_vrw.powi(2),
+            w,
+        )
+    }
+
     fn phi_of(&self, f: &SMatrix<f64, N, N>, dt: f64) -> SMatrix<f64, N, N> {
         let mut phi = *f;
         phi *= dt;
@@ -317,16 +400,31 @@ impl<const N: usize> ProcessModel<f64, N> for InsErrorModel<N> {
         _x: &SVector<f64, N>,
         dt: f64,
     ) {
-        // One evaluation of F for both Phi and Q; both products structured:
-        // Q = (Phi W Phi^T + W) dt / 2 is itself a propagation of the
-        // block-diagonal W = G Qc G^T.
-        let (f, gqg) = self.continuous();
-        let phi = self.phi_of(&f, dt);
-        let mut q = gqg;
-        structured_core(&mut q, &phi, &gqg, true);
-        q *= 0.5 * dt;
+        // The trapezoidal Q = (Phi W Phi^T + W) dt / 2 (W = G Qc G^T) folds
+        // into one propagation: Phi P Phi^T + Q = Phi (P + W dt/2) Phi^T + W dt/2.
+        // W is block-diagonal (two 3 x 3 blocks and the sensor diagonal), so
+        // adding it costs a few dozen additions, and Phi comes as its nonzero
+        // blocks: no N x N F, Phi or Q is formed.
         let _ = backend;
-        structured_propagate(p, &phi, &q);
+        let (top, g) = self.transition_blocks(dt);
+        let (w_att, w_vel, w_sensor) = self.noise_blocks();
+        let h = 0.5 * dt;
+        let add_w = |m: &mut SMatrix<f64, N, N>| {
+            for j in 0..3 {
+                for i in 0..3 {
+                    m[(i, j)] += w_att[(i, j)] * h;
+                    m[(3 + i, 3 + j)] += w_vel[(i, j)] * h;
+                }
+            }
+            for s in 9..N {
+                m[(s, s)] += w_sensor[s] * h;
+            }
+        };
+        let mut src = *p;
+        add_w(&mut src);
+        *p = SMatrix::zeros();
+        add_w(p);
+        structured_core_blocks(p, &top, &g, &src);
     }
 }
 
@@ -344,7 +442,7 @@ pub fn structured_propagate<const N: usize>(
     if N == 18 || N == 15 {
         let src = *p;
         *p = *q;
-        structured_core(p, phi, &src, false);
+        structured_core(p, phi, &src);
     } else {
         let out = phi * *p * phi.transpose() + q;
         *p = out;
@@ -352,50 +450,42 @@ pub fn structured_propagate<const N: usize>(
 }
 
 /// `out <- out + Phi P Phi^T` for `N = 9 + S` with `Phi_21 = 0` and `Phi_22`
-/// diagonal, in two fixed-size products (`kestrel_estimate`'s `Simd` kernels):
-/// `T = Phi_top P` (`Phi_top` = the first 9 rows, `9 x N`), the navigation
-/// block `T Phi_top^T`, the cross block `T_{:,9+s} g_s`, the sensor block
-/// `g_r g_s P_rs` (`g` the diagonal of `Phi_22`). With `block_diagonal`, `P`
-/// is taken as `[[P_11, 0], [0, diagonal]]` (the noise `G Qc G^T`) and `T`
-/// costs one `9 x 9 x 9` product. The result is exactly symmetric when `out`
-/// and `P` are.
+/// diagonal, `Phi` taken from its full matrix (see [`structured_core_blocks`]).
 fn structured_core<const N: usize>(
     out: &mut SMatrix<f64, N, N>,
     phi: &SMatrix<f64, N, N>,
     p: &SMatrix<f64, N, N>,
-    block_diagonal: bool,
 ) {
-    use kestrel_estimate::simd_backend::{gemm_nn_into, gemm_nt_into};
     // Column-major raw storage: `m.data.0[j][i]` is `m(i, j)`. Plain loops on
     // it (nalgebra's view-to-owned copies are iterator based and cost more
     // than the products here).
-    let (ph, pp) = (&phi.data.0, &p.data.0);
+    let ph = &phi.data.0;
     let mut top = SMatrix::<f64, 9, N>::zeros();
     for (tc, pc) in top.data.0.iter_mut().zip(ph.iter()) {
         tc.copy_from_slice(&pc[..9]);
     }
+    let g = SVector::<f64, N>::from_fn(|i, _| phi[(i, i)]);
+    structured_core_blocks(out, &top, &g, p);
+}
+
+/// `out <- out + Phi P Phi^T` with `Phi` given as its blocks: the first 9
+/// rows `top` (`Phi_top`, `9 x N`) and the diagonal `g` of `Phi_22` (entries
+/// `9..N`), in two fixed-size products (`kestrel_estimate`'s `Simd`
+/// kernels): `T = Phi_top P`, the navigation block `T Phi_top^T`, the cross
+/// block `T_{:,9+s} g_s`, the sensor block `g_r g_s P_rs`. The result is
+/// exactly symmetric when `out` and `P` are.
+fn structured_core_blocks<const N: usize>(
+    out: &mut SMatrix<f64, N, N>,
+    top: &SMatrix<f64, 9, N>,
+    g: &SVector<f64, N>,
+    p: &SMatrix<f64, N, N>,
+) {
+    use kestrel_estimate::simd_backend::{gemm_nn_into, gemm_nt_into};
+    let pp = &p.data.0;
     let mut t = SMatrix::<f64, 9, N>::zeros();
-    if block_diagonal {
-        let mut phi11 = SMatrix::<f64, 9, 9>::zeros();
-        let mut p11 = SMatrix::<f64, 9, 9>::zeros();
-        for j in 0..9 {
-            phi11.data.0[j] = top.data.0[j];
-            p11.data.0[j].copy_from_slice(&pp[j][..9]);
-        }
-        let mut t11 = SMatrix::<f64, 9, 9>::zeros();
-        gemm_nn_into(&mut t11, 1.0, &phi11, &p11);
-        t.data.0[..9].copy_from_slice(&t11.data.0);
-        for s in 9..N {
-            let w = pp[s][s];
-            for i in 0..9 {
-                t.data.0[s][i] = top.data.0[s][i] * w;
-            }
-        }
-    } else {
-        gemm_nn_into(&mut t, 1.0, &top, p);
-    }
+    gemm_nn_into(&mut t, 1.0, top, p);
     let mut nav = SMatrix::<f64, 9, 9>::zeros();
-    gemm_nt_into(&mut nav, 1.0, &t, &top);
+    gemm_nt_into(&mut nav, 1.0, &t, top);
     let o = &mut out.data.0;
     let nv = &nav.data.0;
     for j in 0..9 {
@@ -404,18 +494,14 @@ fn structured_core<const N: usize>(
         }
     }
     for s in 9..N {
-        let gs = ph[s][s];
+        let gs = g[s];
         for i in 0..9 {
             let v = t.data.0[s][i] * gs;
             o[s][i] += v;
             o[i][s] += v;
         }
-        if block_diagonal {
-            o[s][s] += gs * gs * pp[s][s];
-        } else {
-            for r in 9..N {
-                o[s][r] += (ph[r][r] * gs) * pp[s][r];
-            }
+        for r in 9..N {
+            o[s][r] += (g[r] * gs) * pp[s][r];
         }
     }
 }

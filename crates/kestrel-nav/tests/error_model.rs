@@ -344,6 +344,30 @@ fn structured_propagation_equals_dense() {
         m.propagate_covariance(&mut Nalgebra, &mut structured, &x, 0.01);
         let err = (structured - dense).norm() / dense.norm();
         assert!(err < 1e-12, "N = {N}: relative difference {err:e}");
+        // The noise part on its own scale (Q is ~1e-7 of P here, so the
+        // check above alone would not see an error in it).
+        let mut no_q = p;
+        Nalgebra.propagate(&mut no_q, &phi, &SMatrix::zeros());
+        let q_err = ((structured - no_q) - q).norm() / q.norm();
+        assert!(q_err < 1e-8, "N = {N}: Q relative difference {q_err:e}");
+        // The blocks of Phi are the rows of the full transition.
+        let (top, g) = m.transition_blocks(0.01);
+        for i in 0..N {
+            for j in 0..N {
+                let want = phi[(i, j)];
+                let got = if i < 9 {
+                    top[(i, j)]
+                } else if i == j {
+                    g[i]
+                } else {
+                    0.0
+                };
+                assert!(
+                    (got - want).abs() <= 1e-15 * want.abs().max(1.0),
+                    "N = {N}: Phi({i}, {j}) {got:e} vs {want:e}"
+                );
+            }
+        }
     }
     for d in [Discretization::FirstOrder, Discretization::SecondOrder] {
         check(&Ins18::new(lin, noise, d));

@@ -153,3 +153,27 @@ fn earth_rate_and_frames_are_consistent() {
     let east = quat_from_euler(0.0, 0.0, std::f64::consts::FRAC_PI_2) * Vector3::new(0.0, 1.0, 0.0);
     assert!((east - Vector3::new(1.0, 0.0, 0.0)).norm() < 1e-12);
 }
+
+/// The analytic gravity derivatives agree with central differences of the
+/// gravity model, over latitudes and heights.
+#[test]
+fn gravity_derivatives_match_central_differences() {
+    use kestrel_nav::earth::{gravity, gravity_with_derivatives};
+    for lat_deg in [-80.0f64, -45.0, -10.0, 0.0, 5.0, 30.0, 52.0, 89.0] {
+        for h in [-100.0, 0.0, 350.0, 5000.0, 20_000.0] {
+            let lat = lat_deg.to_radians();
+            let (g, dgdl, dgdh) = gravity_with_derivatives(lat, h);
+            assert_eq!(g, gravity(lat, h));
+            let fd_l = (gravity(lat + 1e-5, h) - gravity(lat - 1e-5, h)) / 2e-5;
+            let fd_h = (gravity(lat, h + 1.0) - gravity(lat, h - 1.0)) / 2.0;
+            assert!(
+                (dgdl - fd_l).abs() <= 1e-6 * fd_l.abs().max(1e-3),
+                "lat {lat_deg} h {h}: dg/dL {dgdl:e} vs {fd_l:e}"
+            );
+            assert!(
+                (dgdh - fd_h).abs() <= 1e-6 * fd_h.abs(),
+                "lat {lat_deg} h {h}: dg/dh {dgdh:e} vs {fd_h:e}"
+            );
+        }
+    }
+}
