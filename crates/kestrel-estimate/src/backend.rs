@@ -34,7 +34,20 @@ pub enum CovarianceForm {
     Standard,
 }
 
-/// The result of a covariance update: everything the filter commits on success.
+/// The gain step of an update: everything computed before the posterior.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gain<T: RealField + Copy, const N: usize, const M: usize> {
+    /// `P H^T`.
+    pub pht: SMatrix<T, N, M>,
+    /// Kalman gain `K = P H^T S^-1`.
+    pub gain: SMatrix<T, N, M>,
+    /// Innovation covariance `S` (symmetrised).
+    pub innovation_cov: SMatrix<T, M, M>,
+    /// Lower Cholesky factor `L` of `S`.
+    pub innovation_chol: SMatrix<T, M, M>,
+}
+
+/// The result of a whole covariance update ([`Backend::update`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct GainUpdate<T: RealField + Copy, const N: usize, const M: usize> {
     /// Kalman gain `K`.
@@ -49,10 +62,14 @@ pub struct GainUpdate<T: RealField + Copy, const N: usize, const M: usize> {
 
 /// Covariance kernels of the Kalman family.
 ///
-/// Implementations must not allocate per call on the hot path, must
-/// symmetrise the posterior of [`update`](Self::update), and must return an
-/// error (not garbage) when `S` is not positive definite. The reference
-/// implementation is [`Nalgebra`]; others are tested against it.
+/// An update is two steps, so that a filter can gate on the innovation
+/// before paying for the posterior and can have the posterior written into
+/// its own covariance: [`gain`](Self::gain), then
+/// [`posterior`](Self::posterior). Implementations must not allocate per call
+/// on the hot path, must return an error (not garbage) when `S` is not
+/// positive definite or a result is not finite, and must leave `P` unchanged
+/// when they fail. The reference implementation is [`Nalgebra`]; others are
+/// tested against it.
 pub trait Backend<T: RealField + Copy> {
     /// `P <- Phi P Phi^T + Q`. `P` is only written on return. The result is
     /// symmetric up to round-off, not necessarily exactly: the filters
@@ -66,14 +83,69 @@ pub trait Backend<T: RealField + Copy> {
         q: &SMatrix<T, N, N>,
     );
 
-    /// Gain, innovation covariance and posterior covariance for one update.
+    /// `P H^T`, `S = H P H^T + R` (symmetrised), the Cholesky factor of `S`
+    /// and the gain `K = P H^T S^-1`. Fails when `S` is not finite or not
+    /// positive definite, or `K` is not finite.
+    fn gain<const N: usize, const M: usize>(
+        &mut self,
+        p: &SMatrix<T, N, N>,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+    ) -> Result<Gain<T, N, M>, EstimateError>;
+
+    /// The posterior covariance in `form` for `gain` (computed by
+    /// [`gain`](Self::gain) from the same `P`, `H`, `R`), symmetrised and
+    /// written into `p`. Fails, leaving `p` unchanged, when it is not finite.
+    fn posterior<const N: usize, const M: usize>(
+        &mut self,
+        p: &mut SMatrix<T, N, N>,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        gain: &Gain<T, N, M>,
+        form: CovarianceForm,
+    ) -> Result<(), EstimateError>;
+
+    /// Both steps on a copy of `p`: gain, innovation covariance and
+    /// posterior, for callers without a filter (the filters call the two
+    /// steps themselves).
     fn update<const N: usize, const M: usize>(
         &mut self,
         p: &SMatrix<T, N, N>,
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
         form: CovarianceForm,
-    ) -> Result<GainUpdate<T, N, M>, EstimateError>;
+    ) -> Result<GainUpdate<T, N, M>, EstimateError> {
+        let g = self.gain(p, h, r)?;
+        let mut covariance = *p;
+        self.posterior(&mut covariance, h, r, &g, form)?;
+        Ok(GainUpdate {
+            gain: g.gain,
+            innovation_cov: g.innovation_cov,
+            innovation_chol: g.innovation_chol,
+            covariance,
+        })
+    }
+}
+
+/// `dst <- (src + src^T) / 2`, evaluated as `src/2 + src^T/2` (no overflow
+/// for finite entries; the diagonal is copied), in one pass that writes
+/// `dst` column by column: the symmetrisation and the copy into place at
+/// once.
+pub fn symmetrize_into<T: RealField + Copy, const N: usize>(
+    dst: &mut SMatrix<T, N, N>,
+    src: &SMatrix<T, N, N>,
+) {
+    let half = T::one() / (T::one() + T::one());
+    let (d, s) = (&mut dst.data.0, &src.data.0);
+    for j in 0..N {
+        for i in 0..N {
+            d[j][i] = if i == j {
+                s[j][i]
+            } else {
+                s[j][i] * half + s[i][j] * half
+            };
+        }
+    }
 }
 
 /// Make a square matrix exactly symmetric: `A <- (A + A^T) / 2`.
@@ -89,26 +161,6 @@ pub fn symmetrize<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>)
             d[i][j] = v;
         }
     }
-}
-
-/// [`symmetrize`] and report whether every entry is finite, in one pass.
-pub fn symmetrize_finite<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>) -> bool {
-    let half = T::one() / (T::one() + T::one());
-    let d = &mut a.data.0;
-    // `v * 0` is zero for finite `v`, NaN otherwise (see `all_finite`); the
-    // average of a non-finite pair is non-finite, so checking the averages
-    // and the diagonal covers every entry.
-    let mut acc = T::zero();
-    for j in 0..N {
-        acc += d[j][j] * T::zero();
-        for i in (j + 1)..N {
-            let v = (d[j][i] + d[i][j]) * half;
-            acc += v * T::zero();
-            d[j][i] = v;
-            d[i][j] = v;
-        }
-    }
-    acc == T::zero()
 }
 
 /// True when every entry is finite.
@@ -144,33 +196,42 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
         *p = out;
     }
 
-    fn update<const N: usize, const M: usize>(
+    fn gain<const N: usize, const M: usize>(
         &mut self,
         p: &SMatrix<T, N, N>,
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
-        form: CovarianceForm,
-    ) -> Result<GainUpdate<T, N, M>, EstimateError> {
+    ) -> Result<Gain<T, N, M>, EstimateError> {
         let pht: SMatrix<T, N, M> = p * h.transpose();
         let mut s: SMatrix<T, M, M> = h * pht + r;
         symmetrize(&mut s);
-        let (chol, gain) = gain_from(&pht, &s)?;
-        let mut covariance: SMatrix<T, N, N> = match form {
+        gain_checked(pht, s)
+    }
+
+    fn posterior<const N: usize, const M: usize>(
+        &mut self,
+        p: &mut SMatrix<T, N, N>,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        g: &Gain<T, N, M>,
+        form: CovarianceForm,
+    ) -> Result<(), EstimateError> {
+        let (gain, pht) = (&g.gain, &g.pht);
+        let covariance: SMatrix<T, N, N> = match form {
             CovarianceForm::Joseph => {
                 let a = SMatrix::<T, N, N>::identity() - gain * h;
                 let kr = gain * r;
-                a * p * a.transpose() + kr * gain.transpose()
+                a * *p * a.transpose() + kr * gain.transpose()
             }
             CovarianceForm::JosephFactored => {
                 // H P = (P H^T)^T: P is symmetric.
-                let b = p - gain * pht.transpose();
+                let b = *p - gain * pht.transpose();
                 let d = gain * r - b * h.transpose();
                 b + d * gain.transpose()
             }
-            CovarianceForm::Standard => p - gain * pht.transpose(),
+            CovarianceForm::Standard => *p - gain * pht.transpose(),
         };
-        let finite = symmetrize_finite(&mut covariance);
-        finish_update(gain, s, chol, covariance, finite)
+        commit_posterior(p, &covariance)
     }
 }
 
@@ -198,36 +259,48 @@ pub(crate) fn gain_from<T: RealField + Copy, const N: usize, const M: usize>(
     Ok((chol.l(), gain))
 }
 
-/// Check the gain for finiteness, take the posterior's check
-/// (`covariance_finite`, from [`symmetrize_finite`]) and assemble the result.
-/// Shared by the backends.
-pub(crate) fn finish_update<T: RealField + Copy, const N: usize, const M: usize>(
+/// The gain from `P H^T` and the symmetrised `S`, checked for finiteness, as
+/// a [`Gain`]. Shared by the backends.
+pub(crate) fn gain_checked<T: RealField + Copy, const N: usize, const M: usize>(
+    pht: SMatrix<T, N, M>,
+    s: SMatrix<T, M, M>,
+) -> Result<Gain<T, N, M>, EstimateError> {
+    let (chol, gain) = gain_from(&pht, &s)?;
+    gain_assembled(pht, gain, s, chol)
+}
+
+/// A [`Gain`] from its parts, with the gain checked for finiteness.
+pub(crate) fn gain_assembled<T: RealField + Copy, const N: usize, const M: usize>(
+    pht: SMatrix<T, N, M>,
     gain: SMatrix<T, N, M>,
     s: SMatrix<T, M, M>,
     chol: SMatrix<T, M, M>,
-    covariance: SMatrix<T, N, N>,
-    covariance_finite: bool,
-) -> Result<GainUpdate<T, N, M>, EstimateError> {
-    check_update(
-        GainUpdate {
-            gain,
-            innovation_cov: s,
-            innovation_chol: chol,
-            covariance,
-        },
-        covariance_finite,
-    )
-}
-
-/// [`finish_update`] for a result assembled in place.
-pub(crate) fn check_update<T: RealField + Copy, const N: usize, const M: usize>(
-    upd: GainUpdate<T, N, M>,
-    covariance_finite: bool,
-) -> Result<GainUpdate<T, N, M>, EstimateError> {
-    if !covariance_finite || !all_finite(&upd.gain) {
+) -> Result<Gain<T, N, M>, EstimateError> {
+    if !all_finite(&gain) {
         return Err(EstimateError::NonFinite {
             what: Quantity::UpdatedState,
         });
     }
-    Ok(upd)
+    Ok(Gain {
+        pht,
+        gain,
+        innovation_cov: s,
+        innovation_chol: chol,
+    })
+}
+
+/// Write the (unsymmetrised) posterior `covariance` into `p`, symmetrised,
+/// if it is finite; otherwise fail and leave `p` unchanged. Shared by the
+/// backends.
+pub(crate) fn commit_posterior<T: RealField + Copy, const N: usize>(
+    p: &mut SMatrix<T, N, N>,
+    covariance: &SMatrix<T, N, N>,
+) -> Result<(), EstimateError> {
+    if !all_finite(covariance) {
+        return Err(EstimateError::NonFinite {
+            what: Quantity::UpdatedState,
+        });
+    }
+    symmetrize_into(p, covariance);
+    Ok(())
 }

@@ -15,9 +15,7 @@ use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::SMatrix;
 
-use crate::backend::{
-    Backend, CovarianceForm, GainUpdate, finish_update, gain_from, symmetrize, symmetrize_finite,
-};
+use crate::backend::{Backend, CovarianceForm, Gain, commit_posterior, gain_checked, symmetrize};
 use crate::error::EstimateError;
 
 /// The faer backend with its reusable workspace.
@@ -77,13 +75,12 @@ impl Backend<f64> for Faer {
         );
     }
 
-    fn update<const N: usize, const M: usize>(
+    fn gain<const N: usize, const M: usize>(
         &mut self,
         p: &SMatrix<f64, N, N>,
         h: &SMatrix<f64, M, N>,
         r: &SMatrix<f64, M, M>,
-        form: CovarianceForm,
-    ) -> Result<GainUpdate<f64, N, M>, EstimateError> {
+    ) -> Result<Gain<f64, N, M>, EstimateError> {
         let mut pht = SMatrix::<f64, N, M>::zeros();
         matmul(
             view_mut(&mut pht),
@@ -103,7 +100,18 @@ impl Backend<f64> for Faer {
             Par::Seq,
         );
         symmetrize(&mut s);
-        let (chol, gain) = gain_from(&pht, &s)?;
+        gain_checked(pht, s)
+    }
+
+    fn posterior<const N: usize, const M: usize>(
+        &mut self,
+        p: &mut SMatrix<f64, N, N>,
+        h: &SMatrix<f64, M, N>,
+        r: &SMatrix<f64, M, M>,
+        g: &Gain<f64, N, M>,
+        form: CovarianceForm,
+    ) -> Result<(), EstimateError> {
+        let (gain, pht) = (g.gain, g.pht);
         let mut covariance = *p;
         match form {
             CovarianceForm::Joseph => {
@@ -201,7 +209,6 @@ impl Backend<f64> for Faer {
                 );
             }
         }
-        let finite = symmetrize_finite(&mut covariance);
-        finish_update(gain, s, chol, covariance, finite)
+        commit_posterior(p, &covariance)
     }
 }

@@ -11,9 +11,7 @@
 
 use nalgebra::{RealField, SMatrix, SVector};
 
-use crate::backend::{
-    Backend, CovarianceForm, Nalgebra, all_finite, symmetrize, symmetrize_finite,
-};
+use crate::backend::{Backend, CovarianceForm, Nalgebra, all_finite, symmetrize, symmetrize_into};
 use crate::diagnostics::{Gate, UpdateReport};
 use crate::error::{EstimateError, Quantity};
 use crate::model::{MeasurementModel, ProcessModel};
@@ -176,15 +174,15 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
         }
         let mut p_new = self.p;
         model.propagate_covariance(&mut self.backend, &mut p_new, &self.x, dt);
-        // The one symmetrisation after any model's propagation (the backends
-        // leave it to the filter), fused with the finiteness check.
-        if !symmetrize_finite(&mut p_new) {
+        if !all_finite(&p_new) {
             return Err(EstimateError::NonFinite {
                 what: Quantity::PropagatedState,
             });
         }
         self.x = x_new;
-        self.p = p_new;
+        // The one symmetrisation after any model's propagation (the backends
+        // leave it to the filter), written straight into the filter's P.
+        symmetrize_into(&mut self.p, &p_new);
         Ok(())
     }
 
@@ -210,22 +208,7 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
         z: &SVector<T, M>,
         gate: Gate,
     ) -> Result<UpdateReport<T, M>, EstimateError> {
-        let (report, x_new, p_new) = self.compute_update(model, z, gate)?;
-        if report.accepted {
-            self.x = x_new;
-            self.p = p_new;
-        }
-        Ok(report)
-    }
-
-    /// Everything an update would do, without committing it.
-    #[allow(clippy::type_complexity)]
-    fn compute_update<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
-        &mut self,
-        model: &Mm,
-        z: &SVector<T, M>,
-        gate: Gate,
-    ) -> Result<(UpdateReport<T, M>, SVector<T, N>, SMatrix<T, N, N>), EstimateError> {
+        // Everything is computed and checked before anything is committed.
         if !all_finite(z) {
             return Err(EstimateError::NonFinite {
                 what: Quantity::Measurement,
@@ -250,7 +233,7 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
                 what: Quantity::MeasurementNoise,
             });
         }
-        let upd = self.backend.update(&self.p, &h, &r, self.form)?;
+        let upd = self.backend.gain(&self.p, &h, &r)?;
         // NIS = |L^-1 y|^2 and ln det S = 2 sum ln L_ii from the Cholesky factor.
         let (nis, log_likelihood) = crate::diagnostics::innovation_stats(&y, &upd.innovation_chol)?;
         let threshold = gate.threshold(M).map(nalgebra::convert::<f64, T>);
@@ -261,15 +244,21 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
                 what: Quantity::UpdatedState,
             });
         }
-        let report = UpdateReport {
+        if accepted {
+            // The posterior is written into P only if it is finite; it is
+            // not computed at all for a rejected measurement.
+            self.backend
+                .posterior(&mut self.p, &h, &r, &upd, self.form)?;
+            self.x = x_new;
+        }
+        Ok(UpdateReport {
             innovation: y,
             innovation_cov: upd.innovation_cov,
             nis,
             log_likelihood,
             accepted,
             gate_threshold: threshold,
-        };
-        Ok((report, x_new, upd.covariance))
+        })
     }
 }
 

@@ -24,7 +24,7 @@
 use nalgebra::{RealField, SMatrix};
 
 use crate::backend::{
-    Backend, CovarianceForm, GainUpdate, check_update, factor, symmetrize, symmetrize_finite,
+    Backend, CovarianceForm, Gain, commit_posterior, factor, gain_assembled, symmetrize,
 };
 use crate::error::EstimateError;
 
@@ -311,8 +311,8 @@ fn gain_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: b
     k_out
 }
 
-/// Posterior covariance from the gain, written into `out` and symmetrised;
-/// returns whether it is finite.
+/// Posterior covariance from the gain, written into `out` (not symmetrised:
+/// that happens when it is committed).
 #[inline(always)]
 fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
     p: &SMatrix<T, N, N>,
@@ -322,7 +322,7 @@ fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
     pht: &SMatrix<T, N, M>,
     form: CovarianceForm,
     out: &mut SMatrix<T, N, N>,
-) -> bool {
+) {
     match form {
         CovarianceForm::Joseph => {
             // A = I - K H; P+ = (A P) A^T + (K R) K^T.
@@ -358,7 +358,6 @@ fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
             );
         }
     }
-    symmetrize_finite(out)
 }
 
 #[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma")))]
@@ -423,7 +422,7 @@ mod dispatch {
         pht: &SMatrix<T, N, M>,
         form: CovarianceForm,
         out: &mut SMatrix<T, N, N>,
-    ) -> bool {
+    ) {
         posterior_kernel::<T, N, M, true>(p, h, r, gain, pht, form, out)
     }
 }
@@ -495,13 +494,12 @@ impl<T: RealField + Copy> Backend<T> for Simd {
         );
     }
 
-    fn update<const N: usize, const M: usize>(
+    fn gain<const N: usize, const M: usize>(
         &mut self,
         p: &SMatrix<T, N, N>,
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
-        form: CovarianceForm,
-    ) -> Result<GainUpdate<T, N, M>, EstimateError> {
+    ) -> Result<Gain<T, N, M>, EstimateError> {
         let (pht, s) = dispatch!(
             dispatch::innovation(p, h, r),
             innovation_kernel::<T, N, M, BUILD_FMA>(p, h, r)
@@ -513,25 +511,22 @@ impl<T: RealField + Copy> Backend<T> for Simd {
             dispatch::gain(&pht, &l),
             gain_kernel::<T, N, M, BUILD_FMA>(&pht, &l)
         );
-        // The result is assembled in place: the posterior is written into it.
-        let mut upd = GainUpdate {
-            gain,
-            innovation_cov: s,
-            innovation_chol: l,
-            covariance: SMatrix::zeros(),
-        };
-        let finite = dispatch!(
-            dispatch::posterior(p, h, r, &upd.gain, &pht, form, &mut upd.covariance),
-            posterior_kernel::<T, N, M, BUILD_FMA>(
-                p,
-                h,
-                r,
-                &upd.gain,
-                &pht,
-                form,
-                &mut upd.covariance
-            )
+        gain_assembled(pht, gain, s, l)
+    }
+
+    fn posterior<const N: usize, const M: usize>(
+        &mut self,
+        p: &mut SMatrix<T, N, N>,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        g: &Gain<T, N, M>,
+        form: CovarianceForm,
+    ) -> Result<(), EstimateError> {
+        let mut out = SMatrix::<T, N, N>::zeros();
+        dispatch!(
+            dispatch::posterior(p, h, r, &g.gain, &g.pht, form, &mut out),
+            posterior_kernel::<T, N, M, BUILD_FMA>(p, h, r, &g.gain, &g.pht, form, &mut out)
         );
-        check_update(upd, finite)
+        commit_posterior(p, &out)
     }
 }
