@@ -388,6 +388,36 @@ mod dispatch {
     }
 
     #[target_feature(enable = "avx2,fma")]
+    pub(super) fn gemm_nn_set<
+        T: RealField + Copy,
+        const R: usize,
+        const K: usize,
+        const C: usize,
+    >(
+        c: &mut [[T; R]; C],
+        alpha: T,
+        a: &[[T; R]; K],
+        b: &[[T; K]; C],
+    ) {
+        super::gemm_nn_set::<T, R, K, C, true>(c, alpha, a, b)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn gemm_nt_set<
+        T: RealField + Copy,
+        const R: usize,
+        const K: usize,
+        const C: usize,
+    >(
+        c: &mut [[T; R]; C],
+        alpha: T,
+        a: &[[T; R]; K],
+        b: &[[T; C]; K],
+    ) {
+        super::gemm_nt_set::<T, R, K, C, true>(c, alpha, a, b)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
     pub(super) fn propagate<T: RealField + Copy, const N: usize>(
         p: &mut SMatrix<T, N, N>,
         phi: &SMatrix<T, N, N>,
@@ -478,6 +508,32 @@ pub fn gemm_nt_into<T: RealField + Copy, const R: usize, const K: usize, const C
     dispatch!(
         dispatch::gemm_nt(&mut c.data.0, alpha, &a.data.0, &b.data.0),
         gemm_nt::<T, R, K, C, BUILD_FMA>(&mut c.data.0, alpha, &a.data.0, &b.data.0)
+    )
+}
+
+/// `c <- alpha a b`, `c` not read (see [`gemm_nn_into`]).
+pub fn gemm_nn_set_into<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
+    c: &mut SMatrix<T, R, C>,
+    alpha: T,
+    a: &SMatrix<T, R, K>,
+    b: &SMatrix<T, K, C>,
+) {
+    dispatch!(
+        dispatch::gemm_nn_set(&mut c.data.0, alpha, &a.data.0, &b.data.0),
+        gemm_nn_set::<T, R, K, C, BUILD_FMA>(&mut c.data.0, alpha, &a.data.0, &b.data.0)
+    )
+}
+
+/// `c <- alpha a b^T`, `c` not read (see [`gemm_nn_into`]).
+pub fn gemm_nt_set_into<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
+    c: &mut SMatrix<T, R, C>,
+    alpha: T,
+    a: &SMatrix<T, R, K>,
+    b: &SMatrix<T, C, K>,
+) {
+    dispatch!(
+        dispatch::gemm_nt_set(&mut c.data.0, alpha, &a.data.0, &b.data.0),
+        gemm_nt_set::<T, R, K, C, BUILD_FMA>(&mut c.data.0, alpha, &a.data.0, &b.data.0)
     )
 }
 

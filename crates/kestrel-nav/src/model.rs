@@ -420,11 +420,9 @@ impl<const N: usize> ProcessModel<f64, N> for InsErrorModel<N> {
                 m[(s, s)] += w_sensor[s] * h;
             }
         };
-        let mut src = *p;
-        add_w(&mut src);
-        *p = SMatrix::zeros();
         add_w(p);
-        structured_core_blocks(p, &top, &g, &src);
+        structured_in_place(p, &top, &g, None);
+        add_w(p);
     }
 }
 
@@ -440,68 +438,58 @@ pub fn structured_propagate<const N: usize>(
     q: &SMatrix<f64, N, N>,
 ) {
     if N == 18 || N == 15 {
-        let src = *p;
-        *p = *q;
-        structured_core(p, phi, &src);
+        // Column-major raw storage: `m.data.0[j][i]` is `m(i, j)`.
+        let mut top = SMatrix::<f64, 9, N>::zeros();
+        for (tc, pc) in top.data.0.iter_mut().zip(phi.data.0.iter()) {
+            tc.copy_from_slice(&pc[..9]);
+        }
+        let mut g = SVector::<f64, N>::zeros();
+        for i in 9..N {
+            g[i] = phi.data.0[i][i];
+        }
+        structured_in_place(p, &top, &g, Some(q));
     } else {
         let out = phi * *p * phi.transpose() + q;
         *p = out;
     }
 }
 
-/// `out <- out + Phi P Phi^T` for `N = 9 + S` with `Phi_21 = 0` and `Phi_22`
-/// diagonal, `Phi` taken from its full matrix (see [`structured_core_blocks`]).
-fn structured_core<const N: usize>(
-    out: &mut SMatrix<f64, N, N>,
-    phi: &SMatrix<f64, N, N>,
-    p: &SMatrix<f64, N, N>,
-) {
-    // Column-major raw storage: `m.data.0[j][i]` is `m(i, j)`. Plain loops on
-    // it (nalgebra's view-to-owned copies are iterator based and cost more
-    // than the products here).
-    let ph = &phi.data.0;
-    let mut top = SMatrix::<f64, 9, N>::zeros();
-    for (tc, pc) in top.data.0.iter_mut().zip(ph.iter()) {
-        tc.copy_from_slice(&pc[..9]);
-    }
-    let g = SVector::<f64, N>::from_fn(|i, _| phi[(i, i)]);
-    structured_core_blocks(out, &top, &g, p);
-}
-
-/// `out <- out + Phi P Phi^T` with `Phi` given as its blocks: the first 9
-/// rows `top` (`Phi_top`, `9 x N`) and the diagonal `g` of `Phi_22` (entries
-/// `9..N`), in two fixed-size products (`kestrel_estimate`'s `Simd`
-/// kernels): `T = Phi_top P`, the navigation block `T Phi_top^T`, the cross
-/// block `T_{:,9+s} g_s`, the sensor block `g_r g_s P_rs`. The result is
-/// exactly symmetric when `out` and `P` are.
-fn structured_core_blocks<const N: usize>(
-    out: &mut SMatrix<f64, N, N>,
+/// `P <- Phi P Phi^T + Q` in place (`Q = 0` when `None`) for `N = 9 + S`
+/// with `Phi_21 = 0` and `Phi_22` diagonal, `Phi` given as its blocks: the
+/// first 9 rows `top` (`Phi_top`, `9 x N`) and the diagonal `g` of `Phi_22`
+/// (entries `9..N`). Two fixed-size products (`kestrel_estimate`'s `Simd`
+/// kernels), `T = Phi_top P` and the navigation block `T Phi_top^T`, read
+/// all of `P` they need before anything is written; the cross block
+/// `T_{:,9+s} g_s` and the sensor block `g_r g_s P_rs` (elementwise) follow.
+/// The result is exactly symmetric when `P` and `Q` are.
+fn structured_in_place<const N: usize>(
+    p: &mut SMatrix<f64, N, N>,
     top: &SMatrix<f64, 9, N>,
     g: &SVector<f64, N>,
-    p: &SMatrix<f64, N, N>,
+    q: Option<&SMatrix<f64, N, N>>,
 ) {
-    use kestrel_estimate::simd_backend::{gemm_nn_into, gemm_nt_into};
-    let pp = &p.data.0;
+    use kestrel_estimate::simd_backend::{gemm_nn_set_into, gemm_nt_set_into};
     let mut t = SMatrix::<f64, 9, N>::zeros();
-    gemm_nn_into(&mut t, 1.0, top, p);
+    gemm_nn_set_into(&mut t, 1.0, top, p);
     let mut nav = SMatrix::<f64, 9, 9>::zeros();
-    gemm_nt_into(&mut nav, 1.0, &t, top);
-    let o = &mut out.data.0;
-    let nv = &nav.data.0;
+    gemm_nt_set_into(&mut nav, 1.0, &t, top);
+    let o = &mut p.data.0;
+    let (nv, tt) = (&nav.data.0, &t.data.0);
+    let base = |j: usize, i: usize| q.map_or(0.0, |q| q.data.0[j][i]);
     for j in 0..9 {
         for i in 0..9 {
-            o[j][i] += 0.5 * (nv[j][i] + nv[i][j]);
+            o[j][i] = base(j, i) + 0.5 * (nv[j][i] + nv[i][j]);
         }
     }
     for s in 9..N {
         let gs = g[s];
         for i in 0..9 {
-            let v = t.data.0[s][i] * gs;
-            o[s][i] += v;
-            o[i][s] += v;
+            let v = tt[s][i] * gs;
+            o[s][i] = base(s, i) + v;
+            o[i][s] = base(i, s) + v;
         }
         for r in 9..N {
-            o[s][r] += (g[r] * gs) * pp[s][r];
+            o[s][r] = base(s, r) + (g[r] * gs) * o[s][r];
         }
     }
 }
