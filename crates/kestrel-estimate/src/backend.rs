@@ -130,21 +130,43 @@ pub trait Backend<T: RealField + Copy> {
 /// `dst <- (src + src^T) / 2`, evaluated as `src/2 + src^T/2` (no overflow
 /// for finite entries; the diagonal is copied), in one pass that writes
 /// `dst` column by column: the symmetrisation and the copy into place at
-/// once.
+/// once. The interior goes in 4 x 4 blocks, each read as whole column
+/// segments of the block and of its mirror (the transposition happens in
+/// registers instead of through strided loads).
 pub fn symmetrize_into<T: RealField + Copy, const N: usize>(
     dst: &mut SMatrix<T, N, N>,
     src: &SMatrix<T, N, N>,
 ) {
     let half = T::one() / (T::one() + T::one());
     let (d, s) = (&mut dst.data.0, &src.data.0);
-    for j in 0..N {
-        for i in 0..N {
-            d[j][i] = if i == j {
-                s[j][i]
-            } else {
-                s[j][i] * half + s[i][j] * half
-            };
+    let nb = N / 4 * 4;
+    for c0 in (0..nb).step_by(4) {
+        for r0 in (0..nb).step_by(4) {
+            // a[c][r] = src(r0 + r, c0 + c); b[c][r] = src(c0 + r, r0 + c).
+            let mut a = [[T::zero(); 4]; 4];
+            let mut b = [[T::zero(); 4]; 4];
+            for c in 0..4 {
+                a[c].copy_from_slice(&s[c0 + c][r0..r0 + 4]);
+                b[c].copy_from_slice(&s[r0 + c][c0..c0 + 4]);
+            }
+            for c in 0..4 {
+                let mut out = [T::zero(); 4];
+                for r in 0..4 {
+                    out[r] = a[c][r] * half + b[r][c] * half;
+                }
+                d[c0 + c][r0..r0 + 4].copy_from_slice(&out);
+            }
         }
+    }
+    // The rows and columns past the last whole block.
+    for j in 0..N {
+        let from = if j < nb { nb } else { 0 };
+        for i in from..N {
+            d[j][i] = s[j][i] * half + s[i][j] * half;
+        }
+    }
+    for j in 0..N {
+        d[j][j] = s[j][j];
     }
 }
 

@@ -187,3 +187,34 @@ fn joseph_factored_keeps_the_products_accuracy() {
     joseph_factored_accuracy(|| Simd);
     joseph_factored_accuracy(|| kestrel_estimate::Nalgebra);
 }
+
+/// `symmetrize_into` is `src/2 + src^T/2` with the diagonal copied, for
+/// sizes with and without a tail past its 4 x 4 blocks.
+#[test]
+fn symmetrize_into_matches_the_formula() {
+    fn check<const N: usize>() {
+        let s = SMatrix::<f64, N, N>::from_fn(|i, j| {
+            ((i * 31 + j * 17) % 13) as f64 - 6.5 + 0.1 * i as f64
+        });
+        let mut d = SMatrix::<f64, N, N>::repeat(f64::NAN);
+        kestrel_estimate::backend::symmetrize_into(&mut d, &s);
+        for i in 0..N {
+            for j in 0..N {
+                let want = if i == j {
+                    s[(i, i)]
+                } else {
+                    s[(i, j)] * 0.5 + s[(j, i)] * 0.5
+                };
+                assert_eq!(d[(i, j)], want, "N = {N}, ({i}, {j})");
+            }
+        }
+    }
+    check::<1>();
+    check::<3>();
+    check::<4>();
+    check::<6>();
+    check::<8>();
+    check::<9>();
+    check::<18>();
+    check::<36>();
+}
