@@ -204,12 +204,18 @@ fn bench_ins(c: &mut Criterion) {
             criterion::BatchSize::SmallInput,
         )
     });
-    g.bench_function("model_propagate_covariance_with_phi_q", |b| {
+    g.bench_function("model_propagate_covariance", |b| {
         b.iter_batched_ref(
             || p0,
             |p| m.propagate_covariance(&mut Nalgebra, p, &x, black_box(0.01)),
             criterion::BatchSize::SmallInput,
         )
+    });
+    // The filter call the integrator makes per covariance epoch.
+    let kf0 = Box::new(KalmanFilter::with_backend(x, p0, Simd).expect("valid"));
+    g.bench_function("filter_predict", |b| {
+        let mut kf = kf0.clone();
+        b.iter(|| kf.predict(black_box(&m), black_box(0.01)).expect("finite"))
     });
     g.finish();
 }

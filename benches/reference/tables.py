@@ -159,8 +159,11 @@ if ref.get("sosfilt_butter4_6ch_msamples_per_s"):
 base_ins = os.path.join(ROOT, "ins18_covariance")
 if os.path.exists(base_ins):
     print("\n## 18-state INS covariance propagation\n")
-    print("`dense_kernel`: `Nalgebra::propagate`; `simd_dense_kernel`: `Simd::propagate` (both without the symmetrisation, which the filter does once); `structured_kernel`: the model's block-structured `Phi P Phi^T + Q`; "
-          "`model_propagate_covariance_with_phi_q`: what the integrator runs per covariance epoch (build F, Phi, Q by the trapezoidal rule, both structured).\n")
+    print("`dense_kernel`: `Nalgebra::propagate`; `simd_dense_kernel`: `Simd::propagate` (both without the symmetrisation, which the filter does once); "
+          "`structured_kernel`: `Phi P Phi^T + Q` from the block structure of `Phi`, in place; "
+          "`model_propagate_covariance`: what the integrator's filter runs per covariance epoch (Phi's nonzero blocks and the block-diagonal W = G Qc G^T "
+          "built directly, the trapezoidal Q folded into one structured product); `filter_predict`: the whole `KalmanFilter::predict` call with that model "
+          "(`Simd` backend; adds the finiteness checks, the copy that keeps the filter unchanged on failure and the symmetrisation into P).\n")
     print("| kernel | median (us) |")
     print("|---|---|")
     for k in sorted(os.listdir(base_ins)):
@@ -198,7 +201,8 @@ if os.path.exists(NATIVE):
         ("predict+update simd, N = 18 (us)", ("kalman", "predict_update_simd", "18"), 1e3),
         ("predict+update faer, N = 18 (us)", ("kalman", "predict_update_faer", "18"), 1e3),
         ("INS structured kernel (us)", ("ins18_covariance", "structured_kernel"), 1e3),
-        ("INS model propagate_covariance (us)", ("ins18_covariance", "model_propagate_covariance_with_phi_q"), 1e3),
+        ("INS model propagate_covariance (us)", ("ins18_covariance", "model_propagate_covariance"), 1e3),
+        ("INS filter predict (us)", ("ins18_covariance", "filter_predict"), 1e3),
         ("butter:4:10 bank per block (M samples/s; AVX-512 build, 6 lanes of 8)", ("prefilter_6ch", "butter_4_10_bank_block"), None),
         ("drive0708 end to end, none (us/epoch)", ("pipeline", "drive0708_end_to_end_none"), 53720e3),
         ("drive0708 end to end, cov every 4 (us/epoch)", ("pipeline", "drive0708_end_to_end_none_cov_every_4"), 53720e3),
@@ -215,13 +219,17 @@ verdict = lambda ok: "met" if ok else "missed"
 p18 = {k: x for k, x in v18.items() if k.startswith("predict/") and x}
 s18 = median_at(ROOT, "ins18_covariance", "structured_kernel")
 bp = min(p18.values())
-print(f"- 18-state predict, target <= 0.5 us (2x the 0.24 us roofline time of the dense 23.7k-flop predict): best dense filter predict {bp/1000:.2f} us "
-      f"(`{min(p18, key=p18.get).split('/')[1]}`, {verdict(bp <= 500)})"
-      + (f"; the INS model's structured kernel {s18/1000:.2f} us ({verdict(s18 <= 500)}), which needs 9 N^2 + 81 N multiply-adds instead of 2 N^3" if s18 else "")
-      + (lambda k: f". The bare `Simd` kernel (`simd_dense_kernel`) takes {k/1000:.2f} us = {flops_predict(18) / k:.0f} GFLOP/s, "
+fp_ins = median_at(ROOT, "ins18_covariance", "filter_predict")
+mp_ins = median_at(ROOT, "ins18_covariance", "model_propagate_covariance")
+print(f"- 18-state predict, target <= 0.5 us (2x the 0.24 us roofline time of the dense 23.7k-flop predict): "
+      + (f"the INS model's structured kernel {s18/1000:.2f} us ({verdict(s18 <= 500)}; 9 N^2 + 81 N multiply-adds instead of 2 N^3)" if s18 else "")
+      + (f", the model's whole per-epoch propagation {mp_ins/1000:.2f} us ({verdict(mp_ins <= 500)})" if mp_ins else "")
+      + (f", the filter's predict call with it {fp_ins/1000:.2f} us ({verdict(fp_ins <= 500)})" if fp_ins else "")
+      + f"; best dense filter predict {bp/1000:.2f} us (`{min(p18, key=p18.get).split('/')[1]}`, {verdict(bp <= 500)})"
+      + (lambda k: f". What bounds the dense one: the bare `Simd` kernel (`simd_dense_kernel`) takes {k/1000:.2f} us = {flops_predict(18) / k:.0f} GFLOP/s, "
          f"{100 * flops_predict(18) / k / 56:.0f} % of this core's FMA peak (about 56 GFLOP/s: 3.5 GHz x 2 x 256-bit FMA; Zen 4 runs AVX-512 as two 256-bit halves, "
-         "so the issue's 100 GFLOP/s is not reachable); the filter call adds the rest: Phi x, the finiteness checks, the copies of P in and out "
-         "(the call leaves the filter unchanged on failure) and the symmetrisation, fused with the finiteness check (about 90 ns: a strided pass over the 153 pairs)" if k else "")(median_at(ROOT, "ins18_covariance", "simd_dense_kernel")) + ".")
+         "so the issue's 100 GFLOP/s is not reachable; 18 rows are 4.5 four-lane vectors, so every column costs 5 vector multiply-adds per k); the filter call adds Phi x, the finiteness checks, the copy of P that keeps the filter unchanged on failure "
+         "and the symmetrisation into P (about 110 ns at N = 18)" if k else "")(median_at(ROOT, "ins18_covariance", "simd_dense_kernel")) + ".")
 span = lambda xs: f"{min(xs):.1f}-{max(xs):.1f}x" if xs else ""
 if ROUNDS:
     rp = [r["filterpy_us"] / r["pu_us"] for r in ROUNDS if r["filterpy_us"] and r["pu_us"]]
@@ -257,9 +265,9 @@ if e2e:
     if e2e4:
         per4 = e2e4 / 1e3 / 53720
         line += f"; covariance every 4th epoch (same all-RTK and paper-protocol errors), {per4:.2f} us = {24 / per4:.1f}x ({verdict(per4 <= 2.4)})"
-    mp = median_at(ROOT, "ins18_covariance", "model_propagate_covariance_with_phi_q")
+    mp = median_at(ROOT, "ins18_covariance", "model_propagate_covariance")
     if mp:
-        line += f". Per covariance epoch the model's F, Phi and Q and the structured products cost {mp/1000:.2f} us"
+        line += f". Per covariance epoch the model's propagation (Phi's blocks, W, one structured product) costs {mp/1000:.2f} us"
     print(line + ".")
 
 
