@@ -47,6 +47,18 @@ pub struct Gain<T: RealField + Copy, const N: usize, const M: usize> {
     pub innovation_chol: SMatrix<T, M, M>,
 }
 
+impl<T: RealField + Copy, const N: usize, const M: usize> Gain<T, N, M> {
+    /// All zeros: storage for [`Backend::gain`] to fill.
+    pub fn zeros() -> Self {
+        Self {
+            pht: SMatrix::zeros(),
+            gain: SMatrix::zeros(),
+            innovation_cov: SMatrix::zeros(),
+            innovation_chol: SMatrix::zeros(),
+        }
+    }
+}
+
 /// The result of a whole covariance update ([`Backend::update`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct GainUpdate<T: RealField + Copy, const N: usize, const M: usize> {
@@ -84,14 +96,17 @@ pub trait Backend<T: RealField + Copy> {
     );
 
     /// `P H^T`, `S = H P H^T + R` (symmetrised), the Cholesky factor of `S`
-    /// and the gain `K = P H^T S^-1`. Fails when `S` is not finite or not
-    /// positive definite, or `K` is not finite.
+    /// and the gain `K = P H^T S^-1`, written into `out` (storage the caller
+    /// owns, so that nothing large is returned by value). Fails when `S` is
+    /// not finite or not positive definite, or `K` is not finite; `out` is
+    /// then unspecified.
     fn gain<const N: usize, const M: usize>(
         &mut self,
         p: &SMatrix<T, N, N>,
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
-    ) -> Result<Gain<T, N, M>, EstimateError>;
+        out: &mut Gain<T, N, M>,
+    ) -> Result<(), EstimateError>;
 
     /// The posterior covariance in `form` for `gain` (computed by
     /// [`gain`](Self::gain) from the same `P`, `H`, `R`), symmetrised and
@@ -115,7 +130,8 @@ pub trait Backend<T: RealField + Copy> {
         r: &SMatrix<T, M, M>,
         form: CovarianceForm,
     ) -> Result<GainUpdate<T, N, M>, EstimateError> {
-        let g = self.gain(p, h, r)?;
+        let mut g = Gain::zeros();
+        self.gain(p, h, r, &mut g)?;
         let mut covariance = *p;
         self.posterior(&mut covariance, h, r, &g, form)?;
         Ok(GainUpdate {
@@ -223,11 +239,13 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
         p: &SMatrix<T, N, N>,
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
-    ) -> Result<Gain<T, N, M>, EstimateError> {
+        out: &mut Gain<T, N, M>,
+    ) -> Result<(), EstimateError> {
         let pht: SMatrix<T, N, M> = p * h.transpose();
         let mut s: SMatrix<T, M, M> = h * pht + r;
         symmetrize(&mut s);
-        gain_checked(pht, s)
+        *out = gain_checked(pht, s)?;
+        Ok(())
     }
 
     fn posterior<const N: usize, const M: usize>(

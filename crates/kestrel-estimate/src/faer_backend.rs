@@ -80,7 +80,8 @@ impl Backend<f64> for Faer {
         p: &SMatrix<f64, N, N>,
         h: &SMatrix<f64, M, N>,
         r: &SMatrix<f64, M, M>,
-    ) -> Result<Gain<f64, N, M>, EstimateError> {
+        out: &mut Gain<f64, N, M>,
+    ) -> Result<(), EstimateError> {
         let mut pht = SMatrix::<f64, N, M>::zeros();
         matmul(
             view_mut(&mut pht),
@@ -100,7 +101,8 @@ impl Backend<f64> for Faer {
             Par::Seq,
         );
         symmetrize(&mut s);
-        gain_checked(pht, s)
+        *out = gain_checked(pht, s)?;
+        Ok(())
     }
 
     fn posterior<const N: usize, const M: usize>(

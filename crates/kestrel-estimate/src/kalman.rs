@@ -11,7 +11,9 @@
 
 use nalgebra::{RealField, SMatrix, SVector};
 
-use crate::backend::{Backend, CovarianceForm, Nalgebra, all_finite, symmetrize, symmetrize_into};
+use crate::backend::{
+    Backend, CovarianceForm, Gain, Nalgebra, all_finite, symmetrize, symmetrize_into,
+};
 use crate::diagnostics::{Gate, UpdateReport};
 use crate::error::{EstimateError, Quantity};
 use crate::model::{MeasurementModel, ProcessModel};
@@ -233,7 +235,8 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
                 what: Quantity::MeasurementNoise,
             });
         }
-        let upd = self.backend.gain(&self.p, &h, &r)?;
+        let mut upd = Gain::<T, N, M>::zeros();
+        self.backend.gain(&self.p, &h, &r, &mut upd)?;
         // NIS = |L^-1 y|^2 and ln det S = 2 sum ln L_ii from the Cholesky factor.
         let (nis, log_likelihood) = crate::diagnostics::innovation_stats(&y, &upd.innovation_chol)?;
         let threshold = gate.threshold(M).map(nalgebra::convert::<f64, T>);

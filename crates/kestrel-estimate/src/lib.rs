@@ -55,7 +55,7 @@ pub mod smoother;
 pub mod sqrt;
 pub mod ukf;
 
-pub use backend::{Backend, CovarianceForm, GainUpdate, Nalgebra};
+pub use backend::{Backend, CovarianceForm, Gain, GainUpdate, Nalgebra};
 pub use diagnostics::{Gate, UpdateReport, average_chi2_bounds, chi2_cdf, chi2_quantile, nees};
 pub use error::{EstimateError, Quantity};
 #[cfg(feature = "faer")]

@@ -23,10 +23,8 @@
 
 use nalgebra::{RealField, SMatrix};
 
-use crate::backend::{
-    Backend, CovarianceForm, Gain, commit_posterior, factor, gain_assembled, symmetrize,
-};
-use crate::error::EstimateError;
+use crate::backend::{Backend, CovarianceForm, Gain, all_finite, commit_posterior, symmetrize};
+use crate::error::{EstimateError, Quantity};
 
 /// Hand-written fixed-size kernels, vectorised across rows, AVX2 + FMA chosen
 /// at run time where available. Zero-sized: no workspace, no allocation.
@@ -245,25 +243,77 @@ fn propagate_kernel<T: RealField + Copy, const N: usize, const FMA: bool>(
     gemm_nt_from::<T, N, N, N, FMA>(&mut p.data.0, &q.data.0, T::one(), &t.data.0, &phi.data.0);
 }
 
-/// `P H^T`, `S = H P H^T + R` (symmetrised).
+/// The gain step into `g`: `P H^T`, `S = H P H^T + R` (symmetrised), its
+/// Cholesky factor ([`cholesky_kernel`]) and `K` ([`gain_kernel`]), each
+/// written in place.
 #[inline(always)]
-fn innovation_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
+fn gain_step_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
     p: &SMatrix<T, N, N>,
     h: &SMatrix<T, M, N>,
     r: &SMatrix<T, M, M>,
-) -> (SMatrix<T, N, M>, SMatrix<T, M, M>) {
-    let mut pht = SMatrix::<T, N, M>::zeros();
-    gemm_nt_set::<T, N, N, M, FMA>(&mut pht.data.0, T::one(), &p.data.0, &h.data.0);
-    let mut s = SMatrix::<T, M, M>::zeros();
+    g: &mut Gain<T, N, M>,
+) -> Result<(), EstimateError> {
+    gemm_nt_set::<T, N, N, M, FMA>(&mut g.pht.data.0, T::one(), &p.data.0, &h.data.0);
+    let pht = &g.pht.data.0;
     gemm_init::<T, M, N, M, FMA>(
-        &mut s.data.0,
+        &mut g.innovation_cov.data.0,
         Start::From(&r.data.0),
         T::one(),
         &h.data.0,
-        |k, j| pht.data.0[j][k],
+        |k, j| pht[j][k],
     );
-    symmetrize(&mut s);
-    (pht, s)
+    symmetrize(&mut g.innovation_cov);
+    if !all_finite(&g.innovation_cov) {
+        return Err(EstimateError::NonFinite {
+            what: Quantity::UpdatedState,
+        });
+    }
+    if !cholesky_kernel(&g.innovation_cov.data.0, &mut g.innovation_chol.data.0) {
+        return Err(EstimateError::InnovationNotPositiveDefinite);
+    }
+    gain_kernel::<T, N, M, FMA>(&g.pht.data.0, &g.innovation_chol.data.0, &mut g.gain.data.0);
+    if !all_finite(&g.gain) {
+        return Err(EstimateError::NonFinite {
+            what: Quantity::UpdatedState,
+        });
+    }
+    Ok(())
+}
+
+/// The lower Cholesky factor `L` of `S = L L^T` (column-major arrays,
+/// `l[j][i] = L(i, j)`, upper part zeroed), left-looking by columns (Golub &
+/// Van Loan, *Matrix Computations*, 4.2). False when a pivot is not positive
+/// (`S` not positive definite, or NaN).
+#[inline(always)]
+fn cholesky_kernel<T: RealField + Copy, const M: usize>(
+    s: &[[T; M]; M],
+    l: &mut [[T; M]; M],
+) -> bool {
+    for j in 0..M {
+        let mut col = s[j];
+        for k in 0..j {
+            let c = l[k][j];
+            for i in j..M {
+                col[i] -= l[k][i] * c;
+            }
+        }
+        let d = col[j];
+        if !(d > T::zero()) {
+            return false;
+        }
+        let ljj = d.sqrt();
+        let inv = T::one() / ljj;
+        for i in 0..M {
+            l[j][i] = if i < j {
+                T::zero()
+            } else if i == j {
+                ljj
+            } else {
+                col[i] * inv
+            };
+        }
+    }
+    true
 }
 
 /// `K = (P H^T) S^-1` with `S = L L^T`: `W L^T = P H^T` forward over the
@@ -272,10 +322,10 @@ fn innovation_kernel<T: RealField + Copy, const N: usize, const M: usize, const 
 /// Computations*, 3.1, column-oriented triangular solves).
 #[inline(always)]
 fn gain_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
-    pht: &SMatrix<T, N, M>,
-    l: &SMatrix<T, M, M>,
-) -> SMatrix<T, N, M> {
-    let (u, l) = (&pht.data.0, &l.data.0);
+    u: &[[T; N]; M],
+    l: &[[T; M]; M],
+    kk: &mut [[T; N]; M],
+) {
     // l[k][j] is L(j, k).
     let mut w = [[T::zero(); N]; M];
     for j in 0..M {
@@ -292,8 +342,6 @@ fn gain_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: b
         }
         w[j] = col;
     }
-    let mut k_out = SMatrix::<T, N, M>::zeros();
-    let kk = &mut k_out.data.0;
     for j in (0..M).rev() {
         let mut col = w[j];
         for k in (j + 1)..M {
@@ -308,7 +356,6 @@ fn gain_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: b
         }
         kk[j] = col;
     }
-    k_out
 }
 
 /// Posterior covariance from the gain, written into `out` (not symmetrised:
@@ -427,20 +474,13 @@ mod dispatch {
     }
 
     #[target_feature(enable = "avx2,fma")]
-    pub(super) fn innovation<T: RealField + Copy, const N: usize, const M: usize>(
+    pub(super) fn gain_step<T: RealField + Copy, const N: usize, const M: usize>(
         p: &SMatrix<T, N, N>,
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
-    ) -> (SMatrix<T, N, M>, SMatrix<T, M, M>) {
-        innovation_kernel::<T, N, M, true>(p, h, r)
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn gain<T: RealField + Copy, const N: usize, const M: usize>(
-        pht: &SMatrix<T, N, M>,
-        l: &SMatrix<T, M, M>,
-    ) -> SMatrix<T, N, M> {
-        gain_kernel::<T, N, M, true>(pht, l)
+        g: &mut Gain<T, N, M>,
+    ) -> Result<(), EstimateError> {
+        gain_step_kernel::<T, N, M, true>(p, h, r, g)
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -555,19 +595,12 @@ impl<T: RealField + Copy> Backend<T> for Simd {
         p: &SMatrix<T, N, N>,
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
-    ) -> Result<Gain<T, N, M>, EstimateError> {
-        let (pht, s) = dispatch!(
-            dispatch::innovation(p, h, r),
-            innovation_kernel::<T, N, M, BUILD_FMA>(p, h, r)
-        );
-        // The M x M factorisation is small: nalgebra's, shared. The solve for
-        // K runs over whole columns of K.
-        let l = factor(&s)?.l();
-        let gain = dispatch!(
-            dispatch::gain(&pht, &l),
-            gain_kernel::<T, N, M, BUILD_FMA>(&pht, &l)
-        );
-        gain_assembled(pht, gain, s, l)
+        out: &mut Gain<T, N, M>,
+    ) -> Result<(), EstimateError> {
+        dispatch!(
+            dispatch::gain_step(p, h, r, out),
+            gain_step_kernel::<T, N, M, BUILD_FMA>(p, h, r, out)
+        )
     }
 
     fn posterior<const N: usize, const M: usize>(
