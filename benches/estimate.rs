@@ -220,7 +220,45 @@ fn bench_ins(c: &mut Criterion) {
     g.finish();
 }
 
+/// The two steps of the `Simd` update at N = 18 (M = 6): the gain step
+/// (`P H^T`, `S`, its Cholesky factor, `K`) and the posterior in each form,
+/// symmetrised into `P`; the filter's update adds the measurement model,
+/// the checks and the NIS.
+fn bench_update_parts(c: &mut Criterion) {
+    use kestrel::estimate::Gain;
+    let inp = inputs::<18>();
+    let (p0, h, r) = (inp.p0, inp.meas.h, inp.meas.r);
+    let mut g0 = Gain::zeros();
+    Simd.gain(&p0, &h, &r, &mut g0).expect("pd");
+    let mut grp = c.benchmark_group("kalman_parts");
+    grp.bench_function(BenchmarkId::new("gain/simd", 18), |b| {
+        let mut g = Gain::zeros();
+        b.iter(|| {
+            Simd.gain(black_box(&p0), black_box(&h), black_box(&r), &mut g)
+                .expect("pd")
+        })
+    });
+    for (name, form) in [
+        ("posterior_product", CovarianceForm::Joseph),
+        ("posterior_factored", CovarianceForm::JosephFactored),
+        ("posterior_standard", CovarianceForm::Standard),
+    ] {
+        grp.bench_function(BenchmarkId::new(format!("{name}/simd"), 18), |b| {
+            b.iter_batched_ref(
+                || p0,
+                |p| {
+                    Simd.posterior(p, black_box(&h), black_box(&r), black_box(&g0), form)
+                        .expect("finite")
+                },
+                criterion::BatchSize::SmallInput,
+            )
+        });
+    }
+    grp.finish();
+}
+
 fn benches(c: &mut Criterion) {
+    bench_update_parts(c);
     bench_ins(c);
     bench_size::<6>(c);
     bench_size::<9>(c);

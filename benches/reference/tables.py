@@ -237,9 +237,14 @@ if ROUNDS:
     mp, mf = median(rp), median(rf)
     print(f"- 18-state predict + update, target >= 15x filterpy (whose update is the Joseph product): with `simd`, median over {len(ROUNDS)} interleaved rounds "
           f"{mp:.1f}x ({span(rp)}; {verdict(mp >= 15)}) with the Joseph product, {mf:.1f}x ({span(rf)}; {verdict(mf >= 15)}) with the factored Joseph form. "
-          "What bounds it: the dense predict's two N x N x N products (see above) and, for the product form, the update's two more; "
-          "the M x M Cholesky (nalgebra's), the column solves for K and the filter's checks and copies make up the rest. "
-          f"The reference itself moved between {min(r['filterpy_us'] for r in ROUNDS if r['filterpy_us']):.1f} and {max(r['filterpy_us'] for r in ROUNDS if r['filterpy_us']):.1f} us over the rounds.")
+          + (lambda g, pp, pf, pr, up, upf: (f"What bounds it, from this run's medians: the predict {pr/1000:.2f} us (see above) and the update {up/1000:.2f} us "
+             f"({upf/1000:.2f} us factored), of which the gain step (P H^T, S, the M x M Cholesky and the column solves for K) takes {g/1000:.2f} us and the posterior, "
+             f"symmetrised into P, {pp/1000:.2f} us as the product (two more N x N x N products) and {pf/1000:.2f} us factored; the filter adds the measurement model, "
+             "the finiteness checks and the NIS. ") if all((g, pp, pf, pr, up, upf)) else "")(
+              find("kalman_parts", "gain/simd/18"), find("kalman_parts", "posterior_product/simd/18"),
+              find("kalman_parts", "posterior_factored/simd/18"), find("kalman", "predict/simd/18"),
+              find("kalman", "update/simd/18"), find("kalman", "update_factored/simd/18"))
+          + f"The reference itself moved between {min(r['filterpy_us'] for r in ROUNDS if r['filterpy_us']):.1f} and {max(r['filterpy_us'] for r in ROUNDS if r['filterpy_us']):.1f} us over the rounds.")
 elif ref.get("filterpy_18_predict_update_us"):
     ratio = ref["filterpy_18_predict_update_us"] / (best18 / 1000)
     print(f"- 18-state predict + update, target >= 15x filterpy: {ratio:.1f}x with `{best18_name}` ({verdict(ratio >= 15)}).")
