@@ -56,6 +56,11 @@ def load_rounds():
             "pu_us": (at("kalman", "predict_update_simd", "18") or 0) / 1e3 or None,
             "puf_us": (at("kalman", "predict_update_factored_simd", "18") or 0) / 1e3 or None,
             "bank_ms": (lambda m: 4096 * 6 / (m * 1e-9) / 1e6 if m else None)(at("prefilter_6ch", "butter_4_10_bank_block")),
+            "pred_us": (at("kalman", "predict_simd", "18") or 0) / 1e3 or None,
+            "struct_us": (at("ins18_covariance", "structured_kernel") or 0) / 1e3 or None,
+            "fpred_us": (at("ins18_covariance", "filter_predict") or 0) / 1e3 or None,
+            "e2e_us": (at("pipeline", "drive0708_end_to_end_none") or 0) / 1e3 / 53720 or None,
+            "e2e4_us": (at("pipeline", "drive0708_end_to_end_none_cov_every_4") or 0) / 1e3 / 53720 or None,
         })
         r += 1
     return out
@@ -133,14 +138,16 @@ if ROUNDS:
     print("Each row is one round of `performance.sh`: the Python references, then at once the headline benchmarks (criterion baseline `roundN`, "
           "0.5 s warm-up, 1.5 s measurement), so that each ratio compares timings taken within seconds of each other on this drifting machine. "
           "The targets below use the median ratio over the rounds.\n")
-    print("| round | filterpy predict+update (us) | simd predict+update (us) | ratio | simd, factored Joseph (us) | ratio | scipy sosfilt (M samples/s) | bank block (M samples/s) | ratio |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| round | filterpy predict+update (us) | simd predict+update (us) | ratio | simd, factored Joseph (us) | ratio | scipy sosfilt (M samples/s) | bank block (M samples/s) | ratio "
+          "| simd predict (us) | INS structured kernel (us) | INS filter predict (us) | drive end to end (us/epoch) | every 4th (us/epoch) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rat = lambda a, b: a / b if a and b else None
     cell = lambda x, fmt: format(x, fmt) if x else "-"
     for i, r in enumerate(ROUNDS, 1):
         print(f"| {i} | {cell(r['filterpy_us'], '.1f')} | {cell(r['pu_us'], '.2f')} | {cell(rat(r['filterpy_us'], r['pu_us']), '.1f')}x | "
               f"{cell(r['puf_us'], '.2f')} | {cell(rat(r['filterpy_us'], r['puf_us']), '.1f')}x | {cell(r['scipy_ms'], '.0f')} | {cell(r['bank_ms'], '.0f')} | "
-              f"{cell(rat(r['bank_ms'], r['scipy_ms']), '.1f')}x |")
+              f"{cell(rat(r['bank_ms'], r['scipy_ms']), '.1f')}x | {cell(r['pred_us'], '.2f')} | {cell(r['struct_us'], '.2f')} | {cell(r['fpred_us'], '.2f')} | "
+              f"{cell(r['e2e_us'], '.2f')} | {cell(r['e2e4_us'], '.2f')} |")
 print("\n## Prefilters (6 channels at 100 Hz)\n")
 print("| spec | per sample, boxed per channel (M samples/s) | per block, boxed per channel (M samples/s) | lockstep `SosBank<6>` per sample (M samples/s) | lockstep `SosBank<6>` per block (M samples/s) |")
 print("|---|---|---|---|---|")
@@ -215,17 +222,27 @@ if os.path.exists(NATIVE):
         print(f"| {label} | {cv(a)} | {cv(b)} |")
 
 print("\n## Targets of issue 7, measured in this run\n")
+print("Where the interleaved rounds measured a target, it is judged on the median over the rounds (quoted with its range); the tables above are the full run's.\n")
 verdict = lambda ok: "met" if ok else "missed"
 p18 = {k: x for k, x in v18.items() if k.startswith("predict/") and x}
 s18 = median_at(ROOT, "ins18_covariance", "structured_kernel")
 bp = min(p18.values())
 fp_ins = median_at(ROOT, "ins18_covariance", "filter_predict")
 mp_ins = median_at(ROOT, "ins18_covariance", "model_propagate_covariance")
+# Judged on the medians over the interleaved rounds where there are any.
+rmed = lambda key: median([r[key] for r in ROUNDS]) if ROUNDS and any(r[key] for r in ROUNDS) else None
+rspan = lambda key: (lambda xs: f"median over {len(xs)} rounds, {min(xs):.2f}-{max(xs):.2f}" if xs else "full run")([r[key] for r in ROUNDS if r[key]])
+if rmed("struct_us"):
+    s18 = rmed("struct_us") * 1e3
+if rmed("fpred_us"):
+    fp_ins = rmed("fpred_us") * 1e3
+if rmed("pred_us"):
+    bp = rmed("pred_us") * 1e3
 print(f"- 18-state predict, target <= 0.5 us (2x the 0.24 us roofline time of the dense 23.7k-flop predict): "
-      + (f"the INS model's structured kernel {s18/1000:.2f} us ({verdict(s18 <= 500)}; 9 N^2 + 81 N multiply-adds instead of 2 N^3)" if s18 else "")
+      + (f"the INS model's structured kernel {s18/1000:.2f} us ({rspan('struct_us')}; {verdict(s18 <= 500)}; 9 N^2 + 81 N multiply-adds instead of 2 N^3)" if s18 else "")
       + (f", the model's whole per-epoch propagation {mp_ins/1000:.2f} us ({verdict(mp_ins <= 500)})" if mp_ins else "")
-      + (f", the filter's predict call with it {fp_ins/1000:.2f} us ({verdict(fp_ins <= 500)})" if fp_ins else "")
-      + f"; best dense filter predict {bp/1000:.2f} us (`{min(p18, key=p18.get).split('/')[1]}`, {verdict(bp <= 500)})"
+      + (f", the filter's predict call with it {fp_ins/1000:.2f} us ({rspan('fpred_us')}; {verdict(fp_ins <= 500)})" if fp_ins else "")
+      + f"; best dense filter predict {bp/1000:.2f} us (`simd`, {rspan('pred_us')}; {verdict(bp <= 500)})"
       + (lambda k: f". What bounds the dense one: the bare `Simd` kernel (`simd_dense_kernel`) takes {k/1000:.2f} us = {flops_predict(18) / k:.0f} GFLOP/s, "
          f"{100 * flops_predict(18) / k / 56:.0f} % of this core's FMA peak (about 56 GFLOP/s: 3.5 GHz x 2 x 256-bit FMA; Zen 4 runs AVX-512 as two 256-bit halves, "
          "so the issue's 100 GFLOP/s is not reachable; 18 rows are 4.5 four-lane vectors, so every column costs 5 vector multiply-adds per k); the filter call adds Phi x, the finiteness checks, the copy of P that keeps the filter unchanged on failure "
@@ -264,12 +281,12 @@ if b4 and ref.get("sosfilt_butter4_6ch_msamples_per_s"):
 e2e = median_at(ROOT, "pipeline", "drive0708_end_to_end_none")
 e2e4 = median_at(ROOT, "pipeline", "drive0708_end_to_end_none_cov_every_4")
 if e2e:
-    per = e2e / 1e3 / 53720
+    per = rmed("e2e_us") or e2e / 1e3 / 53720
     line = (f"- drive_0708 end to end, target <= 2.4 us per IMU epoch (10x KF-GINS as shipped, 24 us): covariance at every IMU epoch (KF-GINS's schedule) "
-            f"{per:.2f} us = {24 / per:.1f}x ({verdict(per <= 2.4)})")
+            f"{per:.2f} us ({rspan('e2e_us')}) = {24 / per:.1f}x ({verdict(per <= 2.4)})")
     if e2e4:
-        per4 = e2e4 / 1e3 / 53720
-        line += f"; covariance every 4th epoch (same all-RTK and paper-protocol errors), {per4:.2f} us = {24 / per4:.1f}x ({verdict(per4 <= 2.4)})"
+        per4 = rmed("e2e4_us") or e2e4 / 1e3 / 53720
+        line += f"; covariance every 4th epoch (same all-RTK and paper-protocol errors), {per4:.2f} us ({rspan('e2e4_us')}) = {24 / per4:.1f}x ({verdict(per4 <= 2.4)})"
     mp = median_at(ROOT, "ins18_covariance", "model_propagate_covariance")
     if mp:
         line += f". Per covariance epoch the model's propagation (Phi's blocks, W, one structured product) costs {mp/1000:.2f} us"
