@@ -194,11 +194,22 @@ pub(crate) fn innovation_stats<T: RealField + Copy, const M: usize>(
         .ok_or(crate::error::EstimateError::InnovationNotPositiveDefinite)?;
     let nis = w.norm_squared();
     let two = T::one() + T::one();
-    let mut log_det = T::zero();
+    // ln det S = 2 ln prod L_ii: one logarithm of the product, unless the
+    // product leaves the normal range (then the sum of the logarithms).
+    let mut prod = T::one();
     for i in 0..M {
-        log_det += l[(i, i)].ln();
+        prod *= l[(i, i)];
     }
-    log_det *= two;
+    let tiny: T = nalgebra::convert(1e-30);
+    let log_det = if prod.is_finite() && prod >= tiny {
+        prod.ln() * two
+    } else {
+        let mut sum = T::zero();
+        for i in 0..M {
+            sum += l[(i, i)].ln();
+        }
+        sum * two
+    };
     let m_t: T = nalgebra::convert(M as f64);
     Ok((nis, -(nis + log_det + m_t * T::two_pi().ln()) / two))
 }

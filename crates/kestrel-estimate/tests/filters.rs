@@ -169,6 +169,38 @@ fn log_likelihood_matches_gaussian_density() {
     assert_eq!(report.innovation, y);
 }
 
+/// The log-likelihood stays right when det S underflows (the product of the
+/// Cholesky diagonal leaves the normal range) and at ordinary scales.
+#[test]
+fn log_likelihood_survives_a_tiny_determinant() {
+    use nalgebra::{SMatrix, SVector};
+    for scale in [1e-120f64, 1e-20, 1.0, 1e40] {
+        let mut kf = KalmanFilter::new(
+            SVector::<f64, 6>::zeros(),
+            SMatrix::<f64, 6, 6>::identity() * scale,
+        )
+        .expect("valid");
+        let meas = LinearMeasurement {
+            h: SMatrix::<f64, 6, 6>::identity(),
+            r: SMatrix::<f64, 6, 6>::identity() * scale,
+        };
+        let z = SVector::<f64, 6>::repeat(scale.sqrt());
+        let report = kf.update(&meas, &z).expect("update");
+        // S = 2 scale I: NIS = 6 scale / (2 scale) = 3, ln det S = 6 ln(2 scale).
+        let ll = -0.5 * (3.0 + 6.0 * (2.0 * scale).ln() + 6.0 * (2.0 * std::f64::consts::PI).ln());
+        assert!(
+            (report.nis - 3.0).abs() < 1e-12,
+            "scale {scale:e}: NIS {}",
+            report.nis
+        );
+        assert!(
+            (report.log_likelihood - ll).abs() < 1e-9 * ll.abs().max(1.0),
+            "scale {scale:e}: {} vs {ll}",
+            report.log_likelihood
+        );
+    }
+}
+
 #[test]
 fn gate_rejects_outlier_and_leaves_filter_unchanged() {
     let meas = LinearMeasurement {
