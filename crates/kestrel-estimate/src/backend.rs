@@ -263,69 +263,62 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
                 let kr = gain * r;
                 a * *p * a.transpose() + kr * gain.transpose()
             }
-            CovarianceForm::JosephFactored => {
-                // H P = (P H^T)^T: P is symmetric.
+            CovarianceForm::JosephFactored | CovarianceForm::Standard => {
+                // B = P - K (H P) with H P = (P H^T)^T (P is symmetric): the
+                // standard form; the factored Joseph form adds
+                // (K R - B H^T) K^T.
                 let b = *p - gain * pht.transpose();
-                let d = gain * r - b * h.transpose();
-                b + d * gain.transpose()
+                if form == CovarianceForm::JosephFactored {
+                    b + (gain * r - b * h.transpose()) * gain.transpose()
+                } else {
+                    b
+                }
             }
-            CovarianceForm::Standard => *p - gain * pht.transpose(),
         };
         commit_posterior(p, &covariance)
     }
 }
 
+/// `Err(NonFinite { what: UpdatedState })` unless every entry of `m` is
+/// finite: the check of each intermediate of an update. Shared by the
+/// backends.
+pub(crate) fn ensure_finite_update<T: RealField + Copy, const R: usize, const C: usize>(
+    m: &SMatrix<T, R, C>,
+) -> Result<(), EstimateError> {
+    if all_finite(m) {
+        Ok(())
+    } else {
+        Err(EstimateError::NonFinite {
+            what: Quantity::UpdatedState,
+        })
+    }
+}
+
 /// The Cholesky factor of the (symmetrised) `S`, which must be finite and
-/// positive definite. Shared by the backends.
-pub(crate) fn factor<T: RealField + Copy, const M: usize>(
+/// positive definite.
+fn factor<T: RealField + Copy, const M: usize>(
     s: &SMatrix<T, M, M>,
 ) -> Result<nalgebra::Cholesky<T, nalgebra::Const<M>>, EstimateError> {
-    if !all_finite(s) {
-        return Err(EstimateError::NonFinite {
-            what: Quantity::UpdatedState,
-        });
-    }
+    ensure_finite_update(s)?;
     nalgebra::Cholesky::new(*s).ok_or(EstimateError::InnovationNotPositiveDefinite)
 }
 
-/// The gain from `P H^T` and `S`, with the factor of `S` ([`factor`]):
-/// `K^T = S^-1 (P H^T)^T` is solved with the factor instead of an inverse.
-pub(crate) fn gain_from<T: RealField + Copy, const N: usize, const M: usize>(
-    pht: &SMatrix<T, N, M>,
-    s: &SMatrix<T, M, M>,
-) -> Result<(SMatrix<T, M, M>, SMatrix<T, N, M>), EstimateError> {
-    let chol = factor(s)?;
-    let gain = chol.solve(&pht.transpose()).transpose();
-    Ok((chol.l(), gain))
-}
-
 /// The gain from `P H^T` and the symmetrised `S`, checked for finiteness, as
-/// a [`Gain`]. Shared by the backends.
+/// a [`Gain`]: `K^T = S^-1 (P H^T)^T` is solved with the Cholesky factor of
+/// `S` ([`factor`]) instead of an inverse. Shared by the nalgebra-based
+/// backends.
 pub(crate) fn gain_checked<T: RealField + Copy, const N: usize, const M: usize>(
     pht: SMatrix<T, N, M>,
     s: SMatrix<T, M, M>,
 ) -> Result<Gain<T, N, M>, EstimateError> {
-    let (chol, gain) = gain_from(&pht, &s)?;
-    gain_assembled(pht, gain, s, chol)
-}
-
-/// A [`Gain`] from its parts, with the gain checked for finiteness.
-pub(crate) fn gain_assembled<T: RealField + Copy, const N: usize, const M: usize>(
-    pht: SMatrix<T, N, M>,
-    gain: SMatrix<T, N, M>,
-    s: SMatrix<T, M, M>,
-    chol: SMatrix<T, M, M>,
-) -> Result<Gain<T, N, M>, EstimateError> {
-    if !all_finite(&gain) {
-        return Err(EstimateError::NonFinite {
-            what: Quantity::UpdatedState,
-        });
-    }
+    let chol = factor(&s)?;
+    let gain = chol.solve(&pht.transpose()).transpose();
+    ensure_finite_update(&gain)?;
     Ok(Gain {
         pht,
         gain,
         innovation_cov: s,
-        innovation_chol: chol,
+        innovation_chol: chol.l(),
     })
 }
 
@@ -336,11 +329,7 @@ pub(crate) fn commit_posterior<T: RealField + Copy, const N: usize>(
     p: &mut SMatrix<T, N, N>,
     covariance: &SMatrix<T, N, N>,
 ) -> Result<(), EstimateError> {
-    if !all_finite(covariance) {
-        return Err(EstimateError::NonFinite {
-            what: Quantity::UpdatedState,
-        });
-    }
+    ensure_finite_update(covariance)?;
     symmetrize_into(p, covariance);
     Ok(())
 }

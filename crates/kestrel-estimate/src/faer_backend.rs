@@ -164,8 +164,9 @@ impl Backend<f64> for Faer {
                     Par::Seq,
                 );
             }
-            CovarianceForm::JosephFactored => {
-                // B = P - K (H P), H P = (P H^T)^T; P+ = B + (K R - B H^T) K^T.
+            CovarianceForm::JosephFactored | CovarianceForm::Standard => {
+                // B = P - K (H P), H P = (P H^T)^T: the standard form; the
+                // factored Joseph form adds (K R - B H^T) K^T.
                 matmul(
                     view_mut(&mut covariance),
                     Accum::Add,
@@ -174,41 +175,33 @@ impl Backend<f64> for Faer {
                     -1.0,
                     Par::Seq,
                 );
-                let mut d = SMatrix::<f64, N, M>::zeros();
-                matmul(
-                    view_mut(&mut d),
-                    Accum::Replace,
-                    view(&gain),
-                    view(r),
-                    1.0,
-                    Par::Seq,
-                );
-                matmul(
-                    view_mut(&mut d),
-                    Accum::Add,
-                    view(&covariance),
-                    view(h).transpose(),
-                    -1.0,
-                    Par::Seq,
-                );
-                matmul(
-                    view_mut(&mut covariance),
-                    Accum::Add,
-                    view(&d),
-                    view(&gain).transpose(),
-                    1.0,
-                    Par::Seq,
-                );
-            }
-            CovarianceForm::Standard => {
-                matmul(
-                    view_mut(&mut covariance),
-                    Accum::Add,
-                    view(&gain),
-                    view(&pht).transpose(),
-                    -1.0,
-                    Par::Seq,
-                );
+                if form == CovarianceForm::JosephFactored {
+                    let mut d = SMatrix::<f64, N, M>::zeros();
+                    matmul(
+                        view_mut(&mut d),
+                        Accum::Replace,
+                        view(&gain),
+                        view(r),
+                        1.0,
+                        Par::Seq,
+                    );
+                    matmul(
+                        view_mut(&mut d),
+                        Accum::Add,
+                        view(&covariance),
+                        view(h).transpose(),
+                        -1.0,
+                        Par::Seq,
+                    );
+                    matmul(
+                        view_mut(&mut covariance),
+                        Accum::Add,
+                        view(&d),
+                        view(&gain).transpose(),
+                        1.0,
+                        Par::Seq,
+                    );
+                }
             }
         }
         commit_posterior(p, &covariance)

@@ -10,8 +10,9 @@
 //! `-C target-cpu=native` that includes them uses it without a check).
 //! `no_std` and other architectures get the portable kernels.
 //!
-//! The `M x M` innovation covariance is factorised by nalgebra's Cholesky;
-//! the solve for the gain `K = P H^T S^-1` runs over whole columns of `K`.
+//! The `M x M` innovation covariance is factorised by a fixed-size Cholesky
+//! in place; the solve for the gain `K = P H^T S^-1` runs over whole columns
+//! of `K`.
 //!
 //! With FMA the products round once per multiply-add instead of twice: results
 //! differ from [`Nalgebra`](crate::Nalgebra) at the round-off level (tested to
@@ -23,8 +24,10 @@
 
 use nalgebra::{RealField, SMatrix};
 
-use crate::backend::{Backend, CovarianceForm, Gain, all_finite, commit_posterior, symmetrize};
-use crate::error::{EstimateError, Quantity};
+use crate::backend::{
+    Backend, CovarianceForm, Gain, commit_posterior, ensure_finite_update, symmetrize,
+};
+use crate::error::EstimateError;
 
 /// Hand-written fixed-size kernels, vectorised across rows, AVX2 + FMA chosen
 /// at run time where available. Zero-sized: no workspace, no allocation.
@@ -263,21 +266,12 @@ fn gain_step_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
         |k, j| pht[j][k],
     );
     symmetrize(&mut g.innovation_cov);
-    if !all_finite(&g.innovation_cov) {
-        return Err(EstimateError::NonFinite {
-            what: Quantity::UpdatedState,
-        });
-    }
+    ensure_finite_update(&g.innovation_cov)?;
     if !cholesky_kernel(&g.innovation_cov.data.0, &mut g.innovation_chol.data.0) {
         return Err(EstimateError::InnovationNotPositiveDefinite);
     }
     gain_kernel::<T, N, M, FMA>(&g.pht.data.0, &g.innovation_chol.data.0, &mut g.gain.data.0);
-    if !all_finite(&g.gain) {
-        return Err(EstimateError::NonFinite {
-            what: Quantity::UpdatedState,
-        });
-    }
-    Ok(())
+    ensure_finite_update(&g.gain)
 }
 
 /// The lower Cholesky factor `L` of `S = L L^T` (column-major arrays,
@@ -385,24 +379,17 @@ fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
             gemm_nt_set::<T, N, N, N, FMA>(&mut out.data.0, T::one(), &ap.data.0, &a.data.0);
             gemm_nt::<T, N, M, N, FMA>(&mut out.data.0, T::one(), &kr.data.0, &gain.data.0);
         }
-        CovarianceForm::JosephFactored => {
-            // B = P - K (H P) with H P = (P H^T)^T (P is symmetric);
-            // P+ = B + (K R - B H^T) K^T.
+        CovarianceForm::JosephFactored | CovarianceForm::Standard => {
+            // B = P - K (H P) with H P = (P H^T)^T (P is symmetric): the
+            // standard form; the factored Joseph form adds (K R - B H^T) K^T.
             let b = &mut out.data.0;
             gemm_nt_from::<T, N, M, N, FMA>(b, &p.data.0, -T::one(), &gain.data.0, &pht.data.0);
-            let mut d = SMatrix::<T, N, M>::zeros();
-            gemm_nn_set::<T, N, M, M, FMA>(&mut d.data.0, T::one(), &gain.data.0, &r.data.0);
-            gemm_nt::<T, N, N, M, FMA>(&mut d.data.0, -T::one(), b, &h.data.0);
-            gemm_nt::<T, N, M, N, FMA>(b, T::one(), &d.data.0, &gain.data.0);
-        }
-        CovarianceForm::Standard => {
-            gemm_nt_from::<T, N, M, N, FMA>(
-                &mut out.data.0,
-                &p.data.0,
-                -T::one(),
-                &gain.data.0,
-                &pht.data.0,
-            );
+            if form == CovarianceForm::JosephFactored {
+                let mut d = SMatrix::<T, N, M>::zeros();
+                gemm_nn_set::<T, N, M, M, FMA>(&mut d.data.0, T::one(), &gain.data.0, &r.data.0);
+                gemm_nt::<T, N, N, M, FMA>(&mut d.data.0, -T::one(), b, &h.data.0);
+                gemm_nt::<T, N, M, N, FMA>(b, T::one(), &d.data.0, &gain.data.0);
+            }
         }
     }
 }
