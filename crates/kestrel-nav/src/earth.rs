@@ -26,8 +26,12 @@ const SOMIGLIANA_K: f64 = 0.001_931_853;
 /// Meridian radius `R_M` and prime-vertical radius `R_N` at latitude `lat`
 /// (Groves eqs. 2.105, 2.106).
 pub fn radii(lat: f64) -> (f64, f64) {
-    let s2 = lat.sin().powi(2);
-    let w = 1.0 - E2 * s2;
+    radii_from_sin(lat.sin())
+}
+
+/// [`radii`] from `sin L`, for callers that already have it.
+pub fn radii_from_sin(sin_lat: f64) -> (f64, f64) {
+    let w = 1.0 - E2 * (sin_lat * sin_lat);
     let rn = A / w.sqrt();
     let rm = A * (1.0 - E2) / (w * w.sqrt());
     (rm, rn)
@@ -37,10 +41,18 @@ pub fn radii(lat: f64) -> (f64, f64) {
 /// Somigliana's surface formula (Groves eq. 2.134) with the second-order height
 /// correction (Groves eq. 2.139).
 pub fn gravity(lat: f64, h: f64) -> f64 {
-    let s2 = lat.sin().powi(2);
+    let (g0, _, corr) = gravity_terms(lat.sin().powi(2), h);
+    g0 * corr
+}
+
+/// The terms of [`gravity`] from `sin^2 L`: the surface value `g0`
+/// (Groves eq. 2.134), the first-order height coefficient `k1` and the
+/// height correction `1 - k1 h + 3 h^2 / a^2` (Groves eq. 2.139).
+fn gravity_terms(s2: f64, h: f64) -> (f64, f64, f64) {
     let g0 = G_EQUATOR * (1.0 + SOMIGLIANA_K * s2) / (1.0 - E2 * s2).sqrt();
     let m = OMEGA_IE * OMEGA_IE * A * A * (1.0 - F) / GM;
-    g0 * (1.0 - 2.0 / A * (1.0 + F + m - 2.0 * F * s2) * h + 3.0 * h * h / (A * A))
+    let k1 = 2.0 / A * (1.0 + F + m - 2.0 * F * s2);
+    (g0, k1, 1.0 - k1 * h + 3.0 * h * h / (A * A))
 }
 
 /// Normal gravity with its partial derivatives, `(g, dg/dL, dg/dh)`: the
@@ -48,15 +60,11 @@ pub fn gravity(lat: f64, h: f64) -> f64 {
 pub fn gravity_with_derivatives(lat: f64, h: f64) -> (f64, f64, f64) {
     let (sl, cl) = lat.sin_cos();
     let s2 = sl * sl;
+    let (g0, k1, corr) = gravity_terms(s2, h);
+    // d g0 / d(sin^2 L).
     let w = 1.0 - E2 * s2;
     let sw = w.sqrt();
-    let num = 1.0 + SOMIGLIANA_K * s2;
-    let g0 = G_EQUATOR * num / sw;
-    // d g0 / d(sin^2 L).
-    let dg0 = G_EQUATOR * (SOMIGLIANA_K / sw + num * 0.5 * E2 / (w * sw));
-    let m = OMEGA_IE * OMEGA_IE * A * A * (1.0 - F) / GM;
-    let k1 = 2.0 / A * (1.0 + F + m - 2.0 * F * s2);
-    let corr = 1.0 - k1 * h + 3.0 * h * h / (A * A);
+    let dg0 = G_EQUATOR * (SOMIGLIANA_K / sw + (1.0 + SOMIGLIANA_K * s2) * 0.5 * E2 / (w * sw));
     // d(sin^2 L)/dL = 2 sin L cos L; d corr / d(sin^2 L) = 4 F h / A.
     let dgdl = 2.0 * sl * cl * (dg0 * corr + g0 * 4.0 * F * h / A);
     let dgdh = g0 * (-k1 + 6.0 * h / (A * A));

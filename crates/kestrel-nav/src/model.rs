@@ -43,7 +43,7 @@ use kestrel_estimate::{Backend, ProcessModel};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 use crate::attitude::skew;
-use crate::earth::{A, E2, OMEGA_IE, gravity_with_derivatives};
+use crate::earth::{OMEGA_IE, gravity_with_derivatives, radii_from_sin};
 
 /// Transition-matrix order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -161,9 +161,7 @@ impl<const N: usize> InsErrorModel<N> {
         // One sin/cos for the radii (Groves eqs. 2.105, 2.106), the earth and
         // transport rates and the secant/tangent terms.
         let (sl, cl) = lat.sin_cos();
-        let w = 1.0 - E2 * sl * sl;
-        let rn = A / w.sqrt();
-        let rm = A * (1.0 - E2) / (w * w.sqrt());
+        let (rm, rn) = radii_from_sin(sl);
         let (rmh, rnh) = (rm + h, rn + h);
         let tl = sl / cl;
         let sec = 1.0 / cl;
@@ -238,43 +236,49 @@ impl<const N: usize> InsErrorModel<N> {
 
     /// Continuous `F` and `G Qc G^T`.
     pub fn continuous(&self) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
-        let lay = Self::LAYOUT;
-        let c = self.at.c_bn;
+        let (f12, f22) = self.sensor_blocks();
         let mut f = SMatrix::<f64, N, N>::zeros();
+        f.fixed_view_mut::<9, N>(0, 0).copy_from(&f12);
         f.fixed_view_mut::<9, 9>(0, 0)
             .copy_from(&Self::nav_block(&self.at));
-        if let Some(g0) = lay.gyro_const {
-            f.fixed_view_mut::<3, 3>(0, g0).copy_from(&(-c));
-        }
-        f.fixed_view_mut::<3, 3>(0, lay.gyro_gm).copy_from(&(-c));
-        f.fixed_view_mut::<3, 3>(3, lay.accel_gm).copy_from(&c);
-        let (sg, tg) = self.noise.gyro_gm;
-        let (sa, ta) = self.noise.accel_gm;
-        for i in 0..3 {
-            if tg > 0.0 {
-                f[(lay.gyro_gm + i, lay.gyro_gm + i)] = -1.0 / tg;
-            }
-            if ta > 0.0 {
-                f[(lay.accel_gm + i, lay.accel_gm + i)] = -1.0 / ta;
-            }
-        }
-        // G Qc G^T: white noise rotated by C (C C^T = I keeps it isotropic).
+        let (w_att, w_vel, w_sensor) = self.noise_blocks();
         let mut gqg = SMatrix::<f64, N, N>::zeros();
-        let arw2 = self.noise.gyro_arw.powi(2);
-        let vrw2 = self.noise.accel_vrw.powi(2);
-        let cc = c * c.transpose();
-        gqg.fixed_view_mut::<3, 3>(0, 0).copy_from(&(cc * arw2));
-        gqg.fixed_view_mut::<3, 3>(3, 3).copy_from(&(cc * vrw2));
-        let qg = if tg > 0.0 { 2.0 * sg * sg / tg } else { 0.0 };
-        let qa = if ta > 0.0 { 2.0 * sa * sa / ta } else { 0.0 };
-        for i in 0..3 {
-            gqg[(lay.gyro_gm + i, lay.gyro_gm + i)] = qg;
-            gqg[(lay.accel_gm + i, lay.accel_gm + i)] = qa;
-            if let Some(g0) = lay.gyro_const {
-                gqg[(g0 + i, g0 + i)] = self.noise.gyro_bias_rw.powi(2);
-            }
+        gqg.fixed_view_mut::<3, 3>(0, 0).copy_from(&w_att);
+        gqg.fixed_view_mut::<3, 3>(3, 3).copy_from(&w_vel);
+        for s in 9..N {
+            f[(s, s)] = f22[s];
+            gqg[(s, s)] = w_sensor[s];
         }
         (f, gqg)
+    }
+
+    /// The sensor-error blocks of `F`: the coupling `F_12` in the first 9
+    /// rows (its columns `9..N`; the navigation columns are zero), `-C` on
+    /// the gyro drifts and `C` on the accelerometer biases, and the diagonal
+    /// `F_22` (entries `9..N`), `-1 / T` for the Gauss-Markov states and 0
+    /// for the random constant.
+    fn sensor_blocks(&self) -> (SMatrix<f64, 9, N>, SVector<f64, N>) {
+        let lay = Self::LAYOUT;
+        let c = self.at.c_bn;
+        let mut f12 = SMatrix::<f64, 9, N>::zeros();
+        let mut f22 = SVector::<f64, N>::zeros();
+        let (tg, ta) = (self.noise.gyro_gm.1, self.noise.accel_gm.1);
+        for i in 0..3 {
+            if tg > 0.0 {
+                f22[lay.gyro_gm + i] = -1.0 / tg;
+            }
+            if ta > 0.0 {
+                f22[lay.accel_gm + i] = -1.0 / ta;
+            }
+            for j in 0..3 {
+                if let Some(g0) = lay.gyro_const {
+                    f12[(i, g0 + j)] = -c[(i, j)];
+                }
+                f12[(i, lay.gyro_gm + j)] = -c[(i, j)];
+                f12[(3 + i, lay.accel_gm + j)] = c[(i, j)];
+            }
+        }
+        (f12, f22)
     }
 
     /// The nonzero blocks of `Phi` without forming `F` or `Phi`: the first 9
@@ -284,29 +288,11 @@ impl<const N: usize> InsErrorModel<N> {
     /// `A^2 / 2 = [[A_11^2, A_11 A_12 + A_12 D], [0, D^2]] / 2`. Equal to the
     /// rows of [`transition`](ProcessModel::transition) (tested).
     pub fn transition_blocks(&self, dt: f64) -> (SMatrix<f64, 9, N>, SVector<f64, N>) {
-        let lay = Self::LAYOUT;
-        let c = self.at.c_bn;
         let a11 = Self::nav_block(&self.at) * dt;
-        let mut top = SMatrix::<f64, 9, N>::zeros();
-        let mut d = SVector::<f64, N>::zeros();
-        let (tg, ta) = (self.noise.gyro_gm.1, self.noise.accel_gm.1);
-        for i in 0..3 {
-            // (-1 / T) dt, rounded as F dt is.
-            if tg > 0.0 {
-                d[lay.gyro_gm + i] = (-1.0 / tg) * dt;
-            }
-            if ta > 0.0 {
-                d[lay.accel_gm + i] = (-1.0 / ta) * dt;
-            }
-            for j in 0..3 {
-                let v = c[(i, j)] * dt;
-                if let Some(g0) = lay.gyro_const {
-                    top[(i, g0 + j)] = -v;
-                }
-                top[(i, lay.gyro_gm + j)] = -v;
-                top[(3 + i, lay.accel_gm + j)] = v;
-            }
-        }
+        // A_12 and D: the sensor blocks of F times dt, rounded as F dt is.
+        let (f12, f22) = self.sensor_blocks();
+        let mut top = f12 * dt;
+        let mut d = f22 * dt;
         let mut phi11 = a11;
         if self.discretization == Discretization::SecondOrder {
             let a11_a12 = a11 * top;
