@@ -120,6 +120,22 @@ pub trait Backend<T: RealField + Copy> {
         form: CovarianceForm,
     ) -> Result<(), EstimateError>;
 
+    /// `dst <- (src + src^T) / 2` ([`symmetrize_into`]) when every entry of
+    /// `src` is finite; false, leaving `dst` unchanged, otherwise. The filters
+    /// commit every covariance they compute through this, so a backend may
+    /// override it with faster code of the same result, bit for bit.
+    fn commit_symmetric<const N: usize>(
+        &mut self,
+        dst: &mut SMatrix<T, N, N>,
+        src: &SMatrix<T, N, N>,
+    ) -> bool {
+        if !all_finite(src) {
+            return false;
+        }
+        symmetrize_into(dst, src);
+        true
+    }
+
     /// Both steps on a copy of `p`: gain, innovation covariance and
     /// posterior, for callers without a filter (the filters call the two
     /// steps themselves).
@@ -150,6 +166,16 @@ pub trait Backend<T: RealField + Copy> {
 /// segments of the block and of its mirror (the transposition happens in
 /// registers instead of through strided loads).
 pub fn symmetrize_into<T: RealField + Copy, const N: usize>(
+    dst: &mut SMatrix<T, N, N>,
+    src: &SMatrix<T, N, N>,
+) {
+    symmetrize_into_inline(dst, src)
+}
+
+/// [`symmetrize_into`], inlined into the caller (a backend's kernels compiled
+/// for other target features).
+#[inline(always)]
+pub(crate) fn symmetrize_into_inline<T: RealField + Copy, const N: usize>(
     dst: &mut SMatrix<T, N, N>,
     src: &SMatrix<T, N, N>,
 ) {
@@ -203,6 +229,14 @@ pub fn symmetrize<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>)
 
 /// True when every entry is finite.
 pub fn all_finite<T: RealField + Copy, const R: usize, const C: usize>(
+    a: &SMatrix<T, R, C>,
+) -> bool {
+    all_finite_inline(a)
+}
+
+/// [`all_finite`], inlined into the caller.
+#[inline(always)]
+pub(crate) fn all_finite_inline<T: RealField + Copy, const R: usize, const C: usize>(
     a: &SMatrix<T, R, C>,
 ) -> bool {
     // `v * 0` is zero for finite `v` and NaN for infinities and NaN; summed
@@ -275,7 +309,7 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
                 }
             }
         };
-        commit_posterior(p, &covariance)
+        committed(self.commit_symmetric(p, &covariance))
     }
 }
 
@@ -322,14 +356,16 @@ pub(crate) fn gain_checked<T: RealField + Copy, const N: usize, const M: usize>(
     })
 }
 
-/// Write the (unsymmetrised) posterior `covariance` into `p`, symmetrised,
-/// if it is finite; otherwise fail and leave `p` unchanged. Shared by the
-/// backends.
-pub(crate) fn commit_posterior<T: RealField + Copy, const N: usize>(
-    p: &mut SMatrix<T, N, N>,
-    covariance: &SMatrix<T, N, N>,
-) -> Result<(), EstimateError> {
-    ensure_finite_update(covariance)?;
-    symmetrize_into(p, covariance);
-    Ok(())
+/// The result of a backend's posterior from its
+/// [`commit_symmetric`](Backend::commit_symmetric): `Err(NonFinite {
+/// what: UpdatedState })` when the posterior was not finite (and `P` was
+/// left unchanged). Shared by the backends.
+pub(crate) fn committed(ok: bool) -> Result<(), EstimateError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(EstimateError::NonFinite {
+            what: Quantity::UpdatedState,
+        })
+    }
 }

@@ -15,7 +15,7 @@ use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::SMatrix;
 
-use crate::backend::{Backend, CovarianceForm, Gain, commit_posterior, gain_checked, symmetrize};
+use crate::backend::{Backend, CovarianceForm, Gain, committed, gain_checked, symmetrize};
 use crate::error::EstimateError;
 
 /// The faer backend with its reusable workspace.
@@ -204,6 +204,6 @@ impl Backend<f64> for Faer {
                 }
             }
         }
-        commit_posterior(p, &covariance)
+        committed(self.commit_symmetric(p, &covariance))
     }
 }

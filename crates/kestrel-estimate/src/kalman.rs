@@ -11,9 +11,7 @@
 
 use nalgebra::{RealField, SMatrix, SVector};
 
-use crate::backend::{
-    Backend, CovarianceForm, Gain, Nalgebra, all_finite, symmetrize, symmetrize_into,
-};
+use crate::backend::{Backend, CovarianceForm, Gain, Nalgebra, all_finite, symmetrize};
 use crate::diagnostics::{Gate, UpdateReport};
 use crate::error::{EstimateError, Quantity};
 use crate::model::{MeasurementModel, ProcessModel};
@@ -176,15 +174,15 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
         }
         let mut p_new = self.p;
         model.propagate_covariance(&mut self.backend, &mut p_new, &self.x, dt);
-        if !all_finite(&p_new) {
+        // The one symmetrisation after any model's propagation (the backends
+        // leave it to the filter), written straight into the filter's P if
+        // the result is finite.
+        if !self.backend.commit_symmetric(&mut self.p, &p_new) {
             return Err(EstimateError::NonFinite {
                 what: Quantity::PropagatedState,
             });
         }
         self.x = x_new;
-        // The one symmetrisation after any model's propagation (the backends
-        // leave it to the filter), written straight into the filter's P.
-        symmetrize_into(&mut self.p, &p_new);
         Ok(())
     }
 

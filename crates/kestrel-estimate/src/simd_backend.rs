@@ -25,7 +25,8 @@
 use nalgebra::{RealField, SMatrix};
 
 use crate::backend::{
-    Backend, CovarianceForm, Gain, commit_posterior, ensure_finite_update, symmetrize,
+    Backend, CovarianceForm, Gain, all_finite_inline, committed, ensure_finite_update, symmetrize,
+    symmetrize_into_inline,
 };
 use crate::error::EstimateError;
 
@@ -394,6 +395,170 @@ fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
     }
 }
 
+/// [`Backend::commit_symmetric`]: the finiteness check, then the
+/// symmetrisation, for `f64` with `AVX2` in 4 x 4 blocks transposed in
+/// registers ([`avx2::symmetrize_into_f64`]: the compiler builds those
+/// transposes from scalar loads, at twice the time), otherwise
+/// [`symmetrize_into`](crate::backend::symmetrize_into)'s code. `AVX2` is
+/// true only where the CPU has AVX2: in [`dispatch`], chosen at run time, or
+/// in a build whose target has it.
+#[inline(always)]
+fn commit_kernel<T: RealField + Copy, const N: usize, const AVX2: bool>(
+    dst: &mut SMatrix<T, N, N>,
+    src: &SMatrix<T, N, N>,
+) -> bool {
+    if !all_finite_inline(src) {
+        return false;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 {
+        use core::any::Any;
+        let d = (&mut dst.data.0 as &mut dyn Any).downcast_mut::<[[f64; N]; N]>();
+        let s = (&src.data.0 as &dyn Any).downcast_ref::<[[f64; N]; N]>();
+        if let (Some(d), Some(s)) = (d, s) {
+            // SAFETY: `AVX2` is true only where the CPU supports AVX2 (see
+            // above), the one requirement of the `#[target_feature]` function.
+            #[allow(unsafe_code)]
+            unsafe {
+                avx2::symmetrize_into_f64(d, s)
+            };
+            return true;
+        }
+    }
+    symmetrize_into_inline(dst, src);
+    true
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    //! `f64` symmetrisation with AVX2 intrinsics.
+    #![allow(unsafe_code)]
+    use core::arch::x86_64::*;
+
+    /// The transpose of a 4 x 4 block held as four columns.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn transpose(r: [__m256d; 4]) -> [__m256d; 4] {
+        let t0 = _mm256_unpacklo_pd(r[0], r[1]);
+        let t1 = _mm256_unpackhi_pd(r[0], r[1]);
+        let t2 = _mm256_unpacklo_pd(r[2], r[3]);
+        let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+        [
+            _mm256_permute2f128_pd(t0, t2, 0x20),
+            _mm256_permute2f128_pd(t1, t3, 0x20),
+            _mm256_permute2f128_pd(t0, t2, 0x31),
+            _mm256_permute2f128_pd(t1, t3, 0x31),
+        ]
+    }
+
+    /// `a/2 + b/2`, as [`symmetrize_into`](crate::backend::symmetrize_into)
+    /// evaluates it.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn mean4(a: __m256d, b: __m256d) -> __m256d {
+        let h = _mm256_set1_pd(0.5);
+        _mm256_add_pd(_mm256_mul_pd(a, h), _mm256_mul_pd(b, h))
+    }
+
+    /// [`mean4`] on two lanes.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn mean2(a: __m128d, b: __m128d) -> __m128d {
+        let h = _mm_set1_pd(0.5);
+        _mm_add_pd(_mm_mul_pd(a, h), _mm_mul_pd(b, h))
+    }
+
+    /// `d <- s/2 + s^T/2` with the diagonal copied, bit for bit
+    /// [`symmetrize_into`](crate::backend::symmetrize_into) (column-major:
+    /// `s[j][i]` is `S(i, j)`). Each pair of mirrored 4 x 4 blocks is loaded
+    /// once, as column segments, and both are written from one mean and its
+    /// transpose; with `N % 4 == 2` the two trailing rows go as 2 x 4 blocks,
+    /// other tails element by element.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn symmetrize_into_f64<const N: usize>(d: &mut [[f64; N]; N], s: &[[f64; N]; N]) {
+        let nb = N / 4 * 4;
+        // Every pointer below addresses `len` consecutive entries of one
+        // column, `[row, row + len)` with `row + len <= N`.
+        let ld4 = |j: usize, i: usize| {
+            debug_assert!(j < N && i + 4 <= N);
+            // SAFETY: four entries of column `j` from row `i`, in bounds.
+            unsafe { _mm256_loadu_pd(s[j].as_ptr().add(i)) }
+        };
+        let ld2 = |j: usize, i: usize| {
+            debug_assert!(j < N && i + 2 <= N);
+            // SAFETY: two entries of column `j` from row `i`, in bounds.
+            unsafe { _mm_loadu_pd(s[j].as_ptr().add(i)) }
+        };
+        let st4 = |d: &mut [[f64; N]; N], j: usize, i: usize, v: __m256d| {
+            debug_assert!(j < N && i + 4 <= N);
+            // SAFETY: as `ld4`, into `d`.
+            unsafe { _mm256_storeu_pd(d[j].as_mut_ptr().add(i), v) }
+        };
+        let st2 = |d: &mut [[f64; N]; N], j: usize, i: usize, v: __m128d| {
+            debug_assert!(j < N && i + 2 <= N);
+            // SAFETY: as `ld2`, into `d`.
+            unsafe { _mm_storeu_pd(d[j].as_mut_ptr().add(i), v) }
+        };
+        for c0 in (0..nb).step_by(4) {
+            for r0 in (0..c0).step_by(4) {
+                // x = S(r0.., c0..)/2 + S(c0.., r0..)^T/2 and its transpose.
+                let a = [0, 1, 2, 3].map(|c| ld4(c0 + c, r0));
+                let bt = transpose([0, 1, 2, 3].map(|c| ld4(r0 + c, c0)));
+                let x = [0, 1, 2, 3].map(|c| mean4(a[c], bt[c]));
+                let xt = transpose(x);
+                for c in 0..4 {
+                    st4(d, c0 + c, r0, x[c]);
+                    st4(d, r0 + c, c0, xt[c]);
+                }
+            }
+            let a = [0, 1, 2, 3].map(|c| ld4(c0 + c, c0));
+            let at = transpose(a);
+            for c in 0..4 {
+                st4(d, c0 + c, c0, mean4(a[c], at[c]));
+            }
+        }
+        if N - nb == 2 {
+            for c0 in (0..nb).step_by(4) {
+                // Rows nb, nb + 1 of columns c0..c0 + 4, and their mirror.
+                let a = [0, 1, 2, 3].map(|c| ld2(c0 + c, nb));
+                let (x, y0, y1) = {
+                    let u = _mm256_unpacklo_pd(ld4(nb, c0), ld4(nb + 1, c0));
+                    let v = _mm256_unpackhi_pd(ld4(nb, c0), ld4(nb + 1, c0));
+                    let bt = [
+                        _mm256_castpd256_pd128(u),
+                        _mm256_castpd256_pd128(v),
+                        _mm256_extractf128_pd(u, 1),
+                        _mm256_extractf128_pd(v, 1),
+                    ];
+                    let x = [0, 1, 2, 3].map(|c| mean2(a[c], bt[c]));
+                    let p = _mm256_insertf128_pd(_mm256_castpd128_pd256(x[0]), x[2], 1);
+                    let q = _mm256_insertf128_pd(_mm256_castpd128_pd256(x[1]), x[3], 1);
+                    (x, _mm256_unpacklo_pd(p, q), _mm256_unpackhi_pd(p, q))
+                };
+                for c in 0..4 {
+                    st2(d, c0 + c, nb, x[c]);
+                }
+                st4(d, nb, c0, y0);
+                st4(d, nb + 1, c0, y1);
+            }
+            let (a0, a1) = (ld2(nb, nb), ld2(nb + 1, nb));
+            let (t0, t1) = (_mm_unpacklo_pd(a0, a1), _mm_unpackhi_pd(a0, a1));
+            st2(d, nb, nb, mean2(a0, t0));
+            st2(d, nb + 1, nb, mean2(a1, t1));
+        } else {
+            for j in 0..N {
+                let from = if j < nb { nb } else { 0 };
+                for i in from..N {
+                    d[j][i] = s[j][i] * 0.5 + s[i][j] * 0.5;
+                }
+            }
+        }
+        for j in 0..N {
+            d[j][j] = s[j][j];
+        }
+    }
+}
+
 #[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma")))]
 mod dispatch {
     //! The AVX2 + FMA instantiations. Each is a `#[target_feature]` function
@@ -471,6 +636,14 @@ mod dispatch {
     }
 
     #[target_feature(enable = "avx2,fma")]
+    pub(super) fn commit<T: RealField + Copy, const N: usize>(
+        dst: &mut SMatrix<T, N, N>,
+        src: &SMatrix<T, N, N>,
+    ) -> bool {
+        super::commit_kernel::<T, N, true>(dst, src)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
     pub(super) fn posterior<T: RealField + Copy, const N: usize, const M: usize>(
         p: &SMatrix<T, N, N>,
         h: &SMatrix<T, M, N>,
@@ -509,6 +682,10 @@ macro_rules! dispatch {
 
 /// The portable instantiation: FMA only where the build target has it.
 const BUILD_FMA: bool = cfg!(all(target_arch = "x86_64", target_feature = "fma"));
+
+/// The portable instantiation uses the AVX2 symmetrisation only where the
+/// build target has AVX2.
+const BUILD_AVX2: bool = cfg!(all(target_arch = "x86_64", target_feature = "avx2"));
 
 /// `c <- c + alpha a b` for fixed-size matrices, with the kernels of this
 /// backend (AVX2 + FMA where the CPU has them). For models that write their
@@ -603,6 +780,17 @@ impl<T: RealField + Copy> Backend<T> for Simd {
             dispatch::posterior(p, h, r, &g.gain, &g.pht, form, &mut out),
             posterior_kernel::<T, N, M, BUILD_FMA>(p, h, r, &g.gain, &g.pht, form, &mut out)
         );
-        commit_posterior(p, &out)
+        committed(self.commit_symmetric(p, &out))
+    }
+
+    fn commit_symmetric<const N: usize>(
+        &mut self,
+        dst: &mut SMatrix<T, N, N>,
+        src: &SMatrix<T, N, N>,
+    ) -> bool {
+        dispatch!(
+            dispatch::commit(dst, src),
+            commit_kernel::<T, N, BUILD_AVX2>(dst, src)
+        )
     }
 }

@@ -218,3 +218,44 @@ fn symmetrize_into_matches_the_formula() {
     check::<18>();
     check::<36>();
 }
+
+/// `Simd`'s `commit_symmetric` (AVX2 intrinsics for `f64` where the CPU has
+/// them) is the default's result bit for bit, for sizes with every tail past
+/// the 4 x 4 blocks, and leaves `dst` alone when `src` is not finite.
+#[test]
+fn simd_commit_is_the_default_bit_for_bit() {
+    fn check<const N: usize>() {
+        let s = SMatrix::<f64, N, N>::from_fn(|i, j| {
+            (((i * 31 + j * 17) % 13) as f64 - 6.5) * 1.1e-3 + 0.1 * i as f64 + 1e-310 * j as f64
+        });
+        let mut want = SMatrix::<f64, N, N>::repeat(f64::NAN);
+        assert!(kestrel_estimate::Nalgebra.commit_symmetric(&mut want, &s));
+        let mut got = SMatrix::<f64, N, N>::repeat(f64::NAN);
+        assert!(Simd.commit_symmetric(&mut got, &s));
+        for (g, w) in got.iter().zip(want.iter()) {
+            assert_eq!(g.to_bits(), w.to_bits(), "N = {N}");
+        }
+        let s32 = s.map(|v| v as f32);
+        let mut want32 = SMatrix::<f32, N, N>::zeros();
+        let mut got32 = SMatrix::<f32, N, N>::zeros();
+        assert!(kestrel_estimate::Nalgebra.commit_symmetric(&mut want32, &s32));
+        assert!(Simd.commit_symmetric(&mut got32, &s32));
+        assert_eq!(got32, want32, "N = {N}");
+        let mut bad = s;
+        bad[(N - 1, 0)] = f64::INFINITY;
+        let before = got;
+        assert!(!Simd.commit_symmetric(&mut got, &bad), "N = {N}");
+        assert_eq!(got, before, "N = {N}");
+    }
+    check::<1>();
+    check::<2>();
+    check::<3>();
+    check::<4>();
+    check::<5>();
+    check::<6>();
+    check::<7>();
+    check::<8>();
+    check::<18>();
+    check::<19>();
+    check::<36>();
+}
