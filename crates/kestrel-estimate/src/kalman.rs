@@ -239,7 +239,7 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
         let (nis, log_likelihood) = crate::diagnostics::innovation_stats(&y, &upd.innovation_chol)?;
         let threshold = gate.threshold(M).map(nalgebra::convert::<f64, T>);
         let accepted = threshold.is_none_or(|t| nis <= t);
-        let x_new = self.x + upd.gain * y;
+        let x_new = crate::simd_backend::mat_vec_add(&self.x, &upd.gain, &y);
         if !all_finite(&x_new) || !nis.is_finite() {
             return Err(EstimateError::NonFinite {
                 what: Quantity::UpdatedState,

@@ -89,7 +89,7 @@ impl<T: RealField + Copy, const N: usize> ProcessModel<T, N> for LinearProcess<T
         self.q
     }
     fn propagate(&self, x: &SVector<T, N>, _dt: T) -> SVector<T, N> {
-        self.phi * x
+        crate::simd_backend::mat_vec(&self.phi, x)
     }
     /// The backend's kernel on the model's own `Phi` and `Q` (no copies).
     fn propagate_covariance<B: Backend<T>>(
@@ -116,7 +116,7 @@ impl<T: RealField + Copy, const N: usize, const M: usize> MeasurementModel<T, N,
     for LinearMeasurement<T, N, M>
 {
     fn predict(&self, x: &SVector<T, N>) -> SVector<T, M> {
-        self.h * x
+        crate::simd_backend::mat_vec(&self.h, x)
     }
     fn jacobian(&self, _x: &SVector<T, N>) -> SMatrix<T, M, N> {
         self.h

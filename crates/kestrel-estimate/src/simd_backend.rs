@@ -22,7 +22,7 @@
 //! # Symbols
 //! As in [`backend`](crate::backend): `P`, `Phi`, `Q`, `H`, `R`, `S`, `K`.
 
-use nalgebra::{RealField, SMatrix};
+use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::backend::{
     Backend, CovarianceForm, Gain, all_finite_inline, committed, ensure_finite_update, symmetrize,
@@ -739,6 +739,35 @@ pub fn gemm_nt_set_into<T: RealField + Copy, const R: usize, const K: usize, con
         dispatch::gemm_nt_set(&mut c.data.0, alpha, &a.data.0, &b.data.0),
         gemm_nt_set::<T, R, K, C, BUILD_FMA>(&mut c.data.0, alpha, &a.data.0, &b.data.0)
     )
+}
+
+/// `a x` with this backend's kernels (AVX2 + FMA where the CPU has them):
+/// the matrix-vector products of the filters and the linear models, which
+/// nalgebra compiles for the portable target only.
+pub fn mat_vec<T: RealField + Copy, const R: usize, const C: usize>(
+    a: &SMatrix<T, R, C>,
+    x: &SVector<T, C>,
+) -> SVector<T, R> {
+    let mut out = SVector::<T, R>::zeros();
+    dispatch!(
+        dispatch::gemm_nn_set(&mut out.data.0, T::one(), &a.data.0, &x.data.0),
+        gemm_nn_set::<T, R, C, 1, BUILD_FMA>(&mut out.data.0, T::one(), &a.data.0, &x.data.0)
+    );
+    out
+}
+
+/// `y + a x` (see [`mat_vec`]).
+pub fn mat_vec_add<T: RealField + Copy, const R: usize, const C: usize>(
+    y: &SVector<T, R>,
+    a: &SMatrix<T, R, C>,
+    x: &SVector<T, C>,
+) -> SVector<T, R> {
+    let mut out = *y;
+    dispatch!(
+        dispatch::gemm_nn(&mut out.data.0, T::one(), &a.data.0, &x.data.0),
+        gemm_nn::<T, R, C, 1, BUILD_FMA>(&mut out.data.0, T::one(), &a.data.0, &x.data.0)
+    );
+    out
 }
 
 impl<T: RealField + Copy> Backend<T> for Simd {
