@@ -83,11 +83,13 @@ pub struct GainUpdate<T: RealField + Copy, const N: usize, const M: usize> {
 /// when they fail. The reference implementation is [`Nalgebra`]; others are
 /// tested against it.
 pub trait Backend<T: RealField + Copy> {
-    /// `P <- Phi P Phi^T + Q`. `P` is only written on return. The result is
-    /// symmetric up to round-off, not necessarily exactly: the filters
-    /// symmetrise once after any model's
-    /// [`propagate_covariance`](crate::ProcessModel::propagate_covariance),
-    /// so the kernels do not do it twice.
+    /// `P <- Phi P Phi^T + Q`. `P` is only written on return. Only the
+    /// lower triangle (diagonal included) of the result is used: the filters
+    /// commit it with [`commit_lower`](Self::commit_lower), which mirrors it
+    /// over the upper triangle, once after any model's
+    /// [`propagate_covariance`](crate::ProcessModel::propagate_covariance).
+    /// A kernel may write the whole product or leave the strict upper
+    /// triangle as it was; either way it must stay finite.
     fn propagate<const N: usize>(
         &mut self,
         p: &mut SMatrix<T, N, N>,
@@ -109,8 +111,12 @@ pub trait Backend<T: RealField + Copy> {
     ) -> Result<(), EstimateError>;
 
     /// The posterior covariance in `form` for `gain` (computed by
-    /// [`gain`](Self::gain) from the same `P`, `H`, `R`), symmetrised and
-    /// written into `p`. Fails, leaving `p` unchanged, when it is not finite.
+    /// [`gain`](Self::gain) from the same `P`, `H`, `R`), made exactly
+    /// symmetric and written into `p`: the mean with its transpose
+    /// ([`symmetrize_into`]), or, for the products of the Joseph form, which
+    /// are symmetric by construction, the lower triangle mirrored
+    /// ([`commit_lower`](Self::commit_lower)). Fails, leaving `p` unchanged,
+    /// when it is not finite.
     fn posterior<const N: usize, const M: usize>(
         &mut self,
         p: &mut SMatrix<T, N, N>,
@@ -120,11 +126,13 @@ pub trait Backend<T: RealField + Copy> {
         form: CovarianceForm,
     ) -> Result<(), EstimateError>;
 
-    /// `dst <- (src + src^T) / 2` ([`symmetrize_into`]) when every entry of
-    /// `src` is finite; false, leaving `dst` unchanged, otherwise. The filters
-    /// commit every covariance they compute through this, so a backend may
+    /// `dst <-` the lower triangle of `src` (diagonal included) mirrored over
+    /// the upper one ([`mirror_lower_into`]), when every entry of `src` is
+    /// finite; false, leaving `dst` unchanged, otherwise. The filters commit
+    /// every covariance they compute through this, so that kernels need only
+    /// compute the lower triangle of a symmetric product; a backend may
     /// override it with faster code of the same result, bit for bit.
-    fn commit_symmetric<const N: usize>(
+    fn commit_lower<const N: usize>(
         &mut self,
         dst: &mut SMatrix<T, N, N>,
         src: &SMatrix<T, N, N>,
@@ -132,7 +140,7 @@ pub trait Backend<T: RealField + Copy> {
         if !all_finite(src) {
             return false;
         }
-        symmetrize_into(dst, src);
+        mirror_lower_into(dst, src);
         true
     }
 
@@ -156,6 +164,34 @@ pub trait Backend<T: RealField + Copy> {
             innovation_chol: g.innovation_chol,
             covariance,
         })
+    }
+}
+
+/// `dst(i, j) <- src(max(i, j), min(i, j))`: the lower triangle of `src`
+/// (diagonal included) copied and mirrored over the upper triangle, exactly
+/// symmetric. The commit of every covariance the filters compute
+/// ([`Backend::commit_lower`]).
+pub fn mirror_lower_into<T: RealField + Copy, const N: usize>(
+    dst: &mut SMatrix<T, N, N>,
+    src: &SMatrix<T, N, N>,
+) {
+    mirror_lower_into_inline(dst, src)
+}
+
+/// [`mirror_lower_into`], inlined into the caller.
+#[inline(always)]
+pub(crate) fn mirror_lower_into_inline<T: RealField + Copy, const N: usize>(
+    dst: &mut SMatrix<T, N, N>,
+    src: &SMatrix<T, N, N>,
+) {
+    // Column j of dst: rows above the diagonal from row j of src, the rest
+    // from column j of src (d[j][i] is dst(i, j)).
+    let (d, s) = (&mut dst.data.0, &src.data.0);
+    for j in 0..N {
+        for i in 0..j {
+            d[j][i] = s[i][j];
+        }
+        d[j][j..].copy_from_slice(&s[j][j..]);
     }
 }
 
@@ -309,7 +345,7 @@ impl<T: RealField + Copy> Backend<T> for Nalgebra {
                 }
             }
         };
-        committed(self.commit_symmetric(p, &covariance))
+        committed(commit_mean(p, &covariance))
     }
 }
 
@@ -357,9 +393,23 @@ pub(crate) fn gain_checked<T: RealField + Copy, const N: usize, const M: usize>(
 }
 
 /// The result of a backend's posterior from its
-/// [`commit_symmetric`](Backend::commit_symmetric): `Err(NonFinite {
+/// [`commit_lower`](Backend::commit_lower): `Err(NonFinite {
 /// what: UpdatedState })` when the posterior was not finite (and `P` was
 /// left unchanged). Shared by the backends.
+/// `dst <- (src + src^T) / 2` if `src` is finite (false, `dst` unchanged,
+/// otherwise): the commit of a posterior whose intermediates are not
+/// symmetric. Shared by the backends.
+pub(crate) fn commit_mean<T: RealField + Copy, const N: usize>(
+    dst: &mut SMatrix<T, N, N>,
+    src: &SMatrix<T, N, N>,
+) -> bool {
+    if !all_finite(src) {
+        return false;
+    }
+    symmetrize_into(dst, src);
+    true
+}
+
 pub(crate) fn committed(ok: bool) -> Result<(), EstimateError> {
     if ok {
         Ok(())

@@ -15,7 +15,9 @@ use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::SMatrix;
 
-use crate::backend::{Backend, CovarianceForm, Gain, committed, gain_checked, symmetrize};
+use crate::backend::{
+    Backend, CovarianceForm, Gain, commit_mean, committed, gain_checked, symmetrize,
+};
 use crate::error::EstimateError;
 
 /// The faer backend with its reusable workspace.
@@ -204,6 +206,6 @@ impl Backend<f64> for Faer {
                 }
             }
         }
-        committed(self.commit_symmetric(p, &covariance))
+        committed(commit_mean(p, &covariance))
     }
 }

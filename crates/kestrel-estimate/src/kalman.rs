@@ -175,9 +175,9 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
         let mut p_new = self.p;
         model.propagate_covariance(&mut self.backend, &mut p_new, &self.x, dt);
         // The one symmetrisation after any model's propagation (the backends
-        // leave it to the filter), written straight into the filter's P if
-        // the result is finite.
-        if !self.backend.commit_symmetric(&mut self.p, &p_new) {
+        // leave it to the filter): the lower triangle mirrored, written
+        // straight into the filter's P if the result is finite.
+        if !self.backend.commit_lower(&mut self.p, &p_new) {
             return Err(EstimateError::NonFinite {
                 what: Quantity::PropagatedState,
             });

@@ -37,6 +37,9 @@ pub trait ProcessModel<T: RealField + Copy, const N: usize> {
     fn noise(&self, x: &SVector<T, N>, dt: T) -> SMatrix<T, N, N>;
 
     /// Covariance propagation `P <- Phi P Phi^T + Q`, evaluated at the prior `x`.
+    /// Only the lower triangle (diagonal included) of the result is used: the
+    /// filter mirrors it over the upper one ([`Backend::propagate`]); the
+    /// upper triangle may be left as it was, but must stay finite.
     ///
     /// The default calls the backend's dense kernel. Override it when the model
     /// knows a structure (zero or diagonal blocks of `Phi`) that does better; the

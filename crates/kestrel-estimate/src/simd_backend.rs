@@ -25,8 +25,8 @@
 use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::backend::{
-    Backend, CovarianceForm, Gain, all_finite_inline, committed, ensure_finite_update, symmetrize,
-    symmetrize_into_inline,
+    Backend, CovarianceForm, Gain, all_finite_inline, committed, ensure_finite_update,
+    mirror_lower_into_inline, symmetrize, symmetrize_into_inline,
 };
 use crate::error::EstimateError;
 
@@ -233,7 +233,76 @@ fn gemm_init<
     }
 }
 
-/// `Phi P Phi^T + Q` (symmetrised by the filter, see [`Backend::propagate`]).
+/// `c <- init + alpha a B` on the lower part of the square `c` only: column
+/// `j` from row `4 floor(j / 4)` down, the rows above left as they were
+/// (the commit mirrors the lower triangle, [`Backend::commit_lower`]); about
+/// a third fewer multiply-adds than the whole product at N = 18. The columns
+/// go in pairs of one 4-column block, sharing the loads of `a`'s columns;
+/// each block's first row is a constant of its instantiation (blocks past
+/// the sixteenth start at row 0), so that the row loop unrolls into whole
+/// vectors as in [`gemm_init`].
+#[inline(always)]
+fn gemm_lower<T: RealField + Copy, const R: usize, const K: usize, const FMA: bool>(
+    c: &mut [[T; R]; R],
+    init: Start<'_, T, R, R>,
+    alpha: T,
+    a: &[[T; R]; K],
+    b: impl Fn(usize, usize) -> T,
+) {
+    let mut j = 0;
+    while j < R {
+        macro_rules! blocks {
+            ($($blk:literal)*) => {
+                match j / 4 {
+                    $($blk => lower_pair::<T, R, K, { $blk * 4 }, FMA>(c, init, alpha, a, &b, j),)*
+                    _ => lower_pair::<T, R, K, 0, FMA>(c, init, alpha, a, &b, j),
+                }
+            };
+        }
+        blocks!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15);
+        j += 2;
+    }
+}
+
+/// Columns `j0` and `j0 + 1` (only `j0` when it is the last) of
+/// [`gemm_lower`], rows `R0..R`.
+#[inline(always)]
+fn lower_pair<
+    T: RealField + Copy,
+    const R: usize,
+    const K: usize,
+    const R0: usize,
+    const FMA: bool,
+>(
+    c: &mut [[T; R]; R],
+    init: Start<'_, T, R, R>,
+    alpha: T,
+    a: &[[T; R]; K],
+    b: &impl Fn(usize, usize) -> T,
+    j0: usize,
+) {
+    let j1 = if j0 + 1 < R { j0 + 1 } else { j0 };
+    let start = |c: &[[T; R]; R], j: usize| match init {
+        Start::Acc => c[j],
+        Start::Zero => [T::zero(); R],
+        Start::From(v) => v[j],
+    };
+    let mut acc0 = start(c, j0);
+    let mut acc1 = start(c, j1);
+    for k in 0..K {
+        let s0 = alpha * b(k, j0);
+        let s1 = alpha * b(k, j1);
+        for i in R0..R {
+            acc0[i] = madd::<T, FMA>(acc0[i], a[k][i], s0);
+            acc1[i] = madd::<T, FMA>(acc1[i], a[k][i], s1);
+        }
+    }
+    c[j0][R0..].copy_from_slice(&acc0[R0..]);
+    c[j1][R0..].copy_from_slice(&acc1[R0..]);
+}
+
+/// `Phi P Phi^T + Q`, lower part ([`gemm_lower`]; mirrored by the filter,
+/// see [`Backend::propagate`]).
 #[inline(always)]
 fn propagate_kernel<T: RealField + Copy, const N: usize, const FMA: bool>(
     p: &mut SMatrix<T, N, N>,
@@ -244,7 +313,14 @@ fn propagate_kernel<T: RealField + Copy, const N: usize, const FMA: bool>(
     // accumulating onto Q's columns (no copies in or out).
     let mut t = SMatrix::<T, N, N>::zeros();
     gemm_nn_set::<T, N, N, N, FMA>(&mut t.data.0, T::one(), &phi.data.0, &p.data.0);
-    gemm_nt_from::<T, N, N, N, FMA>(&mut p.data.0, &q.data.0, T::one(), &t.data.0, &phi.data.0);
+    let phi = &phi.data.0;
+    gemm_lower::<T, N, N, FMA>(
+        &mut p.data.0,
+        Start::From(&q.data.0),
+        T::one(),
+        &t.data.0,
+        |k, j| phi[k][j],
+    );
 }
 
 /// The gain step into `g`: `P H^T`, `S = H P H^T + R` (symmetrised), its
@@ -377,33 +453,51 @@ fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
             gemm_nn_set::<T, N, N, N, FMA>(&mut ap.data.0, T::one(), &a.data.0, &p.data.0);
             let mut kr = SMatrix::<T, N, M>::zeros();
             gemm_nn_set::<T, N, M, M, FMA>(&mut kr.data.0, T::one(), &gain.data.0, &r.data.0);
-            gemm_nt_set::<T, N, N, N, FMA>(&mut out.data.0, T::one(), &ap.data.0, &a.data.0);
-            gemm_nt::<T, N, M, N, FMA>(&mut out.data.0, T::one(), &kr.data.0, &gain.data.0);
+            // The two symmetric products: lower parts only.
+            let (a, g) = (&a.data.0, &gain.data.0);
+            gemm_lower::<T, N, N, FMA>(
+                &mut out.data.0,
+                Start::Zero,
+                T::one(),
+                &ap.data.0,
+                |k, j| a[k][j],
+            );
+            gemm_lower::<T, N, M, FMA>(
+                &mut out.data.0,
+                Start::Acc,
+                T::one(),
+                &kr.data.0,
+                |k, j| g[k][j],
+            );
         }
-        CovarianceForm::JosephFactored | CovarianceForm::Standard => {
-            // B = P - K (H P) with H P = (P H^T)^T (P is symmetric): the
-            // standard form; the factored Joseph form adds (K R - B H^T) K^T.
+        CovarianceForm::JosephFactored => {
+            // B = P - K (H P) with H P = (P H^T)^T (P is symmetric), then
+            // P+ = B + (K R - B H^T) K^T, whole (averaged with its transpose).
             let b = &mut out.data.0;
             gemm_nt_from::<T, N, M, N, FMA>(b, &p.data.0, -T::one(), &gain.data.0, &pht.data.0);
-            if form == CovarianceForm::JosephFactored {
-                let mut d = SMatrix::<T, N, M>::zeros();
-                gemm_nn_set::<T, N, M, M, FMA>(&mut d.data.0, T::one(), &gain.data.0, &r.data.0);
-                gemm_nt::<T, N, N, M, FMA>(&mut d.data.0, -T::one(), b, &h.data.0);
-                gemm_nt::<T, N, M, N, FMA>(b, T::one(), &d.data.0, &gain.data.0);
-            }
+            let mut d = SMatrix::<T, N, M>::zeros();
+            gemm_nn_set::<T, N, M, M, FMA>(&mut d.data.0, T::one(), &gain.data.0, &r.data.0);
+            gemm_nt::<T, N, N, M, FMA>(&mut d.data.0, -T::one(), b, &h.data.0);
+            gemm_nt::<T, N, M, N, FMA>(b, T::one(), &d.data.0, &gain.data.0);
+        }
+        CovarianceForm::Standard => {
+            // P+ = B = P - K (H P), whole (averaged with its transpose).
+            let b = &mut out.data.0;
+            gemm_nt_from::<T, N, M, N, FMA>(b, &p.data.0, -T::one(), &gain.data.0, &pht.data.0);
         }
     }
 }
 
-/// [`Backend::commit_symmetric`]: the finiteness check, then the
-/// symmetrisation, for `f64` with `AVX2` in 4 x 4 blocks transposed in
-/// registers ([`avx2::symmetrize_into_f64`]: the compiler builds those
-/// transposes from scalar loads, at twice the time), otherwise
-/// [`symmetrize_into`](crate::backend::symmetrize_into)'s code. `AVX2` is
-/// true only where the CPU has AVX2: in [`dispatch`], chosen at run time, or
-/// in a build whose target has it.
+/// The finiteness check, then `dst <- src` made exactly symmetric: the lower
+/// triangle mirrored ([`Backend::commit_lower`]) when `MIRROR`, else the
+/// mean of `src` and its transpose
+/// ([`symmetrize_into`](crate::backend::symmetrize_into)). For `f64` with
+/// `AVX2` in 4 x 4 blocks transposed in registers ([`avx2`]: the compiler
+/// builds those transposes from scalar loads, at twice the time), otherwise
+/// the generic code. `AVX2` is true only where the CPU has AVX2: in
+/// [`dispatch`], chosen at run time, or in a build whose target has it.
 #[inline(always)]
-fn commit_kernel<T: RealField + Copy, const N: usize, const AVX2: bool>(
+fn commit_kernel<T: RealField + Copy, const N: usize, const AVX2: bool, const MIRROR: bool>(
     dst: &mut SMatrix<T, N, N>,
     src: &SMatrix<T, N, N>,
 ) -> bool {
@@ -417,15 +511,23 @@ fn commit_kernel<T: RealField + Copy, const N: usize, const AVX2: bool>(
         let s = (&src.data.0 as &dyn Any).downcast_ref::<[[f64; N]; N]>();
         if let (Some(d), Some(s)) = (d, s) {
             // SAFETY: `AVX2` is true only where the CPU supports AVX2 (see
-            // above), the one requirement of the `#[target_feature]` function.
+            // above), the one requirement of the `#[target_feature]` functions.
             #[allow(unsafe_code)]
             unsafe {
-                avx2::symmetrize_into_f64(d, s)
+                if MIRROR {
+                    avx2::mirror_lower_into_f64(d, s)
+                } else {
+                    avx2::symmetrize_into_f64(d, s)
+                }
             };
             return true;
         }
     }
-    symmetrize_into_inline(dst, src);
+    if MIRROR {
+        mirror_lower_into_inline(dst, src);
+    } else {
+        symmetrize_into_inline(dst, src);
+    }
     true
 }
 
@@ -557,6 +659,84 @@ mod avx2 {
             d[j][j] = s[j][j];
         }
     }
+
+    /// `d <-` the lower triangle of `s` (diagonal included) mirrored over
+    /// the upper one, bit for bit
+    /// [`mirror_lower_into`](crate::backend::mirror_lower_into)
+    /// (column-major: `s[j][i]` is `S(i, j)`). Each 4 x 4 block below the
+    /// diagonal is loaded once, as column segments, and written as it is and
+    /// transposed; a diagonal block is blended with its transpose. With
+    /// `N % 4 == 2` the two trailing rows go as 2 x 4 blocks, other tails
+    /// element by element.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn mirror_lower_into_f64<const N: usize>(d: &mut [[f64; N]; N], s: &[[f64; N]; N]) {
+        let nb = N / 4 * 4;
+        // Every pointer below addresses `len` consecutive entries of one
+        // column, `[row, row + len)` with `row + len <= N`.
+        let ld4 = |j: usize, i: usize| {
+            debug_assert!(j < N && i + 4 <= N);
+            // SAFETY: four entries of column `j` from row `i`, in bounds.
+            unsafe { _mm256_loadu_pd(s[j].as_ptr().add(i)) }
+        };
+        let ld2 = |j: usize, i: usize| {
+            debug_assert!(j < N && i + 2 <= N);
+            // SAFETY: two entries of column `j` from row `i`, in bounds.
+            unsafe { _mm_loadu_pd(s[j].as_ptr().add(i)) }
+        };
+        let st4 = |d: &mut [[f64; N]; N], j: usize, i: usize, v: __m256d| {
+            debug_assert!(j < N && i + 4 <= N);
+            // SAFETY: as `ld4`, into `d`.
+            unsafe { _mm256_storeu_pd(d[j].as_mut_ptr().add(i), v) }
+        };
+        let st2 = |d: &mut [[f64; N]; N], j: usize, i: usize, v: __m128d| {
+            debug_assert!(j < N && i + 2 <= N);
+            // SAFETY: as `ld2`, into `d`.
+            unsafe { _mm_storeu_pd(d[j].as_mut_ptr().add(i), v) }
+        };
+        for c0 in (0..nb).step_by(4) {
+            // The diagonal block: column c takes rows >= c from itself and
+            // the rows above from the transpose.
+            let a = [0, 1, 2, 3].map(|c| ld4(c0 + c, c0));
+            let at = transpose(a);
+            st4(d, c0, c0, a[0]);
+            st4(d, c0 + 1, c0, _mm256_blend_pd::<0b0001>(a[1], at[1]));
+            st4(d, c0 + 2, c0, _mm256_blend_pd::<0b0011>(a[2], at[2]));
+            st4(d, c0 + 3, c0, _mm256_blend_pd::<0b0111>(a[3], at[3]));
+            for r0 in (c0 + 4..nb).step_by(4) {
+                // S(r0.., c0..) as it is, and transposed into (c0.., r0..).
+                let a = [0, 1, 2, 3].map(|c| ld4(c0 + c, r0));
+                let at = transpose(a);
+                for c in 0..4 {
+                    st4(d, c0 + c, r0, a[c]);
+                    st4(d, r0 + c, c0, at[c]);
+                }
+            }
+        }
+        if N - nb == 2 {
+            for c0 in (0..nb).step_by(4) {
+                // Rows nb, nb + 1 of columns c0..c0 + 4, and their mirror.
+                let a = [0, 1, 2, 3].map(|c| ld2(c0 + c, nb));
+                for c in 0..4 {
+                    st2(d, c0 + c, nb, a[c]);
+                }
+                let p = _mm256_insertf128_pd(_mm256_castpd128_pd256(a[0]), a[2], 1);
+                let q = _mm256_insertf128_pd(_mm256_castpd128_pd256(a[1]), a[3], 1);
+                st4(d, nb, c0, _mm256_unpacklo_pd(p, q));
+                st4(d, nb + 1, c0, _mm256_unpackhi_pd(p, q));
+            }
+            // The 2 x 2 corner: S(nb + 1, nb) mirrored into (nb, nb + 1).
+            let (a0, a1) = (ld2(nb, nb), ld2(nb + 1, nb));
+            st2(d, nb, nb, a0);
+            st2(d, nb + 1, nb, _mm_shuffle_pd::<0b11>(a0, a1));
+        } else {
+            for j in 0..N {
+                let from = if j < nb { nb } else { 0 };
+                for i in from..N {
+                    d[j][i] = if i >= j { s[j][i] } else { s[i][j] };
+                }
+            }
+        }
+    }
 }
 
 #[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma")))]
@@ -636,11 +816,11 @@ mod dispatch {
     }
 
     #[target_feature(enable = "avx2,fma")]
-    pub(super) fn commit<T: RealField + Copy, const N: usize>(
+    pub(super) fn commit<T: RealField + Copy, const N: usize, const MIRROR: bool>(
         dst: &mut SMatrix<T, N, N>,
         src: &SMatrix<T, N, N>,
     ) -> bool {
-        super::commit_kernel::<T, N, true>(dst, src)
+        super::commit_kernel::<T, N, true, MIRROR>(dst, src)
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -809,17 +989,78 @@ impl<T: RealField + Copy> Backend<T> for Simd {
             dispatch::posterior(p, h, r, &g.gain, &g.pht, form, &mut out),
             posterior_kernel::<T, N, M, BUILD_FMA>(p, h, r, &g.gain, &g.pht, form, &mut out)
         );
-        committed(self.commit_symmetric(p, &out))
+        // The Joseph product's symmetric products are computed on their
+        // lower parts only, and mirrored. The other forms' intermediate B is
+        // not symmetric: their whole result is averaged with its transpose,
+        // which cancels the part of the round-off that the two triangles do
+        // not share (measured: the mirrored lower triangle of the factored
+        // form loses 5x in accuracy, `tests/backends.rs`).
+        let ok = if form == CovarianceForm::Joseph {
+            self.commit_lower(p, &out)
+        } else {
+            dispatch!(
+                dispatch::commit::<T, N, false>(p, &out),
+                commit_kernel::<T, N, BUILD_AVX2, false>(p, &out)
+            )
+        };
+        committed(ok)
     }
 
-    fn commit_symmetric<const N: usize>(
+    fn commit_lower<const N: usize>(
         &mut self,
         dst: &mut SMatrix<T, N, N>,
         src: &SMatrix<T, N, N>,
     ) -> bool {
         dispatch!(
-            dispatch::commit(dst, src),
-            commit_kernel::<T, N, BUILD_AVX2>(dst, src)
+            dispatch::commit::<T, N, true>(dst, src),
+            commit_kernel::<T, N, BUILD_AVX2, true>(dst, src)
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Both commits, with the AVX2 kernels where the CPU has them, against
+    /// the generic code bit for bit, for sizes with every tail past the 4 x 4
+    /// blocks (the mirror is also tested through `commit_lower` in
+    /// `tests/backends.rs`).
+    #[test]
+    fn avx2_commits_are_the_generic_code_bit_for_bit() {
+        fn check<const N: usize>() {
+            let s = SMatrix::<f64, N, N>::from_fn(|i, j| {
+                (((i * 31 + j * 17) % 13) as f64 - 6.5) * 1.1e-3 + 1e-310 * j as f64
+            });
+            let mut mean = SMatrix::<f64, N, N>::repeat(f64::NAN);
+            let mut mirror = mean;
+            crate::backend::symmetrize_into(&mut mean, &s);
+            crate::backend::mirror_lower_into(&mut mirror, &s);
+            let (mut got_mean, mut got_mirror) = (s, s);
+            let ok = dispatch!(
+                dispatch::commit::<f64, N, false>(&mut got_mean, &s)
+                    && dispatch::commit::<f64, N, true>(&mut got_mirror, &s),
+                commit_kernel::<f64, N, BUILD_AVX2, false>(&mut got_mean, &s)
+                    && commit_kernel::<f64, N, BUILD_AVX2, true>(&mut got_mirror, &s)
+            );
+            assert!(ok);
+            for (g, w) in got_mean.iter().zip(mean.iter()) {
+                assert_eq!(g.to_bits(), w.to_bits(), "mean, N = {N}");
+            }
+            for (g, w) in got_mirror.iter().zip(mirror.iter()) {
+                assert_eq!(g.to_bits(), w.to_bits(), "mirror, N = {N}");
+            }
+        }
+        check::<1>();
+        check::<2>();
+        check::<3>();
+        check::<4>();
+        check::<5>();
+        check::<6>();
+        check::<7>();
+        check::<8>();
+        check::<18>();
+        check::<19>();
+        check::<36>();
     }
 }

@@ -66,6 +66,8 @@ fn agree_on_random_linear_systems<B: Backend<f64>>(make: impl Fn() -> B) {
             agree::<18, 6, B>(seed, form, make());
             agree::<19, 5, B>(seed, form, make());
             agree::<36, 6, B>(seed, form, make());
+            // Past the sixteen 4-column blocks whose first row Simd unrolls.
+            agree::<70, 6, B>(seed, form, make());
         }
     }
 }
@@ -219,7 +221,26 @@ fn symmetrize_into_matches_the_formula() {
     check::<36>();
 }
 
-/// `Simd`'s `commit_symmetric` (AVX2 intrinsics for `f64` where the CPU has
+/// `mirror_lower_into` copies the lower triangle and mirrors it.
+#[test]
+fn mirror_lower_into_matches_the_formula() {
+    fn check<const N: usize>() {
+        let s = SMatrix::<f64, N, N>::from_fn(|i, j| (i * N + j) as f64);
+        let mut d = SMatrix::<f64, N, N>::repeat(f64::NAN);
+        kestrel_estimate::backend::mirror_lower_into(&mut d, &s);
+        for i in 0..N {
+            for j in 0..N {
+                assert_eq!(d[(i, j)], s[(i.max(j), i.min(j))], "N = {N}, ({i}, {j})");
+            }
+        }
+    }
+    check::<1>();
+    check::<3>();
+    check::<6>();
+    check::<18>();
+}
+
+/// `Simd`'s `commit_lower` (AVX2 intrinsics for `f64` where the CPU has
 /// them) is the default's result bit for bit, for sizes with every tail past
 /// the 4 x 4 blocks, and leaves `dst` alone when `src` is not finite.
 #[test]
@@ -229,22 +250,22 @@ fn simd_commit_is_the_default_bit_for_bit() {
             (((i * 31 + j * 17) % 13) as f64 - 6.5) * 1.1e-3 + 0.1 * i as f64 + 1e-310 * j as f64
         });
         let mut want = SMatrix::<f64, N, N>::repeat(f64::NAN);
-        assert!(kestrel_estimate::Nalgebra.commit_symmetric(&mut want, &s));
+        assert!(kestrel_estimate::Nalgebra.commit_lower(&mut want, &s));
         let mut got = SMatrix::<f64, N, N>::repeat(f64::NAN);
-        assert!(Simd.commit_symmetric(&mut got, &s));
+        assert!(Simd.commit_lower(&mut got, &s));
         for (g, w) in got.iter().zip(want.iter()) {
             assert_eq!(g.to_bits(), w.to_bits(), "N = {N}");
         }
         let s32 = s.map(|v| v as f32);
         let mut want32 = SMatrix::<f32, N, N>::zeros();
         let mut got32 = SMatrix::<f32, N, N>::zeros();
-        assert!(kestrel_estimate::Nalgebra.commit_symmetric(&mut want32, &s32));
-        assert!(Simd.commit_symmetric(&mut got32, &s32));
+        assert!(kestrel_estimate::Nalgebra.commit_lower(&mut want32, &s32));
+        assert!(Simd.commit_lower(&mut got32, &s32));
         assert_eq!(got32, want32, "N = {N}");
         let mut bad = s;
         bad[(N - 1, 0)] = f64::INFINITY;
         let before = got;
-        assert!(!Simd.commit_symmetric(&mut got, &bad), "N = {N}");
+        assert!(!Simd.commit_lower(&mut got, &bad), "N = {N}");
         assert_eq!(got, before, "N = {N}");
     }
     check::<1>();
