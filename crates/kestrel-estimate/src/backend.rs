@@ -175,18 +175,17 @@ pub fn mirror_lower_into<T: RealField + Copy, const N: usize>(
     dst: &mut SMatrix<T, N, N>,
     src: &SMatrix<T, N, N>,
 ) {
-    mirror_lower_into_inline(dst, src)
+    mirror_lower_into_inline(&mut dst.data.0, &src.data.0)
 }
 
 /// [`mirror_lower_into`], inlined into the caller.
 #[inline(always)]
 pub(crate) fn mirror_lower_into_inline<T: RealField + Copy, const N: usize>(
-    dst: &mut SMatrix<T, N, N>,
-    src: &SMatrix<T, N, N>,
+    d: &mut [[T; N]; N],
+    s: &[[T; N]; N],
 ) {
     // Column j of dst: rows above the diagonal from row j of src, the rest
     // from column j of src (d[j][i] is dst(i, j)).
-    let (d, s) = (&mut dst.data.0, &src.data.0);
     for j in 0..N {
         for i in 0..j {
             d[j][i] = s[i][j];
@@ -205,18 +204,18 @@ pub fn symmetrize_into<T: RealField + Copy, const N: usize>(
     dst: &mut SMatrix<T, N, N>,
     src: &SMatrix<T, N, N>,
 ) {
-    symmetrize_into_inline(dst, src)
+    symmetrize_into_inline(&mut dst.data.0, &src.data.0)
 }
 
 /// [`symmetrize_into`], inlined into the caller (a backend's kernels compiled
 /// for other target features).
 #[inline(always)]
 pub(crate) fn symmetrize_into_inline<T: RealField + Copy, const N: usize>(
-    dst: &mut SMatrix<T, N, N>,
-    src: &SMatrix<T, N, N>,
+    d: &mut [[T; N]; N],
+    s: &[[T; N]; N],
 ) {
     let half = T::one() / (T::one() + T::one());
-    let (d, s) = (&mut dst.data.0, &src.data.0);
+
     let nb = N / 4 * 4;
     for c0 in (0..nb).step_by(4) {
         for r0 in (0..nb).step_by(4) {
@@ -267,19 +266,19 @@ pub fn symmetrize<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>)
 pub fn all_finite<T: RealField + Copy, const R: usize, const C: usize>(
     a: &SMatrix<T, R, C>,
 ) -> bool {
-    all_finite_inline(a)
+    all_finite_inline(&a.data.0)
 }
 
 /// [`all_finite`], inlined into the caller.
 #[inline(always)]
 pub(crate) fn all_finite_inline<T: RealField + Copy, const R: usize, const C: usize>(
-    a: &SMatrix<T, R, C>,
+    a: &[[T; R]; C],
 ) -> bool {
     // `v * 0` is zero for finite `v` and NaN for infinities and NaN; summed
     // per row over the columns (lane-wise, no reassociation), the check
     // vectorises instead of branching on every entry.
     let mut acc = [T::zero(); R];
-    for col in &a.data.0 {
+    for col in a {
         for (s, v) in acc.iter_mut().zip(col) {
             *s += *v * T::zero();
         }

@@ -22,6 +22,8 @@
 //! # Symbols
 //! As in [`backend`](crate::backend): `P`, `Phi`, `Q`, `H`, `R`, `S`, `K`.
 
+use core::mem::MaybeUninit;
+
 use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::backend::{
@@ -88,25 +90,6 @@ fn gemm_nt<T: RealField + Copy, const R: usize, const K: usize, const C: usize, 
     gemm::<T, R, K, C, FMA>(c, alpha, a, |k, j| b[k][j]);
 }
 
-/// `c <- init + alpha a b^T` (`a`: `R x K`, `b`: `C x K`): [`gemm_nt`] with
-/// the accumulators started from `init` instead of `c`, saving a copy.
-#[inline(always)]
-fn gemm_nt_from<
-    T: RealField + Copy,
-    const R: usize,
-    const K: usize,
-    const C: usize,
-    const FMA: bool,
->(
-    c: &mut [[T; R]; C],
-    init: &[[T; R]; C],
-    alpha: T,
-    a: &[[T; R]; K],
-    b: &[[T; C]; K],
-) {
-    gemm_init::<T, R, K, C, FMA>(c, Start::From(init), alpha, a, |k, j| b[k][j]);
-}
-
 /// `c <- alpha a b` (`a`: `R x K`, `b`: `K x C`), `c` not read.
 #[inline(always)]
 fn gemm_nn_set<
@@ -121,7 +104,7 @@ fn gemm_nn_set<
     a: &[[T; R]; K],
     b: &[[T; K]; C],
 ) {
-    gemm_init::<T, R, K, C, FMA>(c, Start::Zero, alpha, a, |k, j| b[j][k]);
+    gemm_init::<T, R, K, C, FMA>(&mut Out::Init(c), Start::Zero, alpha, a, |k, j| b[j][k]);
 }
 
 /// `c <- alpha a b^T` (`a`: `R x K`, `b`: `C x K`), `c` not read.
@@ -138,7 +121,7 @@ fn gemm_nt_set<
     a: &[[T; R]; K],
     b: &[[T; C]; K],
 ) {
-    gemm_init::<T, R, K, C, FMA>(c, Start::Zero, alpha, a, |k, j| b[k][j]);
+    gemm_init::<T, R, K, C, FMA>(&mut Out::Init(c), Start::Zero, alpha, a, |k, j| b[k][j]);
 }
 
 /// Where the accumulators of [`gemm_init`] start. `Zero` and `From` do not
@@ -155,6 +138,50 @@ enum Start<'a, T, const R: usize, const C: usize> {
     From(&'a [[T; R]; C]),
 }
 
+/// Where [`gemm_init`] writes its columns: into initialised storage, or into
+/// new storage ([`gemm_new`]), which it fills column by column without the
+/// zeroing that would come first (a memset of the whole matrix per product,
+/// measured: about 4 % of an 18-state predict + update).
+enum Out<'a, T, const R: usize, const C: usize> {
+    /// Initialised storage, read when the product accumulates onto it.
+    Init(&'a mut [[T; R]; C]),
+    /// Storage every column of which the product writes.
+    Uninit(&'a mut MaybeUninit<[[T; R]; C]>),
+}
+
+/// `alpha a B`, or `from + alpha a B`, written into the new storage `m`
+/// (`B(k, j) = b(k, j)`); returns it, initialised, by reference (a move of
+/// the matrix out of the `MaybeUninit` would cost the copy the product
+/// saved).
+#[inline(always)]
+fn gemm_new<
+    'm,
+    T: RealField + Copy,
+    const R: usize,
+    const K: usize,
+    const C: usize,
+    const FMA: bool,
+>(
+    m: &'m mut MaybeUninit<[[T; R]; C]>,
+    from: Option<&[[T; R]; C]>,
+    alpha: T,
+    a: &[[T; R]; K],
+    b: impl Fn(usize, usize) -> T,
+) -> &'m mut [[T; R]; C] {
+    let init = match from {
+        Some(v) => Start::From(v),
+        None => Start::Zero,
+    };
+    gemm_init::<T, R, K, C, FMA>(&mut Out::Uninit(m), init, alpha, a, b);
+    // SAFETY: `gemm_init` writes every column of `m`: `j` and `j + C / 2`
+    // for each `j < C / 2`, and `C - 1` when `C` is odd; a `[[T; R]; C]` of
+    // written `T: Copy` values is initialised.
+    #[allow(unsafe_code)]
+    unsafe {
+        m.assume_init_mut()
+    }
+}
+
 /// `c <- c + alpha a B` with `B(k, j) = b(k, j)`. Output columns go in
 /// pairs `(j, j + C/2)`: two independent chains of multiply-adds per row
 /// vector (enough in flight to cover the FMA latency) sharing the loads of
@@ -168,7 +195,7 @@ fn gemm<T: RealField + Copy, const R: usize, const K: usize, const C: usize, con
     a: &[[T; R]; K],
     b: impl Fn(usize, usize) -> T,
 ) {
-    gemm_init::<T, R, K, C, FMA>(c, Start::Acc, alpha, a, b);
+    gemm_init::<T, R, K, C, FMA>(&mut Out::Init(c), Start::Acc, alpha, a, b);
 }
 
 /// [`gemm`] with the accumulators started as `init` says.
@@ -180,16 +207,28 @@ fn gemm_init<
     const C: usize,
     const FMA: bool,
 >(
-    c: &mut [[T; R]; C],
+    c: &mut Out<'_, T, R, C>,
     init: Start<'_, T, R, C>,
     alpha: T,
     a: &[[T; R]; K],
     b: impl Fn(usize, usize) -> T,
 ) {
-    let start = |c: &[[T; R]; C], j: usize| match init {
-        Start::Acc => c[j],
-        Start::Zero => [T::zero(); R],
-        Start::From(v) => v[j],
+    let start = |c: &Out<'_, T, R, C>, j: usize| match (init, c) {
+        (Start::Acc, Out::Init(c)) => c[j],
+        // `gemm_new` never starts from uninitialised storage.
+        (Start::Acc, Out::Uninit(_)) | (Start::Zero, _) => [T::zero(); R],
+        (Start::From(v), _) => v[j],
+    };
+    let put = |c: &mut Out<'_, T, R, C>, j: usize, col: [T; R]| match c {
+        Out::Init(c) => c[j] = col,
+        Out::Uninit(m) => {
+            assert!(j < C);
+            // SAFETY: column `j < C` of the array behind `m`.
+            #[allow(unsafe_code)]
+            unsafe {
+                m.as_mut_ptr().cast::<[T; R]>().add(j).write(col)
+            }
+        }
     };
     let half = C / 2;
     for j in 0..half {
@@ -204,8 +243,8 @@ fn gemm_init<
                 acc1[i] = madd::<T, FMA>(acc1[i], a[k][i], s1);
             }
         }
-        c[j0] = acc0;
-        c[j1] = acc1;
+        put(c, j0, acc0);
+        put(c, j1, acc1);
     }
     if C % 2 == 1 {
         let j = C - 1;
@@ -227,9 +266,11 @@ fn gemm_init<
                 even[i] = madd::<T, FMA>(even[i], a[k][i], s);
             }
         }
+        let mut col = even;
         for i in 0..R {
-            c[j][i] = even[i] + odd[i];
+            col[i] += odd[i];
         }
+        put(c, j, col);
     }
 }
 
@@ -311,14 +352,15 @@ fn propagate_kernel<T: RealField + Copy, const N: usize, const FMA: bool>(
 ) {
     // T = Phi P reads P once; P is then overwritten in place, the products
     // accumulating onto Q's columns (no copies in or out).
-    let mut t = SMatrix::<T, N, N>::zeros();
-    gemm_nn_set::<T, N, N, N, FMA>(&mut t.data.0, T::one(), &phi.data.0, &p.data.0);
+    let pd = &p.data.0;
+    let mut t = MaybeUninit::uninit();
+    let t = gemm_new::<T, N, N, N, FMA>(&mut t, None, T::one(), &phi.data.0, |k, j| pd[j][k]);
     let phi = &phi.data.0;
     gemm_lower::<T, N, N, FMA>(
         &mut p.data.0,
         Start::From(&q.data.0),
         T::one(),
-        &t.data.0,
+        t,
         |k, j| phi[k][j],
     );
 }
@@ -336,7 +378,7 @@ fn gain_step_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
     gemm_nt_set::<T, N, N, M, FMA>(&mut g.pht.data.0, T::one(), &p.data.0, &h.data.0);
     let pht = &g.pht.data.0;
     gemm_init::<T, M, N, M, FMA>(
-        &mut g.innovation_cov.data.0,
+        &mut Out::Init(&mut g.innovation_cov.data.0),
         Start::From(&r.data.0),
         T::one(),
         &h.data.0,
@@ -429,61 +471,53 @@ fn gain_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: b
     }
 }
 
-/// Posterior covariance from the gain, written into `out` (not symmetrised:
-/// that happens when it is committed).
+/// Posterior covariance from the gain, written into `out` and returned by
+/// reference (not symmetrised: that happens when it is committed).
 #[inline(always)]
-fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
+fn posterior_kernel<'o, T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
     p: &SMatrix<T, N, N>,
     h: &SMatrix<T, M, N>,
     r: &SMatrix<T, M, M>,
     gain: &SMatrix<T, N, M>,
     pht: &SMatrix<T, N, M>,
     form: CovarianceForm,
-    out: &mut SMatrix<T, N, N>,
-) {
+    out: &'o mut MaybeUninit<[[T; N]; N]>,
+) -> &'o [[T; N]; N] {
+    let (hd, pd, rd, u, g) = (&h.data.0, &p.data.0, &r.data.0, &pht.data.0, &gain.data.0);
     match form {
         CovarianceForm::Joseph => {
             // A = I - K H; P+ = (A P) A^T + (K R) K^T.
-            let mut a = SMatrix::<T, N, N>::zeros();
-            gemm_nn_set::<T, N, M, N, FMA>(&mut a.data.0, -T::one(), &gain.data.0, &h.data.0);
+            let (mut a, mut ap, mut kr) = (
+                MaybeUninit::uninit(),
+                MaybeUninit::uninit(),
+                MaybeUninit::uninit(),
+            );
+            let a = gemm_new::<T, N, M, N, FMA>(&mut a, None, -T::one(), g, |k, j| hd[j][k]);
             for i in 0..N {
-                a.data.0[i][i] += T::one();
+                a[i][i] += T::one();
             }
-            let mut ap = SMatrix::<T, N, N>::zeros();
-            gemm_nn_set::<T, N, N, N, FMA>(&mut ap.data.0, T::one(), &a.data.0, &p.data.0);
-            let mut kr = SMatrix::<T, N, M>::zeros();
-            gemm_nn_set::<T, N, M, M, FMA>(&mut kr.data.0, T::one(), &gain.data.0, &r.data.0);
-            // The two symmetric products: lower parts only.
-            let (a, g) = (&a.data.0, &gain.data.0);
-            gemm_lower::<T, N, N, FMA>(
-                &mut out.data.0,
-                Start::Zero,
-                T::one(),
-                &ap.data.0,
-                |k, j| a[k][j],
-            );
-            gemm_lower::<T, N, M, FMA>(
-                &mut out.data.0,
-                Start::Acc,
-                T::one(),
-                &kr.data.0,
-                |k, j| g[k][j],
-            );
+            let ap = gemm_new::<T, N, N, N, FMA>(&mut ap, None, T::one(), a, |k, j| pd[j][k]);
+            let kr = gemm_new::<T, N, M, M, FMA>(&mut kr, None, T::one(), g, |k, j| rd[j][k]);
+            // The two symmetric products: lower parts only, the strict upper
+            // part left zero.
+            let o = out.write([[T::zero(); N]; N]);
+            gemm_lower::<T, N, N, FMA>(o, Start::Zero, T::one(), ap, |k, j| a[k][j]);
+            gemm_lower::<T, N, M, FMA>(o, Start::Acc, T::one(), kr, |k, j| g[k][j]);
+            o
         }
         CovarianceForm::JosephFactored => {
             // B = P - K (H P) with H P = (P H^T)^T (P is symmetric), then
             // P+ = B + (K R - B H^T) K^T, whole (averaged with its transpose).
-            let b = &mut out.data.0;
-            gemm_nt_from::<T, N, M, N, FMA>(b, &p.data.0, -T::one(), &gain.data.0, &pht.data.0);
-            let mut d = SMatrix::<T, N, M>::zeros();
-            gemm_nn_set::<T, N, M, M, FMA>(&mut d.data.0, T::one(), &gain.data.0, &r.data.0);
-            gemm_nt::<T, N, N, M, FMA>(&mut d.data.0, -T::one(), b, &h.data.0);
-            gemm_nt::<T, N, M, N, FMA>(b, T::one(), &d.data.0, &gain.data.0);
+            let b = gemm_new::<T, N, M, N, FMA>(out, Some(pd), -T::one(), g, |k, j| u[k][j]);
+            let mut d = MaybeUninit::uninit();
+            let d = gemm_new::<T, N, M, M, FMA>(&mut d, None, T::one(), g, |k, j| rd[j][k]);
+            gemm_nt::<T, N, N, M, FMA>(d, -T::one(), b, hd);
+            gemm_nt::<T, N, M, N, FMA>(b, T::one(), d, g);
+            b
         }
         CovarianceForm::Standard => {
             // P+ = B = P - K (H P), whole (averaged with its transpose).
-            let b = &mut out.data.0;
-            gemm_nt_from::<T, N, M, N, FMA>(b, &p.data.0, -T::one(), &gain.data.0, &pht.data.0);
+            gemm_new::<T, N, M, N, FMA>(out, Some(pd), -T::one(), g, |k, j| u[k][j])
         }
     }
 }
@@ -498,8 +532,8 @@ fn posterior_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
 /// [`dispatch`], chosen at run time, or in a build whose target has it.
 #[inline(always)]
 fn commit_kernel<T: RealField + Copy, const N: usize, const AVX2: bool, const MIRROR: bool>(
-    dst: &mut SMatrix<T, N, N>,
-    src: &SMatrix<T, N, N>,
+    dst: &mut [[T; N]; N],
+    src: &[[T; N]; N],
 ) -> bool {
     if !all_finite_inline(src) {
         return false;
@@ -507,8 +541,8 @@ fn commit_kernel<T: RealField + Copy, const N: usize, const AVX2: bool, const MI
     #[cfg(target_arch = "x86_64")]
     if AVX2 {
         use core::any::Any;
-        let d = (&mut dst.data.0 as &mut dyn Any).downcast_mut::<[[f64; N]; N]>();
-        let s = (&src.data.0 as &dyn Any).downcast_ref::<[[f64; N]; N]>();
+        let d = (&mut *dst as &mut dyn Any).downcast_mut::<[[f64; N]; N]>();
+        let s = (src as &dyn Any).downcast_ref::<[[f64; N]; N]>();
         if let (Some(d), Some(s)) = (d, s) {
             // SAFETY: `AVX2` is true only where the CPU supports AVX2 (see
             // above), the one requirement of the `#[target_feature]` functions.
@@ -817,22 +851,22 @@ mod dispatch {
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn commit<T: RealField + Copy, const N: usize, const MIRROR: bool>(
-        dst: &mut SMatrix<T, N, N>,
-        src: &SMatrix<T, N, N>,
+        dst: &mut [[T; N]; N],
+        src: &[[T; N]; N],
     ) -> bool {
         super::commit_kernel::<T, N, true, MIRROR>(dst, src)
     }
 
     #[target_feature(enable = "avx2,fma")]
-    pub(super) fn posterior<T: RealField + Copy, const N: usize, const M: usize>(
+    pub(super) fn posterior<'o, T: RealField + Copy, const N: usize, const M: usize>(
         p: &SMatrix<T, N, N>,
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
         gain: &SMatrix<T, N, M>,
         pht: &SMatrix<T, N, M>,
         form: CovarianceForm,
-        out: &mut SMatrix<T, N, N>,
-    ) {
+        out: &'o mut MaybeUninit<[[T; N]; N]>,
+    ) -> &'o [[T; N]; N] {
         posterior_kernel::<T, N, M, true>(p, h, r, gain, pht, form, out)
     }
 }
@@ -984,8 +1018,8 @@ impl<T: RealField + Copy> Backend<T> for Simd {
         g: &Gain<T, N, M>,
         form: CovarianceForm,
     ) -> Result<(), EstimateError> {
-        let mut out = SMatrix::<T, N, N>::zeros();
-        dispatch!(
+        let mut out = MaybeUninit::uninit();
+        let out = dispatch!(
             dispatch::posterior(p, h, r, &g.gain, &g.pht, form, &mut out),
             posterior_kernel::<T, N, M, BUILD_FMA>(p, h, r, &g.gain, &g.pht, form, &mut out)
         );
@@ -995,12 +1029,16 @@ impl<T: RealField + Copy> Backend<T> for Simd {
         // which cancels the part of the round-off that the two triangles do
         // not share (measured: the mirrored lower triangle of the factored
         // form loses 5x in accuracy, `tests/backends.rs`).
+        let p = &mut p.data.0;
         let ok = if form == CovarianceForm::Joseph {
-            self.commit_lower(p, &out)
+            dispatch!(
+                dispatch::commit::<T, N, true>(p, out),
+                commit_kernel::<T, N, BUILD_AVX2, true>(p, out)
+            )
         } else {
             dispatch!(
-                dispatch::commit::<T, N, false>(p, &out),
-                commit_kernel::<T, N, BUILD_AVX2, false>(p, &out)
+                dispatch::commit::<T, N, false>(p, out),
+                commit_kernel::<T, N, BUILD_AVX2, false>(p, out)
             )
         };
         committed(ok)
@@ -1011,6 +1049,7 @@ impl<T: RealField + Copy> Backend<T> for Simd {
         dst: &mut SMatrix<T, N, N>,
         src: &SMatrix<T, N, N>,
     ) -> bool {
+        let (dst, src) = (&mut dst.data.0, &src.data.0);
         dispatch!(
             dispatch::commit::<T, N, true>(dst, src),
             commit_kernel::<T, N, BUILD_AVX2, true>(dst, src)
@@ -1037,11 +1076,12 @@ mod tests {
             crate::backend::symmetrize_into(&mut mean, &s);
             crate::backend::mirror_lower_into(&mut mirror, &s);
             let (mut got_mean, mut got_mirror) = (s, s);
+            let (gm, gr, sd) = (&mut got_mean.data.0, &mut got_mirror.data.0, &s.data.0);
             let ok = dispatch!(
-                dispatch::commit::<f64, N, false>(&mut got_mean, &s)
-                    && dispatch::commit::<f64, N, true>(&mut got_mirror, &s),
-                commit_kernel::<f64, N, BUILD_AVX2, false>(&mut got_mean, &s)
-                    && commit_kernel::<f64, N, BUILD_AVX2, true>(&mut got_mirror, &s)
+                dispatch::commit::<f64, N, false>(gm, sd)
+                    && dispatch::commit::<f64, N, true>(gr, sd),
+                commit_kernel::<f64, N, BUILD_AVX2, false>(gm, sd)
+                    && commit_kernel::<f64, N, BUILD_AVX2, true>(gr, sd)
             );
             assert!(ok);
             for (g, w) in got_mean.iter().zip(mean.iter()) {
