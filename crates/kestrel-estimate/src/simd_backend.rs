@@ -330,12 +330,43 @@ fn lower_pair<
     };
     let mut acc0 = start(c, j0);
     let mut acc1 = start(c, j1);
-    for k in 0..K {
-        let s0 = alpha * b(k, j0);
-        let s1 = alpha * b(k, j1);
+    if R - R0.min(R) > 12 {
+        for k in 0..K {
+            let s0 = alpha * b(k, j0);
+            let s1 = alpha * b(k, j1);
+            for i in R0..R {
+                acc0[i] = madd::<T, FMA>(acc0[i], a[k][i], s0);
+                acc1[i] = madd::<T, FMA>(acc1[i], a[k][i], s1);
+            }
+        }
+    } else {
+        // Three vectors or fewer per column: too few chains of
+        // multiply-adds in flight to cover their latency, so the even and
+        // odd k go into separate accumulators.
+        let mut odd0 = [T::zero(); R];
+        let mut odd1 = [T::zero(); R];
+        let mut k = 0;
+        while k + 1 < K {
+            let (s0, s1) = (alpha * b(k, j0), alpha * b(k, j1));
+            let (t0, t1) = (alpha * b(k + 1, j0), alpha * b(k + 1, j1));
+            for i in R0..R {
+                acc0[i] = madd::<T, FMA>(acc0[i], a[k][i], s0);
+                acc1[i] = madd::<T, FMA>(acc1[i], a[k][i], s1);
+                odd0[i] = madd::<T, FMA>(odd0[i], a[k + 1][i], t0);
+                odd1[i] = madd::<T, FMA>(odd1[i], a[k + 1][i], t1);
+            }
+            k += 2;
+        }
+        if k < K {
+            let (s0, s1) = (alpha * b(k, j0), alpha * b(k, j1));
+            for i in R0..R {
+                acc0[i] = madd::<T, FMA>(acc0[i], a[k][i], s0);
+                acc1[i] = madd::<T, FMA>(acc1[i], a[k][i], s1);
+            }
+        }
         for i in R0..R {
-            acc0[i] = madd::<T, FMA>(acc0[i], a[k][i], s0);
-            acc1[i] = madd::<T, FMA>(acc1[i], a[k][i], s1);
+            acc0[i] += odd0[i];
+            acc1[i] += odd1[i];
         }
     }
     c[j0][R0..].copy_from_slice(&acc0[R0..]);
