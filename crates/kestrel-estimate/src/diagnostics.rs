@@ -189,10 +189,23 @@ pub(crate) fn innovation_stats<T: RealField + Copy, const M: usize>(
     y: &SVector<T, M>,
     l: &SMatrix<T, M, M>,
 ) -> Result<(T, T), crate::error::EstimateError> {
-    let w = l
-        .solve_lower_triangular(y)
-        .ok_or(crate::error::EstimateError::InnovationNotPositiveDefinite)?;
-    let nis = w.norm_squared();
+    // w = L^-1 y by forward substitution on L's columns (column-major:
+    // ld[k][i] is L(i, k)), NIS = |w|^2.
+    let ld = &l.data.0;
+    let mut w = y.data.0[0];
+    let mut nis = T::zero();
+    for k in 0..M {
+        let d = ld[k][k];
+        if d == T::zero() {
+            return Err(crate::error::EstimateError::InnovationNotPositiveDefinite);
+        }
+        w[k] /= d;
+        let wk = w[k];
+        nis += wk * wk;
+        for i in (k + 1)..M {
+            w[i] -= ld[k][i] * wk;
+        }
+    }
     let two = T::one() + T::one();
     // ln det S = 2 ln prod L_ii: one logarithm of the product, unless the
     // product leaves the normal range (then the sum of the logarithms).

@@ -539,12 +539,12 @@ fn posterior_kernel<'o, T: RealField + Copy, const N: usize, const M: usize, con
         CovarianceForm::JosephFactored => {
             // B = P - K (H P) with H P = (P H^T)^T (P is symmetric), then
             // P+ = B + (K R - B H^T) K^T, whole (averaged with its transpose).
-            let b = gemm_new::<T, N, M, N, FMA>(out, Some(pd), -T::one(), g, |k, j| u[k][j]);
+            let mut b = MaybeUninit::uninit();
+            let b = gemm_new::<T, N, M, N, FMA>(&mut b, Some(pd), -T::one(), g, |k, j| u[k][j]);
             let mut d = MaybeUninit::uninit();
             let d = gemm_new::<T, N, M, M, FMA>(&mut d, None, T::one(), g, |k, j| rd[j][k]);
             gemm_nt::<T, N, N, M, FMA>(d, -T::one(), b, hd);
-            gemm_nt::<T, N, M, N, FMA>(b, T::one(), d, g);
-            b
+            gemm_new::<T, N, M, N, FMA>(out, Some(b), T::one(), d, |k, j| g[k][j])
         }
         CovarianceForm::Standard => {
             // P+ = B = P - K (H P), whole (averaged with its transpose).
