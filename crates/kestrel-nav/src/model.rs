@@ -414,9 +414,10 @@ impl<const N: usize> ProcessModel<f64, N> for InsErrorModel<N> {
 
 /// `P <- Phi P Phi^T + Q` for the INS block structure
 /// `Phi = [[Phi_11 (9 x 9), Phi_12], [0, Phi_22 diagonal]]` (both
-/// discretisations keep it: the sensor states only decay). Costs
+/// discretisations keep it: the sensor states only decay), exactly
+/// symmetric (the lower triangle mirrored). Costs
 /// `9 N^2 + 81 N` multiply-adds instead of the dense `2 N^3` (see
-/// `structured_core`); other sizes fall back to the dense product. Tested
+/// `structured_in_place`); other sizes fall back to the dense product. Tested
 /// equal to the dense product (`tests/error_model.rs`).
 pub fn structured_propagate<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
@@ -434,6 +435,14 @@ pub fn structured_propagate<const N: usize>(
             g[i] = phi.data.0[i][i];
         }
         structured_in_place(p, &top, &g, Some(q));
+        // The whole matrix, for callers outside a filter: the lower
+        // triangle mirrored.
+        let o = &mut p.data.0;
+        for j in 1..N {
+            for i in 0..j {
+                o[j][i] = o[i][j];
+            }
+        }
     } else {
         let out = phi * *p * phi.transpose() + q;
         *p = out;
@@ -443,11 +452,15 @@ pub fn structured_propagate<const N: usize>(
 /// `P <- Phi P Phi^T + Q` in place (`Q = 0` when `None`) for `N = 9 + S`
 /// with `Phi_21 = 0` and `Phi_22` diagonal, `Phi` given as its blocks: the
 /// first 9 rows `top` (`Phi_top`, `9 x N`) and the diagonal `g` of `Phi_22`
-/// (entries `9..N`). Two fixed-size products (`kestrel_estimate`'s `Simd`
-/// kernels), `T = Phi_top P` and the navigation block `T Phi_top^T`, read
-/// all of `P` they need before anything is written; the cross block
-/// `T_{:,9+s} g_s` and the sensor block `g_r g_s P_rs` (elementwise) follow.
-/// The result is exactly symmetric when `P` and `Q` are.
+/// (entries `9..N`). Writes the lower triangle only, the one the filter
+/// commits ([`Backend::commit_lower`](kestrel_estimate::Backend::commit_lower)
+/// mirrors it); the strict upper triangle keeps `P`'s values. Two
+/// fixed-size products (`kestrel_estimate`'s `Simd` kernels) read all of
+/// `P` they need before anything is written: `W = P Phi_top^T` (`N x 9`,
+/// whole columns of `N` rows; `W^T = Phi_top P` as `P` is symmetric) and
+/// the navigation block `Phi_top W`; the cross block `W_{s,:} g_s` (rows
+/// `s >= 9` of `W`'s columns, contiguous) and the sensor block
+/// `g_r g_s P_rs` (elementwise) follow.
 fn structured_in_place<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     top: &SMatrix<f64, 9, N>,
@@ -455,26 +468,25 @@ fn structured_in_place<const N: usize>(
     q: Option<&SMatrix<f64, N, N>>,
 ) {
     use kestrel_estimate::simd_backend::{gemm_nn_set_into, gemm_nt_set_into};
-    let mut t = SMatrix::<f64, 9, N>::zeros();
-    gemm_nn_set_into(&mut t, 1.0, top, p);
+    let mut w = SMatrix::<f64, N, 9>::zeros();
+    gemm_nt_set_into(&mut w, 1.0, p, top);
     let mut nav = SMatrix::<f64, 9, 9>::zeros();
-    gemm_nt_set_into(&mut nav, 1.0, &t, top);
+    gemm_nn_set_into(&mut nav, 1.0, top, &w);
+    // Column-major raw storage: `o[j][i]` is `P(i, j)`; lower triangle: i >= j.
     let o = &mut p.data.0;
-    let (nv, tt) = (&nav.data.0, &t.data.0);
+    let (nv, wd) = (&nav.data.0, &w.data.0);
     let base = |j: usize, i: usize| q.map_or(0.0, |q| q.data.0[j][i]);
     for j in 0..9 {
-        for i in 0..9 {
-            o[j][i] = base(j, i) + 0.5 * (nv[j][i] + nv[i][j]);
+        for i in j..9 {
+            o[j][i] = base(j, i) + nv[j][i];
+        }
+        for s in 9..N {
+            o[j][s] = base(j, s) + wd[j][s] * g[s];
         }
     }
     for s in 9..N {
         let gs = g[s];
-        for i in 0..9 {
-            let v = tt[s][i] * gs;
-            o[s][i] = base(s, i) + v;
-            o[i][s] = base(i, s) + v;
-        }
-        for r in 9..N {
+        for r in s..N {
             o[s][r] = base(s, r) + (g[r] * gs) * o[s][r];
         }
     }

@@ -340,16 +340,34 @@ fn structured_propagation_equals_dense() {
         let (phi, q) = (m.transition(&x, 0.01), m.noise(&x, 0.01));
         let mut dense = p;
         Nalgebra.propagate(&mut dense, &phi, &q);
+        // The model writes the lower triangle, which the filter mirrors.
+        let mut lower = p;
+        m.propagate_covariance(&mut Nalgebra, &mut lower, &x, 0.01);
         let mut structured = p;
-        m.propagate_covariance(&mut Nalgebra, &mut structured, &x, 0.01);
+        kestrel_estimate::backend::mirror_lower_into(&mut structured, &lower);
+        let mut mirrored = dense;
+        kestrel_estimate::backend::mirror_lower_into(&mut mirrored, &dense);
+        let dense = mirrored;
         let err = (structured - dense).norm() / dense.norm();
         assert!(err < 1e-12, "N = {N}: relative difference {err:e}");
         // The noise part on its own scale (Q is ~1e-7 of P here, so the
         // check above alone would not see an error in it).
         let mut no_q = p;
         Nalgebra.propagate(&mut no_q, &phi, &SMatrix::zeros());
+        let mut mirrored = no_q;
+        kestrel_estimate::backend::mirror_lower_into(&mut mirrored, &no_q);
+        let no_q = mirrored;
         let q_err = ((structured - no_q) - q).norm() / q.norm();
         assert!(q_err < 1e-8, "N = {N}: Q relative difference {q_err:e}");
+        // The stand-alone function returns the whole matrix, exactly symmetric.
+        let mut whole = p;
+        kestrel_nav::model::structured_propagate(&mut whole, &phi, &q);
+        assert_eq!(whole, whole.transpose(), "N = {N}");
+        let err = (whole - dense).norm() / dense.norm();
+        assert!(
+            err < 1e-12,
+            "N = {N}: structured_propagate relative difference {err:e}"
+        );
         // The blocks of Phi are the rows of the full transition.
         let (top, g) = m.transition_blocks(0.01);
         for i in 0..N {
