@@ -10,9 +10,10 @@
 //! `-C target-cpu=native` that includes them uses it without a check).
 //! `no_std` and other architectures get the portable kernels.
 //!
-//! The `M x M` innovation covariance is factorised by a fixed-size Cholesky
-//! in place; the solve for the gain `K = P H^T S^-1` runs over whole columns
-//! of `K`.
+//! The `M x M` innovation covariance is factorised by a fixed-size
+//! square-root-free Cholesky (`S = L_u D L_u^T`), and the solve for the gain
+//! `K = P H^T S^-1` runs over whole columns of `K`; the Cholesky factor the
+//! gain step returns is formed from `L_u` and `D` off that chain.
 //!
 //! With FMA the products round once per multiply-add instead of twice: results
 //! differ from [`Nalgebra`](crate::Nalgebra) at the round-off level (tested to
@@ -397,8 +398,8 @@ fn propagate_kernel<T: RealField + Copy, const N: usize, const FMA: bool>(
 }
 
 /// The gain step into `g`: `P H^T`, `S = H P H^T + R` (symmetrised), its
-/// Cholesky factor ([`cholesky_kernel`]) and `K` ([`gain_kernel`]), each
-/// written in place.
+/// factors ([`ldl_kernel`]), `K` ([`gain_kernel`]) and the Cholesky factor
+/// ([`cholesky_from_ldl`]), each written in place.
 #[inline(always)]
 fn gain_step_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
     p: &SMatrix<T, N, N>,
@@ -417,86 +418,115 @@ fn gain_step_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
     );
     symmetrize(&mut g.innovation_cov);
     ensure_finite_update(&g.innovation_cov)?;
-    if !cholesky_kernel(&g.innovation_cov.data.0, &mut g.innovation_chol.data.0) {
+    let mut lu = [[T::zero(); M]; M];
+    let (mut dd, mut inv) = ([T::zero(); M], [T::zero(); M]);
+    if !ldl_kernel::<T, M, FMA>(&g.innovation_cov.data.0, &mut lu, &mut dd, &mut inv) {
         return Err(EstimateError::InnovationNotPositiveDefinite);
     }
-    gain_kernel::<T, N, M, FMA>(&g.pht.data.0, &g.innovation_chol.data.0, &mut g.gain.data.0);
+    gain_kernel::<T, N, M, FMA>(&g.pht.data.0, &lu, &inv, &mut g.gain.data.0);
+    cholesky_from_ldl(&lu, &dd, &mut g.innovation_chol.data.0);
     ensure_finite_update(&g.gain)
 }
 
-/// The lower Cholesky factor `L` of `S = L L^T` (column-major arrays,
-/// `l[j][i] = L(i, j)`, upper part zeroed), left-looking by columns (Golub &
-/// Van Loan, *Matrix Computations*, 4.2). False when a pivot is not positive
-/// (`S` not positive definite, or NaN).
+/// `S = L_u D L_u^T` (`L_u` unit lower triangular, `D` diagonal), the
+/// square-root-free form of the Cholesky factorisation (Golub & Van Loan,
+/// *Matrix Computations*, 4.1.2), left-looking by columns: `lu[k][i]` is
+/// `L_u(i, k)` (below the diagonal), `inv[j]` is `1 / D_jj`, `dd[j]` is
+/// `D_jj`. Each column costs one division on the dependency chain from one
+/// column to the next, where the Cholesky factor costs a square root and a
+/// division (the factor itself, [`cholesky_from_ldl`], comes off that
+/// chain). False when a pivot is not positive (`S` not positive definite,
+/// or NaN).
 #[inline(always)]
-fn cholesky_kernel<T: RealField + Copy, const M: usize>(
+fn ldl_kernel<T: RealField + Copy, const M: usize, const FMA: bool>(
     s: &[[T; M]; M],
-    l: &mut [[T; M]; M],
+    lu: &mut [[T; M]; M],
+    dd: &mut [T; M],
+    inv: &mut [T; M],
 ) -> bool {
+    // c[k][i] = L_u(i, k) D_kk for i >= k: the columns as they come out of
+    // the updates, before the division. Every L_u(j, k) below the diagonal
+    // is written when column j is formed.
+    let mut c = [[T::zero(); M]; M];
     for j in 0..M {
         let mut col = s[j];
         for k in 0..j {
-            let c = l[k][j];
+            // L_u(j, k), then col -= L_u(j, k) (D_kk L_u(:, k)).
+            let ljk = c[k][j] * inv[k];
+            lu[k][j] = ljk;
             for i in j..M {
-                col[i] -= l[k][i] * c;
+                col[i] = madd::<T, FMA>(col[i], -ljk, c[k][i]);
             }
         }
         let d = col[j];
         if !(d > T::zero()) {
             return false;
         }
-        let ljj = d.sqrt();
-        let inv = T::one() / ljj;
-        for i in 0..M {
-            l[j][i] = if i < j {
-                T::zero()
-            } else if i == j {
-                ljj
-            } else {
-                col[i] * inv
-            };
-        }
+        dd[j] = d;
+        inv[j] = T::one() / d;
+        c[j] = col;
     }
     true
 }
 
-/// `K = (P H^T) S^-1` with `S = L L^T`: `W L^T = P H^T` forward over the
-/// columns of `W`, then `K L = W` backward over the columns of `K`; every
-/// step is a whole-column multiply-add (Golub & Van Loan, *Matrix
-/// Computations*, 3.1, column-oriented triangular solves).
+/// The lower Cholesky factor `L = L_u D^(1/2)` of `S` from [`ldl_kernel`]
+/// (`l[j][i] = L(i, j)`, upper part zeroed).
+#[inline(always)]
+fn cholesky_from_ldl<T: RealField + Copy, const M: usize>(
+    lu: &[[T; M]; M],
+    dd: &[T; M],
+    l: &mut [[T; M]; M],
+) {
+    for j in 0..M {
+        let r = dd[j].sqrt();
+        for i in 0..M {
+            l[j][i] = if i < j {
+                T::zero()
+            } else if i == j {
+                r
+            } else {
+                lu[j][i] * r
+            };
+        }
+    }
+}
+
+/// `K = (P H^T) S^-1` with `S = L_u D L_u^T` ([`ldl_kernel`]): `W L_u^T =
+/// P H^T` forward over the columns of `W`, `V = W D^-1`, then `K L_u = V`
+/// backward over the columns of `K`; every step is a whole-column
+/// multiply-add, and the unit diagonal leaves no division on the chain
+/// (Golub & Van Loan, *Matrix Computations*, 3.1, column-oriented triangular
+/// solves).
 #[inline(always)]
 fn gain_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
     u: &[[T; N]; M],
-    l: &[[T; M]; M],
+    lu: &[[T; M]; M],
+    inv: &[T; M],
     kk: &mut [[T; N]; M],
 ) {
-    // l[k][j] is L(j, k).
+    // lu[k][j] is L_u(j, k).
     let mut w = [[T::zero(); N]; M];
     for j in 0..M {
         let mut col = u[j];
         for k in 0..j {
-            let c = -l[k][j];
+            let c = -lu[k][j];
             for i in 0..N {
                 col[i] = madd::<T, FMA>(col[i], w[k][i], c);
             }
-        }
-        let d = T::one() / l[j][j];
-        for v in col.iter_mut() {
-            *v *= d;
         }
         w[j] = col;
     }
     for j in (0..M).rev() {
         let mut col = w[j];
+        let d = inv[j];
+        for v in col.iter_mut() {
+            *v *= d;
+        }
         for k in (j + 1)..M {
-            let c = -l[j][k];
+            let c = -lu[j][k];
             for i in 0..N {
                 col[i] = madd::<T, FMA>(col[i], kk[k][i], c);
             }
-        }
-        let d = T::one() / l[j][j];
-        for v in col.iter_mut() {
-            *v *= d;
         }
         kk[j] = col;
     }
