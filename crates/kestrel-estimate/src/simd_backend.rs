@@ -571,9 +571,17 @@ fn posterior_kernel<'o, T: RealField + Copy, const N: usize, const M: usize, con
             // P+ = B + (K R - B H^T) K^T, whole (averaged with its transpose).
             let mut b = MaybeUninit::uninit();
             let b = gemm_new::<T, N, M, N, FMA>(&mut b, Some(pd), -T::one(), g, |k, j| u[k][j]);
-            let mut d = MaybeUninit::uninit();
+            // D = K R - B H^T, with B H^T as a product of its own (started
+            // from zero, it keeps its accumulators in registers; accumulated
+            // onto K R the compiler spills one of them, measured).
+            let (mut d, mut bh) = (MaybeUninit::uninit(), MaybeUninit::uninit());
             let d = gemm_new::<T, N, M, M, FMA>(&mut d, None, T::one(), g, |k, j| rd[j][k]);
-            gemm_nt::<T, N, N, M, FMA>(d, -T::one(), b, hd);
+            let bh = gemm_new::<T, N, N, M, FMA>(&mut bh, None, T::one(), b, |k, j| hd[k][j]);
+            for (dc, bc) in d.iter_mut().zip(bh.iter()) {
+                for (x, y) in dc.iter_mut().zip(bc) {
+                    *x -= *y;
+                }
+            }
             gemm_new::<T, N, M, N, FMA>(out, Some(b), T::one(), d, |k, j| g[k][j])
         }
         CovarianceForm::Standard => {
