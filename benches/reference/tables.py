@@ -166,11 +166,12 @@ if ref.get("sosfilt_butter4_6ch_msamples_per_s"):
 base_ins = os.path.join(ROOT, "ins18_covariance")
 if os.path.exists(base_ins):
     print("\n## 18-state INS covariance propagation\n")
-    print("`dense_kernel`: `Nalgebra::propagate`; `simd_dense_kernel`: `Simd::propagate` (both without the symmetrisation, which the filter does once); "
-          "`structured_kernel`: `Phi P Phi^T + Q` from the block structure of `Phi`, in place; "
+    print("`dense_kernel`: `Nalgebra::propagate`; `simd_dense_kernel`: `Simd::propagate`, which computes the lower triangle of the second product only "
+          "(both without the commit into P, which the filter does once: the finiteness check and the mirror of the lower triangle); "
+          "`structured_kernel`: `Phi P Phi^T + Q` from the block structure of `Phi`, in place (lower triangle, then mirrored); "
           "`model_propagate_covariance`: what the integrator's filter runs per covariance epoch (Phi's nonzero blocks and the block-diagonal W = G Qc G^T "
           "built directly, the trapezoidal Q folded into one structured product); `filter_predict`: the whole `KalmanFilter::predict` call with that model "
-          "(`Simd` backend; adds the finiteness checks, the copy that keeps the filter unchanged on failure and the symmetrisation into P).\n")
+          "(`Simd` backend; adds the finiteness checks, the copy that keeps the filter unchanged on failure and the commit into P).\n")
     print("| kernel | median (us) |")
     print("|---|---|")
     for k in sorted(os.listdir(base_ins)):
@@ -243,10 +244,13 @@ print(f"- 18-state predict, target <= 0.5 us (2x the 0.24 us roofline time of th
       + (f", the model's whole per-epoch propagation {mp_ins/1000:.2f} us ({verdict(mp_ins <= 500)})" if mp_ins else "")
       + (f", the filter's predict call with it {fp_ins/1000:.2f} us ({rspan('fpred_us')}; {verdict(fp_ins <= 500)})" if fp_ins else "")
       + f"; best dense filter predict {bp/1000:.2f} us (`simd`, {rspan('pred_us')}; {verdict(bp <= 500)})"
-      + (lambda k: f". What bounds the dense one: the bare `Simd` kernel (`simd_dense_kernel`) takes {k/1000:.2f} us = {flops_predict(18) / k:.0f} GFLOP/s, "
-         f"{100 * flops_predict(18) / k / 56:.0f} % of this core's FMA peak (about 56 GFLOP/s: 3.5 GHz x 2 x 256-bit FMA; Zen 4 runs AVX-512 as two 256-bit halves, "
-         "so the issue's 100 GFLOP/s is not reachable; 18 rows are 4.5 four-lane vectors, so every column costs 5 vector multiply-adds per k); the filter call adds Phi x, the finiteness checks, the copy of P that keeps the filter unchanged on failure "
-         "and the symmetrisation into P (about 110 ns at N = 18)" if k else "")(median_at(ROOT, "ins18_covariance", "simd_dense_kernel")) + ".")
+      + (lambda k, fp: f". What bounds the dense one: the bare `Simd` kernel (`simd_dense_kernel`) takes {k/1000:.2f} us, {flops_predict(18) / k:.0f} GFLOP/s "
+         f"counted as the nominal 2 N^3 multiply-adds; it does 1.5 N^3 (the second product's lower triangle only), "
+         f"{100 * 0.75 * flops_predict(18) / k / 57.6:.0f} % of this core's FMA peak (about 57.6 GFLOP/s: 3.6 GHz x 2 x 256-bit FMA; Zen 4 runs AVX-512 as two 256-bit halves, "
+         "so the issue's 100 GFLOP/s is not reachable; 18 rows are 4.5 four-lane vectors, so every column costs 5 vector multiply-adds per k, and a kernel at peak would still take about 0.36 us); "
+         "the filter call adds Phi x, the finiteness check, the copy of P that keeps the filter unchanged on failure "
+         + (f"and the commit into P ({(fp - k)/1000:.2f} us in all at N = 18)" if fp else "and the commit into P") if k else "")(
+             median_at(ROOT, "ins18_covariance", "simd_dense_kernel"), find("kalman", "predict/simd/18")) + ".")
 span = lambda xs: f"{min(xs):.1f}-{max(xs):.1f}x" if xs else ""
 if ROUNDS:
     rp = [r["filterpy_us"] / r["pu_us"] for r in ROUNDS if r["filterpy_us"] and r["pu_us"]]
@@ -255,9 +259,9 @@ if ROUNDS:
     print(f"- 18-state predict + update, target >= 15x filterpy (whose update is the Joseph product): with `simd`, median over {len(ROUNDS)} interleaved rounds "
           f"{mp:.1f}x ({span(rp)}; {verdict(mp >= 15)}) with the Joseph product, {mf:.1f}x ({span(rf)}; {verdict(mf >= 15)}) with the factored Joseph form. "
           + (lambda g, pp, pf, pr, up, upf: (f"What bounds it, from this run's medians: the predict {pr/1000:.2f} us (see above) and the update {up/1000:.2f} us "
-             f"({upf/1000:.2f} us factored), of which the gain step (P H^T, S, the M x M Cholesky and the column solves for K) takes {g/1000:.2f} us and the posterior, "
-             f"symmetrised into P, {pp/1000:.2f} us as the product (two more N x N x N products) and {pf/1000:.2f} us factored; the filter adds the measurement model, "
-             "the finiteness checks and the NIS. ") if all((g, pp, pf, pr, up, upf)) else "")(
+             f"({upf/1000:.2f} us factored), of which the gain step (P H^T, S, its square-root-free Cholesky factors and the column solves for K) takes {g/1000:.2f} us and the posterior, "
+             f"committed into P, {pp/1000:.2f} us as the product (two more N x N x N products) and {pf/1000:.2f} us factored (four rank-6 products and the mean with the transpose); "
+             "the filter adds the measurement model, the finiteness checks and the NIS. ") if all((g, pp, pf, pr, up, upf)) else "")(
               find("kalman_parts", "gain/simd/18"), find("kalman_parts", "posterior_product/simd/18"),
               find("kalman_parts", "posterior_factored/simd/18"), find("kalman", "predict/simd/18"),
               find("kalman", "update/simd/18"), find("kalman", "update_factored/simd/18"))
