@@ -656,6 +656,42 @@ mod avx2 {
         ]
     }
 
+    /// Entries `i..i + 4` of column `j` (bounds-checked by the slice).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn ld4<const N: usize>(m: &[[f64; N]; N], j: usize, i: usize) -> __m256d {
+        let v = &m[j][i..i + 4];
+        // SAFETY: `v` is four initialised f64.
+        unsafe { _mm256_loadu_pd(v.as_ptr()) }
+    }
+
+    /// Entries `i..i + 2` of column `j`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn ld2<const N: usize>(m: &[[f64; N]; N], j: usize, i: usize) -> __m128d {
+        let v = &m[j][i..i + 2];
+        // SAFETY: `v` is two initialised f64.
+        unsafe { _mm_loadu_pd(v.as_ptr()) }
+    }
+
+    /// Store into entries `i..i + 4` of column `j`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn st4<const N: usize>(m: &mut [[f64; N]; N], j: usize, i: usize, x: __m256d) {
+        let v = &mut m[j][i..i + 4];
+        // SAFETY: `v` is four f64 this function may write.
+        unsafe { _mm256_storeu_pd(v.as_mut_ptr(), x) }
+    }
+
+    /// Store into entries `i..i + 2` of column `j`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn st2<const N: usize>(m: &mut [[f64; N]; N], j: usize, i: usize, x: __m128d) {
+        let v = &mut m[j][i..i + 2];
+        // SAFETY: `v` is two f64 this function may write.
+        unsafe { _mm_storeu_pd(v.as_mut_ptr(), x) }
+    }
+
     /// `a/2 + b/2`, as [`symmetrize_into`](crate::backend::symmetrize_into)
     /// evaluates it.
     #[inline]
@@ -682,28 +718,8 @@ mod avx2 {
     #[target_feature(enable = "avx2")]
     pub(super) fn symmetrize_into_f64<const N: usize>(d: &mut [[f64; N]; N], s: &[[f64; N]; N]) {
         let nb = N / 4 * 4;
-        // Every pointer below addresses `len` consecutive entries of one
-        // column, `[row, row + len)` with `row + len <= N`.
-        let ld4 = |j: usize, i: usize| {
-            debug_assert!(j < N && i + 4 <= N);
-            // SAFETY: four entries of column `j` from row `i`, in bounds.
-            unsafe { _mm256_loadu_pd(s[j].as_ptr().add(i)) }
-        };
-        let ld2 = |j: usize, i: usize| {
-            debug_assert!(j < N && i + 2 <= N);
-            // SAFETY: two entries of column `j` from row `i`, in bounds.
-            unsafe { _mm_loadu_pd(s[j].as_ptr().add(i)) }
-        };
-        let st4 = |d: &mut [[f64; N]; N], j: usize, i: usize, v: __m256d| {
-            debug_assert!(j < N && i + 4 <= N);
-            // SAFETY: as `ld4`, into `d`.
-            unsafe { _mm256_storeu_pd(d[j].as_mut_ptr().add(i), v) }
-        };
-        let st2 = |d: &mut [[f64; N]; N], j: usize, i: usize, v: __m128d| {
-            debug_assert!(j < N && i + 2 <= N);
-            // SAFETY: as `ld2`, into `d`.
-            unsafe { _mm_storeu_pd(d[j].as_mut_ptr().add(i), v) }
-        };
+        let ld4 = |j: usize, i: usize| ld4(s, j, i);
+        let ld2 = |j: usize, i: usize| ld2(s, j, i);
         for c0 in (0..nb).step_by(4) {
             for r0 in (0..c0).step_by(4) {
                 // x = S(r0.., c0..)/2 + S(c0.., r0..)^T/2 and its transpose.
@@ -774,28 +790,8 @@ mod avx2 {
     #[target_feature(enable = "avx2")]
     pub(super) fn mirror_lower_into_f64<const N: usize>(d: &mut [[f64; N]; N], s: &[[f64; N]; N]) {
         let nb = N / 4 * 4;
-        // Every pointer below addresses `len` consecutive entries of one
-        // column, `[row, row + len)` with `row + len <= N`.
-        let ld4 = |j: usize, i: usize| {
-            debug_assert!(j < N && i + 4 <= N);
-            // SAFETY: four entries of column `j` from row `i`, in bounds.
-            unsafe { _mm256_loadu_pd(s[j].as_ptr().add(i)) }
-        };
-        let ld2 = |j: usize, i: usize| {
-            debug_assert!(j < N && i + 2 <= N);
-            // SAFETY: two entries of column `j` from row `i`, in bounds.
-            unsafe { _mm_loadu_pd(s[j].as_ptr().add(i)) }
-        };
-        let st4 = |d: &mut [[f64; N]; N], j: usize, i: usize, v: __m256d| {
-            debug_assert!(j < N && i + 4 <= N);
-            // SAFETY: as `ld4`, into `d`.
-            unsafe { _mm256_storeu_pd(d[j].as_mut_ptr().add(i), v) }
-        };
-        let st2 = |d: &mut [[f64; N]; N], j: usize, i: usize, v: __m128d| {
-            debug_assert!(j < N && i + 2 <= N);
-            // SAFETY: as `ld2`, into `d`.
-            unsafe { _mm_storeu_pd(d[j].as_mut_ptr().add(i), v) }
-        };
+        let ld4 = |j: usize, i: usize| ld4(s, j, i);
+        let ld2 = |j: usize, i: usize| ld2(s, j, i);
         for c0 in (0..nb).step_by(4) {
             // The diagonal block: column c takes rows >= c from itself and
             // the rows above from the transpose.
