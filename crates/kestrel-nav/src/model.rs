@@ -453,7 +453,7 @@ pub fn structured_propagate<const N: usize>(
 /// with `Phi_21 = 0` and `Phi_22` diagonal, `Phi` given as its blocks: the
 /// first 9 rows `top` (`Phi_top`, `9 x N`) and the diagonal `g` of `Phi_22`
 /// (entries `9..N`). Writes the lower triangle only, the one the filter
-/// commits ([`Backend::commit_lower`](kestrel_estimate::Backend::commit_lower)
+/// commits ([`Backend::commit_lower`]
 /// mirrors it); the strict upper triangle keeps `P`'s values. Two
 /// fixed-size products (`kestrel_estimate`'s `Simd` kernels) read all of
 /// `P` they need before anything is written: `W = P Phi_top^T` (`N x 9`,
