@@ -215,7 +215,6 @@ pub(crate) fn symmetrize_into_inline<T: RealField + Copy, const N: usize>(
     s: &[[T; N]; N],
 ) {
     let half = T::one() / (T::one() + T::one());
-
     let nb = N / 4 * 4;
     for c0 in (0..nb).step_by(4) {
         for r0 in (0..nb).step_by(4) {
@@ -391,10 +390,6 @@ pub(crate) fn gain_checked<T: RealField + Copy, const N: usize, const M: usize>(
     })
 }
 
-/// The result of a backend's posterior from its
-/// [`commit_lower`](Backend::commit_lower): `Err(NonFinite {
-/// what: UpdatedState })` when the posterior was not finite (and `P` was
-/// left unchanged). Shared by the backends.
 /// `dst <- (src + src^T) / 2` if `src` is finite (false, `dst` unchanged,
 /// otherwise): the commit of a posterior whose intermediates are not
 /// symmetric. Shared by the backends.
@@ -409,6 +404,10 @@ pub(crate) fn commit_mean<T: RealField + Copy, const N: usize>(
     true
 }
 
+/// The result of a backend's posterior from its commit ([`commit_mean`] or
+/// [`Backend::commit_lower`]): `Err(NonFinite { what: UpdatedState })` when
+/// the posterior was not finite (and `P` was left unchanged). Shared by the
+/// backends.
 pub(crate) fn committed(ok: bool) -> Result<(), EstimateError> {
     if ok {
         Ok(())
