@@ -1028,10 +1028,7 @@ pub fn mat_vec<T: RealField + Copy, const R: usize, const C: usize>(
     x: &SVector<T, C>,
 ) -> SVector<T, R> {
     let mut out = SVector::<T, R>::zeros();
-    dispatch!(
-        dispatch::gemm_nn_set(&mut out.data.0, T::one(), &a.data.0, &x.data.0),
-        gemm_nn_set::<T, R, C, 1, BUILD_FMA>(&mut out.data.0, T::one(), &a.data.0, &x.data.0)
-    );
+    gemm_nn_set_into(&mut out, T::one(), a, x);
     out
 }
 
@@ -1042,11 +1039,21 @@ pub fn mat_vec_add<T: RealField + Copy, const R: usize, const C: usize>(
     x: &SVector<T, C>,
 ) -> SVector<T, R> {
     let mut out = *y;
-    dispatch!(
-        dispatch::gemm_nn(&mut out.data.0, T::one(), &a.data.0, &x.data.0),
-        gemm_nn::<T, R, C, 1, BUILD_FMA>(&mut out.data.0, T::one(), &a.data.0, &x.data.0)
-    );
+    gemm_nn_into(&mut out, T::one(), a, x);
     out
+}
+
+/// The commit of a covariance (see [`commit_kernel`]) with the AVX2 kernels
+/// where the CPU has them: the lower triangle mirrored when `MIRROR`, else
+/// the mean with the transpose.
+fn commit<T: RealField + Copy, const N: usize, const MIRROR: bool>(
+    dst: &mut [[T; N]; N],
+    src: &[[T; N]; N],
+) -> bool {
+    dispatch!(
+        dispatch::commit::<T, N, MIRROR>(dst, src),
+        commit_kernel::<T, N, BUILD_AVX2, MIRROR>(dst, src)
+    )
 }
 
 impl<T: RealField + Copy> Backend<T> for Simd {
@@ -1096,15 +1103,9 @@ impl<T: RealField + Copy> Backend<T> for Simd {
         // form loses 5x in accuracy, `tests/backends.rs`).
         let p = &mut p.data.0;
         let ok = if form == CovarianceForm::Joseph {
-            dispatch!(
-                dispatch::commit::<T, N, true>(p, out),
-                commit_kernel::<T, N, BUILD_AVX2, true>(p, out)
-            )
+            commit::<T, N, true>(p, out)
         } else {
-            dispatch!(
-                dispatch::commit::<T, N, false>(p, out),
-                commit_kernel::<T, N, BUILD_AVX2, false>(p, out)
-            )
+            commit::<T, N, false>(p, out)
         };
         committed(ok)
     }
@@ -1114,11 +1115,7 @@ impl<T: RealField + Copy> Backend<T> for Simd {
         dst: &mut SMatrix<T, N, N>,
         src: &SMatrix<T, N, N>,
     ) -> bool {
-        let (dst, src) = (&mut dst.data.0, &src.data.0);
-        dispatch!(
-            dispatch::commit::<T, N, true>(dst, src),
-            commit_kernel::<T, N, BUILD_AVX2, true>(dst, src)
-        )
+        commit::<T, N, true>(&mut dst.data.0, &src.data.0)
     }
 }
 
@@ -1142,13 +1139,7 @@ mod tests {
             crate::backend::mirror_lower_into(&mut mirror, &s);
             let (mut got_mean, mut got_mirror) = (s, s);
             let (gm, gr, sd) = (&mut got_mean.data.0, &mut got_mirror.data.0, &s.data.0);
-            let ok = dispatch!(
-                dispatch::commit::<f64, N, false>(gm, sd)
-                    && dispatch::commit::<f64, N, true>(gr, sd),
-                commit_kernel::<f64, N, BUILD_AVX2, false>(gm, sd)
-                    && commit_kernel::<f64, N, BUILD_AVX2, true>(gr, sd)
-            );
-            assert!(ok);
+            assert!(commit::<f64, N, false>(gm, sd) && commit::<f64, N, true>(gr, sd));
             for (g, w) in got_mean.iter().zip(mean.iter()) {
                 assert_eq!(g.to_bits(), w.to_bits(), "mean, N = {N}");
             }
