@@ -68,6 +68,64 @@ pub enum Initialization {
         /// Heading clockwise from north (rad), if known.
         heading: Option<f64>,
     },
+    /// Alignment from any start (see [`AlignmentConfig`]): a static span
+    /// found by the standstill detector near the start gives levelling and
+    /// the gyro bias; a platform that moves from the start is levelled in
+    /// motion. The heading follows [`HeadingConfig`].
+    Auto,
+}
+
+/// How [`Initialization::Auto`] finds and uses a static span.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlignmentConfig {
+    /// The standstill detector.
+    pub standstill: crate::alignment::StandstillConfig,
+    /// Look for a static span within this many seconds of the first IMU
+    /// sample (s).
+    pub search_s: f64,
+    /// Shortest static span used for static levelling and gyro bias (s).
+    pub min_static_s: f64,
+}
+
+impl Default for AlignmentConfig {
+    fn default() -> Self {
+        Self {
+            standstill: crate::alignment::StandstillConfig::default(),
+            search_s: 60.0,
+            min_static_s: 1.0,
+        }
+    }
+}
+
+/// Where the initial heading comes from, in this order: given, the GNSS
+/// course, the Gaussian-sum yaw estimator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadingConfig {
+    /// Known initial heading, clockwise from north (rad).
+    pub initial: Option<f64>,
+    /// Horizontal speed (m/s) above which the GNSS course may set the
+    /// heading (default 1 m/s, low enough for walking).
+    pub course_speed: f64,
+    /// Minimum horizontal distance between the two fixes of a course, as a
+    /// multiple of one fix's horizontal position sigma (default 10).
+    pub course_distance_sigmas: f64,
+    /// Run the Gaussian-sum yaw estimator while the heading is unknown.
+    pub yaw_estimator: bool,
+    /// The yaw estimator hands its heading to the main filter once its
+    /// sigma is below this (rad; default 5 deg).
+    pub yaw_handover_sigma: f64,
+}
+
+impl Default for HeadingConfig {
+    fn default() -> Self {
+        Self {
+            initial: None,
+            course_speed: 1.0,
+            course_distance_sigmas: 10.0,
+            yaw_estimator: true,
+            yaw_handover_sigma: 5f64.to_radians(),
+        }
+    }
 }
 
 /// Initial standard deviations of the error state.
@@ -123,8 +181,10 @@ pub struct IntegratorConfig {
     pub init: Initialization,
     /// Initial error-state standard deviations.
     pub sigma: InitialSigma,
-    /// Horizontal speed (m/s) above which the GNSS course sets the heading.
-    pub course_speed: f64,
+    /// Alignment from any start ([`Initialization::Auto`]).
+    pub alignment: AlignmentConfig,
+    /// Heading initialisation.
+    pub heading: HeadingConfig,
     /// Ignore GNSS after initialisation (INS only).
     pub ins_only: bool,
     /// Record the position/velocity covariance after every GNSS update (for
@@ -150,7 +210,11 @@ impl Default for IntegratorConfig {
                 heading: None,
             },
             sigma: InitialSigma::default(),
-            course_speed: 5.0,
+            alignment: AlignmentConfig::default(),
+            heading: HeadingConfig {
+                course_speed: 5.0,
+                ..HeadingConfig::default()
+            },
             ins_only: false,
             record_covariance: false,
             smooth: false,
@@ -381,6 +445,10 @@ fn initialise(
             gyro_bias: Vector3::zeros(),
             heading_known: true,
         }),
+        Initialization::Auto => Err(NavError::Config {
+            name: "initialization",
+            message: "Auto alignment is being built (use StaticAlignment)".into(),
+        }),
         Initialization::StaticAlignment { duration, heading } => {
             if !(duration > 0.0) {
                 return Err(NavError::Config {
@@ -591,8 +659,9 @@ fn run_n<const N: usize>(
                 let dp = enu_difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
                 let dt = fix.t - lf.t;
                 let dist = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
-                let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt() * 2.0;
-                if dt > 0.0 && dist / dt > cfg.course_speed && dist > 5.0 * noise {
+                let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt();
+                if dt > 0.0 && dist / dt > cfg.heading.course_speed
+                    && dist > cfg.heading.course_distance_sigmas * noise {
                     let course = dp[0].atan2(dp[1]);
                     let mut nav = *ins.state();
                     let (r, p, y_old) = euler_from_quat(&nav.q_nb);

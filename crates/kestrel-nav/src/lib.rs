@@ -25,6 +25,7 @@
 //! GNSS measurement models are in [`gnss`], the integrator in [`integrator`],
 //! file readers in [`io`].
 
+pub mod alignment;
 pub mod attitude;
 pub mod earth;
 pub mod error;
@@ -36,5 +37,8 @@ pub mod mechanization;
 pub mod model;
 pub mod protocol;
 pub mod sensor_noise;
+pub mod setup;
+pub mod time_offset;
+pub mod yaw;
 
 pub use error::NavError;
