@@ -35,6 +35,7 @@ pub mod integrator;
 pub mod io;
 pub mod mechanization;
 pub mod model;
+pub mod navigator;
 pub mod protocol;
 pub mod sensor_noise;
 pub mod setup;

@@ -135,3 +135,37 @@ fn smoothing_shrinks_the_outage_drift() {
         "smoothed {smoothed} m vs forward {forward} m"
     );
 }
+
+/// The streaming navigator fed the drive one input at a time, with every
+/// GNSS fix pushed up to 0.5 s before its time (as a receiver whose fixes
+/// arrive early would), gives exactly the batch solution: fixes are queued
+/// until the IMU interval that holds them arrives.
+#[test]
+fn streaming_navigator_matches_the_batch_run() {
+    use kestrel_nav::navigator::{Event, Navigator};
+    let (imu, reference) = data();
+    let degraded = decimate_with_noise(&reference, 12, 2.0, 1);
+    let c = IntegratorConfig {
+        smooth: true,
+        ..cfg("butter:2:10")
+    };
+    let batch = run(&imu, &degraded, &c).expect("runs");
+    let mut nav = Navigator::new(&c).expect("config");
+    let mut records = Vec::new();
+    let mut j = 0;
+    for s in &imu {
+        while j < degraded.len() && degraded[j].t <= s.t + 0.5 {
+            let o = nav.push(Event::Gnss(degraded[j])).expect("fix");
+            records.extend_from_slice(o.records);
+            j += 1;
+        }
+        let o = nav.push(Event::Imu(*s)).expect("sample");
+        records.extend_from_slice(o.records);
+    }
+    let fin = nav.finish().expect("finish");
+    assert_eq!(records.len(), batch.records.len());
+    assert!(records == batch.records, "records differ");
+    assert_eq!(fin.gnss_updates, batch.gnss_updates);
+    assert!(fin.smoothed == batch.smoothed, "smoothed solutions differ");
+    assert!(batch.smoothed.len() > 5000);
+}

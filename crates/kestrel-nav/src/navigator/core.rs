@@ -1,0 +1,539 @@
+//! The filter loop of the navigator once it is initialised: prefilter ->
+//! sensor-error compensation -> increments -> strapdown -> covariance
+//! propagation (every sample or every `k`) -> at a GNSS epoch the IMU interval
+//! is split at the epoch time (never snapped to a sample), the filter is
+//! propagated to it and updated with `z = GNSS - INS` at the antenna ->
+//! closed-loop feedback -> reset.
+//!
+//! Error convention: "computed minus true"; corrections subtract (attitude:
+//! `C <- exp([phi x]) C`). Symbols: `P` the error-state covariance, `Phi`
+//! its transition over `dt`, `x = [phi, dv, dL, dlambda, dh, sensor errors]`
+//! in the layout of [`InsErrorModel::LAYOUT`].
+
+use std::collections::VecDeque;
+
+use kestrel_estimate::{ErrorInjection, ErrorStateFilter, ProcessModel};
+use kestrel_signal::SignalFilter;
+use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
+
+use super::smoothing::Smoother;
+use super::{HeadingSource, NavEvent};
+use crate::attitude::{euler_from_quat, quat_from_euler, quat_from_rotvec};
+use crate::earth::{enu_difference, radii};
+use crate::error::NavError;
+use crate::gnss::{GnssPosVel, GnssPosition, antenna_position, antenna_velocity};
+use crate::imu::{ImuIncrement, ImuSample};
+use crate::integrator::{GnssFix, IntegratorConfig, SolutionRecord};
+use crate::mechanization::{NavState, Strapdown};
+use crate::model::{InsErrorModel, Linearization};
+
+/// Heading sigma reported while the heading is unknown (rad): the standard
+/// deviation of a heading uniform on the circle, `pi / sqrt(3)`.
+pub const UNKNOWN_HEADING_SIGMA: f64 = std::f64::consts::PI / 1.732_050_807_568_877_2;
+
+/// The nominal state an error-state correction is injected into.
+pub(crate) struct Nominal<'a, const N: usize> {
+    pub(crate) nav: &'a mut NavState,
+    pub(crate) gyro_bias: &'a mut Vector3<f64>,
+    pub(crate) accel_bias: &'a mut Vector3<f64>,
+}
+
+impl<const N: usize> ErrorInjection<f64, N> for Nominal<'_, N> {
+    fn inject(&mut self, dx: &SVector<f64, N>) {
+        let lay = InsErrorModel::<N>::LAYOUT;
+        let phi = Vector3::new(dx[0], dx[1], dx[2]);
+        self.nav.q_nb = quat_from_rotvec(&phi) * self.nav.q_nb;
+        self.nav.vel -= Vector3::new(dx[3], dx[4], dx[5]);
+        self.nav.lat -= dx[6];
+        self.nav.lon -= dx[7];
+        self.nav.h -= dx[8];
+        let mut g = dx.fixed_rows::<3>(lay.gyro_gm).into_owned();
+        if let Some(g0) = lay.gyro_const {
+            g += dx.fixed_rows::<3>(g0);
+        }
+        *self.gyro_bias += g;
+        *self.accel_bias += dx.fixed_rows::<3>(lay.accel_gm);
+    }
+}
+
+/// What initialisation hands to the filter loop.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Start {
+    /// The nominal state at the start sample.
+    pub(crate) nav: NavState,
+    /// Gyro bias estimate (rad/s).
+    pub(crate) gyro_bias: Vector3<f64>,
+    /// Whether the heading of `nav` is known.
+    pub(crate) heading_known: bool,
+    /// Level (roll, pitch) sigma to start with (rad).
+    pub(crate) level_sigma: f64,
+    /// Velocity sigma to start with (m/s).
+    pub(crate) vel_sigma: f64,
+}
+
+/// The running filter over `N` error states.
+pub(crate) struct Core<const N: usize> {
+    cfg: IntegratorConfig,
+    kf: ErrorStateFilter<f64, N>,
+    ins: Strapdown,
+    pre: Vec<Box<dyn SignalFilter<f64> + Send>>,
+    gyro_bias: Vector3<f64>,
+    accel_bias: Vector3<f64>,
+    pub(crate) heading_known: bool,
+    /// Heading sigma reported while the heading is unknown (rad).
+    pub(crate) unknown_heading_sigma: f64,
+    prev: ImuSample,
+    pending_dt: f64,
+    steps_since: usize,
+    last_fix: Option<GnssFix>,
+    queue: VecDeque<GnssFix>,
+    sm: Option<Smoother<N>>,
+    pub(crate) gnss_updates: usize,
+    pub(crate) gnss_rejected: usize,
+    pub(crate) imu_samples: usize,
+    pub(crate) pv_covariance: Vec<(f64, NavState, SMatrix<f64, 6, 6>)>,
+    last_record: Option<SolutionRecord>,
+}
+
+impl<const N: usize> Core<N> {
+    /// The filter at `start` (the raw IMU sample the nominal state refers to).
+    pub(crate) fn new(
+        cfg: &IntegratorConfig,
+        st: &Start,
+        raw0: &ImuSample,
+        fs: f64,
+        last_fix: Option<GnssFix>,
+    ) -> Result<Self, NavError> {
+        let lay = InsErrorModel::<N>::LAYOUT;
+        let mut pre: Vec<Box<dyn SignalFilter<f64> + Send>> = (0..6)
+            .map(|_| cfg.prefilter.build::<f64>(fs))
+            .collect::<Result<_, _>>()?;
+        // Initial covariance.
+        let s = &cfg.sigma;
+        let (rm, rn) = radii(st.nav.lat);
+        let mut d = SVector::<f64, N>::zeros();
+        d[0] = st.level_sigma.powi(2);
+        d[1] = st.level_sigma.powi(2);
+        // An unknown heading is not estimated from position fixes (the EKF
+        // would chase noise through a huge, nonlinear uncertainty): the
+        // filter keeps a small sigma internally until the course or the yaw
+        // estimator sets the heading, and the solution reports the honest one.
+        d[2] = s.heading.powi(2);
+        for i in 3..6 {
+            d[i] = st.vel_sigma.powi(2);
+        }
+        d[6] = (s.pos / (rm + st.nav.h)).powi(2);
+        d[7] = (s.pos / ((rn + st.nav.h) * st.nav.lat.cos())).powi(2);
+        d[8] = s.pos.powi(2);
+        for i in 0..3 {
+            d[lay.gyro_gm + i] = if lay.gyro_const.is_some() {
+                cfg.noise.gyro_gm.0.powi(2).max(1e-20)
+            } else {
+                s.gyro_bias.powi(2)
+            };
+            if let Some(g0) = lay.gyro_const {
+                d[g0 + i] = s.gyro_bias.powi(2);
+            }
+            d[lay.accel_gm + i] = s.accel_bias.powi(2);
+        }
+        let kf = ErrorStateFilter::new(SMatrix::from_diagonal(&d))
+            .map_err(|e| NavError::Filter {
+                t: st.nav.t,
+                source: e,
+            })?
+            .with_gate(cfg.gate);
+        for (i, f) in pre.iter_mut().enumerate() {
+            let x0 = if i < 3 {
+                raw0.gyro[i]
+            } else {
+                raw0.accel[i - 3]
+            };
+            f.settle(x0);
+        }
+        let gyro_bias = st.gyro_bias;
+        let accel_bias = Vector3::zeros();
+        let prev = compensate(raw0, &mut pre, &gyro_bias, &accel_bias);
+        let ins = Strapdown::new(st.nav);
+        let mut core = Self {
+            cfg: cfg.clone(),
+            kf,
+            ins,
+            pre,
+            gyro_bias,
+            accel_bias,
+            heading_known: st.heading_known,
+            unknown_heading_sigma: UNKNOWN_HEADING_SIGMA,
+            prev,
+            pending_dt: 0.0,
+            steps_since: 0,
+            last_fix,
+            queue: VecDeque::new(),
+            sm: cfg.smooth.then(Smoother::new),
+            gnss_updates: 0,
+            gnss_rejected: 0,
+            imu_samples: 0,
+            pv_covariance: Vec::new(),
+            last_record: None,
+        };
+        if let Some(sm) = &mut core.sm {
+            sm.start(
+                core.ins.state(),
+                &core.gyro_bias,
+                &core.accel_bias,
+                core.kf.covariance(),
+            );
+        }
+        Ok(core)
+    }
+
+    /// The current nominal state.
+    pub(crate) fn state(&self) -> &NavState {
+        self.ins.state()
+    }
+
+    /// The current error-state covariance.
+    pub(crate) fn covariance(&self) -> &SMatrix<f64, N, N> {
+        self.kf.covariance()
+    }
+
+    /// The record of the latest IMU sample.
+    pub(crate) fn last_record(&self) -> Option<&SolutionRecord> {
+        self.last_record.as_ref()
+    }
+
+    /// Time of the latest IMU sample processed.
+    pub(crate) fn time(&self) -> f64 {
+        self.prev.t
+    }
+
+    /// Queue a fix; it is applied when the IMU sample whose interval holds
+    /// its time arrives.
+    pub(crate) fn queue_fix(&mut self, fix: GnssFix) {
+        self.queue.push_back(fix);
+    }
+
+    /// Use the heading `yaw` (rad) with standard deviation `sigma` from now
+    /// on: rotate the attitude and the horizontal velocity by the heading
+    /// change and restart the heading rows of `P` (a reset that the smoother
+    /// treats as the end of a segment).
+    pub(crate) fn set_heading(&mut self, yaw: f64, sigma: f64, t: f64) -> Result<(), NavError> {
+        let mut nav = *self.ins.state();
+        if let Some(sm) = &mut self.sm {
+            sm.break_segment(
+                &nav,
+                &self.gyro_bias,
+                &self.accel_bias,
+                self.kf.covariance(),
+            );
+        }
+        let (r, p, y_old) = euler_from_quat(&nav.q_nb);
+        nav.q_nb = quat_from_euler(r, p, yaw);
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -(yaw - y_old));
+        nav.vel = rot * nav.vel;
+        self.ins.set_state(nav);
+        let mut pm = *self.kf.covariance();
+        for j in 0..N {
+            pm[(2, j)] = 0.0;
+            pm[(j, 2)] = 0.0;
+        }
+        pm[(2, 2)] = sigma.powi(2);
+        for j in 3..5 {
+            pm[(j, j)] = pm[(j, j)].max(1.0);
+        }
+        self.kf
+            .set_covariance(pm)
+            .map_err(|e| NavError::Filter { t, source: e })?;
+        self.heading_known = true;
+        Ok(())
+    }
+
+    fn linearization(&self, inc: &ImuIncrement) -> Linearization {
+        let n = self.ins.state();
+        let c = n.q_nb.to_rotation_matrix().into_inner();
+        // Mid-interval specific force (with the rotational compensation).
+        let dv = inc.dv + inc.dtheta.cross(&inc.dv) * 0.5;
+        let f_b = if inc.dt > 0.0 {
+            dv / inc.dt
+        } else {
+            Vector3::zeros()
+        };
+        Linearization {
+            lat: n.lat,
+            h: n.h,
+            vel: n.vel,
+            c_bn: c,
+            f_n: c * f_b,
+        }
+    }
+
+    fn propagate(&mut self, inc: &ImuIncrement, t: f64) -> Result<(), NavError> {
+        let m = InsErrorModel::<N>::new(
+            self.linearization(inc),
+            self.cfg.noise,
+            self.cfg.discretization,
+        );
+        if let Some(sm) = &mut self.sm {
+            sm.accumulate(&m.transition(&SVector::zeros(), self.pending_dt));
+        }
+        self.kf
+            .predict(&m, self.pending_dt)
+            .map_err(|e| NavError::Filter { t, source: e })?;
+        self.pending_dt = 0.0;
+        self.steps_since = 0;
+        Ok(())
+    }
+
+    /// Process one raw IMU sample (later than the previous one): apply the
+    /// queued fixes inside its interval, then mechanize to its time.
+    /// Events go to `events`; `course` lets the caller see every fix used
+    /// (for the yaw estimator).
+    pub(crate) fn push_imu(
+        &mut self,
+        raw: &ImuSample,
+        events: &mut Vec<NavEvent>,
+        on_fix: &mut dyn FnMut(&GnssFix, &ImuIncrement),
+    ) -> Result<SolutionRecord, NavError> {
+        let cur = compensate(raw, &mut self.pre, &self.gyro_bias, &self.accel_bias);
+        let mut inc = ImuIncrement::from_rates(&self.prev, &cur);
+        // GNSS epochs inside (prev.t, cur.t]: split the interval at each.
+        while !self.cfg.ins_only && self.queue.front().is_some_and(|g| g.t <= cur.t) {
+            let Some(fix) = self.queue.pop_front() else {
+                break;
+            };
+            let (a, b) = inc.split(fix.t);
+            self.ins.step(&a);
+            self.pending_dt += a.dt;
+            if self.pending_dt > 0.0 {
+                self.propagate(&a, fix.t)?;
+            }
+            if let Some(sm) = &mut self.sm {
+                sm.close(self.kf.covariance());
+            }
+            on_fix(&fix, &a);
+            if !self.heading_known {
+                self.heading_from_course(&fix, events)?;
+            }
+            self.last_fix = Some(fix);
+            self.update(&fix, &a, &cur, events)?;
+            if let Some(sm) = &mut self.sm {
+                sm.start(
+                    self.ins.state(),
+                    &self.gyro_bias,
+                    &self.accel_bias,
+                    self.kf.covariance(),
+                );
+            }
+            inc = b;
+        }
+        self.ins.step(&inc);
+        self.pending_dt += inc.dt;
+        self.steps_since += 1;
+        if self.steps_since >= self.cfg.propagate_every && self.pending_dt > 0.0 {
+            self.propagate(&inc, cur.t)?;
+            if let Some(sm) = &mut self.sm
+                && sm.open_nodes() > 0
+                && sm.cur.count >= 10
+            {
+                sm.close(self.kf.covariance());
+                sm.start(
+                    self.ins.state(),
+                    &self.gyro_bias,
+                    &self.accel_bias,
+                    self.kf.covariance(),
+                );
+            }
+        }
+        self.prev = cur;
+        self.imu_samples += 1;
+        let mut rec = record_from::<N>(
+            self.ins.state(),
+            self.kf.covariance(),
+            &self.gyro_bias,
+            &self.accel_bias,
+            &self.cfg.lever_arm,
+        );
+        if !self.heading_known {
+            rec.sd_att[2] = self.unknown_heading_sigma;
+        }
+        self.last_record = Some(rec);
+        Ok(rec)
+    }
+
+    /// Heading from the GNSS course between the previous fix and `fix`, once
+    /// moving fast and far enough.
+    fn heading_from_course(
+        &mut self,
+        fix: &GnssFix,
+        events: &mut Vec<NavEvent>,
+    ) -> Result<(), NavError> {
+        let Some(lf) = self.last_fix else {
+            return Ok(());
+        };
+        let hc = &self.cfg.heading;
+        let dp = enu_difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
+        let dt = fix.t - lf.t;
+        let dist = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
+        let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt();
+        if dt > 0.0 && dist / dt > hc.course_speed && dist > hc.course_distance_sigmas * noise {
+            let course = dp[0].atan2(dp[1]);
+            let sigma = self.cfg.sigma.heading;
+            self.set_heading(course, sigma, fix.t)?;
+            events.push(NavEvent::HeadingSet {
+                t: fix.t,
+                source: HeadingSource::Course,
+                heading: course,
+                sigma,
+            });
+        }
+        Ok(())
+    }
+
+    fn update(
+        &mut self,
+        fix: &GnssFix,
+        a: &ImuIncrement,
+        cur: &ImuSample,
+        events: &mut Vec<NavEvent>,
+    ) -> Result<(), NavError> {
+        let nav = *self.ins.state();
+        let lever = self.cfg.lever_arm;
+        let ant = antenna_position(&nav, &lever);
+        let dz = enu_difference((fix.lat, fix.lon, fix.h), ant);
+        let err = |e| NavError::Filter {
+            t: fix.t,
+            source: e,
+        };
+        let (accepted, nis) = match (self.cfg.use_gnss_velocity, fix.vel) {
+            (true, Some(v)) => {
+                let w = if a.dt > 0.0 {
+                    a.dtheta / a.dt
+                } else {
+                    cur.gyro
+                };
+                let va = antenna_velocity(&nav, &lever, &w);
+                let mut z = SVector::<f64, 6>::zeros();
+                z.fixed_rows_mut::<3>(0).copy_from(&dz);
+                z.fixed_rows_mut::<3>(3).copy_from(&(v - va));
+                let m = GnssPosVel::<N>::new(&nav, &lever, &w, &fix.sigma, &fix.sigma_vel);
+                let r = self.kf.update(&m, &z).map_err(err)?;
+                (r.accepted, r.nis)
+            }
+            _ => {
+                let m = GnssPosition::<N>::new(&nav, &lever, &fix.sigma);
+                let r = self.kf.update(&m, &dz).map_err(err)?;
+                (r.accepted, r.nis)
+            }
+        };
+        if accepted {
+            self.gnss_updates += 1;
+            let mut nav = nav;
+            let mut nominal = Nominal::<N> {
+                nav: &mut nav,
+                gyro_bias: &mut self.gyro_bias,
+                accel_bias: &mut self.accel_bias,
+            };
+            let dx = self.kf.inject(&mut nominal).map_err(err)?;
+            self.ins.set_state(nav);
+            if let Some(sm) = &mut self.sm {
+                sm.record_injection(&dx);
+            }
+            if self.cfg.record_covariance {
+                self.pv_covariance
+                    .push((fix.t, nav, pv_covariance(&nav, self.kf.covariance())));
+            }
+        } else {
+            self.gnss_rejected += 1;
+            events.push(NavEvent::FixRejected { t: fix.t, nis });
+        }
+        Ok(())
+    }
+
+    /// Fixes still queued (beyond the last IMU sample).
+    pub(crate) fn queued(&self) -> usize {
+        self.queue.len()
+    }
+
+    /// The smoothed solution (with `smooth`), from the nodes logged so far.
+    pub(crate) fn smooth(&mut self) -> Result<Vec<SolutionRecord>, NavError> {
+        let Some(sm) = self.sm.take() else {
+            return Ok(Vec::new());
+        };
+        sm.finish(
+            self.ins.state(),
+            &self.gyro_bias,
+            &self.accel_bias,
+            self.kf.covariance(),
+            &self.cfg.lever_arm,
+        )
+    }
+}
+
+/// Prefilter a raw sample and remove the estimated sensor errors.
+fn compensate(
+    raw: &ImuSample,
+    pre: &mut [Box<dyn SignalFilter<f64> + Send>],
+    gb: &Vector3<f64>,
+    ab: &Vector3<f64>,
+) -> ImuSample {
+    let g = Vector3::new(
+        pre[0].process(raw.gyro[0]),
+        pre[1].process(raw.gyro[1]),
+        pre[2].process(raw.gyro[2]),
+    );
+    let a = Vector3::new(
+        pre[3].process(raw.accel[0]),
+        pre[4].process(raw.accel[1]),
+        pre[5].process(raw.accel[2]),
+    );
+    ImuSample {
+        t: raw.t,
+        gyro: g - gb,
+        accel: a - ab,
+    }
+}
+
+/// Position (ENU metres) and velocity covariance from the error-state `P`.
+pub(crate) fn pv_covariance<const N: usize>(
+    nav: &NavState,
+    p: &SMatrix<f64, N, N>,
+) -> SMatrix<f64, 6, 6> {
+    let (rm, rn) = radii(nav.lat);
+    let mut t = SMatrix::<f64, 6, N>::zeros();
+    t[(0, 7)] = (rn + nav.h) * nav.lat.cos();
+    t[(1, 6)] = rm + nav.h;
+    t[(2, 8)] = 1.0;
+    for i in 0..3 {
+        t[(3 + i, 3 + i)] = 1.0;
+    }
+    t * p * t.transpose()
+}
+
+/// One output record from a nominal state and its error covariance.
+pub(crate) fn record_from<const N: usize>(
+    n: &NavState,
+    p: &SMatrix<f64, N, N>,
+    gyro_bias: &Vector3<f64>,
+    accel_bias: &Vector3<f64>,
+    lever: &Vector3<f64>,
+) -> SolutionRecord {
+    let (rm, rn) = radii(n.lat);
+    let (r, pch, y) = n.euler();
+    SolutionRecord {
+        t: n.t,
+        lat: n.lat,
+        lon: n.lon,
+        h: n.h,
+        vel: n.vel,
+        rpy: Vector3::new(r, pch, y),
+        sd_pos: Vector3::new(
+            p[(7, 7)].max(0.0).sqrt() * (rn + n.h) * n.lat.cos(),
+            p[(6, 6)].max(0.0).sqrt() * (rm + n.h),
+            p[(8, 8)].max(0.0).sqrt(),
+        ),
+        sd_vel: Vector3::new(p[(3, 3)], p[(4, 4)], p[(5, 5)]).map(|v| v.max(0.0).sqrt()),
+        sd_att: Vector3::new(p[(0, 0)], p[(1, 1)], p[(2, 2)]).map(|v| v.max(0.0).sqrt()),
+        gyro_bias: *gyro_bias,
+        accel_bias: *accel_bias,
+        antenna: antenna_position(n, lever),
+    }
+}

@@ -1,0 +1,464 @@
+//! The streaming navigator: a loosely coupled GNSS/INS that takes IMU samples
+//! and GNSS fixes one at a time, in time order, and returns the solution as
+//! it goes.
+//!
+//! ```text
+//! push(Event::Imu | Event::Gnss) ─► initialising: buffer until the start-up
+//!                                   can be decided (static window, standstill,
+//!                                   first fix), then replay the buffer
+//!                                ─► running: prefilter, strapdown, propagate,
+//!                                   GNSS update at the epoch time, feedback
+//! ```
+//! Parts a reader can find: [`init`] (set-up and alignment), `core` (the
+//! filter loop, feedback and the heading reset), `smoothing` (the RTS log the
+//! batch run replays), and the heading sources in [`HeadingSource`].
+//!
+//! A fix is applied when the first IMU sample at or after its time arrives
+//! (the IMU interval is split at the fix time), so push each fix before the
+//! IMU samples later than it; a fix older than the IMU time already
+//! processed is rejected with a [`NavEvent::Warning`]. [`crate::integrator::run`]
+//! is a loop over this type and gives the same solution.
+//!
+//! ```
+//! use kestrel_nav::integrator::{GnssFix, IntegratorConfig, Initialization};
+//! use kestrel_nav::mechanization::NavState;
+//! use kestrel_nav::navigator::{Event, Navigator};
+//! use kestrel_nav::imu::ImuSample;
+//! use nalgebra::{UnitQuaternion, Vector3};
+//!
+//! let start = NavState { t: 0.0, lat: 0.5, lon: 0.1, h: 10.0, vel: Vector3::zeros(),
+//!                        q_nb: UnitQuaternion::identity() };
+//! let cfg = IntegratorConfig { init: Initialization::Given(start), ..Default::default() };
+//! let mut nav = Navigator::new(&cfg).unwrap();
+//! let g = kestrel_nav::earth::gravity(0.5, 10.0);
+//! let w = kestrel_nav::earth::earth_rate_n(0.5); // at rest, body = ENU
+//! for k in 0..300 {
+//!     let s = ImuSample { t: k as f64 * 0.01, gyro: w, accel: Vector3::new(0.0, 0.0, g) };
+//!     nav.push(Event::Imu(s)).unwrap();
+//! }
+//! let sol = nav.solution().unwrap();
+//! assert!((sol.lat - 0.5).abs() < 1e-9 && sol.vel.norm() < 1e-3);
+//! ```
+
+mod core;
+pub mod init;
+mod smoothing;
+
+use nalgebra::DMatrix;
+
+use self::core::Core;
+use self::init::{Decision, Initialiser};
+use crate::error::NavError;
+use crate::imu::ImuSample;
+use crate::integrator::{GnssFix, IntegratorConfig, ModelKind, SolutionRecord};
+use crate::mechanization::NavState;
+
+pub use self::core::UNKNOWN_HEADING_SIGMA;
+
+/// One input of the navigator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// An IMU sample (body frame, SI, interval mean ending at `t`).
+    Imu(ImuSample),
+    /// A GNSS fix (antenna).
+    Gnss(GnssFix),
+}
+
+/// How the navigation state was initialised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum AlignmentMethod {
+    /// A state given in the configuration.
+    Given,
+    /// A fixed static window at the start.
+    StaticWindow,
+    /// A static span found by the standstill detector.
+    Standstill,
+    /// Levelled in motion (the platform moved from the start).
+    InMotion,
+}
+
+/// Where the heading came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum HeadingSource {
+    /// Given in the configuration (or the initial state).
+    Given,
+    /// The GNSS course while moving.
+    Course,
+    /// The Gaussian-sum yaw estimator.
+    YawEstimator,
+}
+
+/// Something the navigator reports.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum NavEvent {
+    /// Initialisation is complete; the solution starts at `t`.
+    Aligned {
+        /// Time of the first solution state (s).
+        t: f64,
+        /// How.
+        method: AlignmentMethod,
+        /// The static span used, if any `(start, end)` (s).
+        static_span: Option<(f64, f64)>,
+        /// Roll and pitch at the start (rad).
+        roll_pitch: (f64, f64),
+    },
+    /// The heading was set.
+    HeadingSet {
+        /// Time (s).
+        t: f64,
+        /// Source.
+        source: HeadingSource,
+        /// Heading, clockwise from north (rad).
+        heading: f64,
+        /// Its standard deviation (rad).
+        sigma: f64,
+    },
+    /// The innovation gate rejected a fix.
+    FixRejected {
+        /// Fix time (s).
+        t: f64,
+        /// Its normalised innovation squared.
+        nis: f64,
+    },
+    /// Something the user should know about (one line).
+    Warning {
+        /// Time (s).
+        t: f64,
+        /// What happened.
+        message: String,
+    },
+}
+
+/// The navigator's phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum NavStatus {
+    /// Collecting data for the start-up.
+    Initialising,
+    /// Navigating; the heading is not known yet.
+    HeadingUnknown,
+    /// Navigating with a known heading.
+    Navigating,
+}
+
+enum Running {
+    Ins18(Box<Core<18>>),
+    Ins15(Box<Core<15>>),
+}
+
+macro_rules! with_core {
+    ($r:expr, $c:ident => $e:expr) => {
+        match $r {
+            Running::Ins18($c) => $e,
+            Running::Ins15($c) => $e,
+        }
+    };
+}
+
+/// What one push produced: the new solution records (one per IMU sample
+/// from the start on; a push that ends initialisation replays the buffered
+/// samples) and the events. Both are valid until the next push.
+#[derive(Debug, Clone, Copy)]
+pub struct Output<'a> {
+    /// New solution records, in time order.
+    pub records: &'a [SolutionRecord],
+    /// New events, in time order.
+    pub events: &'a [NavEvent],
+}
+
+/// The streaming loosely coupled GNSS/INS.
+pub struct Navigator {
+    cfg: IntegratorConfig,
+    init: Option<Initialiser>,
+    run: Option<Running>,
+    records: Vec<SolutionRecord>,
+    events: Vec<NavEvent>,
+    last_imu_t: Option<f64>,
+    last_gnss_t: Option<f64>,
+    rate_hz: Option<f64>,
+    heading_from_course_at: Option<f64>,
+}
+
+impl Navigator {
+    /// A navigator for `cfg` (validated here).
+    pub fn new(cfg: &IntegratorConfig) -> Result<Self, NavError> {
+        if cfg.propagate_every == 0 {
+            return Err(NavError::Config {
+                name: "propagate_every",
+                message: "0: expected >= 1".into(),
+            });
+        }
+        Ok(Self {
+            cfg: cfg.clone(),
+            init: Some(Initialiser::new(cfg)?),
+            run: None,
+            records: Vec::new(),
+            events: Vec::new(),
+            last_imu_t: None,
+            last_gnss_t: None,
+            rate_hz: None,
+            heading_from_course_at: None,
+        })
+    }
+
+    /// Push one input.
+    pub fn push(&mut self, ev: Event) -> Result<Output<'_>, NavError> {
+        match ev {
+            Event::Imu(s) => self.push_imu(s),
+            Event::Gnss(f) => self.push_gnss(f),
+        }
+    }
+
+    /// Push an IMU sample (its time must increase).
+    pub fn push_imu(&mut self, s: ImuSample) -> Result<Output<'_>, NavError> {
+        self.records.clear();
+        self.events.clear();
+        if let Some(t0) = self.last_imu_t
+            && !(s.t > t0)
+        {
+            return Err(NavError::Data(format!(
+                "IMU time does not increase (t = {} after {t0})",
+                s.t
+            )));
+        }
+        if !(s.t.is_finite() && s.gyro.iter().chain(s.accel.iter()).all(|v| v.is_finite())) {
+            return Err(NavError::Data(format!(
+                "IMU sample at t = {} is not finite",
+                s.t
+            )));
+        }
+        self.last_imu_t = Some(s.t);
+        if let Some(run) = &mut self.run {
+            let rec = with_core!(run, c => c.push_imu(&s, &mut self.events, &mut |_, _| {}))?;
+            self.records.push(rec);
+            self.note_events();
+        } else if let Some(init) = &mut self.init {
+            init.push_imu(s);
+            self.try_start()?;
+        }
+        Ok(Output {
+            records: &self.records,
+            events: &self.events,
+        })
+    }
+
+    /// Push a GNSS fix (its time must increase). It is applied when the IMU
+    /// sample whose interval holds its time arrives.
+    pub fn push_gnss(&mut self, f: GnssFix) -> Result<Output<'_>, NavError> {
+        self.records.clear();
+        self.events.clear();
+        if let Some(t0) = self.last_gnss_t
+            && !(f.t > t0)
+        {
+            return Err(NavError::Data(format!(
+                "GNSS time does not increase (t = {} after {t0})",
+                f.t
+            )));
+        }
+        self.last_gnss_t = Some(f.t);
+        if let Some(run) = &mut self.run {
+            let now = with_core!(run, c => c.time());
+            if f.t <= now {
+                self.events.push(NavEvent::Warning {
+                    t: f.t,
+                    message: format!(
+                        "GNSS fix at t = {:.3} s arrived after IMU time {now:.3} s: not used (push fixes in time order)",
+                        f.t
+                    ),
+                });
+            } else {
+                with_core!(run, c => c.queue_fix(f));
+            }
+        } else if let Some(init) = &mut self.init {
+            init.push_gnss(f);
+            self.try_start()?;
+        }
+        Ok(Output {
+            records: &self.records,
+            events: &self.events,
+        })
+    }
+
+    /// End of data: start with what is buffered if the start-up is still
+    /// waiting (a static window longer than the record, say). Records of
+    /// the replay come back as usual.
+    pub fn flush(&mut self) -> Result<Output<'_>, NavError> {
+        self.records.clear();
+        self.events.clear();
+        if let Some(init) = &mut self.init {
+            init.end_of_data();
+            self.try_start()?;
+        }
+        Ok(Output {
+            records: &self.records,
+            events: &self.events,
+        })
+    }
+
+    fn note_events(&mut self) {
+        for e in &self.events {
+            if let NavEvent::HeadingSet {
+                t,
+                source: HeadingSource::Course,
+                ..
+            } = e
+            {
+                self.heading_from_course_at.get_or_insert(*t);
+            }
+        }
+    }
+
+    fn try_start(&mut self) -> Result<(), NavError> {
+        let Some(init) = &mut self.init else {
+            return Ok(());
+        };
+        let Decision::Start {
+            start,
+            raw_index,
+            method,
+            static_span,
+            fs,
+        } = init.decide(&self.cfg)?
+        else {
+            return Ok(());
+        };
+        let Some(init) = self.init.take() else {
+            return Ok(());
+        };
+        let (imu, gnss) = init.into_buffers();
+        let raw0 = imu[raw_index];
+        let last_fix = gnss.iter().rev().find(|g| g.t <= start.nav.t).copied();
+        let mut run = match self.cfg.model {
+            ModelKind::Ins18 => Running::Ins18(Box::new(Core::<18>::new(
+                &self.cfg, &start, &raw0, fs, last_fix,
+            )?)),
+            ModelKind::Ins15 => Running::Ins15(Box::new(Core::<15>::new(
+                &self.cfg, &start, &raw0, fs, last_fix,
+            )?)),
+        };
+        self.rate_hz = Some(fs);
+        let (r, p, y) = start.nav.euler();
+        self.events.push(NavEvent::Aligned {
+            t: start.nav.t,
+            method,
+            static_span,
+            roll_pitch: (r, p),
+        });
+        if start.heading_known {
+            self.events.push(NavEvent::HeadingSet {
+                t: start.nav.t,
+                source: HeadingSource::Given,
+                heading: y,
+                sigma: self.cfg.sigma.heading,
+            });
+        }
+        for f in gnss.into_iter().filter(|g| g.t > start.nav.t) {
+            with_core!(&mut run, c => c.queue_fix(f));
+        }
+        for s in &imu[raw_index + 1..] {
+            let rec = with_core!(&mut run, c => c.push_imu(s, &mut self.events, &mut |_, _| {}))?;
+            self.records.push(rec);
+        }
+        self.run = Some(run);
+        self.note_events();
+        Ok(())
+    }
+
+    /// The phase.
+    pub fn status(&self) -> NavStatus {
+        match &self.run {
+            None => NavStatus::Initialising,
+            Some(r) => {
+                if with_core!(r, c => c.heading_known) {
+                    NavStatus::Navigating
+                } else {
+                    NavStatus::HeadingUnknown
+                }
+            }
+        }
+    }
+
+    /// The latest solution record (None while initialising).
+    pub fn solution(&self) -> Option<SolutionRecord> {
+        self.run
+            .as_ref()
+            .and_then(|r| with_core!(r, c => c.last_record().copied()))
+    }
+
+    /// The current nominal state (None while initialising).
+    pub fn state(&self) -> Option<NavState> {
+        self.run.as_ref().map(|r| with_core!(r, c => *c.state()))
+    }
+
+    /// The current error-state covariance (`N x N`, the layout of the model;
+    /// None while initialising).
+    pub fn covariance(&self) -> Option<DMatrix<f64>> {
+        self.run.as_ref().map(|r| {
+            with_core!(r, c => {
+                let p = c.covariance();
+                DMatrix::from_column_slice(p.nrows(), p.ncols(), p.as_slice())
+            })
+        })
+    }
+
+    /// The IMU rate the prefilters were designed at (Hz; the mean rate of
+    /// the start-up buffer unless the configuration gives one).
+    pub fn imu_rate_hz(&self) -> Option<f64> {
+        self.rate_hz
+    }
+
+    /// Finish the run: counts, and with `smooth` the smoothed solution.
+    pub fn finish(mut self) -> Result<Finished, NavError> {
+        let Some(run) = &mut self.run else {
+            let why = self
+                .init
+                .as_ref()
+                .map(|i| i.why_not_started(&self.cfg))
+                .unwrap_or_default();
+            return Err(NavError::Data(format!(
+                "the navigator never started: {why}"
+            )));
+        };
+        let smoothed = with_core!(run, c => c.smooth())?;
+        let (imu_samples, gnss_updates, gnss_rejected, pv, heading_known, queued) = with_core!(run, c => (
+            c.imu_samples,
+            c.gnss_updates,
+            c.gnss_rejected,
+            std::mem::take(&mut c.pv_covariance),
+            c.heading_known,
+            c.queued(),
+        ));
+        let _ = queued;
+        Ok(Finished {
+            imu_samples,
+            gnss_updates,
+            gnss_rejected,
+            heading_from_course_at: self.heading_from_course_at,
+            heading_known,
+            pv_covariance: pv,
+            smoothed,
+        })
+    }
+}
+
+/// What [`Navigator::finish`] returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Finished {
+    /// IMU samples processed after the start.
+    pub imu_samples: usize,
+    /// GNSS updates applied.
+    pub gnss_updates: usize,
+    /// GNSS epochs rejected by the gate.
+    pub gnss_rejected: usize,
+    /// Time at which the heading was set from the GNSS course, if it was.
+    pub heading_from_course_at: Option<f64>,
+    /// Whether the heading was known at the end.
+    pub heading_known: bool,
+    /// With `record_covariance`: position/velocity covariance after each update.
+    pub pv_covariance: Vec<(f64, NavState, nalgebra::SMatrix<f64, 6, 6>)>,
+    /// With `smooth`: the smoothed solution at the smoother's nodes.
+    pub smoothed: Vec<SolutionRecord>,
+}
