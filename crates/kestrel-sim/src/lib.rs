@@ -1,7 +1,10 @@
 //! Simulation for kestrel: trajectories from motion definitions, error-free
 //! IMU output by inverse mechanization, sensor and GNSS simulation, the
 //! built-in scenarios, seeded Monte Carlo in parallel, and the experiments of
-//! the source paper plus the prefilter study.
+//! the source paper plus the prefilter study. Built-in platforms beside the
+//! paper's: `pedestrian`, `ugv`, `slow-rover` (consumer MEMS, GNSS every 3 s
+//! with 2 m noise, filter start-up `auto`); `axes` writes the IMU file in a
+//! sensor mounting other than the body frame.
 //!
 //! ```
 //! use kestrel_sim::scenario::Scenario;
@@ -15,6 +18,7 @@
 //! mechanization's output from the true initial state): see
 //! `tests/round_trip.rs` (80 s `paper-uav`, 10 min `paper-vehicle`).
 
+pub mod axes;
 pub mod experiments;
 pub mod inverse;
 pub mod monte_carlo;

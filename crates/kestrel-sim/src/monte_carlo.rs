@@ -1,13 +1,19 @@
 //! Seeded Monte Carlo over a scenario, in parallel with rayon. Run `i` uses
 //! seed `base_seed + i`, so results do not depend on the thread count; the
 //! aggregation runs in run order.
+//!
+//! Scoring matches each solution record to the truth by its time (the truth
+//! sample at that time, or the linear interpolation between two), so a
+//! filter whose output starts late (`filter.init = auto`: the end of the
+//! detected static span or the first usable GNSS fix) is scored over the
+//! epochs it has; `score_from_s` leaves out an initial transient.
 
 use kestrel_estimate::diagnostics::average_chi2_bounds;
 use kestrel_nav::attitude::quat_from_rotvec;
 use kestrel_nav::earth::{enu_difference, radii};
 use kestrel_nav::imu::units;
 use kestrel_nav::integrator::{
-    InitialSigma, Initialization, IntegratorConfig, ModelKind, Solution, run,
+    HeadingConfig, InitialSigma, Initialization, IntegratorConfig, ModelKind, Solution, run,
 };
 use kestrel_nav::mechanization::NavState;
 use kestrel_nav::model::InsNoise;
@@ -19,14 +25,15 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
 use crate::SimError;
-use crate::scenario::{CleanData, Scenario, SimData};
+use crate::scenario::{CleanData, FilterInit, Scenario, SimData};
 
 /// Errors of one run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunResult {
     /// Seed of the run.
     pub seed: u64,
-    /// Per-axis position RMS error over all IMU epochs (ENU, m).
+    /// Per-axis position RMS error over the scored IMU epochs (ENU, m; NaN
+    /// when no epoch was scored).
     pub rms: Vector3<f64>,
     /// Per-axis maximum absolute position error (m).
     pub max: Vector3<f64>,
@@ -103,8 +110,11 @@ fn axis_stats(v: &[Vector3<f64>]) -> AxisStats {
     }
 }
 
-/// The integrator configuration for a scenario run starting from `truth0`
-/// with initial errors drawn from the scenario's initial sigmas.
+/// The integrator configuration for a scenario run. With `filter.init =
+/// given`: starting from `truth0` with initial errors drawn from the
+/// scenario's initial sigmas. With `auto`: `Initialization::Auto`, heading
+/// unknown (`heading.initial = None`, the yaw estimator on, the course speed
+/// of the scenario or `HeadingConfig`'s default); `truth0` is not used.
 pub fn config_for(
     s: &Scenario,
     truth0: &NavState,
@@ -140,7 +150,22 @@ pub fn config_for(
         noise,
         propagate_every: s.filter.propagate_every,
         lever_arm: Vector3::from(s.lever_arm),
-        init: Initialization::Given(init),
+        init: match s.filter.init {
+            FilterInit::Given => Initialization::Given(init),
+            FilterInit::Auto => Initialization::Auto,
+        },
+        heading: match s.filter.init {
+            FilterInit::Given => IntegratorConfig::default().heading,
+            FilterInit::Auto => HeadingConfig {
+                initial: None,
+                yaw_estimator: true,
+                course_speed: s
+                    .filter
+                    .course_speed
+                    .unwrap_or(HeadingConfig::default().course_speed),
+                ..HeadingConfig::default()
+            },
+        },
         sigma: InitialSigma {
             level: units::deg(lvl.max(1e-6)),
             heading: units::deg(hdg.max(1e-6)),
@@ -155,30 +180,61 @@ pub fn config_for(
     }
 }
 
-/// Score a solution against the truth of its realisation.
+/// The truth at `t`: the sample at that time when there is one (exactly,
+/// so records on the IMU epochs are scored without interpolation), else the
+/// interpolation between its neighbours.
+fn truth_for(truth: &[NavState], t: f64) -> Option<NavState> {
+    let (first, second) = (truth.first()?, truth.get(1)?);
+    let dt = second.t - first.t;
+    let k = ((t - first.t) / dt).round();
+    if k >= 0.0
+        && let Some(s) = truth.get(k as usize)
+        && (s.t - t).abs() <= 1e-9 * dt.abs()
+    {
+        return Some(*s);
+    }
+    crate::sensors::truth_at(truth, t)
+}
+
+/// Score a solution against the truth of its realisation, all epochs.
 pub fn score(data: &SimData, sol: &Solution) -> RunResult {
+    score_from(data, sol, 0.0)
+}
+
+/// Score a solution against the truth from `from_s` seconds after the first
+/// truth sample on; records and covariance epochs are matched to the truth by
+/// time, so the solution may start at any sample.
+pub fn score_from(data: &SimData, sol: &Solution, from_s: f64) -> RunResult {
+    let t_from = data.truth.first().map_or(0.0, |s| s.t) + from_s;
     let mut sq = Vector3::zeros();
     let mut mx: Vector3<f64> = Vector3::zeros();
     let mut trace = Vec::new();
-    // Records follow the IMU samples from the second one on (Given init).
-    for (i, r) in sol.records.iter().enumerate() {
-        let t = &data.truth[i + 1];
+    let mut n = 0usize;
+    for r in sol.records.iter().filter(|r| r.t >= t_from) {
+        let Some(t) = truth_for(&data.truth, r.t) else {
+            continue;
+        };
         let e = enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h));
         sq += e.component_mul(&e);
         mx = mx.zip_map(&e.abs(), f64::max);
-        if i % 10 == 0 {
+        if n.is_multiple_of(10) {
             trace.push((r.t, e));
         }
+        n += 1;
     }
-    let n = sol.records.len().max(1) as f64;
-    let dt = data.truth[1].t - data.truth[0].t;
+    let rms = if n == 0 {
+        Vector3::repeat(f64::NAN)
+    } else {
+        (sq / n as f64).map(f64::sqrt)
+    };
     let nees = sol
         .pv_covariance
         .iter()
+        .filter(|(t, _, _)| *t >= t_from)
         .filter_map(|(t, nav, p)| {
-            let k = ((t - data.truth[0].t) / dt).round() as usize;
+            // Interpolated first (an update may fall inside an IMU interval).
             let truth =
-                crate::sensors::truth_at(&data.truth, *t).or_else(|| data.truth.get(k).copied())?;
+                crate::sensors::truth_at(&data.truth, *t).or_else(|| truth_for(&data.truth, *t))?;
             let ep = enu_difference((nav.lat, nav.lon, nav.h), (truth.lat, truth.lon, truth.h));
             let ev = nav.vel - truth.vel;
             let e = SVector::<f64, 6>::from_iterator(ep.iter().chain(ev.iter()).copied());
@@ -188,7 +244,7 @@ pub fn score(data: &SimData, sol: &Solution) -> RunResult {
         .collect();
     RunResult {
         seed: data.seed,
-        rms: (sq / n).map(f64::sqrt),
+        rms,
         max: mx,
         nees,
         error_trace: trace,
@@ -205,7 +261,7 @@ pub fn run_one(
     let data = s.realise(clean, seed)?;
     let cfg = config_for(s, &data.truth[0], prefilter, seed);
     let sol = run(&data.imu, &data.gnss, &cfg)?;
-    Ok(score(&data, &sol))
+    Ok(score_from(&data, &sol, s.score_from_s))
 }
 
 /// `runs` seeded runs (seeds `base_seed..base_seed + runs`) in parallel on the
@@ -240,13 +296,21 @@ pub fn aggregate(runs: Vec<RunResult>) -> Result<MonteCarlo, SimError> {
     }
     let rms = axis_stats(&runs.iter().map(|r| r.rms).collect::<Vec<_>>());
     let max = axis_stats(&runs.iter().map(|r| r.max).collect::<Vec<_>>());
-    let epochs = runs.iter().map(|r| r.nees.len()).min().unwrap_or(0);
-    let avg_nees = (0..epochs)
-        .map(|k| {
-            (
-                runs[0].nees[k].0,
-                runs.iter().map(|r| r.nees[k].1).sum::<f64>() / runs.len() as f64,
-            )
+    // Average over runs at the epochs every run has (matched by time: with
+    // `auto` start-up the runs' first updates differ).
+    let find = |r: &RunResult, t: f64| {
+        let i = r.nees.partition_point(|x| x.0 < t - 1e-9);
+        r.nees
+            .get(i)
+            .filter(|x| (x.0 - t).abs() <= 1e-9)
+            .map(|x| x.1)
+    };
+    let avg_nees = runs[0]
+        .nees
+        .iter()
+        .filter_map(|&(t, _)| {
+            let sum = runs.iter().map(|r| find(r, t)).sum::<Option<f64>>()?;
+            Some((t, sum / runs.len() as f64))
         })
         .collect();
     Ok(MonteCarlo {

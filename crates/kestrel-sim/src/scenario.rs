@@ -1,7 +1,14 @@
 //! Scenarios: a motion, a sensor description in datasheet units, the
 //! high-frequency content, the GNSS receiver and the filter set-up, as one
 //! JSON file a user can copy and edit. Built-ins: `paper-uav`,
-//! `paper-vehicle`, `static` (the files under `crates/kestrel-sim/scenarios/`).
+//! `paper-vehicle`, `static`, and the consumer-MEMS platforms `pedestrian`,
+//! `ugv` and `slow-rover` (the files under `crates/kestrel-sim/scenarios/`).
+//!
+//! A scenario also says how the IMU is written in the files (`imu_axes`, a
+//! signed permutation of the body frame, see [`crate::axes`]; default `RFU`,
+//! the body frame) and how the filter starts (`filter.init`: `given`, the
+//! truth-perturbed state, or `auto`, alignment from the data alone). The
+//! in-memory realisation ([`SimData`]) is always in the body frame.
 
 use kestrel_nav::imu::{ImuSample, ImuSpec, TriadSpec, units};
 use kestrel_nav::integrator::GnssFix;
@@ -11,6 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::SimError;
+use crate::axes::ImuAxes;
 use crate::inverse;
 use crate::motion::Motion;
 use crate::sensors::{GnssSpec, HighFrequency, ImuCorruptor, simulate_gnss};
@@ -92,6 +100,19 @@ impl ImuSheet {
     }
 }
 
+/// How the filter of a scenario run starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FilterInit {
+    /// The true initial state perturbed by errors drawn from
+    /// `initial_sigma` (`Initialization::Given`).
+    #[default]
+    Given,
+    /// No truth: `Initialization::Auto` (static span or levelling in
+    /// motion), heading unknown (GNSS course or the yaw estimator).
+    Auto,
+}
+
 /// How the filter of a scenario run is set up.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -103,11 +124,20 @@ pub struct FilterSetup {
     #[serde(default)]
     pub ins_only: bool,
     /// Initial errors, 1 sigma: level attitude (deg), heading (deg),
-    /// velocity (m/s), position (m). Drawn per run and given to the filter as P0.
+    /// velocity (m/s), position (m). With `init = given` they are drawn per
+    /// run and given to the filter as P0; with `auto` they are the filter's
+    /// P0 once aligned.
     pub initial_sigma: [f64; 4],
     /// Propagate the covariance every k samples.
     #[serde(default = "one")]
     pub propagate_every: usize,
+    /// Start-up: `given` (default) or `auto`.
+    #[serde(default)]
+    pub init: FilterInit,
+    /// With `auto`: horizontal speed (m/s) above which the GNSS course may
+    /// set the heading; default `HeadingConfig::default().course_speed`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub course_speed: Option<f64>,
 }
 
 fn default_model() -> u32 {
@@ -137,15 +167,28 @@ pub struct Scenario {
     pub high_frequency: HighFrequency,
     /// GNSS receiver.
     pub gnss: GnssSpec,
-    /// Antenna lever arm, body right-forward-up (m).
+    /// Antenna lever arm, body right-forward-up (m), whatever `imu_axes`.
     #[serde(default)]
     pub lever_arm: [f64; 3],
+    /// The axes `imu.csv` is written in (default `RFU`, the body frame).
+    #[serde(default)]
+    pub imu_axes: ImuAxes,
     /// Filter set-up.
     pub filter: FilterSetup,
+    /// Score from this many seconds after the first sample on (default 0).
+    #[serde(default)]
+    pub score_from_s: f64,
 }
 
 /// The built-in scenario names.
-pub const BUILT_IN: [&str; 3] = ["paper-uav", "paper-vehicle", "static"];
+pub const BUILT_IN: [&str; 6] = [
+    "paper-uav",
+    "paper-vehicle",
+    "static",
+    "pedestrian",
+    "ugv",
+    "slow-rover",
+];
 
 impl Scenario {
     /// A built-in scenario by name.
@@ -154,6 +197,9 @@ impl Scenario {
             "paper-uav" => include_str!("../scenarios/paper-uav.json"),
             "paper-vehicle" => include_str!("../scenarios/paper-vehicle.json"),
             "static" => include_str!("../scenarios/static.json"),
+            "pedestrian" => include_str!("../scenarios/pedestrian.json"),
+            "ugv" => include_str!("../scenarios/ugv.json"),
+            "slow-rover" => include_str!("../scenarios/slow-rover.json"),
             _ => {
                 return Err(SimError::UnknownScenario(format!(
                     "unknown scenario '{name}': built-ins are {}, or give a JSON file",
@@ -193,6 +239,20 @@ impl Scenario {
         if self.gnss.sigma_m.iter().any(|s| !(*s > 0.0)) {
             return Err(SimError::Scenario("gnss.sigma_m must be > 0".into()));
         }
+        if let Some(v) = self.filter.course_speed
+            && !(v >= 0.0 && v.is_finite())
+        {
+            return Err(SimError::Scenario(format!(
+                "filter.course_speed {v} must be >= 0 m/s"
+            )));
+        }
+        if !(self.score_from_s >= 0.0 && self.score_from_s.is_finite()) {
+            return Err(SimError::Scenario(format!(
+                "score_from_s {} must be >= 0 s",
+                self.score_from_s
+            )));
+        }
+        self.high_frequency.validate(self.rate_hz)?;
         self.motion.duration().map(|_| ())
     }
 }
@@ -238,10 +298,16 @@ impl Scenario {
             &mut rng,
         )?;
         let dt = 1.0 / self.rate_hz;
+        // Truth speed over each sample's interval (mean of its two ends).
+        let speed = |k: usize| {
+            let v = |j: usize| clean.truth.get(j).map_or(0.0, |s| s.vel.norm());
+            0.5 * (v(k.saturating_sub(1)) + v(k))
+        };
         let imu = clean
             .imu
             .iter()
-            .map(|s| corr.corrupt(s, dt, &mut rng))
+            .enumerate()
+            .map(|(k, s)| corr.corrupt_at_speed(s, dt, speed(k), &mut rng))
             .collect();
         let mut grng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e55_0000_0000_0001);
         let gnss = simulate_gnss(
@@ -258,7 +324,12 @@ impl Scenario {
         })
     }
 
-    /// Truth, IMU and GNSS of one seeded run.
+    /// IMU samples (body frame) in the axes of the scenario's files.
+    pub fn imu_in_file_axes(&self, imu: &[ImuSample]) -> Vec<ImuSample> {
+        imu.iter().map(|s| self.imu_axes.to_sensor(s)).collect()
+    }
+
+    /// Truth, IMU (body frame) and GNSS of one seeded run.
     pub fn simulate(&self, seed: u64, duration: Option<f64>) -> Result<SimData, SimError> {
         let clean = self.clean(duration)?;
         self.realise(&clean, seed)

@@ -4,6 +4,13 @@
 //! and slow frequency wander; band-limited noise above a corner), and GNSS
 //! position/velocity with a rate, noise, latency and outage windows.
 //!
+//! Vibration lines may sit at any frequency below Nyquist (rotor and engine
+//! lines above 20 Hz, a walker's step content at 1.5-2.5 Hz). Content marked
+//! "while moving" is scaled by `g(v) = min(v / v_full, 1)`, `v` the truth
+//! speed over the sample interval and `v_full` = `HighFrequency::moving_speed`,
+//! so a platform at rest sees only its sensor errors (a step-synchronous line
+//! on a standing walker would be wrong: there are no steps).
+//!
 //! All randomness comes from a `ChaCha8Rng` seeded by the caller: the same
 //! seed gives the same data on any machine and thread count.
 
@@ -62,10 +69,26 @@ pub struct VibrationLine {
     /// Peak frequency wander (Hz), a slow sinusoidal drift of the line.
     #[serde(default)]
     pub wander_hz: f64,
+    /// Gain per sensor axis (body right, forward, up; default 1 each), for
+    /// content that is stronger on one axis (a walker's vertical bounce).
+    #[serde(default = "unit_axes")]
+    pub axes: [f64; 3],
+    /// Present only while the platform moves (scaled by the truth speed, see
+    /// the module documentation).
+    #[serde(default)]
+    pub while_moving: bool,
+}
+
+fn unit_axes() -> [f64; 3] {
+    [1.0; 3]
+}
+
+fn default_moving_speed() -> f64 {
+    0.5
 }
 
 /// High-frequency content added on every axis.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HighFrequency {
     /// Gyro vibration lines.
@@ -83,6 +106,76 @@ pub struct HighFrequency {
     /// RMS of the band-limited accelerometer noise (m/s^2).
     #[serde(default)]
     pub accel_noise_rms: f64,
+    /// The band-limited noise is present only while moving.
+    #[serde(default)]
+    pub noise_while_moving: bool,
+    /// Speed (m/s) from which "while moving" content has its full amplitude
+    /// (default 0.5 m/s); below it the amplitude scales with the speed.
+    #[serde(default = "default_moving_speed")]
+    pub moving_speed: f64,
+}
+
+impl Default for HighFrequency {
+    fn default() -> Self {
+        Self {
+            gyro_lines: Vec::new(),
+            accel_lines: Vec::new(),
+            noise_corner_hz: 0.0,
+            gyro_noise_rms_deg_s: 0.0,
+            accel_noise_rms: 0.0,
+            noise_while_moving: false,
+            moving_speed: default_moving_speed(),
+        }
+    }
+}
+
+impl HighFrequency {
+    /// Check the content against the IMU rate; errors name the field.
+    pub fn validate(&self, rate_hz: f64) -> Result<(), SimError> {
+        let nyq = rate_hz / 2.0;
+        for (name, lines) in [
+            ("gyro_lines", &self.gyro_lines),
+            ("accel_lines", &self.accel_lines),
+        ] {
+            for (i, l) in lines.iter().enumerate() {
+                let f = format!("high_frequency.{name}[{i}]");
+                if !(l.freq_hz > 0.0 && l.freq_hz < nyq) {
+                    return Err(SimError::Scenario(format!(
+                        "{f}.freq_hz {} must be in (0, {nyq}) (below Nyquist)",
+                        l.freq_hz
+                    )));
+                }
+                if !(l.amplitude >= 0.0 && l.amplitude.is_finite()) {
+                    return Err(SimError::Scenario(format!(
+                        "{f}.amplitude {} must be >= 0",
+                        l.amplitude
+                    )));
+                }
+                if !(l.wander_hz >= 0.0 && l.wander_hz < l.freq_hz) {
+                    return Err(SimError::Scenario(format!(
+                        "{f}.wander_hz {} must be in [0, freq_hz)",
+                        l.wander_hz
+                    )));
+                }
+                if l.axes.iter().any(|a| !a.is_finite()) {
+                    return Err(SimError::Scenario(format!("{f}.axes must be finite")));
+                }
+            }
+        }
+        if !(self.noise_corner_hz >= 0.0 && self.noise_corner_hz < nyq) {
+            return Err(SimError::Scenario(format!(
+                "high_frequency.noise_corner_hz {} must be in [0, {nyq})",
+                self.noise_corner_hz
+            )));
+        }
+        if !(self.moving_speed > 0.0 && self.moving_speed.is_finite()) {
+            return Err(SimError::Scenario(format!(
+                "high_frequency.moving_speed {} must be > 0",
+                self.moving_speed
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// GNSS receiver simulation.
@@ -110,6 +203,7 @@ struct Line {
     wander: f64,
     phase: f64,
     wander_phase: f64,
+    while_moving: bool,
 }
 
 /// Per-axis high-pass filters (gyro, accel) and their output scales.
@@ -121,6 +215,8 @@ pub struct ImuCorruptor {
     accel: TriadErrors,
     lines: [Vec<Line>; 2],
     hf: Option<BandNoise>,
+    noise_while_moving: bool,
+    moving_speed: f64,
 }
 
 impl ImuCorruptor {
@@ -136,9 +232,10 @@ impl ImuCorruptor {
         let mut mk = |ls: &[VibrationLine], scale: f64| -> Vec<Line> {
             let mut v = Vec::new();
             for l in ls {
-                for _axis in 0..3 {
+                for axis in 0..3 {
                     v.push(Line {
-                        amp: l.amplitude * scale,
+                        amp: l.amplitude * scale * l.axes[axis],
+                        while_moving: l.while_moving,
                         f0: l.freq_hz,
                         wander: l.wander_hz,
                         phase: rng.random_range(0.0..std::f64::consts::TAU),
@@ -176,6 +273,8 @@ impl ImuCorruptor {
             accel,
             lines,
             hf: hf_filters,
+            noise_while_moving: hf.noise_while_moving,
+            moving_speed: hf.moving_speed,
         })
     }
 
@@ -189,7 +288,7 @@ impl ImuCorruptor {
         &self.accel
     }
 
-    fn hf_term(&mut self, which: usize, t: f64, rng: &mut ChaCha8Rng) -> Vector3<f64> {
+    fn hf_term(&mut self, which: usize, t: f64, gain: f64, rng: &mut ChaCha8Rng) -> Vector3<f64> {
         let mut v = Vector3::zeros();
         let n = self.lines[which].len() / 3;
         for li in 0..n {
@@ -201,26 +300,46 @@ impl ImuCorruptor {
                     + l.wander / (wp / std::f64::consts::TAU)
                         * (1.0 - (wp * t + l.wander_phase).cos())
                     + l.phase;
-                v[axis] += l.amp * phase.sin();
+                if l.while_moving {
+                    v[axis] += gain * l.amp * phase.sin();
+                } else {
+                    v[axis] += l.amp * phase.sin();
+                }
             }
         }
         if let Some((filters, scale)) = &mut self.hf {
             for axis in 0..3 {
                 let w: f64 = StandardNormal.sample(rng);
-                v[axis] += filters[which][axis].process(w) * scale[which];
+                // The filter runs at rest too, so its state is continuous.
+                let x = filters[which][axis].process(w) * scale[which];
+                v[axis] += if self.noise_while_moving { gain * x } else { x };
             }
         }
         v
     }
 
-    /// Corrupt one error-free sample (interval mean over `dt`).
+    /// Corrupt one error-free sample (interval mean over `dt`), with all
+    /// "while moving" content at full amplitude.
     pub fn corrupt(&mut self, s: &ImuSample, dt: f64, rng: &mut ChaCha8Rng) -> ImuSample {
+        self.corrupt_at_speed(s, dt, f64::INFINITY, rng)
+    }
+
+    /// Corrupt one error-free sample whose interval has truth speed `speed`
+    /// (m/s): "while moving" content is scaled by `min(speed / moving_speed, 1)`.
+    pub fn corrupt_at_speed(
+        &mut self,
+        s: &ImuSample,
+        dt: f64,
+        speed: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> ImuSample {
+        let gain = (speed / self.moving_speed).clamp(0.0, 1.0);
         let (wg, dg, wa, da) = (normal3(rng), normal3(rng), normal3(rng), normal3(rng));
         let mut gyro = self.gyro.apply(&s.gyro, dt, &wg, &dg);
         let mut accel = self.accel.apply(&s.accel, dt, &wa, &da);
         let t_mid = s.t - dt / 2.0;
-        gyro += self.hf_term(0, t_mid, rng);
-        accel += self.hf_term(1, t_mid, rng);
+        gyro += self.hf_term(0, t_mid, gain, rng);
+        accel += self.hf_term(1, t_mid, gain, rng);
         ImuSample {
             t: s.t,
             gyro,
