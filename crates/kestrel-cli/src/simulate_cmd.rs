@@ -1,4 +1,7 @@
 //! `kestrel simulate`: a seeded realisation of a scenario as files.
+//!
+//! `imu.csv` is written in the scenario's `imu_axes` (default `RFU`, the
+//! body frame); the output line names them, and `scenario.json` carries them.
 
 use std::path::PathBuf;
 
@@ -12,7 +15,8 @@ use crate::output::Outputs;
 /// Arguments of `kestrel simulate`.
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
-    /// Built-in scenario (paper-uav, paper-vehicle, static) or a scenario JSON file.
+    /// Built-in scenario (paper-uav, paper-vehicle, static, pedestrian, ugv,
+    /// slow-rover) or a scenario JSON file.
     #[arg(long)]
     pub scenario: String,
     /// Seed.
@@ -69,7 +73,10 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
         })
         .collect();
     let mut out = Outputs::default();
-    out.add(a.out.join("imu.csv"), format_imu(&data.imu));
+    out.add(
+        a.out.join("imu.csv"),
+        format_imu(&s.imu_in_file_axes(&data.imu)),
+    );
     out.add(a.out.join("gnss.csv"), format_gnss(&data.gnss));
     out.add(a.out.join("truth.csv"), format_truth(&truth));
     out.add(a.out.join("scenario.json"), s.to_json());
@@ -82,6 +89,16 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
             data.gnss.len(),
             a.seed,
             a.out.display()
+        );
+        let body = if s.imu_axes.is_body() {
+            "the body frame"
+        } else {
+            "not the body frame RFU: reading it needs this axes set-up"
+        };
+        println!(
+            "imu.csv axes: {} ({}; {body})",
+            s.imu_axes.as_str(),
+            s.imu_axes.describe()
         );
     }
     Ok(())
