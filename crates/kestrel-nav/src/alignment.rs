@@ -2,19 +2,113 @@
 //! statistics, static levelling with a gyro-bias estimate over a detected
 //! span, and levelling in motion from GNSS-velocity-compensated specific
 //! force.
+//!
+//! # Symbols
+//! - `f_k`, `w_k`: specific force (m/s^2) and angular rate (rad/s) of sample
+//!   `k`, body frame right-forward-up; `N` samples per detector window.
+//! - `f_bar`, `w_bar`: their means over the window (or the span).
+//! - `sigma_a`, `sigma_w`: [`StandstillConfig::accel_sigma`] and
+//!   [`StandstillConfig::gyro_sigma`]; `gamma`: [`StandstillConfig::threshold`].
+//! - `g`: gravity magnitude; `L`: latitude; `Omega`: the earth rate
+//!   ([`crate::earth::OMEGA_IE`]); `u^b = f_bar / |f_bar|`: the up direction
+//!   seen in the body at rest.
+//!
+//! # Standstill test
+//! The statistic of one window is, per axis,
+//!
+//! ```text
+//! T = (1 / 3) [ (1/N) sum_k |f_k - f_bar|^2 / sigma_a^2  +  |w_bar|^2 / sigma_w^2 ]
+//! ```
+//!
+//! and the window is static when `T < gamma`. This is the structure of the
+//! generalised likelihood-ratio ("SHOE") detector of Skog et al., "Zero-
+//! velocity detection: an algorithm evaluation", IEEE TBME 57(11), 2010,
+//! eq. 7, changed in two places so that it survives the vibration and the
+//! sensor errors of consumer units on real platforms:
+//! - the gyro enters through its *window mean*, not the per-sample rates:
+//!   engine or hand vibration (drive_0708 idles with about 2 deg/s near
+//!   31 Hz) is zero-mean and averages out over a window of many periods,
+//!   while any real rotation of the platform (turning, tilting) survives the
+//!   mean. `sigma_w` is therefore the window-mean rate tolerated at rest: the
+//!   uncalibrated gyro bias plus the vibration residual (a sinusoid of
+//!   amplitude `A` and frequency `F` leaves at most `A / (pi F T)` in a window
+//!   of length `T`);
+//! - the accelerometer enters through its deviation from its *own* window
+//!   mean rather than from `g u^b`: an accelerometer bias or scale error of
+//!   the order of 0.1 m/s^2 (typical for consumer MEMS) changes `|f_bar|` but
+//!   is not motion, and must not be confused with it. `sigma_a` is the
+//!   per-axis standard deviation at rest, vibration included.
+//!
+//! A batch of samples is static over the union of its static windows
+//! ([`static_spans`]).
+//!
+//! Limits (of any IMU-only test): motion at constant specific force and
+//! constant attitude (a smooth straight cruise on a perfect road) is
+//! indistinguishable from rest; real roads and gaits add vibration and
+//! rotation that the test sees, but a caller that has GNSS speed should
+//! confirm a span with it.
+//!
+//! # Static levelling (Groves 2013, §14.2.1; Titterton & Weston §10.2)
+//! At rest `f^b = C_n^b [0, 0, g] = g [-cos p sin r, sin p, cos p cos r]`
+//! with the crate's convention `C_b^n = R_z(-yaw) R_x(pitch) R_y(roll)`, so
+//! `roll = atan2(-f_x, f_z)` and `pitch = atan2(f_y, sqrt(f_x^2 + f_z^2))` from
+//! the mean specific force. The gyro bias is the mean rate minus the earth
+//! rate seen by the body, `b_w = w_bar - C_n^b omega_ie^n` with
+//! `omega_ie^n = Omega [0, cos L, sin L]`. Without a heading only the vertical
+//! part `Omega sin L u^b` (heading independent) can be removed; the
+//! horizontal part `Omega cos L` (15.04 deg/h at the equator) then remains in
+//! the bias estimate, in the horizontal plane of the body: that is the bound
+//! [`StaticLevel::gyro_bias_bound`] reports.
+//!
+//! # Levelling in motion (Groves 2013, §14.2.1 and §16.3)
+//! Moving, `f^n = a^n - g^n` (Coriolis and transport terms are below
+//! 1e-3 m/s^2 at road speeds), so the mean specific force points along the
+//! local up only when the platform's acceleration `a^n` is small. GNSS
+//! measures `a^n`, but rotating its horizontal part into the body frame needs
+//! the heading, which is not known at this stage. The compensation is done by
+//! selection instead: over every window of the requested length the GNSS
+//! velocity differences give the mean horizontal acceleration magnitude
+//! `a_h`; the window with the smallest `a_h` is used, and since
+//! `|mean_t C_n^b(t) a_h^n(t)| <= mean_t |a_h^n(t)|` whatever the heading and
+//! its changes, `atan(a_h / g)` bounds the tilt error from the residual
+//! acceleration (the vertical acceleration only scales `|f|`, it does not
+//! tilt it).
 
-/// Parameters of the standstill detector.
+use std::collections::VecDeque;
+
+use nalgebra::Vector3;
+
+use crate::attitude::dcm_from_euler;
+use crate::earth::{OMEGA_IE, earth_rate_n, enu_difference, gravity};
+use crate::error::NavError;
+use crate::imu::ImuSample;
+use crate::integrator::GnssFix;
+
+/// Parameters of the standstill detector (see the module documentation for
+/// the statistic).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StandstillConfig {
     /// Length of the sliding window the statistics are taken over (s).
+    /// Default 0.5 s: many periods of engine or hand vibration (above a few
+    /// Hz), short enough to place a start or stop to within half a second.
     pub window_s: f64,
-    /// Gyro noise standard deviation per sample the test assumes (rad/s).
+    /// Window-mean angular rate tolerated at rest, per axis (rad/s): the
+    /// uncalibrated gyro bias plus the vibration left in the window mean.
+    /// Default 1 deg/s, above the turn-on bias of consumer MEMS gyros
+    /// (hundreds of deg/h) and below the slowest deliberate turns of a car
+    /// or a walker (several deg/s).
     pub gyro_sigma: f64,
-    /// Accelerometer noise standard deviation per sample the test assumes
-    /// (m/s^2).
+    /// Standard deviation of the specific force about its window mean at
+    /// rest, per axis (m/s^2), vibration included. Default 0.1 m/s^2: a
+    /// consumer MEMS accelerometer on an idling car (drive_0708: 0.085 m/s^2)
+    /// or in a standing person's hand; a quieter unit only lowers the
+    /// statistic at rest.
     pub accel_sigma: f64,
-    /// Detection threshold of the test statistic (a window is static when
-    /// the statistic is below it).
+    /// Detection threshold of the statistic `T` (a window is static when
+    /// `T < threshold`). Default 4: `T` is about 1 at rest with the noise
+    /// levels above, while driving (0.3-1 m/s^2 of road and manoeuvre
+    /// acceleration) and walking (0.5-1 m/s^2 of step acceleration) give
+    /// `T` of 10 to 100.
     pub threshold: f64,
 }
 
@@ -22,9 +116,426 @@ impl Default for StandstillConfig {
     fn default() -> Self {
         Self {
             window_s: 0.5,
-            gyro_sigma: 0.01,
-            accel_sigma: 0.05,
-            threshold: 3.0,
+            gyro_sigma: 1f64.to_radians(),
+            accel_sigma: 0.1,
+            threshold: 4.0,
         }
     }
+}
+
+impl StandstillConfig {
+    /// Check that every parameter is finite and positive.
+    pub fn validate(&self) -> Result<(), NavError> {
+        let check = |name: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(NavError::Config {
+                    name,
+                    message: format!("{v}: expected a finite value > 0"),
+                })
+            }
+        };
+        check("standstill window_s", self.window_s)?;
+        check("standstill gyro_sigma", self.gyro_sigma)?;
+        check("standstill accel_sigma", self.accel_sigma)?;
+        check("standstill threshold", self.threshold)
+    }
+
+    /// Window length in samples at the given rate (at least 2).
+    fn window_len(&self, rate_hz: f64) -> usize {
+        let n = (self.window_s * rate_hz).round();
+        if n.is_finite() && n >= 2.0 {
+            n as usize
+        } else {
+            2
+        }
+    }
+}
+
+/// The detector statistic `T` of one window (see the module documentation).
+fn window_statistic<'a>(
+    cfg: &StandstillConfig,
+    samples: impl Iterator<Item = &'a ImuSample> + Clone,
+) -> f64 {
+    let (mut n, mut f_sum, mut w_sum) = (0usize, Vector3::zeros(), Vector3::zeros());
+    for s in samples.clone() {
+        n += 1;
+        f_sum += s.accel;
+        w_sum += s.gyro;
+    }
+    if n == 0 {
+        return f64::NAN;
+    }
+    let inv = 1.0 / n as f64;
+    let f_bar = f_sum * inv;
+    let w_bar = w_sum * inv;
+    let dev: f64 = samples
+        .map(|s| (s.accel - f_bar).norm_squared())
+        .sum::<f64>()
+        * inv;
+    (dev / (cfg.accel_sigma * cfg.accel_sigma)
+        + w_bar.norm_squared() / (cfg.gyro_sigma * cfg.gyro_sigma))
+        / 3.0
+}
+
+/// Streaming standstill detector over a sliding window of a fixed number of
+/// samples (`window_s` times the nominal rate; with irregular sample steps
+/// the window covers `window_s` on average).
+#[derive(Debug, Clone)]
+pub struct StandstillDetector {
+    cfg: StandstillConfig,
+    n: usize,
+    buf: VecDeque<ImuSample>,
+    last: Option<f64>,
+}
+
+impl StandstillDetector {
+    /// A detector for samples arriving at about `nominal_rate_hz`.
+    pub fn new(cfg: StandstillConfig, nominal_rate_hz: f64) -> Result<Self, NavError> {
+        cfg.validate()?;
+        if !(nominal_rate_hz.is_finite() && nominal_rate_hz > 0.0) {
+            return Err(NavError::Config {
+                name: "nominal_rate_hz",
+                message: format!("{nominal_rate_hz}: expected a finite rate > 0"),
+            });
+        }
+        let n = cfg.window_len(nominal_rate_hz);
+        Ok(Self {
+            cfg,
+            n,
+            buf: VecDeque::with_capacity(n + 1),
+            last: None,
+        })
+    }
+
+    /// Window length in samples.
+    pub fn window_len(&self) -> usize {
+        self.n
+    }
+
+    /// Add a sample; returns whether the window ending at it is static, or
+    /// `None` until the window is full. Non-finite samples give "not static".
+    pub fn push(&mut self, s: &ImuSample) -> Option<bool> {
+        if self.buf.len() == self.n {
+            self.buf.pop_front();
+        }
+        self.buf.push_back(*s);
+        if self.buf.len() < self.n {
+            self.last = None;
+            return None;
+        }
+        let t = window_statistic(&self.cfg, self.buf.iter());
+        self.last = Some(t);
+        Some(t < self.cfg.threshold)
+    }
+
+    /// The statistic `T` of the last full window, if any.
+    pub fn last_statistic(&self) -> Option<f64> {
+        self.last
+    }
+
+    /// Forget all samples.
+    pub fn reset(&mut self) {
+        self.buf.clear();
+        self.last = None;
+    }
+}
+
+/// A run of consecutive samples found static.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StaticSpan {
+    /// Index of the first static sample.
+    pub start: usize,
+    /// One past the index of the last static sample (exclusive).
+    pub end: usize,
+    /// Time of the first static sample (s).
+    pub t_start: f64,
+    /// Time of the last static sample (s).
+    pub t_end: f64,
+}
+
+impl StaticSpan {
+    /// Length in seconds (`t_end - t_start`).
+    pub fn duration(&self) -> f64 {
+        self.t_end - self.t_start
+    }
+}
+
+/// The static spans of a recording: the union of the detector's static
+/// windows (a sample is static when some static window contains it), as
+/// maximal runs of samples. The window length follows from the mean sample
+/// rate of `imu`. Fewer than two samples, non-increasing times or an invalid
+/// configuration (see [`StandstillConfig::validate`]) give no spans.
+pub fn static_spans(imu: &[ImuSample], cfg: &StandstillConfig) -> Vec<StaticSpan> {
+    let mut spans = Vec::new();
+    if imu.len() < 2 {
+        return spans;
+    }
+    let (Some(first), Some(last)) = (imu.first(), imu.last()) else {
+        return spans;
+    };
+    let rate = (imu.len() - 1) as f64 / (last.t - first.t);
+    let Ok(mut det) = StandstillDetector::new(*cfg, rate) else {
+        return spans;
+    };
+    let n = det.window_len();
+    // `open`: the span being built as [start, end).
+    let mut open: Option<(usize, usize)> = None;
+    for (i, s) in imu.iter().enumerate() {
+        if det.push(s) != Some(true) {
+            continue;
+        }
+        let w0 = i + 1 - n;
+        match open {
+            Some((a, b)) if w0 <= b => open = Some((a, i + 1)),
+            Some((a, b)) => {
+                spans.push(span(imu, a, b));
+                open = Some((w0, i + 1));
+            }
+            None => open = Some((w0, i + 1)),
+        }
+    }
+    if let Some((a, b)) = open {
+        spans.push(span(imu, a, b));
+    }
+    spans
+}
+
+fn span(imu: &[ImuSample], start: usize, end: usize) -> StaticSpan {
+    StaticSpan {
+        start,
+        end,
+        t_start: imu[start].t,
+        t_end: imu[end - 1].t,
+    }
+}
+
+/// Result of static levelling over a span of samples at rest.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StaticLevel {
+    /// Roll (rad), crate convention.
+    pub roll: f64,
+    /// Pitch (rad), crate convention.
+    pub pitch: f64,
+    /// Gyro bias estimate (rad/s, body): mean rate minus the earth rate seen
+    /// by the body (all of it with a heading, its vertical part without).
+    pub gyro_bias: Vector3<f64>,
+    /// Bound on the gyro-bias error from the part of the earth rate that
+    /// could not be removed (rad/s): `Omega cos L` without a heading, 0 with
+    /// one. Sensor noise and bias drift over the span come on top.
+    pub gyro_bias_bound: f64,
+    /// Norm of the mean specific force (m/s^2); compare with
+    /// [`crate::earth::gravity`] for an accelerometer scale/bias check.
+    pub accel_norm: f64,
+    /// Standard deviation of the angular rate per axis (rad/s).
+    pub gyro_std: Vector3<f64>,
+    /// Standard deviation of the specific force per axis (m/s^2).
+    pub accel_std: Vector3<f64>,
+    /// Time from the first to the last sample (s).
+    pub duration: f64,
+    /// Samples used.
+    pub samples: usize,
+}
+
+/// Level from samples at rest (see the module documentation): roll and pitch
+/// from the mean specific force, the gyro bias from the mean rate. `lat` is
+/// the latitude (rad); `heading` (clockwise from north, rad) if known.
+pub fn static_level(
+    samples: &[ImuSample],
+    lat: f64,
+    heading: Option<f64>,
+) -> Result<StaticLevel, NavError> {
+    if samples.len() < 2 {
+        return Err(NavError::Data(format!(
+            "static levelling needs at least 2 IMU samples, got {}",
+            samples.len()
+        )));
+    }
+    if !lat.is_finite() {
+        return Err(NavError::Config {
+            name: "latitude",
+            message: format!("{lat}: expected a finite value (rad)"),
+        });
+    }
+    if let Some(h) = heading.filter(|h| !h.is_finite()) {
+        return Err(NavError::Config {
+            name: "heading",
+            message: format!("{h}: expected a finite value (rad)"),
+        });
+    }
+    let (mut f, mut w) = (Vector3::zeros(), Vector3::zeros());
+    for (i, s) in samples.iter().enumerate() {
+        let finite = s.t.is_finite()
+            && s.gyro.iter().all(|x| x.is_finite())
+            && s.accel.iter().all(|x| x.is_finite());
+        if !finite {
+            return Err(NavError::Data(format!(
+                "static levelling: non-finite IMU sample {i} (t = {})",
+                s.t
+            )));
+        }
+        f += s.accel;
+        w += s.gyro;
+    }
+    let n = samples.len() as f64;
+    f /= n;
+    w /= n;
+    let accel_norm = f.norm();
+    if !(accel_norm > 0.1 * gravity(lat, 0.0)) {
+        return Err(NavError::Data(format!(
+            "static levelling: mean specific force {accel_norm:.3} m/s^2 is far below gravity (not at rest, or wrong units)"
+        )));
+    }
+    let pitch = f[1].atan2((f[0] * f[0] + f[2] * f[2]).sqrt());
+    let roll = (-f[0]).atan2(f[2]);
+    let (gyro_bias, gyro_bias_bound) = match heading {
+        Some(yaw) => {
+            let c = dcm_from_euler(roll, pitch, yaw);
+            (w - c.transpose() * earth_rate_n(lat), 0.0)
+        }
+        None => {
+            let up_b = f / accel_norm;
+            (
+                w - up_b * (OMEGA_IE * lat.sin()),
+                OMEGA_IE * lat.cos().abs(),
+            )
+        }
+    };
+    let (mut vg, mut va) = (Vector3::zeros(), Vector3::zeros());
+    for s in samples {
+        vg += (s.gyro - w).component_mul(&(s.gyro - w));
+        va += (s.accel - f).component_mul(&(s.accel - f));
+    }
+    let dof = n - 1.0;
+    let first_t = samples[0].t;
+    let last_t = samples[samples.len() - 1].t;
+    Ok(StaticLevel {
+        roll,
+        pitch,
+        gyro_bias,
+        gyro_bias_bound,
+        accel_norm,
+        gyro_std: (vg / dof).map(f64::sqrt),
+        accel_std: (va / dof).map(f64::sqrt),
+        duration: last_t - first_t,
+        samples: samples.len(),
+    })
+}
+
+/// Result of levelling in motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionLevel {
+    /// Roll (rad), crate convention: the mean over the window.
+    pub roll: f64,
+    /// Pitch (rad), crate convention: the mean over the window.
+    pub pitch: f64,
+    /// Start of the window (s; a GNSS epoch).
+    pub t_start: f64,
+    /// End of the window (s; a GNSS epoch).
+    pub t_end: f64,
+    /// Mean horizontal acceleration magnitude over the window from GNSS
+    /// (m/s^2): the acceleration left in the mean specific force.
+    pub residual_accel: f64,
+    /// Tilt error bound from the residual acceleration, `atan(a_h / g)` (rad).
+    pub tilt_bound: f64,
+    /// Mean horizontal speed over the window (m/s).
+    pub mean_speed: f64,
+    /// IMU samples averaged.
+    pub samples: usize,
+}
+
+/// ENU velocity of every fix: the receiver's when present, else central
+/// position differences. `None` where it cannot be formed (the first and
+/// last fix without a receiver velocity).
+fn fix_velocities(gnss: &[GnssFix]) -> Vec<Option<Vector3<f64>>> {
+    let pos = |f: &GnssFix| (f.lat, f.lon, f.h);
+    (0..gnss.len())
+        .map(|k| {
+            if let Some(v) = gnss[k].vel {
+                return Some(v);
+            }
+            // Central differences only: a one-sided difference is the
+            // velocity half an interval away, biased by a dt / 2.
+            let (a, b) = (k.checked_sub(1)?, k + 1);
+            let fb = gnss.get(b)?;
+            let dt = fb.t - gnss[a].t;
+            (dt > 0.0).then(|| enu_difference(pos(fb), pos(&gnss[a])) / dt)
+        })
+        .collect()
+}
+
+/// Level a platform that may be moving (see the module documentation): over
+/// every window of `window_s` seconds between GNSS epochs (with IMU samples
+/// and no GNSS gap longer than half the window), the mean horizontal GNSS
+/// acceleration is formed; the window where it is smallest gives roll and
+/// pitch from the mean specific force. The whole overlap of `imu` and `gnss`
+/// is searched: slice them to restrict the search. `None` when no window
+/// qualifies (too little data, `window_s` not positive, non-finite data).
+pub fn level_in_motion(imu: &[ImuSample], gnss: &[GnssFix], window_s: f64) -> Option<MotionLevel> {
+    if !(window_s.is_finite() && window_s > 0.0) || gnss.len() < 2 || imu.len() < 2 {
+        return None;
+    }
+    let vel = fix_velocities(gnss);
+    // Horizontal acceleration and speed of each interval [k, k+1].
+    let seg: Vec<Option<(f64, f64, f64)>> = (0..gnss.len() - 1)
+        .map(|k| {
+            let dt = gnss[k + 1].t - gnss[k].t;
+            let (v0, v1) = (vel[k]?, vel[k + 1]?);
+            if !(dt > 0.0 && dt <= 0.5 * window_s) {
+                return None;
+            }
+            let a = (v1 - v0) / dt;
+            let ah = a[0].hypot(a[1]);
+            let sp = 0.5 * (v0[0].hypot(v0[1]) + v1[0].hypot(v1[1]));
+            (ah.is_finite() && sp.is_finite()).then_some((dt, ah, sp))
+        })
+        .collect();
+    let g = gravity(gnss[0].lat, gnss[0].h);
+    let mut best: Option<(f64, usize, usize, f64, usize, usize)> = None;
+    for k in 0..gnss.len() - 1 {
+        let (mut tsum, mut asum, mut ssum) = (0.0, 0.0, 0.0);
+        let mut end = None;
+        for j in k..gnss.len() - 1 {
+            let Some((dt, ah, sp)) = seg[j] else { break };
+            tsum += dt;
+            asum += ah * dt;
+            ssum += sp * dt;
+            if tsum >= window_s {
+                end = Some(j + 1);
+                break;
+            }
+        }
+        let Some(j) = end else { continue };
+        let (t0, t1) = (gnss[k].t, gnss[j].t);
+        let i0 = imu.partition_point(|s| s.t <= t0);
+        let i1 = imu.partition_point(|s| s.t <= t1);
+        if i1 < i0 + 2 {
+            continue;
+        }
+        let a_mean = asum / tsum;
+        if best.as_ref().is_none_or(|b| a_mean < b.0) {
+            best = Some((a_mean, k, j, ssum / tsum, i0, i1));
+        }
+    }
+    let (a_mean, k, j, speed, i0, i1) = best?;
+    let (t0, t1) = (gnss[k].t, gnss[j].t);
+    let mut f = Vector3::zeros();
+    for s in &imu[i0..i1] {
+        f += s.accel;
+    }
+    f /= (i1 - i0) as f64;
+    if !f.iter().all(|x| x.is_finite()) || f.norm() < 0.1 * g {
+        return None;
+    }
+    Some(MotionLevel {
+        roll: (-f[0]).atan2(f[2]),
+        pitch: f[1].atan2((f[0] * f[0] + f[2] * f[2]).sqrt()),
+        t_start: t0,
+        t_end: t1,
+        residual_accel: a_mean,
+        tilt_bound: (a_mean / g).atan(),
+        mean_speed: speed,
+        samples: i1 - i0,
+    })
 }
