@@ -23,7 +23,7 @@
 //! and the window is static when `T < gamma`. This is the structure of the
 //! generalised likelihood-ratio ("SHOE") detector of Skog et al., "Zero-
 //! velocity detection: an algorithm evaluation", IEEE TBME 57(11), 2010,
-//! eq. 7, changed in two places so that it survives the vibration and the
+//! SHOE detector), changed in two places so that it survives the vibration and the
 //! sensor errors of consumer units on real platforms:
 //! - the gyro enters through its *window mean*, not the per-sample rates:
 //!   engine or hand vibration (drive_0708 idles with about 2 deg/s near
@@ -48,7 +48,7 @@
 //! rotation that the test sees, but a caller that has GNSS speed should
 //! confirm a span with it.
 //!
-//! # Static levelling (Groves 2013, §14.2.1; Titterton & Weston §10.2)
+//! # Static levelling (Groves 2013, §5.6.2; Titterton & Weston 2004, ch. 10)
 //! At rest `f^b = C_n^b [0, 0, g] = g [-cos p sin r, sin p, cos p cos r]`
 //! with the crate's convention `C_b^n = R_z(-yaw) R_x(pitch) R_y(roll)`, so
 //! `roll = atan2(-f_x, f_z)` and `pitch = atan2(f_y, sqrt(f_x^2 + f_z^2))` from
@@ -60,7 +60,7 @@
 //! the bias estimate, in the horizontal plane of the body: that is the bound
 //! [`StaticLevel::gyro_bias_bound`] reports.
 //!
-//! # Levelling in motion (Groves 2013, §14.2.1 and §16.3)
+//! # Levelling in motion (Groves 2013, §5.6.2)
 //! Moving, `f^n = a^n - g^n` (Coriolis and transport terms are below
 //! 1e-3 m/s^2 at road speeds), so the mean specific force points along the
 //! local up only when the platform's acceleration `a^n` is small. GNSS
@@ -105,10 +105,12 @@ pub struct StandstillConfig {
     /// statistic at rest.
     pub accel_sigma: f64,
     /// Detection threshold of the statistic `T` (a window is static when
-    /// `T < threshold`). Default 4: `T` is about 1 at rest with the noise
-    /// levels above, while driving (0.3-1 m/s^2 of road and manoeuvre
-    /// acceleration) and walking (0.5-1 m/s^2 of step acceleration) give
-    /// `T` of 10 to 100.
+    /// `T < threshold`). Default 4. Measured with the defaults: at rest `T`
+    /// is 0.3 (median) to 0.8 (90th percentile) on the idling car of
+    /// drive_0708 and up to 3.5 (90th percentile) for the hand-held unit of
+    /// walk_0827 standing; moving, the drive gives a median of 21 (1 % of
+    /// the windows below 3, smooth cruising) and the walk never goes below
+    /// 25.
     pub threshold: f64,
 }
 

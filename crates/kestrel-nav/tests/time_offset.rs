@@ -32,7 +32,6 @@ use rand_distr::{Distribution, Normal};
 
 const LAT0: f64 = 0.7;
 const LON0: f64 = 0.2;
-const SPEED: f64 = 5.0;
 
 fn heading(t: f64) -> f64 {
     0.8 * (2.0 * PI * 0.05 * t).sin()
@@ -43,9 +42,20 @@ fn heading(t: f64) -> f64 {
 
 /// IMU stamped `lag` late, and GNSS, over `[0, duration]` of GNSS time.
 fn synthetic(lag: f64, duration: f64, seed: u64) -> (Vec<ImuSample>, Vec<GnssFix>) {
+    synthetic_at(lag, duration, 5.0, 0.005, seed)
+}
+
+/// As [`synthetic`] at `speed` (m/s) with position noise `pos_sigma` (m).
+fn synthetic_at(
+    lag: f64,
+    duration: f64,
+    speed: f64,
+    pos_sigma: f64,
+    seed: u64,
+) -> (Vec<ImuSample>, Vec<GnssFix>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let gyro_noise = Normal::new(0.0, 0.005).expect("sigma");
-    let pos_noise = Normal::new(0.0, 0.005).expect("sigma");
+    let pos_noise = Normal::new(0.0, pos_sigma).expect("sigma");
     let c = dcm_from_euler(10f64.to_radians(), -5f64.to_radians(), 0.0);
     let up_b = c.transpose() * Vector3::z();
     let g = gravity(LAT0, 0.0);
@@ -86,8 +96,8 @@ fn synthetic(lag: f64, duration: f64, seed: u64) -> (Vec<ImuSample>, Vec<GnssFix
         }
         // Midpoint rule for the position integral.
         let psi = heading(t + 0.5 * h);
-        e += SPEED * psi.sin() * h;
-        n += SPEED * psi.cos() * h;
+        e += speed * psi.sin() * h;
+        n += speed * psi.cos() * h;
         t += h;
     }
     (imu, gnss)
@@ -108,6 +118,27 @@ fn synthetic_known_lags_within_10_ms() {
             est.lag_s
         );
         assert!(est.correlation > 0.9);
+    }
+}
+
+#[test]
+fn synthetic_walking_speed() {
+    // 1.3 m/s with 1 cm position noise (RTK fixed): the course over a 0.5 s
+    // chord (0.65 m) is good to about 1.5 deg, and the default min_speed of
+    // 1 m/s keeps every epoch; +-10 ms as for the car.
+    for (i, &lag) in [-0.4, 0.5].iter().enumerate() {
+        let (imu, gnss) = synthetic_at(lag, 60.0, 1.3, 0.01, 20 + i as u64);
+        let est = estimate_imu_lag(&imu, &gnss, &TimeOffsetConfig::default()).expect("estimates");
+        println!(
+            "walking-speed lag {lag:+.3}: found {:+.4} s, correlation {:.4}, {} epochs",
+            est.lag_s, est.correlation, est.epochs_used
+        );
+        assert!(
+            (est.lag_s - lag).abs() < 0.01,
+            "lag {lag}: found {}",
+            est.lag_s
+        );
+        assert!(est.epochs_used > 200);
     }
 }
 
