@@ -72,7 +72,13 @@
 //! `|mean_t C_n^b(t) a_h^n(t)| <= mean_t |a_h^n(t)|` whatever the heading and
 //! its changes, `atan(a_h / g)` bounds the tilt error from the residual
 //! acceleration (the vertical acceleration only scales `|f|`, it does not
-//! tilt it).
+//! tilt it). The bound holds for the acceleration GNSS resolves (epoch
+//! differences of velocity); faster components (vibration, steps) are
+//! averaged out of the mean specific force as long as the attitude varies
+//! little over their period. A rotation alone does not tilt the mean (the
+//! up direction in the body does not change when the platform turns about
+//! the vertical), and the centripetal acceleration of a turn is in `a_h`, so
+//! the least-acceleration window is also the one least disturbed by turns.
 
 use std::collections::VecDeque;
 

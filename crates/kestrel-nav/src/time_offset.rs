@@ -155,6 +155,15 @@ impl TimeOffsetConfig {
                 message: format!("{}: expected a finite value <= 1", self.min_correlation),
             });
         }
+        if self.max_lag_s / self.step_s > 1e5 {
+            return Err(NavError::Config {
+                name: "time offset step_s",
+                message: format!(
+                    "{} s gives more than 2e5 trial lags over +-{} s",
+                    self.step_s, self.max_lag_s
+                ),
+            });
+        }
         if self.min_epochs < 3 {
             return Err(NavError::Config {
                 name: "time offset min_epochs",
@@ -249,6 +258,16 @@ pub fn estimate_imu_lag(
             return Err(NavError::Data(format!(
                 "time offset: IMU sample {i} (t = {}) is non-finite or not after its predecessor",
                 s.t
+            )));
+        }
+    }
+    for (j, w) in gnss.windows(2).enumerate() {
+        if !(w[1].t > w[0].t) {
+            return Err(NavError::Data(format!(
+                "time offset: GNSS time does not increase at epoch {} (t = {} after {})",
+                j + 1,
+                w[1].t,
+                w[0].t
             )));
         }
     }

@@ -187,6 +187,10 @@ fn bad_config_is_an_error() {
             ..Default::default()
         },
         TimeOffsetConfig {
+            max_lag_s: 1e9,
+            ..Default::default()
+        },
+        TimeOffsetConfig {
             min_speed: f64::NAN,
             ..Default::default()
         },
@@ -196,6 +200,10 @@ fn bad_config_is_an_error() {
             Err(kestrel_nav::NavError::Config { .. })
         ));
     }
+    let mut swapped = gnss.clone();
+    swapped.swap(10, 11);
+    let err = estimate_imu_lag(&imu, &swapped, &TimeOffsetConfig::default()).expect_err("order");
+    assert!(err.to_string().contains("epoch 11"), "{err}");
 }
 
 fn fixed_epochs(pos: &Path) -> Vec<GnssFix> {
