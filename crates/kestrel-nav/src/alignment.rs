@@ -298,25 +298,86 @@ pub fn static_spans(imu: &[ImuSample], cfg: &StandstillConfig) -> Vec<StaticSpan
         match open {
             Some((a, b)) if w0 <= b => open = Some((a, i + 1)),
             Some((a, b)) => {
-                spans.push(span(imu, a, b));
+                spans.push(span_of(imu, a, b));
                 open = Some((w0, i + 1));
             }
             None => open = Some((w0, i + 1)),
         }
     }
     if let Some((a, b)) = open {
-        spans.push(span(imu, a, b));
+        spans.push(span_of(imu, a, b));
     }
     spans
 }
 
-fn span(imu: &[ImuSample], start: usize, end: usize) -> StaticSpan {
+fn span_of(imu: &[ImuSample], start: usize, end: usize) -> StaticSpan {
     StaticSpan {
         start,
         end,
         t_start: imu[start].t,
         t_end: imu[end - 1].t,
     }
+}
+
+/// The longest part of a detected static span that GNSS confirms: the span
+/// is cut at every GNSS epoch inside it whose horizontal speed exceeds
+/// `max_speed` (m/s; the receiver's velocity, else central position
+/// differences), back to the neighbouring still epochs, and the longest
+/// piece is returned. An IMU-only detector cannot see a smooth, gentle start
+/// (drive_0708 creeps off at a few 0.1 m/s^2 about 2 s before its detected
+/// span ends, which tilts the levelling by 0.18 deg); GNSS can. Suggested
+/// `max_speed`: a few times the velocity noise, e.g. 0.2 m/s for RTK and
+/// good code receivers. Only epochs inside the span count: a span without
+/// any is returned whole (nothing contradicts it; check for that if GNSS
+/// confirmation is required). `None` when nothing of the span is left
+/// (fewer than 2 samples) or `span` does not index `imu`.
+pub fn confirm_span_with_gnss(
+    imu: &[ImuSample],
+    span: &StaticSpan,
+    gnss: &[GnssFix],
+    max_speed: f64,
+) -> Option<StaticSpan> {
+    if span.end > imu.len() || span.start + 2 > span.end || !(max_speed >= 0.0) {
+        return None;
+    }
+    let vel = fix_velocities(gnss);
+    // Piece boundaries in time: [lo, hi] free of moving epochs.
+    let (mut lo, mut best): (f64, Option<(f64, f64)>) = (span.t_start, None);
+    let consider = |a: f64, b: f64, best: &mut Option<(f64, f64)>| {
+        if b > a && best.is_none_or(|(x, y)| b - a > y - x) {
+            *best = Some((a, b));
+        }
+    };
+    let mut last_still = span.t_start;
+    let mut cut = false;
+    for (f, v) in gnss.iter().zip(&vel) {
+        if f.t < span.t_start || f.t > span.t_end {
+            continue;
+        }
+        // An epoch without a velocity (first or last, no receiver velocity)
+        // is no evidence either way.
+        let Some(v) = v else { continue };
+        let moving = !(v[0].hypot(v[1]) <= max_speed);
+        if moving {
+            if !cut {
+                consider(lo, last_still, &mut best);
+            }
+            cut = true;
+        } else {
+            if cut {
+                lo = f.t;
+                cut = false;
+            }
+            last_still = f.t;
+        }
+    }
+    if !cut {
+        consider(lo, span.t_end, &mut best);
+    }
+    let (a, b) = best?;
+    let start = span.start + imu[span.start..span.end].partition_point(|s| s.t < a);
+    let end = span.start + imu[span.start..span.end].partition_point(|s| s.t <= b);
+    (end >= start + 2).then(|| span_of(imu, start, end))
 }
 
 /// Result of static levelling over a span of samples at rest.

@@ -13,8 +13,9 @@
 //!   with a heading and within `Omega cos L` without one;
 //! - drive_0708: the static span covers at least 80 % of the first 25 s
 //!   (the car idles for about 34 s, with someone moving in it around
-//!   19-23 s), and its levelling agrees with the 30 s mean levelling of the
-//!   integrator to 0.2 deg (same data, same formula, nearly the same span);
+//!   19-23 s); trimmed by GNSS speed, its levelling agrees with the 30 s
+//!   mean levelling of the integrator to 0.2 deg (same data, same formula,
+//!   nearly the same span; measured: 0.02 deg);
 //! - walk_0827: static over at least 80 % of the first 9 s of IMU data
 //!   (the walker starts at about 9.5 s of IMU time, 10.7 s of GNSS time
 //!   after the first fix at -1.2 s), and nothing static while the GNSS speed
@@ -24,7 +25,8 @@ use std::f64::consts::PI;
 use std::path::PathBuf;
 
 use kestrel_nav::alignment::{
-    StandstillConfig, StandstillDetector, level_in_motion, static_level, static_spans,
+    StandstillConfig, StandstillDetector, confirm_span_with_gnss, level_in_motion, static_level,
+    static_spans,
 };
 use kestrel_nav::attitude::dcm_from_euler;
 use kestrel_nav::earth::{OMEGA_IE, earth_rate_n, gravity, radii};
@@ -118,6 +120,45 @@ fn streaming_detector_matches_batch_and_rejects_bad_input() {
     assert!(StandstillDetector::new(bad, 100.0).is_err());
     assert!(static_spans(&imu, &bad).is_empty());
     assert!(static_spans(&imu[..1], &StandstillConfig::default()).is_empty());
+}
+
+#[test]
+fn gnss_cuts_a_span_at_moving_epochs() {
+    let imu = rest_and_motion(30.0, 30.0, false, 4);
+    let spans = static_spans(&imu, &StandstillConfig::default());
+    assert_eq!(spans.len(), 1);
+    // 1 Hz fixes with receiver velocity; moving at 8 s and 9 s (a push the
+    // IMU did not see): the longest still piece is 10-30 s.
+    let gnss: Vec<GnssFix> = (0..=30)
+        .map(|k| GnssFix {
+            t: k as f64,
+            lat: LAT,
+            lon: 0.0,
+            h: 0.0,
+            sigma: Vector3::repeat(0.01),
+            vel: Some(if k == 8 || k == 9 {
+                Vector3::new(0.5, 0.0, 0.0)
+            } else {
+                Vector3::zeros()
+            }),
+            sigma_vel: Vector3::repeat(0.01),
+        })
+        .collect();
+    let c = confirm_span_with_gnss(&imu, &spans[0], &gnss, 0.2).expect("piece");
+    assert!(
+        (c.t_start - 10.0).abs() < 1e-9 && c.t_end == spans[0].t_end,
+        "{c:?}"
+    );
+    assert_eq!(c.end, spans[0].end);
+    // All moving: nothing left.
+    let moving: Vec<GnssFix> = gnss
+        .iter()
+        .map(|f| GnssFix {
+            vel: Some(Vector3::new(1.0, 0.0, 0.0)),
+            ..*f
+        })
+        .collect();
+    assert!(confirm_span_with_gnss(&imu, &spans[0], &moving, 0.2).is_none());
 }
 
 fn exact_static(roll: f64, pitch: f64, yaw: f64, bias: Vector3<f64>) -> Vec<ImuSample> {
@@ -293,7 +334,22 @@ fn drive_0708_idle_is_static_and_levels_like_the_30_s_alignment() {
         (-f[0]).atan2(f[2]),
         f[1].atan2((f[0] * f[0] + f[2] * f[2]).sqrt()),
     );
-    let lv = static_level(&imu[first.start..first.end], gnss[0].lat, None).expect("levels");
+    // The detected span runs about 2 s into the gentle start (GNSS speed
+    // up to 0.9 m/s inside it): GNSS trims it.
+    let conf = confirm_span_with_gnss(&imu, &first, &gnss, 0.2).expect("confirmed");
+    println!(
+        "drive_0708 GNSS-confirmed span {:.2}-{:.2} s",
+        conf.t_start - t0,
+        conf.t_end - t0
+    );
+    assert!(conf.start == first.start && conf.t_end < first.t_end && conf.t_end - t0 > 30.0);
+    let raw = static_level(&imu[first.start..first.end], gnss[0].lat, None).expect("levels");
+    println!(
+        "drive_0708 level over the detected span: roll {:.3} deg, pitch {:.3} deg",
+        raw.roll.to_degrees(),
+        raw.pitch.to_degrees()
+    );
+    let lv = static_level(&imu[conf.start..conf.end], gnss[0].lat, None).expect("levels");
     println!(
         "drive_0708 static level: roll {:.3} deg, pitch {:.3} deg (30 s mean: {:.3}, {:.3}); gyro bias {:.1?} deg/h; |f| {:.3}; accel std {:.3?}; gyro std {:.2?} deg/s; {:.1} s",
         lv.roll.to_degrees(),
