@@ -660,8 +660,10 @@ fn run_n<const N: usize>(
                 let dt = fix.t - lf.t;
                 let dist = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
                 let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt();
-                if dt > 0.0 && dist / dt > cfg.heading.course_speed
-                    && dist > cfg.heading.course_distance_sigmas * noise {
+                if dt > 0.0
+                    && dist / dt > cfg.heading.course_speed
+                    && dist > cfg.heading.course_distance_sigmas * noise
+                {
                     let course = dp[0].atan2(dp[1]);
                     let mut nav = *ins.state();
                     let (r, p, y_old) = euler_from_quat(&nav.q_nb);

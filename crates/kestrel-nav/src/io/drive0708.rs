@@ -1,68 +1,42 @@
-//! The drive_0708 recording (rtklibexplorer/GNSS_IMU, BSD-3): raw IMU csv
-//! plus an RTKLIB `.tag` time-tag file. See `data/drive_0708/README.md`.
-//!
-//! - csv: `acc_x, acc_y, acc_z` (g), `gyro_x, gyro_y, gyro_z` (deg/s), `tick`
-//!   (logger ms), no header. The first and last lines (which the logger may
-//!   cut) are always skipped and counted; a malformed line anywhere else is an
-//!   error. Rows that repeat the
-//!   previous row's six measurements exactly (logger duplicates, re-sent under a
-//!   new tick) are dropped and counted.
-//! - `.tag`: 60-byte header, `u32 tick_f`, `u32 time` (s), `f64 sec`, then
-//!   pairs `(u32 ms since start, u32 byte position)`; little endian. Positions
-//!   count CRLF line ends (the csv has LF only: one byte is added per line).
-//! - Time: for each tag, the tick of the last complete line before its byte
-//!   position is paired with the tag time; a least-squares line maps tick to
-//!   GPST seconds since 1970 (`time + sec + ms / 1000`), then `time_offset` is
-//!   added (the README measures the IMU lagging GNSS by about 0.26 s).
-//! - Axes: sensor x backward, y right, z up, converted here to body
-//!   right-forward-up: `right = y, forward = -x, up = z`.
-//! - Samples are instantaneous; each output sample is the mean of it and its
-//!   predecessor (the interval-mean convention of `ImuSample`).
+//! The bundled drive_0708 recording (rtklibexplorer/GNSS_IMU, BSD-3), read
+//! through its set-up file `data/drive_0708/setup.toml` (embedded here):
+//! the logger format ([`super::logger`]), sensor axes x back, y right, z up,
+//! the measured 0.26 s IMU lag, the 0.05 m lever arm and the drive's tuning.
+//! Nothing about the car is in this code; see `data/drive_0708/README.md`.
 
 use std::path::Path;
 
-use nalgebra::Vector3;
-
-use super::{numbers_into, parse_err};
+use super::logger;
 use crate::error::NavError;
-use crate::imu::{ImuSample, units};
+use crate::imu::ImuSample;
+use crate::integrator::{GnssFix, IntegratorConfig};
+use crate::setup::SensorSetup;
 
-/// The IMU lag relative to GNSS measured on this recording (s); the default
-/// `time_offset` is its negative.
+pub use super::logger::{TimeTags, parse_tags};
+
+/// The recording's set-up file, as committed in `data/drive_0708`.
+pub const SETUP_TOML: &str = include_str!("../../../../data/drive_0708/setup.toml");
+
+/// The IMU lag relative to GNSS measured on this recording (s): the negative
+/// of `imu.time_offset_s` in [`SETUP_TOML`] (a test checks that they agree),
+/// for callers of [`read`] that pass the offset themselves.
 pub const IMU_LAG_S: f64 = 0.26;
 
-/// The integrator configuration this recording needs: antenna lever arm
-/// (0.05 m left of the IMU: `[-0.05, 0, 0]` right-forward-up), static
-/// alignment over the first 30 s with the heading from the GNSS course, and
-/// noise parameters of a consumer MEMS unit with strong vibration (gyro white
-/// noise 0.1 (deg/s)/sqrt(Hz), which absorbs the 31 Hz idle vibration;
-/// accelerometer 0.01 (m/s^2)/sqrt(Hz); Gauss-Markov drifts 100 deg/h and
-/// 0.05 m/s^2 with 300 s correlation; initial bias sigmas 100 deg/h and
-/// 0.1 m/s^2; heading 10 deg).
-pub fn recommended_config() -> crate::integrator::IntegratorConfig {
-    use crate::integrator::{InitialSigma, Initialization, IntegratorConfig};
-    use crate::model::InsNoise;
-    IntegratorConfig {
-        lever_arm: Vector3::new(-0.05, 0.0, 0.0),
-        init: Initialization::StaticAlignment {
-            duration: 30.0,
-            heading: None,
-        },
-        noise: InsNoise {
-            gyro_arw: units::deg_per_s_per_sqrt_hz(0.1),
-            accel_vrw: 0.01,
-            gyro_gm: (units::deg_per_h(100.0), 300.0),
-            accel_gm: (0.05, 300.0),
-            gyro_bias_rw: 0.0,
-        },
-        sigma: InitialSigma {
-            gyro_bias: units::deg_per_h(100.0),
-            accel_bias: 0.1,
-            heading: units::deg(10.0),
-            ..InitialSigma::default()
-        },
-        ..IntegratorConfig::default()
-    }
+/// The recording's set-up ([`SETUP_TOML`] parsed).
+pub fn setup() -> SensorSetup {
+    // The embedded file is part of the source; tests/setup.rs parses it.
+    SensorSetup::from_toml(SETUP_TOML, "data/drive_0708/setup.toml")
+        .expect("the bundled drive_0708 set-up parses")
+}
+
+/// The integrator configuration this recording needs: that of its set-up
+/// (antenna lever arm 0.05 m left of the IMU, static alignment over the
+/// first 30 s with the heading from the GNSS course above 5 m/s, and noise
+/// parameters of a consumer MEMS unit with strong vibration).
+pub fn recommended_config() -> IntegratorConfig {
+    setup()
+        .integrator_config()
+        .expect("the bundled drive_0708 set-up maps onto the integrator")
 }
 
 /// What the reader found, next to the samples.
@@ -82,208 +56,30 @@ pub struct DriveImu {
     pub tags_used: usize,
 }
 
-/// Parsed `.tag` file.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TimeTags {
-    /// GPST seconds since 1970 of the start of logging.
-    pub start: f64,
-    /// `(ms since start, byte position)` pairs.
-    pub tags: Vec<(u32, u32)>,
-}
-
-/// Parse a `.tag` file's bytes.
-pub fn parse_tags(path: &Path, bytes: &[u8]) -> Result<TimeTags, NavError> {
-    if bytes.len() < 76 || !bytes.starts_with(b"TIMETAG") {
-        return Err(parse_err(
-            path,
-            1,
-            "not an RTKLIB time-tag file (missing TIMETAG header or too short)",
-        ));
-    }
-    let u32_at =
-        |i: usize| u32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
-    let time = u32_at(64);
-    let mut sec = [0u8; 8];
-    sec.copy_from_slice(&bytes[68..76]);
-    let sec = f64::from_le_bytes(sec);
-    if !sec.is_finite() || !(0.0..1.0).contains(&sec) {
-        return Err(parse_err(
-            path,
-            1,
-            format!("bad fractional start second {sec}"),
-        ));
-    }
-    let body = &bytes[76..];
-    if !body.len().is_multiple_of(8) {
-        return Err(parse_err(
-            path,
-            1,
-            format!("truncated tag list ({} trailing bytes)", body.len() % 8),
-        ));
-    }
-    let tags: Vec<(u32, u32)> = body
-        .chunks_exact(8)
-        .map(|c| {
-            (
-                u32::from_le_bytes([c[0], c[1], c[2], c[3]]),
-                u32::from_le_bytes([c[4], c[5], c[6], c[7]]),
-            )
-        })
-        .collect();
-    for (i, w) in tags.windows(2).enumerate() {
-        if w[1].0 < w[0].0 || w[1].1 < w[0].1 {
-            return Err(parse_err(
-                path,
-                1,
-                format!("tag {} goes backwards in time or position", i + 1),
-            ));
-        }
-    }
-    Ok(TimeTags {
-        start: f64::from(time) + sec,
-        tags,
+fn convert(raw: logger::LoggerImu, time_offset: f64) -> Result<DriveImu, NavError> {
+    // The set-up's conversion, with the caller's time offset.
+    let mut s = setup();
+    s.imu.time_offset_s = time_offset;
+    let samples = s.convert_imu(&raw.samples, true)?;
+    Ok(DriveImu {
+        samples,
+        skipped_lines: raw.skipped_lines,
+        duplicates_dropped: raw.duplicates_dropped,
+        fit: raw.fit,
+        fit_rms_ms: raw.fit_rms_ms,
+        tags_used: raw.tags_used,
     })
 }
 
-struct Row {
-    end_crlf: u64,
-    v: [f64; 7],
-}
-
-/// Parse the csv text and the tags into samples.
+/// Parse the csv text and the tags into body samples with the recording's
+/// axes and units, `time_offset` (s) added to the times.
 pub fn parse(
     csv_path: &Path,
     text: &str,
     tags: &TimeTags,
     time_offset: f64,
 ) -> Result<DriveImu, NavError> {
-    let names = [
-        "acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "tick",
-    ];
-    let lines: Vec<&str> = text.split_inclusive('\n').collect();
-    let n = lines.len();
-    let mut rows: Vec<Row> = Vec::with_capacity(n);
-    let mut skipped = 0;
-    let mut dups = 0;
-    let mut offset: u64 = 0;
-    for (i, raw) in lines.iter().enumerate() {
-        offset += raw.len() as u64 + 1; // + CR that the tag positions count
-        let s = raw.trim_end_matches(['\n', '\r']);
-        // The logger may cut the first and last lines anywhere, and a cut line
-        // can still parse: both are always skipped (and counted).
-        if i == 0 || i + 1 == n {
-            skipped += 1;
-            continue;
-        }
-        // Fields and values in fixed arrays: no allocation per line.
-        let mut f = [""; 7];
-        let mut count = 0;
-        for part in s.split(',') {
-            if let Some(slot) = f.get_mut(count) {
-                *slot = part;
-            }
-            count += 1;
-        }
-        if count != 7 {
-            return Err(parse_err(
-                csv_path,
-                i + 1,
-                format!("expected 7 columns, found {count} (truncated line?)"),
-            ));
-        }
-        let mut arr = [0.0; 7];
-        numbers_into(csv_path, i + 1, &f, &names, &mut arr)?;
-        if let Some(last) = rows.last() {
-            // Logger duplicates repeat the six measurements under a new tick.
-            if last.v[..6] == arr[..6] {
-                dups += 1;
-                continue;
-            }
-            if arr[6] <= last.v[6] {
-                return Err(parse_err(
-                    csv_path,
-                    i + 1,
-                    format!(
-                        "tick goes backwards or repeats: {} after {}",
-                        arr[6], last.v[6]
-                    ),
-                ));
-            }
-        }
-        rows.push(Row {
-            end_crlf: offset,
-            v: arr,
-        });
-    }
-    if rows.len() < 2 {
-        return Err(NavError::Data(format!(
-            "{}: fewer than two IMU rows",
-            csv_path.display()
-        )));
-    }
-    // Pair each tag with the tick of the last complete row ending at or before it.
-    let (mut sx, mut sy, mut sxx, mut sxy, mut m) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    let mut pairs = Vec::new();
-    let mut j = 0usize;
-    for &(ms, pos) in &tags.tags {
-        while j + 1 < rows.len() && rows[j + 1].end_crlf <= u64::from(pos) {
-            j += 1;
-        }
-        if rows[j].end_crlf <= u64::from(pos) {
-            pairs.push((rows[j].v[6], f64::from(ms)));
-        }
-    }
-    let x0 = rows[0].v[6];
-    for &(x, y) in &pairs {
-        let x = x - x0;
-        sx += x;
-        sy += y;
-        sxx += x * x;
-        sxy += x * y;
-        m += 1.0;
-    }
-    if m < 2.0 {
-        return Err(NavError::Data(
-            "time tags do not overlap the IMU rows".into(),
-        ));
-    }
-    let scale = (m * sxy - sx * sy) / (m * sxx - sx * sx);
-    let off = (sy - scale * sx) / m;
-    let rms = (pairs
-        .iter()
-        .map(|&(x, y)| (y - off - scale * (x - x0)).powi(2))
-        .sum::<f64>()
-        / m)
-        .sqrt();
-    let instantaneous: Vec<ImuSample> = rows
-        .iter()
-        .map(|r| {
-            let t = tags.start + (off + scale * (r.v[6] - x0)) / 1000.0 + time_offset;
-            let acc = Vector3::new(r.v[1], -r.v[0], r.v[2]).map(units::g);
-            let gyr = Vector3::new(r.v[4], -r.v[3], r.v[5]).map(units::deg_per_s);
-            ImuSample {
-                t,
-                gyro: gyr,
-                accel: acc,
-            }
-        })
-        .collect();
-    // The logger's samples are instantaneous; the crate's convention is the
-    // mean over the interval ending at the sample (see `ImuSample`), which the
-    // trapezoid of neighbouring samples gives.
-    let mut samples = instantaneous.clone();
-    for k in 1..samples.len() {
-        samples[k].gyro = (instantaneous[k - 1].gyro + instantaneous[k].gyro) * 0.5;
-        samples[k].accel = (instantaneous[k - 1].accel + instantaneous[k].accel) * 0.5;
-    }
-    Ok(DriveImu {
-        samples,
-        skipped_lines: skipped,
-        duplicates_dropped: dups,
-        fit: (off - scale * x0, scale),
-        fit_rms_ms: rms,
-        tags_used: pairs.len(),
-    })
+    convert(logger::parse(csv_path, text, tags)?, time_offset)
 }
 
 /// The file names of the recording inside its directory.
@@ -293,26 +89,22 @@ pub const TAG_FILE: &str = "imu_1934.csv.tag";
 /// The RTKLIB solution file.
 pub const POS_FILE: &str = "gnss_1934_sf.pos";
 
-/// The whole recording from its directory: the IMU (with the measured
-/// [`IMU_LAG_S`] removed) and the RTK-fixed epochs (Q = 1) that serve as the
-/// reference.
-pub fn read_recording(dir: &Path) -> Result<(DriveImu, Vec<crate::integrator::GnssFix>), NavError> {
-    let imu = read(&dir.join(IMU_FILE), &dir.join(TAG_FILE), -IMU_LAG_S)?;
-    let fixed = super::rtklib::read_pos(&dir.join(POS_FILE))?
-        .into_iter()
-        .filter(|e| e.q == 1)
-        .map(|e| e.fix)
-        .collect();
+/// The whole recording from its directory through its set-up: the IMU (on
+/// GNSS time) and the RTK-fixed epochs (Q = 1) that serve as the reference.
+pub fn read_recording(dir: &Path) -> Result<(DriveImu, Vec<GnssFix>), NavError> {
+    let s = setup();
+    let imu = read(
+        &dir.join(IMU_FILE),
+        &dir.join(TAG_FILE),
+        s.imu.time_offset_s,
+    )?;
+    let gnss = s.read_gnss_report(&dir.join(POS_FILE))?;
+    let fixed = gnss.reference().to_vec();
     Ok((imu, fixed))
 }
 
-/// Read `imu_1934.csv` and its `.tag` file.
+/// Read `imu_1934.csv` and its `.tag` file (or any logger file with the
+/// drive's axes), `time_offset` (s) added to the times.
 pub fn read(csv: &Path, tag: &Path, time_offset: f64) -> Result<DriveImu, NavError> {
-    let text = super::read_text(csv)?;
-    let bytes = std::fs::read(tag).map_err(|source| NavError::Io {
-        path: tag.to_path_buf(),
-        source,
-    })?;
-    let tags = parse_tags(tag, &bytes)?;
-    parse(csv, &text, &tags, time_offset)
+    convert(logger::read(csv, tag)?, time_offset)
 }

@@ -13,7 +13,7 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::{check_time, numbers, parse_err, read_text};
+use super::{SensorSample, check_time, numbers, parse_err, read_text};
 use crate::error::NavError;
 use crate::imu::ImuSample;
 use crate::integrator::GnssFix;
@@ -32,6 +32,19 @@ pub fn frd_to_rfu(v: &Vector3<f64>) -> Vector3<f64> {
 /// Read a KF-GINS IMU increments file as rate samples (RFU). The first line
 /// sets the start time (its interval length is unknown) and yields no sample.
 pub fn read_imu(path: &Path) -> Result<Vec<ImuSample>, NavError> {
+    Ok(read_imu_raw(path)?
+        .into_iter()
+        .map(|s| ImuSample {
+            t: s.t,
+            gyro: frd_to_rfu(&s.gyro),
+            accel: frd_to_rfu(&s.accel),
+        })
+        .collect())
+}
+
+/// [`read_imu`] without the axis conversion: rates (`increment / dt`, rad/s
+/// and m/s^2) in the file's forward-right-down axes.
+pub fn read_imu_raw(path: &Path) -> Result<Vec<SensorSample>, NavError> {
     let names = [
         "t", "dtheta_x", "dtheta_y", "dtheta_z", "dvel_x", "dvel_y", "dvel_z",
     ];
@@ -56,10 +69,10 @@ pub fn read_imu(path: &Path) -> Result<Vec<ImuSample>, NavError> {
         check_time(path, line, prev_t, v[0])?;
         if let Some(p) = prev_t {
             let dt = v[0] - p;
-            out.push(ImuSample {
+            out.push(SensorSample {
                 t: v[0],
-                gyro: frd_to_rfu(&Vector3::new(v[1], v[2], v[3])) / dt,
-                accel: frd_to_rfu(&Vector3::new(v[4], v[5], v[6])) / dt,
+                gyro: Vector3::new(v[1], v[2], v[3]) / dt,
+                accel: Vector3::new(v[4], v[5], v[6]) / dt,
             });
         }
         prev_t = Some(v[0]);

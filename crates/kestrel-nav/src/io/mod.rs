@@ -8,17 +8,72 @@
 //! |---|---|---|
 //! | kestrel CSV | [`kestrel_csv`] | IMU, GNSS and truth, header line, SI units, ENU / RFU |
 //! | RTKLIB `.pos` | [`rtklib`] | GNSS solutions (date/time GPST) |
-//! | drive_0708 | [`drive0708`] | raw IMU csv + RTKLIB `.tag` time tags |
+//! | logger | [`logger`] | raw IMU csv + RTKLIB `.tag` time tags (sensor axes, g, deg/s) |
+//! | drive_0708 | [`drive0708`] | the bundled drive through its set-up file |
 //! | KF-GINS | [`kfgins`] | IMU increments file (FRD) and GNSS file |
+//! | named columns | [`named_csv`] | any IMU CSV with a header, columns chosen by name |
+//!
+//! Readers of raw formats ([`logger`], [`named_csv`], [`kfgins::read_imu_raw`])
+//! return [`SensorSample`]s in the file's own axes and units; a set-up file
+//! ([`crate::setup`]) converts them to body right-forward-up, SI and GNSS time.
 
 pub mod drive0708;
 pub mod kestrel_csv;
 pub mod kfgins;
+pub mod logger;
+pub mod named_csv;
 pub mod rtklib;
 
 use std::path::Path;
 
+use nalgebra::Vector3;
+
 use crate::error::NavError;
+
+/// One IMU sample as a file holds it: time in the file's scale, gyro and
+/// accelerometer triads in the sensor's own axes and the file's units
+/// (see the reader for which).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorSample {
+    /// Time (the file's time base and unit converted to seconds).
+    pub t: f64,
+    /// Angular rate, sensor axes, file units.
+    pub gyro: Vector3<f64>,
+    /// Specific force, sensor axes, file units.
+    pub accel: Vector3<f64>,
+}
+
+/// The GNSS file formats that [`sniff_gnss`] tells apart.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GnssFileKind {
+    /// RTKLIB `.pos`.
+    Rtklib,
+    /// The kestrel GNSS CSV.
+    Kestrel,
+    /// A KF-GINS GNSS file.
+    Kfgins,
+}
+
+/// Recognise a GNSS file from its first non-empty line: `%` or a
+/// `YYYY/MM/DD` date first is RTKLIB, a `t,` header is kestrel, anything
+/// else is read as KF-GINS. `None` for an empty file.
+pub fn sniff_gnss(text: &str) -> Option<GnssFileKind> {
+    let first = text.lines().map(str::trim).find(|l| !l.is_empty())?;
+    Some(
+        if first.starts_with('%')
+            || first
+                .split_whitespace()
+                .next()
+                .is_some_and(|t| t.contains('/'))
+        {
+            GnssFileKind::Rtklib
+        } else if first.starts_with("t,") {
+            GnssFileKind::Kestrel
+        } else {
+            GnssFileKind::Kfgins
+        },
+    )
+}
 
 pub(crate) fn read_text(path: &Path) -> Result<String, NavError> {
     std::fs::read_to_string(path).map_err(|source| NavError::Io {
