@@ -11,6 +11,7 @@ mod plot;
 mod report_cmd;
 mod response_cmd;
 mod run_cmd;
+mod setup_cmd;
 mod simulate_cmd;
 
 use std::process::ExitCode;
@@ -40,9 +41,14 @@ enum Command {
     /// Run the loosely coupled GNSS/INS integrator on a recording.
     #[command(allow_negative_numbers = true)]
     #[command(
-        after_help = "Examples:\n  kestrel run --imu sim/imu.csv --gnss sim/gnss.csv --truth sim/truth.csv --config sim/scenario.json --seed 3 --out run\n  kestrel run --format drive0708 --imu data/drive_0708/imu_1934.csv --gnss data/drive_0708/gnss_1934_sf.pos --gnss-interval 3 --gnss-noise 2 --prefilter butter:2:10 --out drive\n  kestrel run --format kfgins --imu imu.txt --gnss gnss.txt --out kf"
+        after_help = "Examples:\n  kestrel run --setup data/drive_0708/setup.toml --imu data/drive_0708/imu_1934.csv --gnss data/drive_0708/gnss_1934_sf.pos --out drive\n  kestrel run --imu sim/imu.csv --gnss sim/gnss.csv --truth sim/truth.csv --config sim/scenario.json --seed 3 --out run\n  kestrel run --format drive0708 --imu data/drive_0708/imu_1934.csv --gnss data/drive_0708/gnss_1934_sf.pos --gnss-interval 3 --gnss-noise 2 --prefilter butter:2:10 --out drive\n  kestrel run --format kfgins --imu imu.txt --gnss gnss.txt --out kf"
     )]
     Run(run_cmd::RunArgs),
+    /// Sensor set-up files: print the template, or check a file and print it resolved.
+    #[command(
+        after_help = "Examples:\n  kestrel setup --template > my-setup.toml\n  kestrel setup --check data/drive_0708/setup.toml"
+    )]
+    Setup(setup_cmd::SetupArgs),
     /// Compare prefilter designs on a scenario (Monte Carlo) or a recording.
     #[command(
         after_help = "Examples:\n  kestrel compare --scenario paper-vehicle --prefilter butter:2:10 --prefilter bessel:4:10 --runs 20\n  kestrel compare --data drive0708 --prefilter butter:2:10 --prefilter ma:5 --out cmp"
@@ -108,6 +114,7 @@ fn main() -> ExitCode {
         Command::Demo(args) => demo_cmd::run(&args),
         Command::Simulate(args) => simulate_cmd::run(&args),
         Command::Run(args) => run_cmd::run(&args),
+        Command::Setup(args) => setup_cmd::run(&args),
         Command::Compare(args) => compare_cmd::run(&args),
         Command::Report(args) => report_cmd::run(&args),
         Command::Analyze(args) => analyze_cmd::run(&args),

@@ -7,9 +7,10 @@ use clap::{Args, ValueEnum};
 use kestrel_nav::earth::enu_difference;
 use kestrel_nav::imu::ImuSample;
 use kestrel_nav::integrator::{GnssFix, IntegratorConfig, ModelKind, Solution, SolutionRecord};
-use kestrel_nav::io::{drive0708, kestrel_csv, kfgins, rtklib};
+use kestrel_nav::io::{drive0708, kestrel_csv, kfgins};
 use kestrel_nav::mechanization::NavState;
 use kestrel_nav::protocol::{decimate_with_noise, outage_windows, remove_windows};
+use kestrel_nav::setup::{ImuFormat, SensorSetup};
 use kestrel_signal::PrefilterSpec;
 use kestrel_sim::scenario::Scenario;
 use nalgebra::Vector3;
@@ -24,7 +25,11 @@ use crate::plot::{Series, panels};
 pub enum Format {
     /// The project's CSV (see kestrel-nav io::kestrel_csv).
     Kestrel,
-    /// The drive_0708 raw csv (its `.tag` file next to it).
+    /// The raw logger csv of drive_0708 / walk_0827 (its `.tag` file next to
+    /// it; also accepted as `logger`). Without --setup, the drive's set-up
+    /// (data/drive_0708/setup.toml) gives its axes, time offset, lever arm
+    /// and tuning, so the drive's numbers stay as they were.
+    #[value(alias = "logger")]
     Drive0708,
     /// KF-GINS IMU increments file.
     Kfgins,
@@ -42,12 +47,19 @@ pub struct RunArgs {
     /// Truth file (kestrel truth CSV) to score against.
     #[arg(long)]
     pub truth: Option<PathBuf>,
-    /// Format of the IMU file.
-    #[arg(long, value_enum, default_value_t = Format::Kestrel)]
-    pub format: Format,
-    /// Prefilter spec applied to every IMU channel.
-    #[arg(long, default_value = "none")]
-    pub prefilter: String,
+    /// Sensor set-up file (TOML; `kestrel setup --template`): formats, axes,
+    /// units, time offset, lever arm, noise, start-up and filter. Every other
+    /// option given overrides it.
+    #[arg(long)]
+    pub setup: Option<PathBuf>,
+    /// Format of the IMU file [default: the set-up's, else kestrel]. Without
+    /// --setup, drive0708 (alias logger) uses data/drive_0708/setup.toml as
+    /// its set-up.
+    #[arg(long, value_enum)]
+    pub format: Option<Format>,
+    /// Prefilter spec applied to every IMU channel [default: the set-up's, else none].
+    #[arg(long)]
+    pub prefilter: Option<String>,
     /// Error model: 18 or 15 states.
     #[arg(long)]
     pub model: Option<u32>,
@@ -81,34 +93,6 @@ pub struct RunArgs {
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
-}
-
-fn sniff_gnss(path: &Path) -> Result<Vec<GnssFix>, CliError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| CliError(format!("cannot read {}: {e}", path.display())))?;
-    let first = text
-        .lines()
-        .map(str::trim)
-        .find(|l| !l.is_empty())
-        .unwrap_or("");
-    let fixes = if first.starts_with('%')
-        || first
-            .split_whitespace()
-            .next()
-            .is_some_and(|t| t.contains('/'))
-    {
-        rtklib::parse_pos(path, &text)?
-            .into_iter()
-            .map(|e| e.fix)
-            .collect()
-    } else if first.starts_with("t,") {
-        kestrel_csv::read_gnss(path)?
-    } else if first.is_empty() {
-        return Err(CliError(format!("{}: empty GNSS file", path.display())));
-    } else {
-        kfgins::read_gnss(path)?
-    };
-    Ok(fixes)
 }
 
 fn truth_states(path: &Path) -> Result<Vec<NavState>, CliError> {
@@ -160,6 +144,45 @@ pub struct RunOutcome {
     pub trace: Vec<TracePoint>,
     /// Wall time (s).
     pub elapsed_s: f64,
+    /// The prefilter spec in effect.
+    pub prefilter: String,
+    /// Where the set-up came from.
+    pub setup: String,
+    /// One-line warnings of the readers and the set-up.
+    pub warnings: Vec<String>,
+}
+
+/// The set-up of a run: the file given, else for drive0708 the drive's
+/// bundled one, else defaults that only choose the readers (all GNSS
+/// qualities, no sigma floor) and leave the configuration to
+/// `IntegratorConfig::default()`. Returns the set-up, whether it also gives
+/// the configuration, and its name.
+pub fn resolve_setup(a: &RunArgs) -> Result<(SensorSetup, bool, String), CliError> {
+    let (mut setup, configures, name) = match (&a.setup, a.format) {
+        (Some(p), _) => (SensorSetup::from_file(p)?, true, p.display().to_string()),
+        (None, Some(Format::Drive0708)) => (
+            drive0708::setup(),
+            true,
+            "data/drive_0708/setup.toml (built in)".to_string(),
+        ),
+        (None, _) => {
+            let mut s = SensorSetup::default();
+            s.gnss.qualities = (1..=6).collect();
+            s.gnss.sigma_floor_m = 0.0;
+            (s, false, "none (readers only)".to_string())
+        }
+    };
+    if let Some(f) = a.format {
+        setup.imu.format = match f {
+            Format::Kestrel => ImuFormat::Kestrel,
+            Format::Drive0708 => ImuFormat::Logger,
+            Format::Kfgins => ImuFormat::Kfgins,
+        };
+        setup
+            .validate(&name)
+            .map_err(|e| CliError(format!("with --format: {e}")))?;
+    }
+    Ok((setup, configures, name))
 }
 
 fn score_truth(records: &[SolutionRecord], truth: &[NavState]) -> Scored {
@@ -246,10 +269,20 @@ pub fn load_noise(path: &Path) -> Result<kestrel_nav::model::InsNoise, CliError>
 
 /// Load, degrade, configure and run; no files written.
 pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
-    let imu = load_imu(&a.imu, a.format)?;
-    let gnss_all = sniff_gnss(&a.gnss)?;
+    let (setup, configures, setup_name) = resolve_setup(a)?;
+    let imu_read = setup.read_imu(&a.imu)?;
+    let gnss_read = setup.read_gnss_report(&a.gnss)?;
+    let mut warnings = imu_read.warnings.clone();
+    warnings.extend(gnss_read.warnings.iter().cloned());
+    let imu = imu_read.samples;
+    let gnss_all = gnss_read.fixes.clone();
     let truth = a.truth.as_deref().map(truth_states).transpose()?;
-    let spec = PrefilterSpec::parse(&a.prefilter)?;
+    let prefilter = match (&a.prefilter, configures) {
+        (Some(p), _) => p.clone(),
+        (None, true) => setup.filter.prefilter.clone(),
+        (None, false) => "none".to_string(),
+    };
+    let spec = PrefilterSpec::parse(&prefilter)?;
     if a.ins_only && (a.outage.is_some() || a.gnss_interval.is_some() || a.gnss_noise.is_some()) {
         return Err(CliError(
             "--ins-only cannot be combined with --outage, --gnss-interval or --gnss-noise".into(),
@@ -308,7 +341,7 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
                 "--config (a scenario file) needs --truth for the initial state".into(),
             ));
         }
-        (None, _) if a.format == Format::Drive0708 => drive0708::recommended_config(),
+        (None, _) if configures => setup.integrator_config()?,
         (None, _) => IntegratorConfig::default(),
     };
     cfg.prefilter = spec;
@@ -329,19 +362,10 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     let t = Instant::now();
     let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg)?;
     let elapsed_s = t.elapsed().as_secs_f64();
-    // The reference, read once: the truth file, or for drive_0708 the
-    // RTK-fixed solution itself (its README's protocol).
-    let reference = match (&truth, a.format) {
-        (None, Format::Drive0708) => Some(
-            rtklib::read_pos(&a.gnss)
-                .map(|v| {
-                    v.into_iter()
-                        .filter(|e| e.q == 1)
-                        .map(|e| e.fix)
-                        .collect::<Vec<_>>()
-                })
-                .unwrap_or_else(|_| gnss_all.clone()),
-        ),
+    // The reference: the truth file, or with a set-up the RTK-fixed epochs
+    // of the GNSS file itself (the recordings' README protocol).
+    let reference = match (&truth, configures) {
+        (None, true) => gnss_read.fixed.clone(),
         _ => None,
     };
     let score = |records: &[SolutionRecord]| -> Option<Scored> {
@@ -366,6 +390,9 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         smoothed_errors,
         trace,
         elapsed_s,
+        prefilter,
+        setup: setup_name,
+        warnings,
     })
 }
 
@@ -379,13 +406,20 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
     pb.tick();
     let o = execute(a)?;
     pb.finish_and_clear();
+    if !a.quiet {
+        for w in &o.warnings {
+            eprintln!("warning: {w}");
+        }
+    }
     let sol = &o.solution;
     let mut summary = json!({
         "imu_samples": sol.imu_samples,
         "gnss_updates": sol.gnss_updates,
         "gnss_rejected": sol.gnss_rejected,
         "elapsed_s": o.elapsed_s,
-        "prefilter": a.prefilter,
+        "prefilter": o.prefilter,
+        "setup": o.setup,
+        "warnings": o.warnings,
     });
     if let Some((rms, max)) = &o.errors {
         summary["rms_m"] = axes_json(rms);
