@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use kestrel_nav::NavError;
-use kestrel_nav::io::{drive0708, kestrel_csv, kfgins, rtklib};
+use kestrel_nav::io::{drive0708, kestrel_csv, kfgins, logger, named_csv, rtklib};
 
 fn tmp(name: &str, content: &[u8]) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("kestrel-readers-{}", std::process::id()));
@@ -288,6 +288,20 @@ fn drive0708_csv_and_tags() {
         let csv = tmp("drive-bad.csv", lines(k, bad).as_bytes());
         assert_parse_err(drive0708::read(&csv, &tag, 0.0), &csv, k, needle);
     }
+    // The logger reader itself: the file's values, sensor axes, g and deg/s,
+    // instantaneous (no averaging), no time offset.
+    let raw = logger::read(&csv, &tag).expect("reads");
+    assert_eq!(raw.samples.len(), 4);
+    assert_eq!(
+        raw.samples[1].accel,
+        nalgebra::Vector3::new(0.114, 0.032, 1.009)
+    );
+    assert_eq!(
+        raw.samples[1].gyro,
+        nalgebra::Vector3::new(0.999, -3.815, 0.191)
+    );
+    assert_eq!(raw.samples[0].t, d.samples[0].t);
+    assert_eq!(logger::tag_path(&csv), tag);
     let bad_tag = tmp("bad.tag", b"NOT A TAG FILE");
     assert_parse_err(
         drive0708::read(&csv, &bad_tag, 0.0),
@@ -295,6 +309,46 @@ fn drive0708_csv_and_tags() {
         1,
         "time-tag",
     );
+}
+
+#[test]
+fn named_csv_errors_name_line_and_column() {
+    let cols = named_csv::NamedColumns {
+        t: "t".into(),
+        gyro: ["gx".into(), "gy".into(), "gz".into()],
+        accel: ["ax".into(), "ay".into(), "az".into()],
+    };
+    let good = "t;gx;gy;gz;ax;ay;az\n0;0;0;0;0;0;1\n1;0;0;0;0;0;1\n";
+    let p = tmp("n.csv", good.as_bytes());
+    assert_eq!(
+        named_csv::read(&p, &cols, 1.0)
+            .expect("reads")
+            .samples
+            .len(),
+        2
+    );
+    for (bad, line, needle) in [
+        ("t;gx;gy;gz;ax;ay;az\n0;0;0;0;0;0;1\n1;0;0\n", 3, "columns"),
+        (
+            "t;gx;gy;gz;ax;ay;az\n0;0;0;0;0;0;1\n1;0;x;0;0;0;1\n",
+            3,
+            "(gy)",
+        ),
+        (
+            "t;gx;gy;gz;ax;ay;az\n0;0;0;0;0;0;1\n1;0;NaN;0;0;0;1\n",
+            3,
+            "not finite",
+        ),
+        (
+            "t;gx;gy;gz;ax;ay;az\n1;0;0;0;0;0;1\n0;0;0;0;0;0;1\n",
+            3,
+            "backwards",
+        ),
+        ("t;gx;gz;ax;ay;az\n1;0;0;0;0;1\n", 1, "'gy'"),
+    ] {
+        let p = tmp("n-bad.csv", bad.as_bytes());
+        assert_parse_err(named_csv::read(&p, &cols, 1.0), &p, line, needle);
+    }
 }
 
 /// The solution writer's fast fixed-point formatter writes exactly what the

@@ -305,3 +305,28 @@ fn utc_times_become_gpst_and_sigmas_are_floored() {
     let g = SensorSetup::default().read_gnss(&path).expect("reads");
     assert_eq!(g[0].t, 100.0);
 }
+
+/// Integers are accepted where a number is expected (`static_s = 30`).
+#[test]
+fn integers_read_as_numbers() {
+    let s = SensorSetup::from_toml(
+        "[imu]\ntime_offset_s = 0\n[startup]\nstatic_s = 30\n[gnss]\nlever_arm = [0, 1, 0]\nlever_arm_frame = \"FRD\"\n",
+        "setup.toml",
+    )
+    .expect("parses");
+    assert_eq!(s.startup.static_s, 30.0);
+    // FRD [0, 1, 0] (1 m right) is RFU [1, 0, 0].
+    assert_eq!(s.lever_arm_rfu(), Vector3::new(1.0, 0.0, 0.0));
+}
+
+/// The kfgins format through a set-up (default axes FRD) gives exactly what
+/// the KF-GINS reader gives.
+#[test]
+fn kfgins_through_a_setup_matches_the_reader() {
+    let text = "0.00 0 0 0 0 0 0\n0.01 0.001 -0.002 0.003 0.01 0.02 -0.098\n0.02 0.002 0.001 -0.001 0.011 0.019 -0.097\n";
+    let path = tmp("kf.txt", text);
+    let s = SensorSetup::from_toml("[imu]\nformat = \"kfgins\"\n", "setup.toml").expect("parses");
+    let got = s.read_imu(&path).expect("reads").samples;
+    let want = kestrel_nav::io::kfgins::read_imu(&path).expect("reads");
+    assert_eq!(got, want);
+}
