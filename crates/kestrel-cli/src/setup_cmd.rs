@@ -25,11 +25,11 @@ pub fn resolved(path: &std::path::Path) -> Result<String, CliError> {
     // Mapping onto the integrator checks what parsing cannot.
     s.integrator_config()?;
     let mut out = format!(
-        "# {}: ok\n# {}\n# IMU time + {} s = GNSS time; GNSS time base {:?}\n",
+        "# {}: ok\n# {}\n# IMU time + {} s = GNSS time; GNSS time base {}\n",
         path.display(),
         s.describe_axes()?,
         s.imu.time_offset_s,
-        s.gnss.time_base
+        format!("{:?}", s.gnss.time_base).to_lowercase()
     );
     out.push_str(&s.to_toml());
     Ok(out)

@@ -756,11 +756,17 @@ fn toml_key_path(text: &str, span: Option<std::ops::Range<usize>>) -> String {
         .find(|l| l.starts_with('[') && !l.starts_with("[["))
         .map(|l| l.trim_matches(['[', ']']).trim().to_string());
     let is_header = line.trim_start().starts_with('[');
+    let line_no = text[..line_start].matches('\n').count() + 1;
     match section {
         Some(s) if !is_header && !key.is_empty() => format!("{s}.{key}"),
-        _ if !key.is_empty() => key,
-        Some(s) => s,
-        None => "file".into(),
+        _ if !key.is_empty()
+            && key
+                .chars()
+                .all(|c| c.is_alphanumeric() || "_.-".contains(c)) =>
+        {
+            key
+        }
+        _ => format!("line {line_no}"),
     }
 }
 

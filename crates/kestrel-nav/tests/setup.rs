@@ -114,6 +114,8 @@ fn errors_are_one_line_and_name_the_key() {
     );
     let e = error_of("[sensor]\nx = 1\n");
     assert!(e.contains("sensor") && e.contains("unknown field"), "{e}");
+    let e = error_of("# a comment\n[imu\n");
+    assert!(e.starts_with("setup.toml: line 2: "), "{e}");
     let e = error_of("[imu]\nformat = \"csv\"\n");
     assert!(e.starts_with("setup.toml: imu.columns: "), "{e}");
     for text in [
