@@ -18,6 +18,10 @@
 use nalgebra::Vector3;
 
 use super::AlignmentMethod;
+use crate::alignment::{
+    StandstillDetector, StaticSpan, confirm_span_with_gnss, level_in_motion, static_level,
+};
+use crate::earth::enu_difference;
 use super::core::Start;
 use crate::attitude::quat_from_euler;
 use crate::earth::earth_rate_n;
@@ -58,7 +62,58 @@ pub(crate) struct Initialiser {
     imu: Vec<ImuSample>,
     gnss: Vec<GnssFix>,
     eof: bool,
+    auto: Option<AutoState>,
 }
+
+/// The standstill search of [`Initialization::Auto`].
+struct AutoState {
+    det: Option<StandstillDetector>,
+    /// Samples pushed into the detector.
+    fed: usize,
+    /// The static run being built, `[start, end)` sample indices.
+    open: Option<(usize, usize)>,
+    /// Static runs that ended, oldest first, not yet tried.
+    closed: Vec<(usize, usize)>,
+}
+
+/// GNSS speed above which an epoch contradicts a detected standstill (m/s).
+const STILL_GNSS_SPEED: f64 = 0.2;
+
+/// The GNSS horizontal speed above which an epoch contradicts a standstill:
+/// [`STILL_GNSS_SPEED`] or three times the speed noise of central position
+/// differences of these fixes, whichever is larger (m/s).
+fn still_speed(gnss: &[GnssFix]) -> f64 {
+    if gnss.len() < 3 {
+        return STILL_GNSS_SPEED;
+    }
+    let mut dts: Vec<f64> = gnss.windows(2).map(|w| w[1].t - w[0].t).collect();
+    dts.sort_by(f64::total_cmp);
+    let mut sig: Vec<f64> = gnss.iter().map(|g| g.sigma[0].hypot(g.sigma[1])).collect();
+    sig.sort_by(f64::total_cmp);
+    let (dt, s) = (dts[dts.len() / 2], sig[sig.len() / 2]);
+    let from_pos = if dt > 0.0 {
+        3.0 * std::f64::consts::SQRT_2 * s / (2.0 * dt)
+    } else {
+        0.0
+    };
+    let from_vel = gnss
+        .iter()
+        .filter(|g| g.vel.is_some())
+        .map(|g| 3.0 * g.sigma_vel[0].hypot(g.sigma_vel[1]))
+        .fold(0.0, f64::max);
+    let v = if gnss.iter().all(|g| g.vel.is_some()) {
+        from_vel
+    } else {
+        from_pos
+    };
+    STILL_GNSS_SPEED.max(v)
+}
+
+/// Samples the detector's rate is taken from when the set-up gives none.
+const RATE_SAMPLES: usize = 20;
+
+/// Level sigma of an in-motion start without a GNSS acceleration bound (rad).
+const IN_MOTION_LEVEL_SIGMA: f64 = 0.05;
 
 /// Linear interpolation of the GNSS antenna position at `t` (fixes within
 /// [`FIX_WINDOW_S`]).
@@ -118,15 +173,40 @@ impl Initialiser {
                 message: format!("{r} Hz: expected > 0"),
             });
         }
+        let auto = matches!(cfg.init, Initialization::Auto).then(|| AutoState {
+            det: None,
+            fed: 0,
+            open: None,
+            closed: Vec::new(),
+        });
+        if auto.is_some() {
+            cfg.alignment.standstill.validate()?;
+            for (name, v) in [
+                ("alignment search_s", cfg.alignment.search_s),
+                ("alignment min_static_s", cfg.alignment.min_static_s),
+            ] {
+                if !(v > 0.0 && v.is_finite()) {
+                    return Err(NavError::Config {
+                        name,
+                        message: format!("{v} s: expected > 0"),
+                    });
+                }
+            }
+        }
         Ok(Self {
             imu: Vec::new(),
             gnss: Vec::new(),
             eof: false,
+            auto,
         })
     }
 
-    pub(crate) fn push_imu(&mut self, s: ImuSample) {
+    pub(crate) fn push_imu(&mut self, s: ImuSample, cfg: &IntegratorConfig) -> Result<(), NavError> {
         self.imu.push(s);
+        if let Some(a) = &mut self.auto {
+            a.feed(&self.imu, cfg)?;
+        }
+        Ok(())
     }
 
     pub(crate) fn push_gnss(&mut self, f: GnssFix) {
@@ -178,10 +258,7 @@ impl Initialiser {
             Initialization::StaticAlignment { duration, heading } => {
                 self.static_window(cfg, duration, heading)
             }
-            Initialization::Auto => Err(NavError::Config {
-                name: "initialization",
-                message: "Auto alignment is being built (use StaticAlignment)".into(),
-            }),
+            Initialization::Auto => self.auto_start(cfg),
         }
     }
 
@@ -268,6 +345,201 @@ impl Initialiser {
         })
     }
 
+    /// [`Initialization::Auto`]: a static span near the start if the
+    /// detector finds one (confirmed by GNSS speed where fixes exist), else an
+    /// in-motion start.
+    fn auto_start(&self, cfg: &IntegratorConfig) -> Result<Decision, NavError> {
+        let Some(a) = &self.auto else {
+            return Ok(Decision::Wait);
+        };
+        let imu = &self.imu;
+        let al = &cfg.alignment;
+        let t0 = imu[0].t;
+        let last_t = imu.last().map_or(t0, |s| s.t);
+        let elapsed = last_t - t0;
+        // Spans that ended, then (at the end of the search or of the data)
+        // the one still open.
+        let mut candidates: Vec<(usize, usize)> = a.closed.clone();
+        if (elapsed >= al.search_s || self.eof)
+            && let Some(o) = a.open
+        {
+            candidates.push(o);
+        }
+        for (s0, s1) in candidates {
+            let span = StaticSpan {
+                start: s0,
+                end: s1,
+                t_start: imu[s0].t,
+                t_end: imu[s1 - 1].t,
+            };
+            if span.t_start - t0 > al.search_s {
+                continue;
+            }
+            let Some(span) = confirm_span_with_gnss(imu, &span, &self.gnss, still_speed(&self.gnss))
+            else {
+                continue;
+            };
+            if span.duration() < al.min_static_s {
+                continue;
+            }
+            if let Some(d) = self.static_start(cfg, &span)? {
+                return Ok(d);
+            }
+        }
+        // Moving: no static run open once the first min_static_s plus two
+        // windows have passed (or the open one is contradicted by GNSS).
+        let open_ok = a.open.is_some_and(|(s0, s1)| {
+            let span = StaticSpan {
+                start: s0,
+                end: s1,
+                t_start: imu[s0].t,
+                t_end: imu[s1 - 1].t,
+            };
+            confirm_span_with_gnss(imu, &span, &self.gnss, still_speed(&self.gnss))
+                .is_some_and(|c| c.end == s1)
+        });
+        let early = al.min_static_s + 2.0 * al.standstill.window_s;
+        let moving = (!open_ok && elapsed >= early) || elapsed >= al.search_s || self.eof;
+        if !moving {
+            return Ok(Decision::Wait);
+        }
+        self.in_motion_start(cfg)
+    }
+
+    /// Start at the end of a static span: static levelling and gyro bias,
+    /// position from GNSS at the end of the span or inside it.
+    fn static_start(
+        &self,
+        cfg: &IntegratorConfig,
+        span: &StaticSpan,
+    ) -> Result<Option<Decision>, NavError> {
+        let imu = &self.imu;
+        let end = span.end - 1;
+        let t_end = imu[end].t;
+        let last_t = imu.last().map_or(t_end, |s| s.t);
+        let fix = gnss_at(&self.gnss, t_end).or_else(|| {
+            self.gnss
+                .iter()
+                .rev()
+                .find(|g| g.t <= t_end && g.t >= span.t_start)
+                .copied()
+        });
+        let Some(fix) = fix else {
+            // A fix may still come within FIX_WINDOW_S of the end.
+            if !self.eof && last_t <= t_end + FIX_WINDOW_S {
+                return Ok(Some(Decision::Wait));
+            }
+            return Ok(None);
+        };
+        let heading = cfg.heading.initial;
+        let lvl = static_level(&imu[span.start..span.end], fix.lat, heading)?;
+        let q = quat_from_euler(lvl.roll, lvl.pitch, heading.unwrap_or(0.0));
+        let mut nav = NavState {
+            t: t_end,
+            lat: fix.lat,
+            lon: fix.lon,
+            h: fix.h,
+            vel: Vector3::zeros(),
+            q_nb: q,
+        };
+        imu_at_fix(&fix, &mut nav, &cfg.lever_arm);
+        let Some(fs) = self.rate(cfg, span.end) else {
+            return Ok(Some(Decision::Wait));
+        };
+        Ok(Some(Decision::Start {
+            start: Start {
+                nav,
+                gyro_bias: lvl.gyro_bias,
+                heading_known: heading.is_some(),
+                level_sigma: cfg.sigma.level,
+                vel_sigma: cfg.sigma.vel,
+            },
+            raw_index: end,
+            method: AlignmentMethod::Standstill,
+            static_span: Some((span.t_start, t_end)),
+            fs,
+        }))
+    }
+
+    /// Start a moving platform at the first IMU sample at or after the latest
+    /// fix: position from that fix, velocity from the last two (or the
+    /// receiver's velocity), level from GNSS-compensated specific force when
+    /// the fixes are dense enough, else from the mean specific force; the
+    /// gyro bias is left to the filter.
+    fn in_motion_start(&self, cfg: &IntegratorConfig) -> Result<Decision, NavError> {
+        let imu = &self.imu;
+        let n = self.gnss.len();
+        let Some(last) = self.gnss.last().copied() else {
+            return Ok(Decision::Wait);
+        };
+        let vel = match (last.vel, n.checked_sub(2).map(|k| self.gnss[k])) {
+            (Some(v), _) => Some((v, last.sigma_vel.norm())),
+            (None, Some(prev)) if last.t > prev.t => {
+                let dt = last.t - prev.t;
+                let dp = enu_difference((last.lat, last.lon, last.h), (prev.lat, prev.lon, prev.h));
+                let sig = (last.sigma.norm_squared() + prev.sigma.norm_squared()).sqrt() / dt;
+                Some((dp / dt, sig))
+            }
+            _ => None,
+        };
+        let Some((v, v_sigma)) = vel else {
+            if self.eof {
+                return Err(NavError::Data(format!(
+                    "in-motion alignment needs two GNSS fixes (or one with a velocity); {n} given"
+                )));
+            }
+            return Ok(Decision::Wait);
+        };
+        let start = imu.partition_point(|s| s.t < last.t);
+        if start >= imu.len() {
+            return Ok(Decision::Wait);
+        }
+        let t_s = imu[start].t;
+        let (roll, pitch, level_sigma) = match level_in_motion(&imu[..=start], &self.gnss, 2.0) {
+            Some(m) => (m.roll, m.pitch, m.tilt_bound.max(cfg.sigma.level)),
+            None => {
+                let f = imu[..=start]
+                    .iter()
+                    .fold(Vector3::zeros(), |a, s| a + s.accel)
+                    / (start + 1) as f64;
+                (
+                    f[1].atan2((f[0] * f[0] + f[2] * f[2]).sqrt()),
+                    (-f[0]).atan2(f[2]),
+                    IN_MOTION_LEVEL_SIGMA.max(cfg.sigma.level),
+                )
+            }
+        };
+        let known = cfg.heading.initial;
+        // Unknown heading: start along the course (a guess the filter does
+        // not trust; the course test or the yaw estimator sets it).
+        let yaw = known.unwrap_or_else(|| v[0].atan2(v[1]));
+        let mut nav = NavState {
+            t: t_s,
+            lat: last.lat,
+            lon: last.lon,
+            h: last.h,
+            vel: v,
+            q_nb: quat_from_euler(roll, pitch, yaw),
+        };
+        imu_at_fix(&last, &mut nav, &cfg.lever_arm);
+        let Some(fs) = self.rate(cfg, start + 1) else {
+            return Ok(Decision::Wait);
+        };
+        Ok(Decision::Start {
+            start: Start {
+                nav,
+                gyro_bias: Vector3::zeros(),
+                heading_known: known.is_some(),
+                level_sigma,
+                vel_sigma: v_sigma.max(cfg.sigma.vel),
+            },
+            raw_index: start,
+            method: AlignmentMethod::InMotion,
+            static_span: None,
+            fs,
+        })
+    }
+
     /// Why no start was possible with the data buffered so far (one line).
     pub(crate) fn why_not_started(&self, cfg: &IntegratorConfig) -> String {
         let (Some(a), Some(b)) = (self.imu.first(), self.imu.last()) else {
@@ -285,5 +557,51 @@ impl Initialiser {
                 self.gnss.len()
             ),
         }
+    }
+}
+
+impl AutoState {
+    /// Feed the detector the samples not seen yet.
+    fn feed(&mut self, imu: &[ImuSample], cfg: &IntegratorConfig) -> Result<(), NavError> {
+        let al = &cfg.alignment;
+        if self.det.is_none() {
+            let rate = match cfg.imu_rate_hz {
+                Some(r) => r,
+                None if imu.len() >= RATE_SAMPLES => match mean_rate(imu) {
+                    Some(r) => r,
+                    None => return Ok(()),
+                },
+                None => return Ok(()),
+            };
+            self.det = Some(StandstillDetector::new(al.standstill, rate)?);
+        }
+        let Some(det) = &mut self.det else {
+            return Ok(());
+        };
+        let n = det.window_len();
+        while self.fed < imu.len() {
+            let i = self.fed;
+            self.fed += 1;
+            match det.push(&imu[i]) {
+                Some(true) => {
+                    let w0 = i + 1 - n;
+                    self.open = match self.open {
+                        Some((a, b)) if w0 <= b => Some((a, i + 1)),
+                        Some(o) => {
+                            self.closed.push(o);
+                            Some((w0, i + 1))
+                        }
+                        None => Some((w0, i + 1)),
+                    };
+                }
+                Some(false) => {
+                    if let Some(o) = self.open.take() {
+                        self.closed.push(o);
+                    }
+                }
+                None => {}
+            }
+        }
+        Ok(())
     }
 }

@@ -236,7 +236,7 @@ impl Navigator {
             self.records.push(rec);
             self.note_events();
         } else if let Some(init) = &mut self.init {
-            init.push_imu(s);
+            init.push_imu(s, &self.cfg)?;
             self.try_start()?;
         }
         Ok(Output {
