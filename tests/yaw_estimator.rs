@@ -238,12 +238,23 @@ struct Record {
     sigma: f64,
 }
 
-fn run(data: &Data, cfg: YawEstimatorConfig) -> (Vec<Record>, YawEstimator) {
+/// Feed the estimator in time order; with `zupt_until`, a zero-velocity
+/// update (0.02 m/s) at 10 Hz before that time, as a caller's standstill
+/// detector would give while the platform stands.
+fn run_with(
+    data: &Data,
+    cfg: YawEstimatorConfig,
+    zupt_until: Option<f64>,
+) -> (Vec<Record>, YawEstimator) {
     let mut est = YawEstimator::new(cfg, data.roll, data.pitch).expect("estimator");
     let mut out = Vec::new();
     let mut fi = 0;
-    for inc in &data.incs {
+    let zupt_until = zupt_until.unwrap_or(f64::NEG_INFINITY);
+    for (k, inc) in data.incs.iter().enumerate() {
         est.push_imu(inc);
+        if inc.t < zupt_until && k % 10 == 0 {
+            est.push_zero_velocity(0.02);
+        }
         while fi < data.fixes.len() && data.fixes[fi].t <= inc.t + 1e-9 {
             est.push_gnss(&data.fixes[fi]);
             fi += 1;
@@ -258,6 +269,10 @@ fn run(data: &Data, cfg: YawEstimatorConfig) -> (Vec<Record>, YawEstimator) {
         }
     }
     (out, est)
+}
+
+fn run(data: &Data, cfg: YawEstimatorConfig) -> (Vec<Record>, YawEstimator) {
+    run_with(data, cfg, None)
 }
 
 /// What one run shows against the criteria.
@@ -314,6 +329,7 @@ fn run_case(
     mounts: &[f64],
     headings: &[f64],
     seeds: &[u64],
+    zupt: bool,
 ) -> Vec<(String, Outcome)> {
     let mut out = Vec::new();
     for &mount in mounts {
@@ -321,7 +337,8 @@ fn run_case(
             let case = make(h);
             for &seed in seeds {
                 let data = make_data(&case, mount, seed);
-                let (rec, est) = run(&data, YawEstimatorConfig::default());
+                let zupt_until = zupt.then_some(case.t_motion);
+                let (rec, est) = run_with(&data, YawEstimatorConfig::default(), zupt_until);
                 assert_eq!(est.rejected_imu() + est.rejected_gnss(), 0);
                 let o = assess(&rec, case.t_motion);
                 let id = format!("{name} mount {mount} heading {h} seed {seed}");
@@ -398,7 +415,7 @@ const HEADINGS: [f64; 8] = [0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0];
 /// converged, and a bound on the worst error.
 #[test]
 fn walk_position_only_fixes_converges_from_every_heading() {
-    let out = run_case("walk", walk, &[0.0], &HEADINGS, &[1, 2, 3]);
+    let out = run_case("walk", walk, &[0.0], &HEADINGS, &[1, 2, 3], false);
     assert_honest(&out);
     let converged = out
         .iter()
@@ -419,12 +436,40 @@ fn walk_position_only_fixes_converges_from_every_heading() {
     }
 }
 
+/// The same walks with a zero-velocity update at 10 Hz while standing
+/// (what a caller's standstill detector gives): the start of walking is
+/// then a known velocity step. Measured: 13 of 24 within 5 deg by 60 s,
+/// worst error from 60 s on 15.3 deg (20.1 without), |err| <= 2.9 sigma,
+/// sigma before motion >= 105 deg.
+#[test]
+fn walk_with_standstill_updates_stays_honest() {
+    let out = run_case("walk-zupt", walk, &[0.0], &HEADINGS, &[1, 2, 3], true);
+    assert_honest(&out);
+    let converged = out
+        .iter()
+        .filter(|(_, o)| o.t_conv.is_some_and(|t| t <= 60.0))
+        .count();
+    // 13/24 measured.
+    assert!(
+        converged >= 11,
+        "only {converged}/24 runs converged within 60 s"
+    );
+    for (id, o) in &out {
+        // 15.3 deg measured.
+        assert!(
+            o.max_err_late < 20.0,
+            "{id}: |err| {:.1} deg after 60 s",
+            o.max_err_late
+        );
+    }
+}
+
 /// 4 Hz fixes with centimetre noise and velocity: every run within 5 deg
 /// about 1 s after the first speed change (measured 0.25-1.0 s; 1.6 deg
 /// worst error from 60 s on, |err| <= 2.8 sigma).
 #[test]
 fn drive_4hz_fixes_converges_from_every_heading() {
-    let out = run_case("drive", drive, &[0.0], &HEADINGS, &[1, 2, 3]);
+    let out = run_case("drive", drive, &[0.0], &HEADINGS, &[1, 2, 3], false);
     assert_honest(&out);
     assert_converged(&out);
 }
@@ -439,10 +484,18 @@ fn sideways_and_backwards_mounting_gives_the_imu_yaw() {
         &[90.0, 180.0],
         &[20.0, 110.0, 200.0, 290.0],
         &[4, 5],
+        false,
     );
     assert_honest(&out);
     assert_converged(&out);
-    let out = run_case("walk-mounted", walk, &[90.0, 180.0], &[20.0, 200.0], &[4]);
+    let out = run_case(
+        "walk-mounted",
+        walk,
+        &[90.0, 180.0],
+        &[20.0, 200.0],
+        &[4],
+        false,
+    );
     assert_honest(&out);
     for (id, o) in &out {
         assert!(
@@ -506,6 +559,11 @@ fn non_finite_input_changes_nothing_and_is_counted() {
     // A rejected fix still produces a record in `run` (same estimate), so
     // compare the final estimates and the distinct records.
     let a = ref_est.estimate().expect("estimate");
+    let mut est = est;
+    // A non-finite or non-positive standstill sigma is refused and counted.
+    assert!(!est.push_zero_velocity(f64::NAN));
+    assert!(!est.push_zero_velocity(0.0));
+    assert_eq!(est.rejected_gnss(), n_bad_gnss + 2);
     let b = est.estimate().expect("estimate");
     assert_eq!(a, b, "bad input changed the estimate");
     let mut dedup: Vec<&Record> = Vec::new();

@@ -86,6 +86,8 @@
 //! velocity sigma, or a time more than [`YawEstimatorConfig::max_fix_lag`]
 //! away from the last IMU time; a model update whose innovation covariance is
 //! not positive definite leaves that model unchanged.
+//! [`YawEstimator::push_zero_velocity`] refuses (and counts in
+//! [`YawEstimator::rejected_gnss`]) a sigma that is not finite and > 0.
 //!
 //! # Symbols
 //! - `M`: number of models; `w_i`: weight of model `i`.
@@ -612,6 +614,33 @@ impl YawEstimator {
                 m.log_w = (m.log_w - best).max(-50.0);
             }
         }
+    }
+
+    /// A zero-velocity pseudo-measurement `v = 0` with `sigma` (m/s) per
+    /// horizontal axis, for a caller whose standstill detector says the
+    /// platform is at rest (e.g. [`crate::alignment::StandstillConfig`]).
+    /// It does not re-weight the bank: at rest every hypothesis predicts the
+    /// same velocity. Call it at a modest rate (the GNSS rate up to about
+    /// 10 Hz); the updates are treated as independent. Returns whether it
+    /// was applied: not before the first accepted fix, nor with a sigma that
+    /// is not finite and > 0 (counted in [`Self::rejected_gnss`]).
+    pub fn push_zero_velocity(&mut self, sigma: f64) -> bool {
+        if !(sigma.is_finite() && sigma > 0.0) {
+            self.rejected_gnss += 1;
+            return false;
+        }
+        if self.fix.is_none() {
+            return false;
+        }
+        let mut h = SMatrix::<f64, 2, N>::zeros();
+        h[(0, 2)] = 1.0;
+        h[(1, 3)] = 1.0;
+        let r = SMatrix::<f64, 2, 2>::identity() * (sigma * sigma);
+        let z = Vector2::zeros();
+        for m in &mut self.models {
+            let _ = update(m, &h, &z, &r, self.cfg.nis_cap);
+        }
+        true
     }
 
     fn weights(&self) -> Vec<f64> {
