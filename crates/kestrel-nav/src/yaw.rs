@@ -4,7 +4,7 @@
 //!
 //! # Method
 //! In the spirit of PX4's EKF-GSF yaw estimator (P. Riseborough,
-//! `src/modules/ekf2/EKF/yaw_estimator/EKFGSF_yaw.cpp`, PX4-Autopilot 1.11+;
+//! `EKFGSF_yaw.cpp` in PX4-Autopilot's `ekf2` module, v1.11 and later;
 //! the Gaussian-sum filter of Alspach & Sorenson, "Nonlinear Bayesian
 //! estimation using Gaussian sum approximations", IEEE TAC 17(4), 1972):
 //!
@@ -16,8 +16,8 @@
 //!      (`C_true = (I + [phi x]) C_i`) and the accelerometer bias
 //!      `b = [b_x, b_y]` on the body x and y axes as error states, observed
 //!      through the GNSS innovations and fed back after every update
-//!      (`C_i <- exp([phi x]) C_i`, `b_i <- b_i + db`; Groves 2013,
-//!      sec. 14.2 and 14.3, the loosely coupled closed-loop correction);
+//!      (`C_i <- exp([phi x]) C_i`, `b_i <- b_i + db`; the closed-loop
+//!      loosely coupled correction of Groves 2013, ch. 14);
 //!   2. while two recent fixes carry velocity, by an AHRS tilt correction
 //!      (Mahony et al., "Nonlinear complementary filters on the special
 //!      orthogonal group", IEEE TAC 53(5), 2008)
@@ -38,8 +38,9 @@
 //!   `x_i = [p_E, p_N, v_E, v_N, psi, phi_E, phi_N, b_x, b_y]`
 //!   (horizontal position relative to the estimator's own origin, the first
 //!   accepted fix; velocity; yaw, the yaw of `C_i`; the error states above,
-//!   zero after each feedback). Propagation over one increment (Groves 2013,
-//!   sec. 5.4 and 14.2, reduced to the horizontal channel), with
+//!   zero after each feedback). Propagation over one increment (the
+//!   local-navigation-frame equations of Groves 2013, ch. 5, and the error
+//!   model of ch. 14, reduced to the horizontal channel), with
 //!   `dv' = dv - [b_x, b_y, 0] dt`:
 //!   `dv_n = horiz(C_i (dv' + dtheta x dv' / 2))`, `v += dv_n`,
 //!   `p += v dt + dv_n dt / 2`; Jacobians
@@ -72,9 +73,19 @@
 //!   circle, and the models' own covariance once one hypothesis dominates.
 //!
 //! Earth rate (at most 15 deg/h) is not compensated: it is below the
-//! residual bias of the gyros this is meant for, and the tilt correction
-//! absorbs its horizontal part. The antenna lever arm is ignored (a lever arm
-//! of `l` m looks like a velocity error of `l omega` during turns).
+//! residual bias of the gyros this is meant for, and the tilt states absorb
+//! its horizontal part. The antenna lever arm is ignored (a lever arm of `l`
+//! m looks like a velocity error of `l omega` during turns). Positions are
+//! first-order differences from the first fix (`earth::enu_difference`),
+//! meant for the minutes before a hand-over, not for tens of kilometres.
+//!
+//! # What to expect
+//! Measured in `tests/yaw_estimator.rs` (consumer MEMS, 8 headings, 3
+//! seeds): with 4 Hz fixes with velocity a car is within 5 deg about 1 s
+//! after its first speed change; with position-only fixes every 3 s at 2 m
+//! a walker at 1.2 m/s with four turns is within 5 deg 31-58 s after it
+//! starts walking in 14 of 24 runs, and 6-20 deg off after 60 s in the
+//! others, with the sigma saying so (error within 3 sigma throughout).
 //!
 //! # Rejected input
 //! [`YawEstimator::push_imu`] ignores (and counts in
