@@ -10,8 +10,9 @@
 //! accelerometer bias over `g`, as in practice.
 //!
 //! Cost: each run is 80-110 s of data through 8 models; 8 headings x 3 seeds
-//! per convergence case, 2 mountings x 4 headings x 2 seeds for the mounting
-//! test (a few seconds in the test profile).
+//! per convergence case, 2 mountings x 4 headings x 2 seeds (drive) and
+//! 2 mountings x 2 headings x 1 seed (walk) for the mounting test: about 10 s
+//! in the test profile on 2 cores.
 
 use kestrel::nav::attitude::{dcm_from_euler, euler_from_dcm};
 use kestrel::nav::imu::{ImuIncrement, ImuSample, ImuSpec, TriadSpec, units};
@@ -470,6 +471,28 @@ fn walk_with_standstill_updates_stays_honest() {
 #[test]
 fn drive_4hz_fixes_converges_from_every_heading() {
     let out = run_case("drive", drive, &[0.0], &HEADINGS, &[1, 2, 3], false);
+    assert_honest(&out);
+    assert_converged(&out);
+}
+
+/// The drive with the walk's receiver (position only, every 3 s, 2 m per
+/// axis; the paper-vehicle scenario's GNSS), the car at 5 m/s from the
+/// first fix: within 5 deg 5-41 s after the first speed change, worst error
+/// from 60 s on 2.1 deg, |err| <= 1.8 sigma (measured).
+#[test]
+fn drive_position_only_fixes_converges_from_every_heading() {
+    fn drive_3s(heading_deg: f64) -> Case {
+        let mut c = drive(heading_deg);
+        c.gnss = GnssSpec {
+            rate_hz: 1.0 / 3.0,
+            sigma_m: [2.0, 2.0, 3.0],
+            vel_sigma: 0.0,
+            latency_s: 0.0,
+            outages: vec![],
+        };
+        c
+    }
+    let out = run_case("drive-3s", drive_3s, &[0.0], &HEADINGS, &[1, 2, 3], false);
     assert_honest(&out);
     assert_converged(&out);
 }
