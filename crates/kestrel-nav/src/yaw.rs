@@ -82,7 +82,8 @@
 //! # What to expect
 //! Measured in `tests/yaw_estimator.rs` (consumer MEMS, 8 headings, 3
 //! seeds): with 4 Hz fixes with velocity a car is within 5 deg about 1 s
-//! after its first speed change; with position-only fixes every 3 s at 2 m
+//! after its first speed change, and within 41 s with position-only fixes
+//! every 3 s at 2 m; with those fixes
 //! a walker at 1.2 m/s with four turns is within 5 deg 31-58 s after it
 //! starts walking in 14 of 24 runs, and 6-20 deg off after 60 s in the
 //! others, with the sigma saying so (error within 3 sigma throughout).
