@@ -48,7 +48,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             all.rms[2],
             all.max_h,
             sol.gnss_updates,
-            sol.heading_from_course_at.map(|x| x - reference[0].t),
+            sol.heading_set_at.map(|x| x - reference[0].t),
             t.elapsed()
         );
         let paper = decimate_with_noise(&reference, 12, 2.0, 1);

@@ -9,6 +9,7 @@ use kestrel_nav::imu::ImuSample;
 use kestrel_nav::integrator::{GnssFix, IntegratorConfig, ModelKind, Solution, SolutionRecord};
 use kestrel_nav::io::{drive0708, kestrel_csv, kfgins};
 use kestrel_nav::mechanization::NavState;
+use kestrel_nav::navigator::NavEvent;
 use kestrel_nav::protocol::{decimate_with_noise, outage_windows, remove_windows};
 use kestrel_nav::setup::{ImuFormat, SensorSetup};
 use kestrel_signal::PrefilterSpec;
@@ -396,6 +397,45 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     })
 }
 
+/// The start-up and heading events of a run as summary objects.
+fn events_json(events: &[NavEvent]) -> (serde_json::Value, serde_json::Value) {
+    let mut start = serde_json::Value::Null;
+    let mut heading = serde_json::Value::Null;
+    for e in events {
+        match e {
+            NavEvent::Aligned {
+                t,
+                method,
+                static_span,
+                roll_pitch,
+            } if start.is_null() => {
+                start = json!({
+                    "t_s": t,
+                    "method": format!("{method:?}"),
+                    "static_span_s": static_span.map(|(a, b)| vec![a, b]),
+                    "roll_deg": roll_pitch.0.to_degrees(),
+                    "pitch_deg": roll_pitch.1.to_degrees(),
+                });
+            }
+            NavEvent::HeadingSet {
+                t,
+                source,
+                heading: h,
+                sigma,
+            } if heading.is_null() => {
+                heading = json!({
+                    "t_s": t,
+                    "source": format!("{source:?}"),
+                    "heading_deg": h.to_degrees(),
+                    "sigma_deg": sigma.to_degrees(),
+                });
+            }
+            _ => {}
+        }
+    }
+    (start, heading)
+}
+
 /// The axes object of a summary.
 pub fn axes_json(v: &[f64; 4]) -> serde_json::Value {
     json!({"east": v[0], "north": v[1], "up": v[2], "horizontal": v[3]})
@@ -412,6 +452,7 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
         }
     }
     let sol = &o.solution;
+    let (start, heading) = events_json(&sol.events);
     let mut summary = json!({
         "imu_samples": sol.imu_samples,
         "gnss_updates": sol.gnss_updates,
@@ -420,6 +461,8 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
         "prefilter": o.prefilter,
         "setup": o.setup,
         "warnings": o.warnings,
+        "start": start,
+        "heading": heading,
     });
     if let Some((rms, max)) = &o.errors {
         summary["rms_m"] = axes_json(rms);

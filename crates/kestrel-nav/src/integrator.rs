@@ -107,11 +107,17 @@ pub struct HeadingConfig {
     /// Minimum horizontal distance between the two fixes of a course, as a
     /// multiple of one fix's horizontal position sigma (default 10).
     pub course_distance_sigmas: f64,
+    /// The course may be taken from the newest fix back to any fix up to
+    /// this much older (s; default 3): slow platforms with precise fixes
+    /// need a longer baseline than one fix interval.
+    pub course_window_s: f64,
     /// Run the Gaussian-sum yaw estimator while the heading is unknown.
     pub yaw_estimator: bool,
     /// The yaw estimator hands its heading to the main filter once its
     /// sigma is below this (rad; default 5 deg).
     pub yaw_handover_sigma: f64,
+    /// The yaw estimator's parameters.
+    pub yaw: crate::yaw::YawEstimatorConfig,
 }
 
 impl Default for HeadingConfig {
@@ -120,8 +126,10 @@ impl Default for HeadingConfig {
             initial: None,
             course_speed: 1.0,
             course_distance_sigmas: 10.0,
+            course_window_s: 3.0,
             yaw_estimator: true,
             yaw_handover_sigma: 5f64.to_radians(),
+            yaw: crate::yaw::YawEstimatorConfig::default(),
         }
     }
 }
@@ -264,8 +272,9 @@ pub struct Solution {
     pub gnss_updates: usize,
     /// GNSS epochs rejected by the gate.
     pub gnss_rejected: usize,
-    /// Time at which the heading was set from the GNSS course, if it was.
-    pub heading_from_course_at: Option<f64>,
+    /// Time at which the heading was set in flight (from the GNSS course or
+    /// the yaw estimator), if it was.
+    pub heading_set_at: Option<f64>,
     /// With `record_covariance`: after each GNSS update, the time, the IMU
     /// position and velocity, and their covariance in ENU metres and m/s
     /// (order E, N, U, vE, vN, vU).
@@ -340,7 +349,7 @@ pub fn run(
         imu_samples: f.imu_samples,
         gnss_updates: f.gnss_updates,
         gnss_rejected: f.gnss_rejected,
-        heading_from_course_at: f.heading_from_course_at,
+        heading_set_at: f.heading_set_at,
         pv_covariance: f.pv_covariance,
         smoothed: f.smoothed,
         events,

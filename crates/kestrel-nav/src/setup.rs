@@ -1063,7 +1063,9 @@ impl SensorSetup {
                 course_distance_sigmas: s.course_distance_sigmas,
                 yaw_estimator: s.yaw_estimator,
                 yaw_handover_sigma: units::deg(s.yaw_handover_sigma_deg),
+                ..HeadingConfig::default()
             },
+            imu_rate_hz: self.imu.rate_hz,
             ..defaults
         })
     }

@@ -50,7 +50,7 @@ fn cfg(spec: &str) -> IntegratorConfig {
 fn all_rtk_epochs_centimetre_level() {
     let (imu, reference) = data();
     let sol = run(&imu, &reference, &cfg("none")).expect("runs");
-    assert!(sol.heading_from_course_at.is_some());
+    assert!(sol.heading_set_at.is_some());
     let s = stats(&errors_at(&sol.records, &reference));
     assert!(s.n > 2000);
     for axis in 0..3 {

@@ -177,6 +177,11 @@ fn drive_setup_reproduces_the_former_config() {
             heading: units::deg(10.0),
             ..InitialSigma::default()
         },
+        // The car's heading comes from the GNSS course only (see its set-up).
+        heading: kestrel_nav::integrator::HeadingConfig {
+            yaw_estimator: false,
+            ..IntegratorConfig::default().heading
+        },
         ..IntegratorConfig::default()
     };
     assert_eq!(drive0708::recommended_config(), former);

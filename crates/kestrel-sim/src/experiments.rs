@@ -192,3 +192,139 @@ pub fn recording_comparison(
         })
         .collect()
 }
+
+/// One run of a platform scenario as a user without truth runs it (the
+/// scenario's own start-up, usually `auto` with the heading unknown), judged
+/// against the truth.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlatformRun {
+    /// Seed.
+    pub seed: u64,
+    /// Time from the first truth sample at which the platform first moves
+    /// (speed above 0.1 m/s; s).
+    pub motion_start_s: f64,
+    /// Time after the start of motion at which the heading was set in flight
+    /// (course or yaw estimator), if it was (s).
+    pub heading_set_after_s: Option<f64>,
+    /// Absolute heading error of the forward solution 60 s after the start
+    /// of motion (deg); `None` when the solution does not reach that time.
+    pub heading_error_60_deg: Option<f64>,
+    /// Forward solution position RMS per ENU axis after the score start (m).
+    pub rms: Vector3<f64>,
+    /// Smoothed solution position RMS after the score start (m).
+    pub smoothed_rms: Vector3<f64>,
+    /// RMS of the raw GNSS fixes the filter was given, after the score start
+    /// (antenna against the true antenna; m).
+    pub gnss_rms: Vector3<f64>,
+}
+
+/// Position RMS of `records` against the truth from `t_from` on.
+fn rms_from(
+    truth: &[kestrel_nav::mechanization::NavState],
+    records: &[kestrel_nav::integrator::SolutionRecord],
+    t_from: f64,
+) -> Vector3<f64> {
+    let mut sq = Vector3::zeros();
+    let mut n = 0usize;
+    for r in records.iter().filter(|r| r.t >= t_from) {
+        if let Some(t) = crate::sensors::truth_at(truth, r.t) {
+            let e = kestrel_nav::earth::enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h));
+            sq += e.component_mul(&e);
+            n += 1;
+        }
+    }
+    if n == 0 {
+        Vector3::repeat(f64::NAN)
+    } else {
+        (sq / n as f64).map(f64::sqrt)
+    }
+}
+
+/// A GNSS degradation protocol: keep one fix every `interval_s` seconds and
+/// add seeded Gaussian noise of `sigma_m` metres per ENU axis (the "3 s +
+/// 2 m" protocol of the source paper is `interval_s = 3, sigma_m = 2`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssProtocol {
+    /// Interval between the fixes kept (s).
+    pub interval_s: f64,
+    /// Noise added per axis (m).
+    pub sigma_m: f64,
+}
+
+/// Run a platform scenario once (forward and smoothed), on its own GNSS or
+/// on a degraded copy (`protocol`), scoring from `score_from_s` seconds after
+/// the first truth sample.
+pub fn platform_run(
+    s: &Scenario,
+    clean: &crate::scenario::CleanData,
+    seed: u64,
+    protocol: Option<GnssProtocol>,
+    score_from_s: f64,
+) -> Result<PlatformRun, SimError> {
+    let mut data = s.realise(clean, seed)?;
+    if let Some(p) = protocol {
+        let every = if s.gnss.rate_hz > 0.0 {
+            ((p.interval_s * s.gnss.rate_hz).round() as usize).max(1)
+        } else {
+            1
+        };
+        data.gnss = kestrel_nav::protocol::decimate_with_noise(&data.gnss, every, p.sigma_m, seed);
+    }
+    let t0 = data.truth.first().map_or(0.0, |x| x.t);
+    let mut cfg = crate::monte_carlo::config_for(s, &data.truth[0], &PrefilterSpec::None, seed);
+    cfg.smooth = true;
+    let sol = kestrel_nav::integrator::run(&data.imu, &data.gnss, &cfg)?;
+    let t_move = data
+        .truth
+        .iter()
+        .find(|x| x.vel.norm() > 0.1)
+        .map_or(t0, |x| x.t);
+    let t_from = t0 + score_from_s;
+    let heading_error_60_deg = sol
+        .records
+        .iter()
+        .find(|r| r.t >= t_move + 60.0)
+        .and_then(|r| {
+            let tr = crate::sensors::truth_at(&data.truth, r.t)?;
+            let (_, _, y) = tr.euler();
+            let d = (r.rpy[2] - y).rem_euclid(std::f64::consts::TAU);
+            Some(d.min(std::f64::consts::TAU - d).to_degrees())
+        });
+    let lever = Vector3::from(s.lever_arm);
+    let mut sq = Vector3::zeros();
+    let mut n = 0usize;
+    for f in data.gnss.iter().filter(|f| f.t >= t_from) {
+        if let Some(tr) = crate::sensors::truth_at(&data.truth, f.t) {
+            let ant = kestrel_nav::gnss::antenna_position(&tr, &lever);
+            let e = kestrel_nav::earth::enu_difference((f.lat, f.lon, f.h), ant);
+            sq += e.component_mul(&e);
+            n += 1;
+        }
+    }
+    Ok(PlatformRun {
+        seed,
+        motion_start_s: t_move - t0,
+        heading_set_after_s: sol.heading_set_at.map(|t| t - t_move),
+        heading_error_60_deg,
+        rms: rms_from(&data.truth, &sol.records, t_from),
+        smoothed_rms: rms_from(&data.truth, &sol.smoothed, t_from),
+        gnss_rms: (sq / n.max(1) as f64).map(f64::sqrt),
+    })
+}
+
+/// [`platform_run`] for seeds `base_seed..base_seed + runs`, in parallel,
+/// in seed order.
+pub fn platform_study(
+    s: &Scenario,
+    runs: usize,
+    base_seed: u64,
+    protocol: Option<GnssProtocol>,
+    score_from_s: f64,
+) -> Result<Vec<PlatformRun>, SimError> {
+    use rayon::prelude::*;
+    let clean = s.clean(None)?;
+    (0..runs as u64)
+        .into_par_iter()
+        .map(|i| platform_run(s, &clean, base_seed + i, protocol, score_from_s))
+        .collect()
+}

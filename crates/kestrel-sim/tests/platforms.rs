@@ -77,7 +77,9 @@ fn auto_config(s: &Scenario, course: f64) {
 fn given_rms(name: &str, seed: u64) -> (Vector3<f64>, f64) {
     let mut s = Scenario::built_in(name).expect("built-in");
     s.filter.init = FilterInit::Given;
-    let data = s.simulate(seed, None).expect("simulate");
+    let mut data = s.simulate(seed, None).expect("simulate");
+    // The "3 s + 2 m" protocol on top of the scenario's 4 Hz RTK fixes.
+    data.gnss = kestrel_nav::protocol::decimate_with_noise(&data.gnss, 12, 2.0, seed);
     let cfg = config_for(&s, &data.truth[0], &PrefilterSpec::None, seed);
     assert!(matches!(cfg.init, Initialization::Given(_)));
     let sol = run(&data.imu, &data.gnss, &cfg).expect("filter runs");
@@ -249,8 +251,8 @@ fn slow_rover_moves_slowly_from_the_start_with_gentle_turns() {
     assert!(t.iter().all(|a| (29.0..=91.0).contains(&a.abs())), "{t:?}");
 }
 
-/// With the start-up forced to `given`, the filter follows the simulation on
-/// each platform: the per-axis position RMS over the whole run stays below
+/// With the start-up forced to `given` and the "3 s + 2 m" GNSS protocol,
+/// the filter follows the simulation on each platform: the per-axis position RMS over the whole run stays below
 /// 1.5 times the 2 m GNSS noise (with consumer MEMS and one position fix
 /// every 3 s the filter cannot average the fixes much; measured 1.3-2.6 m),
 /// and the mean NEES of position and velocity (6 dof, expected 6) is within

@@ -26,6 +26,7 @@ use crate::imu::{ImuIncrement, ImuSample};
 use crate::integrator::{GnssFix, IntegratorConfig, SolutionRecord};
 use crate::mechanization::{NavState, Strapdown};
 use crate::model::{InsErrorModel, Linearization};
+use crate::yaw::YawEstimator;
 
 /// Heading sigma reported while the heading is unknown (rad): the standard
 /// deviation of a heading uniform on the circle, `pi / sqrt(3)`.
@@ -85,9 +86,15 @@ pub(crate) struct Core<const N: usize> {
     prev: ImuSample,
     pending_dt: f64,
     steps_since: usize,
-    last_fix: Option<GnssFix>,
+    /// Recent fixes (newest last) within the course window.
+    recent: VecDeque<GnssFix>,
     queue: VecDeque<GnssFix>,
     sm: Option<Smoother<N>>,
+    /// The Gaussian-sum yaw estimator, while the heading is unknown.
+    yaw: Option<YawEstimator>,
+    /// A heading reset happened at the current fix: the smoother's segment
+    /// ends after that fix's update.
+    break_pending: bool,
     pub(crate) gnss_updates: usize,
     pub(crate) gnss_rejected: usize,
     pub(crate) imu_samples: usize,
@@ -166,15 +173,21 @@ impl<const N: usize> Core<N> {
             prev,
             pending_dt: 0.0,
             steps_since: 0,
-            last_fix,
+            recent: last_fix.into_iter().collect(),
             queue: VecDeque::new(),
             sm: cfg.smooth.then(Smoother::new),
+            yaw: None,
+            break_pending: false,
             gnss_updates: 0,
             gnss_rejected: 0,
             imu_samples: 0,
             pv_covariance: Vec::new(),
             last_record: None,
         };
+        if !st.heading_known && cfg.heading.yaw_estimator {
+            let (r, p, _) = st.nav.euler();
+            core.yaw = Some(YawEstimator::new(cfg.heading.yaw, r, p)?);
+        }
         if let Some(sm) = &mut core.sm {
             sm.start(
                 core.ins.state(),
@@ -215,17 +228,10 @@ impl<const N: usize> Core<N> {
     /// Use the heading `yaw` (rad) with standard deviation `sigma` from now
     /// on: rotate the attitude and the horizontal velocity by the heading
     /// change and restart the heading rows of `P` (a reset that the smoother
-    /// treats as the end of a segment).
+    /// treats as the end of a segment, after this fix's update).
     pub(crate) fn set_heading(&mut self, yaw: f64, sigma: f64, t: f64) -> Result<(), NavError> {
         let mut nav = *self.ins.state();
-        if let Some(sm) = &mut self.sm {
-            sm.break_segment(
-                &nav,
-                &self.gyro_bias,
-                &self.accel_bias,
-                self.kf.covariance(),
-            );
-        }
+        self.break_pending = true;
         let (r, p, y_old) = euler_from_quat(&nav.q_nb);
         nav.q_nb = quat_from_euler(r, p, yaw);
         let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -(yaw - y_old));
@@ -244,6 +250,7 @@ impl<const N: usize> Core<N> {
             .set_covariance(pm)
             .map_err(|e| NavError::Filter { t, source: e })?;
         self.heading_known = true;
+        self.yaw = None;
         Ok(())
     }
 
@@ -302,6 +309,9 @@ impl<const N: usize> Core<N> {
             };
             let (a, b) = inc.split(fix.t);
             self.ins.step(&a);
+            if let Some(y) = &mut self.yaw {
+                y.push_imu(&a);
+            }
             self.pending_dt += a.dt;
             if self.pending_dt > 0.0 {
                 self.propagate(&a, fix.t)?;
@@ -313,9 +323,25 @@ impl<const N: usize> Core<N> {
             if !self.heading_known {
                 self.heading_from_course(&fix, events)?;
             }
-            self.last_fix = Some(fix);
+            if !self.heading_known {
+                self.heading_from_yaw_estimator(&fix, events)?;
+            }
+            self.recent.push_back(fix);
+            let window = self.cfg.heading.course_window_s;
+            while self.recent.len() > 1 && self.recent.front().is_some_and(|g| fix.t - g.t > window)
+            {
+                self.recent.pop_front();
+            }
             self.update(&fix, &a, &cur, events)?;
             if let Some(sm) = &mut self.sm {
+                if std::mem::take(&mut self.break_pending) {
+                    sm.break_segment(
+                        self.ins.state(),
+                        &self.gyro_bias,
+                        &self.accel_bias,
+                        self.kf.covariance(),
+                    );
+                }
                 sm.start(
                     self.ins.state(),
                     &self.gyro_bias,
@@ -326,6 +352,9 @@ impl<const N: usize> Core<N> {
             inc = b;
         }
         self.ins.step(&inc);
+        if let Some(y) = &mut self.yaw {
+            y.push_imu(&inc);
+        }
         self.pending_dt += inc.dt;
         self.steps_since += 1;
         if self.steps_since >= self.cfg.propagate_every && self.pending_dt > 0.0 {
@@ -366,15 +395,18 @@ impl<const N: usize> Core<N> {
         fix: &GnssFix,
         events: &mut Vec<NavEvent>,
     ) -> Result<(), NavError> {
-        let Some(lf) = self.last_fix else {
-            return Ok(());
-        };
         let hc = &self.cfg.heading;
-        let dp = enu_difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
-        let dt = fix.t - lf.t;
-        let dist = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
         let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt();
-        if dt > 0.0 && dist / dt > hc.course_speed && dist > hc.course_distance_sigmas * noise {
+        // The newest earlier fix far enough back gives the shortest chord
+        // (the previous fix always counts, older ones within the window).
+        let chord = self.recent.iter().rev().find_map(|lf| {
+            let dp = enu_difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
+            let dt = fix.t - lf.t;
+            let dist = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
+            (dt > 0.0 && dist / dt > hc.course_speed && dist > hc.course_distance_sigmas * noise)
+                .then_some(dp)
+        });
+        if let Some(dp) = chord {
             let course = dp[0].atan2(dp[1]);
             let sigma = self.cfg.sigma.heading;
             self.set_heading(course, sigma, fix.t)?;
@@ -382,6 +414,35 @@ impl<const N: usize> Core<N> {
                 t: fix.t,
                 source: HeadingSource::Course,
                 heading: course,
+                sigma,
+            });
+        }
+        Ok(())
+    }
+
+    /// Feed the yaw estimator a fix and hand its heading over once its sigma
+    /// is below the configured threshold; until then its sigma is the
+    /// reported heading sigma.
+    fn heading_from_yaw_estimator(
+        &mut self,
+        fix: &GnssFix,
+        events: &mut Vec<NavEvent>,
+    ) -> Result<(), NavError> {
+        let Some(y) = &mut self.yaw else {
+            return Ok(());
+        };
+        y.push_gnss(fix);
+        let Some(e) = y.estimate() else {
+            return Ok(());
+        };
+        self.unknown_heading_sigma = e.sigma.min(UNKNOWN_HEADING_SIGMA);
+        if e.sigma < self.cfg.heading.yaw_handover_sigma {
+            let sigma = e.sigma;
+            self.set_heading(e.yaw, sigma, fix.t)?;
+            events.push(NavEvent::HeadingSet {
+                t: fix.t,
+                source: HeadingSource::YawEstimator,
+                heading: e.yaw,
                 sigma,
             });
         }

@@ -18,13 +18,13 @@
 use nalgebra::Vector3;
 
 use super::AlignmentMethod;
+use super::core::Start;
 use crate::alignment::{
     StandstillDetector, StaticSpan, confirm_span_with_gnss, level_in_motion, static_level,
 };
-use crate::earth::enu_difference;
-use super::core::Start;
 use crate::attitude::quat_from_euler;
 use crate::earth::earth_rate_n;
+use crate::earth::enu_difference;
 use crate::error::NavError;
 use crate::gnss::antenna_position;
 use crate::imu::ImuSample;
@@ -201,7 +201,11 @@ impl Initialiser {
         })
     }
 
-    pub(crate) fn push_imu(&mut self, s: ImuSample, cfg: &IntegratorConfig) -> Result<(), NavError> {
+    pub(crate) fn push_imu(
+        &mut self,
+        s: ImuSample,
+        cfg: &IntegratorConfig,
+    ) -> Result<(), NavError> {
         self.imu.push(s);
         if let Some(a) = &mut self.auto {
             a.feed(&self.imu, cfg)?;
@@ -375,7 +379,8 @@ impl Initialiser {
             if span.t_start - t0 > al.search_s {
                 continue;
             }
-            let Some(span) = confirm_span_with_gnss(imu, &span, &self.gnss, still_speed(&self.gnss))
+            let Some(span) =
+                confirm_span_with_gnss(imu, &span, &self.gnss, still_speed(&self.gnss))
             else {
                 continue;
             };

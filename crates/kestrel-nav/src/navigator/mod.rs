@@ -179,7 +179,7 @@ pub struct Navigator {
     last_imu_t: Option<f64>,
     last_gnss_t: Option<f64>,
     rate_hz: Option<f64>,
-    heading_from_course_at: Option<f64>,
+    heading_set_at: Option<f64>,
 }
 
 impl Navigator {
@@ -200,7 +200,7 @@ impl Navigator {
             last_imu_t: None,
             last_gnss_t: None,
             rate_hz: None,
-            heading_from_course_at: None,
+            heading_set_at: None,
         })
     }
 
@@ -302,11 +302,11 @@ impl Navigator {
         for e in &self.events {
             if let NavEvent::HeadingSet {
                 t,
-                source: HeadingSource::Course,
+                source: HeadingSource::Course | HeadingSource::YawEstimator,
                 ..
             } = e
             {
-                self.heading_from_course_at.get_or_insert(*t);
+                self.heading_set_at.get_or_insert(*t);
             }
         }
     }
@@ -436,7 +436,7 @@ impl Navigator {
             imu_samples,
             gnss_updates,
             gnss_rejected,
-            heading_from_course_at: self.heading_from_course_at,
+            heading_set_at: self.heading_set_at,
             heading_known,
             pv_covariance: pv,
             smoothed,
@@ -453,8 +453,9 @@ pub struct Finished {
     pub gnss_updates: usize,
     /// GNSS epochs rejected by the gate.
     pub gnss_rejected: usize,
-    /// Time at which the heading was set from the GNSS course, if it was.
-    pub heading_from_course_at: Option<f64>,
+    /// Time at which the heading was set in flight (from the GNSS course or
+    /// the yaw estimator), if it was.
+    pub heading_set_at: Option<f64>,
     /// Whether the heading was known at the end.
     pub heading_known: bool,
     /// With `record_covariance`: position/velocity covariance after each update.

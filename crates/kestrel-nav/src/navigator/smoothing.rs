@@ -8,7 +8,8 @@
 //! The error state is zero after every closed-loop reset, so the smoothed
 //! correction of a node is injected into its nominal state. A reset that is
 //! not a linear function of the error state (a heading set from the course or
-//! the yaw estimator) closes the current segment: each segment is smoothed
+//! the yaw estimator) closes the current segment after that epoch's GNSS
+//! update, so the segment ends on a filtered node: each segment is smoothed
 //! on its own, and the output covers all of them.
 
 use kestrel_estimate::{ErrorInjection, RtsLog, RtsStep};
@@ -96,8 +97,9 @@ impl<const N: usize> Smoother<N> {
         self.cur.log.record_injection(dx);
     }
 
-    /// A non-linear reset at the current (pre-reset) state: the current
-    /// segment ends here and a new, empty one begins.
+    /// A non-linear reset: the current segment ends at `nav` (the state after
+    /// the update of the fix at which the reset happened, whose correction
+    /// the log has recorded) and a new, empty one begins.
     pub(crate) fn break_segment(
         &mut self,
         nav: &NavState,
