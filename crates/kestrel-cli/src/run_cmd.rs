@@ -151,6 +151,56 @@ pub struct RunOutcome {
     pub setup: String,
     /// One-line warnings of the readers and the set-up.
     pub warnings: Vec<String>,
+    /// The IMU-to-GNSS lag estimated from the data, as a summary object.
+    pub time_offset: serde_json::Value,
+    /// The IMU timing as a summary object (mean rate, step median, jitter).
+    pub imu_timing: serde_json::Value,
+}
+
+/// A lag estimate above this is reported as a warning (s).
+const LAG_WARNING_S: f64 = 0.05;
+
+/// Estimate the IMU-to-GNSS lag left after the set-up's `time_offset_s` and
+/// check or apply it (the set-up's `imu.time_offset_estimate`).
+fn time_offset(
+    setup: &SensorSetup,
+    imu: &mut [ImuSample],
+    gnss: &[GnssFix],
+    warnings: &mut Vec<String>,
+) -> serde_json::Value {
+    use kestrel_nav::setup::TimeOffsetUse;
+    use kestrel_nav::time_offset::{TimeOffsetConfig, estimate_imu_lag};
+    let mode = setup.imu.time_offset_estimate;
+    let configured = setup.imu.time_offset_s;
+    if mode == TimeOffsetUse::Off {
+        return json!({"configured_s": configured, "estimate": "off"});
+    }
+    match estimate_imu_lag(imu, gnss, &TimeOffsetConfig::default()) {
+        Ok(to) => {
+            let apply = mode == TimeOffsetUse::Apply;
+            if apply {
+                for s in imu.iter_mut() {
+                    s.t -= to.lag_s;
+                }
+            } else if to.lag_s.abs() > LAG_WARNING_S {
+                warnings.push(format!(
+                    "time offset: the IMU time stamps lag GNSS by a further {:.3} s (correlation {:.2}, {} epochs) beyond imu.time_offset_s = {configured} s; set imu.time_offset_s = {:.3} or imu.time_offset_estimate = \"apply\"",
+                    to.lag_s,
+                    to.correlation,
+                    to.epochs_used,
+                    configured - to.lag_s
+                ));
+            }
+            json!({
+                "configured_s": configured,
+                "estimated_lag_s": to.lag_s,
+                "correlation": to.correlation,
+                "epochs_used": to.epochs_used,
+                "applied": apply,
+            })
+        }
+        Err(e) => json!({"configured_s": configured, "estimate": format!("not estimated: {e}")}),
+    }
 }
 
 /// The set-up of a run: the file given, else for drive0708 the drive's
@@ -275,8 +325,14 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     let gnss_read = setup.read_gnss_report(&a.gnss)?;
     let mut warnings = imu_read.warnings.clone();
     warnings.extend(gnss_read.warnings.iter().cloned());
-    let imu = imu_read.samples;
+    let mut imu = imu_read.samples;
     let gnss_all = gnss_read.fixes.clone();
+    let time_offset = time_offset(&setup, &mut imu, &gnss_all, &mut warnings);
+    let imu_timing = json!({
+        "mean_rate_hz": imu_read.mean_rate_hz,
+        "median_step_s": imu_read.median_step_s,
+        "step_jitter_s": imu_read.step_jitter_s,
+    });
     let truth = a.truth.as_deref().map(truth_states).transpose()?;
     let prefilter = match (&a.prefilter, configures) {
         (Some(p), _) => p.clone(),
@@ -363,6 +419,20 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     let t = Instant::now();
     let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg)?;
     let elapsed_s = t.elapsed().as_secs_f64();
+    if !solution
+        .events
+        .iter()
+        .any(|e| matches!(e, NavEvent::HeadingSet { .. }))
+    {
+        warnings.push(format!(
+            "heading: never determined (no heading given, the GNSS course never passed {} m/s with the distance test, the yaw estimator never converged): horizontal results are unreliable; give startup.heading_deg",
+            cfg.heading.course_speed
+        ));
+    }
+    if a.smooth && solution.smoothed.is_empty() {
+        warnings
+            .push("smoothing: no smoothed solution (the run logged no smoother nodes)".to_string());
+    }
     // The reference: the truth file, or with a set-up the RTK-fixed epochs
     // of the GNSS file itself (the recordings' README protocol).
     let reference = match (&truth, configures) {
@@ -394,6 +464,8 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         prefilter,
         setup: setup_name,
         warnings,
+        time_offset,
+        imu_timing,
     })
 }
 
@@ -463,6 +535,8 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
         "warnings": o.warnings,
         "start": start,
         "heading": heading,
+        "time_offset": o.time_offset,
+        "imu": o.imu_timing,
     });
     if let Some((rms, max)) = &o.errors {
         summary["rms_m"] = axes_json(rms);

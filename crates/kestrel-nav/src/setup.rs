@@ -70,6 +70,19 @@ pub struct SensorSetup {
     pub filter: FilterSetup,
 }
 
+/// Use of the IMU-to-GNSS lag estimated from the data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TimeOffsetUse {
+    /// Estimate, report and warn when it exceeds 50 ms.
+    #[default]
+    Check,
+    /// Estimate, report and remove it from the IMU times.
+    Apply,
+    /// Do not estimate.
+    Off,
+}
+
 /// IMU file formats.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -173,6 +186,11 @@ pub struct ImuSetup {
     pub rate_hz: Option<f64>,
     /// Added to IMU times to put them on GNSS time (s).
     pub time_offset_s: f64,
+    /// What to do with the IMU-to-GNSS lag estimated from the data
+    /// ([`crate::time_offset`]) after `time_offset_s` is applied: `check`
+    /// (default: report it, warn when it exceeds 50 ms), `apply` (also
+    /// remove it from the IMU times) or `off`.
+    pub time_offset_estimate: TimeOffsetUse,
     /// Gyro measurement range (in `gyro_unit`, magnitude per axis): samples
     /// at or beyond it are counted as saturated.
     pub range_gyro: Option<f64>,
@@ -1369,6 +1387,10 @@ time_unit = "s"
 # rate_hz = 100.0
 # Added to IMU times to put them on GNSS time (s).
 time_offset_s = 0.0
+# The lag left after time_offset_s, estimated from the data (gyro heading
+# rate against the GNSS course rate): "check" (report it, warn above 50 ms),
+# "apply" (also remove it from the IMU times) or "off".
+time_offset_estimate = "check"
 # Measurement ranges per axis, in gyro_unit / accel_unit (saturation count).
 # range_gyro = 2000.0
 # range_accel = 16.0

@@ -1,0 +1,71 @@
+//! The own-recording platforms in simulation (`pedestrian`, `ugv`,
+//! `slow-rover`), each started as a user without truth would: standstill
+//! search, heading unknown, default settings. 20 seeds per scenario.
+//!
+//! Measured (2-core AMD EPYC, `cargo run --release --example platforms`):
+//! on the scenarios' 4 Hz RTK-grade fixes the heading error 60 s after the
+//! start of motion is at most 3.0 deg (pedestrian, yaw estimator) and 3.7
+//! deg (ugv, mounted FRD in its file, moving from the first sample); the
+//! slow rover's median is 6.6 deg (its 450 deg/h vertical gyro bias is not
+//! observable without a static part or a motion constraint), so it is not
+//! asserted here. In the "3 s + 2 m" protocol the smoothed solution beats
+//! the raw fixes on both horizontal axes in 20/20, 18/20 and 20/20 runs; the
+//! forward solution does not (the heading is not known within 60 s from 2 m
+//! fixes every 3 s at walking speed), which is the open part of the issue.
+
+use kestrel::sim::experiments::{GnssProtocol, PlatformRun, platform_study};
+use kestrel::sim::scenario::Scenario;
+
+const RUNS: usize = 20;
+
+fn study(name: &str, protocol: Option<GnssProtocol>) -> Vec<PlatformRun> {
+    let s = Scenario::built_in(name).expect("built-in");
+    platform_study(&s, RUNS, 1, protocol, 60.0).expect("runs")
+}
+
+#[test]
+fn heading_within_5_deg_60_s_into_motion_on_rtk_fixes() {
+    for name in ["pedestrian", "ugv"] {
+        for r in study(name, None) {
+            let e = r
+                .heading_error_60_deg
+                .expect("solution reaches 60 s of motion");
+            assert!(e < 5.0, "{name} seed {}: heading error {e:.1} deg", r.seed);
+            assert!(
+                r.heading_set_after_s.is_some_and(|t| t < 60.0),
+                "{name} seed {}: heading set at {:?}",
+                r.seed,
+                r.heading_set_after_s
+            );
+            // With RTK-grade fixes the forward solution stays at their level.
+            assert!(r.rms.iter().all(|v| *v < 0.05), "{name}: {:?}", r.rms);
+        }
+    }
+}
+
+#[test]
+fn smoothed_solution_beats_the_raw_fixes_in_the_3s_2m_protocol() {
+    let p = Some(GnssProtocol {
+        interval_s: 3.0,
+        sigma_m: 2.0,
+    });
+    for (name, need) in [("pedestrian", 20), ("ugv", 18), ("slow-rover", 20)] {
+        let rows = study(name, p);
+        let beats = rows
+            .iter()
+            .filter(|r| r.smoothed_rms[0] < r.gnss_rms[0] && r.smoothed_rms[1] < r.gnss_rms[1])
+            .count();
+        assert!(
+            beats >= need,
+            "{name}: smoothed beats the fixes in {beats}/{RUNS}"
+        );
+        // Raw fixes are what the protocol says they are.
+        for r in &rows {
+            assert!(
+                (1.3..2.8).contains(&r.gnss_rms[0]),
+                "{name}: {:?}",
+                r.gnss_rms
+            );
+        }
+    }
+}
