@@ -26,7 +26,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             interval_s: 3.0,
             sigma_m: 2.0,
         });
-        let rows = platform_study(&s, runs, 1, proto, 60.0)?;
+        let rows = platform_study(
+            &s,
+            runs,
+            1,
+            proto,
+            std::env::var("FROM")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(60.0),
+        )?;
         let mut h: Vec<f64> = rows
             .iter()
             .map(|r| r.heading_error_60_deg.unwrap_or(180.0))

@@ -13,6 +13,7 @@
 //! forward solution does not (the heading is not known within 60 s from 2 m
 //! fixes every 3 s at walking speed), which is the open part of the issue.
 
+use kestrel::nav::navigator::AlignmentMethod;
 use kestrel::sim::experiments::{GnssProtocol, PlatformRun, platform_study};
 use kestrel::sim::scenario::Scenario;
 
@@ -25,8 +26,12 @@ fn study(name: &str, protocol: Option<GnssProtocol>) -> Vec<PlatformRun> {
 
 #[test]
 fn heading_within_5_deg_60_s_into_motion_on_rtk_fixes() {
-    for name in ["pedestrian", "ugv"] {
+    for (name, method) in [
+        ("pedestrian", AlignmentMethod::Standstill),
+        ("ugv", AlignmentMethod::InMotion),
+    ] {
         for r in study(name, None) {
+            assert_eq!(r.start, Some(method), "{name} seed {}", r.seed);
             let e = r
                 .heading_error_60_deg
                 .expect("solution reaches 60 s of motion");
@@ -51,6 +56,12 @@ fn smoothed_solution_beats_the_raw_fixes_in_the_3s_2m_protocol() {
     });
     for (name, need) in [("pedestrian", 20), ("ugv", 18), ("slow-rover", 20)] {
         let rows = study(name, p);
+        if name == "slow-rover" {
+            // Moving from the first sample: on 2 m fixes the GNSS cannot
+            // contradict the detector's standstill at 0.4 m/s, so either
+            // start is possible; both must run.
+            assert!(rows.iter().all(|r| r.start.is_some()));
+        }
         let beats = rows
             .iter()
             .filter(|r| r.smoothed_rms[0] < r.gnss_rms[0] && r.smoothed_rms[1] < r.gnss_rms[1])

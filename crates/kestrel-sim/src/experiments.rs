@@ -203,6 +203,8 @@ pub struct PlatformRun {
     /// Time from the first truth sample at which the platform first moves
     /// (speed above 0.1 m/s; s).
     pub motion_start_s: f64,
+    /// How the navigator started.
+    pub start: Option<kestrel_nav::navigator::AlignmentMethod>,
     /// Time after the start of motion at which the heading was set in flight
     /// (course or yaw estimator), if it was (s).
     pub heading_set_after_s: Option<f64>,
@@ -301,8 +303,13 @@ pub fn platform_run(
             n += 1;
         }
     }
+    let start = sol.events.iter().find_map(|e| match e {
+        kestrel_nav::navigator::NavEvent::Aligned { method, .. } => Some(*method),
+        _ => None,
+    });
     Ok(PlatformRun {
         seed,
+        start,
         motion_start_s: t_move - t0,
         heading_set_after_s: sol.heading_set_at.map(|t| t - t_move),
         heading_error_60_deg,

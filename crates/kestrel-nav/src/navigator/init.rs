@@ -451,13 +451,17 @@ impl Initialiser {
         let Some(fs) = self.rate(cfg, span.end) else {
             return Ok(Some(Decision::Wait));
         };
+        // An IMU-only detector cannot tell smooth constant-velocity motion
+        // from rest; GNSS excludes only speeds above its own noise, so the
+        // initial velocity sigma covers what it cannot exclude.
+        let vel_sigma = cfg.sigma.vel.max(still_speed(&self.gnss) / 3.0);
         Ok(Some(Decision::Start {
             start: Start {
                 nav,
                 gyro_bias: lvl.gyro_bias,
                 heading_known: heading.is_some(),
                 level_sigma: cfg.sigma.level,
-                vel_sigma: cfg.sigma.vel,
+                vel_sigma,
             },
             raw_index: end,
             method: AlignmentMethod::Standstill,
