@@ -134,16 +134,7 @@ impl Default for StandstillConfig {
 impl StandstillConfig {
     /// Check that every parameter is finite and positive.
     pub fn validate(&self) -> Result<(), NavError> {
-        let check = |name: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(NavError::Config {
-                    name,
-                    message: format!("{v}: expected a finite value > 0"),
-                })
-            }
-        };
+        let check = crate::error::positive;
         check("standstill window_s", self.window_s)?;
         check("standstill gyro_sigma", self.gyro_sigma)?;
         check("standstill accel_sigma", self.accel_sigma)?;

@@ -47,3 +47,16 @@ pub enum NavError {
     #[error("prefilter: {0}")]
     Signal(#[from] kestrel_signal::SignalError),
 }
+
+/// `Ok` when `v` is finite and positive, else a [`NavError::Config`] naming
+/// the parameter.
+pub(crate) fn positive(name: &'static str, v: f64) -> Result<(), NavError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(NavError::Config {
+            name,
+            message: format!("{v}: expected a finite value > 0"),
+        })
+    }
+}

@@ -119,16 +119,7 @@ impl Default for TimeOffsetConfig {
 impl TimeOffsetConfig {
     /// Check the parameters.
     pub fn validate(&self) -> Result<(), NavError> {
-        let positive = |name: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(NavError::Config {
-                    name,
-                    message: format!("{v}: expected a finite value > 0"),
-                })
-            }
-        };
+        let positive = crate::error::positive;
         positive("time offset max_lag_s", self.max_lag_s)?;
         positive("time offset step_s", self.step_s)?;
         positive("time offset gravity_window_s", self.gravity_window_s)?;

@@ -7,7 +7,9 @@
 //!   levelling from the mean specific force (at rest
 //!   `f^b = g [-cos p sin r, sin p, cos p cos r]`, Groves 2013 eq. 5.101 in
 //!   this crate's right-forward-up body frame), gyro bias from the mean rate
-//!   minus the earth rate, position from GNSS at the end of the window.
+//!   minus the earth rate ([`crate::alignment::static_level`]: only its
+//!   vertical part while the heading is unknown), position from GNSS at the
+//!   end of the window or, failing that, the latest fix inside it.
 //! - [`Initialization::Auto`]: alignment from any start (see
 //!   [`crate::alignment`]).
 //!
@@ -23,7 +25,6 @@ use crate::alignment::{
     StandstillDetector, StaticSpan, confirm_span_with_gnss, level_in_motion, static_level,
 };
 use crate::attitude::quat_from_euler;
-use crate::earth::earth_rate_n;
 use crate::earth::enu_difference;
 use crate::error::NavError;
 use crate::gnss::antenna_position;
@@ -144,15 +145,40 @@ pub(crate) fn mean_rate(imu: &[ImuSample]) -> Option<f64> {
     (imu.len() >= 2 && span > 0.0).then(|| (imu.len() - 1) as f64 / span)
 }
 
-/// Move an antenna fix to the IMU with the lever arm and attitude of `nav`.
-fn imu_at_fix(fix: &GnssFix, nav: &mut NavState, lever: &Vector3<f64>) {
-    nav.lat = fix.lat;
-    nav.lon = fix.lon;
-    nav.h = fix.h;
-    let ant = antenna_position(nav, lever);
+/// The nominal state at time `t` whose antenna is at `fix`: the fix moved to
+/// the IMU with the lever arm and the attitude `q`.
+fn state_at_fix(
+    t: f64,
+    fix: &GnssFix,
+    q: nalgebra::UnitQuaternion<f64>,
+    vel: Vector3<f64>,
+    lever: &Vector3<f64>,
+) -> NavState {
+    let mut nav = NavState {
+        t,
+        lat: fix.lat,
+        lon: fix.lon,
+        h: fix.h,
+        vel,
+        q_nb: q,
+    };
+    let ant = antenna_position(&nav, lever);
     nav.lat -= ant.0 - nav.lat;
     nav.lon -= ant.1 - nav.lon;
     nav.h -= ant.2 - nav.h;
+    nav
+}
+
+/// The position fix for a start at the end `t_end` of a static span that
+/// began at `t_start`: GNSS interpolated at `t_end`, else the latest fix
+/// inside the span (the platform is static there).
+fn fix_at_static_end(gnss: &[GnssFix], t_start: f64, t_end: f64) -> Option<GnssFix> {
+    gnss_at(gnss, t_end).or_else(|| {
+        gnss.iter()
+            .rev()
+            .find(|g| g.t <= t_end && g.t >= t_start)
+            .copied()
+    })
 }
 
 impl Initialiser {
@@ -291,54 +317,26 @@ impl Initialiser {
         if !self.eof && !have_after && last_t <= t0 + FIX_WINDOW_S {
             return Ok(Decision::Wait);
         }
-        let (mut f, mut w) = (Vector3::zeros(), Vector3::zeros());
-        for s in &imu[..n] {
-            f += s.accel;
-            w += s.gyro;
-        }
-        f /= n as f64;
-        w /= n as f64;
-        // Levelling: f^b = g [-cos p sin r, sin p, cos p cos r] at rest.
-        let pitch = f[1].atan2((f[0] * f[0] + f[2] * f[2]).sqrt());
-        let roll = (-f[0]).atan2(f[2]);
-        let yaw = heading.or(cfg.heading.initial).unwrap_or(0.0);
-        let q = quat_from_euler(roll, pitch, yaw);
+        let heading = heading.or(cfg.heading.initial);
         // Position: GNSS at the end of the window, else the latest fix
         // inside the window (the platform is static there).
-        let fix = gnss_at(&self.gnss, t0)
-            .or_else(|| {
-                self.gnss
-                    .iter()
-                    .rev()
-                    .find(|g| g.t <= t0 && g.t >= imu[0].t)
-                    .copied()
-            })
-            .ok_or_else(|| {
+        let fix = fix_at_static_end(&self.gnss, imu[0].t, t0).ok_or_else(|| {
                 NavError::Data(format!(
                     "static alignment needs a GNSS fix inside the {duration} s window or within {FIX_WINDOW_S} s of its end (t = {t0:.3} s); {} fixes were given",
                     self.gnss.len()
                 ))
             })?;
-        let mut nav = NavState {
-            t: t0,
-            lat: fix.lat,
-            lon: fix.lon,
-            h: fix.h,
-            vel: Vector3::zeros(),
-            q_nb: q,
-        };
-        imu_at_fix(&fix, &mut nav, &cfg.lever_arm);
-        // Gyro bias: mean rate minus the earth rate seen by the body.
-        let c = q.to_rotation_matrix().into_inner();
-        let gyro_bias = w - c.transpose() * earth_rate_n(nav.lat);
+        let lvl = static_level(&imu[..n], fix.lat, heading)?;
+        let q = quat_from_euler(lvl.roll, lvl.pitch, heading.unwrap_or(0.0));
+        let nav = state_at_fix(t0, &fix, q, Vector3::zeros(), &cfg.lever_arm);
         let Some(fs) = self.rate(cfg, n) else {
             return Ok(Decision::Wait);
         };
         Ok(Decision::Start {
             start: Start {
                 nav,
-                gyro_bias,
-                heading_known: heading.or(cfg.heading.initial).is_some(),
+                gyro_bias: lvl.gyro_bias,
+                heading_known: heading.is_some(),
                 level_sigma: cfg.sigma.level,
                 vel_sigma: cfg.sigma.vel,
             },
@@ -422,13 +420,7 @@ impl Initialiser {
         let end = span.end - 1;
         let t_end = imu[end].t;
         let last_t = imu.last().map_or(t_end, |s| s.t);
-        let fix = gnss_at(&self.gnss, t_end).or_else(|| {
-            self.gnss
-                .iter()
-                .rev()
-                .find(|g| g.t <= t_end && g.t >= span.t_start)
-                .copied()
-        });
+        let fix = fix_at_static_end(&self.gnss, span.t_start, t_end);
         let Some(fix) = fix else {
             // A fix may still come within FIX_WINDOW_S of the end.
             if !self.eof && last_t <= t_end + FIX_WINDOW_S {
@@ -439,15 +431,7 @@ impl Initialiser {
         let heading = cfg.heading.initial;
         let lvl = static_level(&imu[span.start..span.end], fix.lat, heading)?;
         let q = quat_from_euler(lvl.roll, lvl.pitch, heading.unwrap_or(0.0));
-        let mut nav = NavState {
-            t: t_end,
-            lat: fix.lat,
-            lon: fix.lon,
-            h: fix.h,
-            vel: Vector3::zeros(),
-            q_nb: q,
-        };
-        imu_at_fix(&fix, &mut nav, &cfg.lever_arm);
+        let nav = state_at_fix(t_end, &fix, q, Vector3::zeros(), &cfg.lever_arm);
         let Some(fs) = self.rate(cfg, span.end) else {
             return Ok(Some(Decision::Wait));
         };
@@ -522,15 +506,13 @@ impl Initialiser {
         // Unknown heading: start along the course (a guess the filter does
         // not trust; the course test or the yaw estimator sets it).
         let yaw = known.unwrap_or_else(|| v[0].atan2(v[1]));
-        let mut nav = NavState {
-            t: t_s,
-            lat: last.lat,
-            lon: last.lon,
-            h: last.h,
-            vel: v,
-            q_nb: quat_from_euler(roll, pitch, yaw),
-        };
-        imu_at_fix(&last, &mut nav, &cfg.lever_arm);
+        let nav = state_at_fix(
+            t_s,
+            &last,
+            quat_from_euler(roll, pitch, yaw),
+            v,
+            &cfg.lever_arm,
+        );
         let Some(fs) = self.rate(cfg, start + 1) else {
             return Ok(Decision::Wait);
         };
