@@ -190,7 +190,7 @@ pub fn run(a: &CompareArgs) -> Result<(), CliError> {
                     drive0708::read(
                         imu,
                         &PathBuf::from(format!("{}.tag", imu.display())),
-                        -drive0708::IMU_LAG_S,
+                        drive0708::setup().imu.time_offset_s,
                     )?
                     .samples
                 }

@@ -184,7 +184,7 @@ fn time_offset(
                 }
             } else if to.lag_s.abs() > LAG_WARNING_S {
                 warnings.push(format!(
-                    "time offset: the IMU time stamps lag GNSS by a further {:.3} s (correlation {:.2}, {} epochs) beyond imu.time_offset_s = {configured} s; set imu.time_offset_s = {:.3} or imu.time_offset_estimate = \"apply\"",
+                    "time offset: the IMU time stamps lag GNSS by a further {:.3} s (correlation {:.2}, {} epochs) beyond imu.time_offset_s = {configured} s; if the platform heads where it moves (not hand-held or slipping), set imu.time_offset_s = {:.3} or imu.time_offset_estimate = \"apply\"",
                     to.lag_s,
                     to.correlation,
                     to.epochs_used,
@@ -287,7 +287,7 @@ pub fn load_imu(path: &Path, format: Format) -> Result<Vec<ImuSample>, CliError>
         Format::Kfgins => kfgins::read_imu(path)?,
         Format::Drive0708 => {
             let tag = PathBuf::from(format!("{}.tag", path.display()));
-            drive0708::read(path, &tag, -drive0708::IMU_LAG_S)?.samples
+            drive0708::read(path, &tag, drive0708::setup().imu.time_offset_s)?.samples
         }
     })
 }

@@ -187,7 +187,7 @@ fn drive_setup_reproduces_the_former_config() {
     assert_eq!(drive0708::recommended_config(), former);
     let committed = std::fs::read_to_string(data("drive_0708/setup.toml")).expect("committed");
     assert_eq!(committed, drive0708::SETUP_TOML);
-    assert_eq!(drive0708::IMU_LAG_S, -drive0708::setup().imu.time_offset_s);
+    assert_eq!(drive0708::setup().imu.time_offset_s, -0.26);
 }
 
 #[test]

@@ -17,11 +17,6 @@ pub use super::logger::{TimeTags, parse_tags};
 /// The recording's set-up file, as committed in `data/drive_0708`.
 pub const SETUP_TOML: &str = include_str!("../../../../data/drive_0708/setup.toml");
 
-/// The IMU lag relative to GNSS measured on this recording (s): the negative
-/// of `imu.time_offset_s` in [`SETUP_TOML`] (a test checks that they agree),
-/// for callers of [`read`] that pass the offset themselves.
-pub const IMU_LAG_S: f64 = 0.26;
-
 /// The recording's set-up ([`SETUP_TOML`] parsed).
 pub fn setup() -> SensorSetup {
     // The embedded file is part of the source; tests/setup.rs parses it.
