@@ -92,9 +92,6 @@ pub(crate) struct Core<const N: usize> {
     sm: Option<Smoother<N>>,
     /// The Gaussian-sum yaw estimator, while the heading is unknown.
     yaw: Option<YawEstimator>,
-    /// A heading reset happened at the current fix: the smoother's segment
-    /// ends after that fix's update.
-    break_pending: bool,
     pub(crate) gnss_updates: usize,
     pub(crate) gnss_rejected: usize,
     pub(crate) imu_samples: usize,
@@ -175,9 +172,8 @@ impl<const N: usize> Core<N> {
             steps_since: 0,
             recent: last_fix.into_iter().collect(),
             queue: VecDeque::new(),
-            sm: cfg.smooth.then(Smoother::new),
+            sm: cfg.smooth.then(|| Smoother::new(st.heading_known)),
             yaw: None,
-            break_pending: false,
             gnss_updates: 0,
             gnss_rejected: 0,
             imu_samples: 0,
@@ -228,10 +224,32 @@ impl<const N: usize> Core<N> {
     /// Use the heading `yaw` (rad) with standard deviation `sigma` from now
     /// on: rotate the attitude and the horizontal velocity by the heading
     /// change and restart the heading rows of `P` (a reset that the smoother
-    /// treats as the end of a segment, after this fix's update).
-    pub(crate) fn set_heading(&mut self, yaw: f64, sigma: f64, t: f64) -> Result<(), NavError> {
+    /// treats as the end of a segment; `fix` is the epoch at which it
+    /// happens, `a`, `cur` its IMU interval).
+    pub(crate) fn set_heading(
+        &mut self,
+        yaw: f64,
+        sigma: f64,
+        fix: &GnssFix,
+        (a, cur): (&ImuIncrement, &ImuSample),
+    ) -> Result<(), NavError> {
+        let t = fix.t;
+        if self.sm.is_some() {
+            // The smoother's segment ends on this fix's update at the old
+            // heading (computed on a copy): a consistent, filtered last node.
+            let mut kf = self.kf.clone();
+            let mut nav = *self.ins.state();
+            let (mut gb, mut ab) = (self.gyro_bias, self.accel_bias);
+            let (_, _, dx) =
+                gnss_update(&mut kf, &mut nav, &mut gb, &mut ab, &self.cfg, fix, a, cur)?;
+            if let Some(sm) = &mut self.sm {
+                if let Some(dx) = dx {
+                    sm.record_injection(&dx);
+                }
+                sm.break_segment(&nav, &gb, &ab, kf.covariance());
+            }
+        }
         let mut nav = *self.ins.state();
-        self.break_pending = true;
         let (r, p, y_old) = euler_from_quat(&nav.q_nb);
         nav.q_nb = quat_from_euler(r, p, yaw);
         let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -(yaw - y_old));
@@ -321,10 +339,10 @@ impl<const N: usize> Core<N> {
             }
             on_fix(&fix, &a);
             if !self.heading_known {
-                self.heading_from_course(&fix, events)?;
+                self.heading_from_course(&fix, (&a, &cur), events)?;
             }
             if !self.heading_known {
-                self.heading_from_yaw_estimator(&fix, events)?;
+                self.heading_from_yaw_estimator(&fix, (&a, &cur), events)?;
             }
             self.recent.push_back(fix);
             let window = self.cfg.heading.course_window_s;
@@ -334,14 +352,6 @@ impl<const N: usize> Core<N> {
             }
             self.update(&fix, &a, &cur, events)?;
             if let Some(sm) = &mut self.sm {
-                if std::mem::take(&mut self.break_pending) {
-                    sm.break_segment(
-                        self.ins.state(),
-                        &self.gyro_bias,
-                        &self.accel_bias,
-                        self.kf.covariance(),
-                    );
-                }
                 sm.start(
                     self.ins.state(),
                     &self.gyro_bias,
@@ -393,6 +403,7 @@ impl<const N: usize> Core<N> {
     fn heading_from_course(
         &mut self,
         fix: &GnssFix,
+        ctx: (&ImuIncrement, &ImuSample),
         events: &mut Vec<NavEvent>,
     ) -> Result<(), NavError> {
         let hc = &self.cfg.heading;
@@ -409,7 +420,7 @@ impl<const N: usize> Core<N> {
         if let Some(dp) = chord {
             let course = dp[0].atan2(dp[1]);
             let sigma = self.cfg.sigma.heading;
-            self.set_heading(course, sigma, fix.t)?;
+            self.set_heading(course, sigma, fix, ctx)?;
             events.push(NavEvent::HeadingSet {
                 t: fix.t,
                 source: HeadingSource::Course,
@@ -426,6 +437,7 @@ impl<const N: usize> Core<N> {
     fn heading_from_yaw_estimator(
         &mut self,
         fix: &GnssFix,
+        ctx: (&ImuIncrement, &ImuSample),
         events: &mut Vec<NavEvent>,
     ) -> Result<(), NavError> {
         let Some(y) = &mut self.yaw else {
@@ -438,7 +450,7 @@ impl<const N: usize> Core<N> {
         self.unknown_heading_sigma = e.sigma.min(UNKNOWN_HEADING_SIGMA);
         if e.sigma < self.cfg.heading.yaw_handover_sigma {
             let sigma = e.sigma;
-            self.set_heading(e.yaw, sigma, fix.t)?;
+            self.set_heading(e.yaw, sigma, fix, ctx)?;
             events.push(NavEvent::HeadingSet {
                 t: fix.t,
                 source: HeadingSource::YawEstimator,
@@ -456,44 +468,19 @@ impl<const N: usize> Core<N> {
         cur: &ImuSample,
         events: &mut Vec<NavEvent>,
     ) -> Result<(), NavError> {
-        let nav = *self.ins.state();
-        let lever = self.cfg.lever_arm;
-        let ant = antenna_position(&nav, &lever);
-        let dz = enu_difference((fix.lat, fix.lon, fix.h), ant);
-        let err = |e| NavError::Filter {
-            t: fix.t,
-            source: e,
-        };
-        let (accepted, nis) = match (self.cfg.use_gnss_velocity, fix.vel) {
-            (true, Some(v)) => {
-                let w = if a.dt > 0.0 {
-                    a.dtheta / a.dt
-                } else {
-                    cur.gyro
-                };
-                let va = antenna_velocity(&nav, &lever, &w);
-                let mut z = SVector::<f64, 6>::zeros();
-                z.fixed_rows_mut::<3>(0).copy_from(&dz);
-                z.fixed_rows_mut::<3>(3).copy_from(&(v - va));
-                let m = GnssPosVel::<N>::new(&nav, &lever, &w, &fix.sigma, &fix.sigma_vel);
-                let r = self.kf.update(&m, &z).map_err(err)?;
-                (r.accepted, r.nis)
-            }
-            _ => {
-                let m = GnssPosition::<N>::new(&nav, &lever, &fix.sigma);
-                let r = self.kf.update(&m, &dz).map_err(err)?;
-                (r.accepted, r.nis)
-            }
-        };
-        if accepted {
+        let mut nav = *self.ins.state();
+        let (accepted, nis, dx) = gnss_update(
+            &mut self.kf,
+            &mut nav,
+            &mut self.gyro_bias,
+            &mut self.accel_bias,
+            &self.cfg,
+            fix,
+            a,
+            cur,
+        )?;
+        if let Some(dx) = dx {
             self.gnss_updates += 1;
-            let mut nav = nav;
-            let mut nominal = Nominal::<N> {
-                nav: &mut nav,
-                gyro_bias: &mut self.gyro_bias,
-                accel_bias: &mut self.accel_bias,
-            };
-            let dx = self.kf.inject(&mut nominal).map_err(err)?;
             self.ins.set_state(nav);
             if let Some(sm) = &mut self.sm {
                 sm.record_injection(&dx);
@@ -502,7 +489,8 @@ impl<const N: usize> Core<N> {
                 self.pv_covariance
                     .push((fix.t, nav, pv_covariance(&nav, self.kf.covariance())));
             }
-        } else {
+        }
+        if !accepted {
             self.gnss_rejected += 1;
             events.push(NavEvent::FixRejected { t: fix.t, nis });
         }
@@ -527,6 +515,61 @@ impl<const N: usize> Core<N> {
             &self.cfg.lever_arm,
         )
     }
+}
+
+/// The GNSS update of `fix` (position, or position and velocity when
+/// configured and present) at the nominal state `nav`, and the closed-loop
+/// injection into `nav` and the sensor-error estimates: returns whether the
+/// gate accepted it, its NIS and the injected correction.
+#[allow(clippy::too_many_arguments)]
+fn gnss_update<const N: usize>(
+    kf: &mut ErrorStateFilter<f64, N>,
+    nav: &mut NavState,
+    gyro_bias: &mut Vector3<f64>,
+    accel_bias: &mut Vector3<f64>,
+    cfg: &IntegratorConfig,
+    fix: &GnssFix,
+    a: &ImuIncrement,
+    cur: &ImuSample,
+) -> Result<(bool, f64, Option<SVector<f64, N>>), NavError> {
+    let lever = cfg.lever_arm;
+    let ant = antenna_position(nav, &lever);
+    let dz = enu_difference((fix.lat, fix.lon, fix.h), ant);
+    let err = |e| NavError::Filter {
+        t: fix.t,
+        source: e,
+    };
+    let (accepted, nis) = match (cfg.use_gnss_velocity, fix.vel) {
+        (true, Some(v)) => {
+            let w = if a.dt > 0.0 {
+                a.dtheta / a.dt
+            } else {
+                cur.gyro
+            };
+            let va = antenna_velocity(nav, &lever, &w);
+            let mut z = SVector::<f64, 6>::zeros();
+            z.fixed_rows_mut::<3>(0).copy_from(&dz);
+            z.fixed_rows_mut::<3>(3).copy_from(&(v - va));
+            let m = GnssPosVel::<N>::new(nav, &lever, &w, &fix.sigma, &fix.sigma_vel);
+            let r = kf.update(&m, &z).map_err(err)?;
+            (r.accepted, r.nis)
+        }
+        _ => {
+            let m = GnssPosition::<N>::new(nav, &lever, &fix.sigma);
+            let r = kf.update(&m, &dz).map_err(err)?;
+            (r.accepted, r.nis)
+        }
+    };
+    if !accepted {
+        return Ok((false, nis, None));
+    }
+    let mut nominal = Nominal::<N> {
+        nav,
+        gyro_bias,
+        accel_bias,
+    };
+    let dx = kf.inject(&mut nominal).map_err(err)?;
+    Ok((true, nis, Some(dx)))
 }
 
 /// Prefilter a raw sample and remove the estimated sensor errors.

@@ -8,9 +8,15 @@
 //! The error state is zero after every closed-loop reset, so the smoothed
 //! correction of a node is injected into its nominal state. A reset that is
 //! not a linear function of the error state (a heading set from the course or
-//! the yaw estimator) closes the current segment after that epoch's GNSS
-//! update, so the segment ends on a filtered node: each segment is smoothed
-//! on its own, and the output covers all of them.
+//! the yaw estimator) closes the current segment on that epoch's GNSS update
+//! at the old heading (computed on a copy of the filter), so the segment
+//! ends on a filtered, consistent node: each segment is smoothed on its own,
+//! and the output covers all of them. In a segment that began with the
+//! heading unknown only velocity and position take the smoothed correction
+//! (smoothing across an unknown heading spreads the mis-rotated
+//! accelerations into tilt and sensor errors over the whole segment);
+//! attitude and sensor errors stay as filtered, with the heading sigma of an
+//! unknown heading.
 
 use kestrel_estimate::{ErrorInjection, RtsLog, RtsStep};
 use nalgebra::{SMatrix, SVector, Vector3};
@@ -27,16 +33,22 @@ pub(crate) struct Segment<const N: usize> {
     phi: SMatrix<f64, N, N>,
     p_start: SMatrix<f64, N, N>,
     pub(crate) count: usize,
+    /// Whether the heading was known over this segment.
+    heading_known: bool,
+    /// The last node's filtered covariance, once the segment is finished.
+    p_final: Option<SMatrix<f64, N, N>>,
 }
 
 impl<const N: usize> Segment<N> {
-    fn new() -> Self {
+    fn new(heading_known: bool) -> Self {
         Self {
             log: RtsLog::new(),
             nodes: Vec::new(),
             phi: SMatrix::identity(),
             p_start: SMatrix::zeros(),
             count: 0,
+            heading_known,
+            p_final: None,
         }
     }
 }
@@ -48,9 +60,10 @@ pub(crate) struct Smoother<const N: usize> {
 }
 
 impl<const N: usize> Smoother<N> {
-    pub(crate) fn new() -> Self {
+    /// A smoother whose first segment starts with the heading known or not.
+    pub(crate) fn new(heading_known: bool) -> Self {
         Self {
-            cur: Segment::new(),
+            cur: Segment::new(heading_known),
             done: Vec::new(),
         }
     }
@@ -98,8 +111,8 @@ impl<const N: usize> Smoother<N> {
     }
 
     /// A non-linear reset: the current segment ends at `nav` (the state after
-    /// the update of the fix at which the reset happened, whose correction
-    /// the log has recorded) and a new, empty one begins.
+    /// the update of the fix at which the reset happened, at the old heading,
+    /// whose correction the log has recorded) and a new, empty one begins.
     pub(crate) fn break_segment(
         &mut self,
         nav: &NavState,
@@ -107,7 +120,7 @@ impl<const N: usize> Smoother<N> {
         ab: &Vector3<f64>,
         p: &SMatrix<f64, N, N>,
     ) {
-        let mut s = std::mem::replace(&mut self.cur, Segment::new());
+        let mut s = std::mem::replace(&mut self.cur, Segment::new(true));
         if s.nodes.is_empty() {
             return;
         }
@@ -115,9 +128,11 @@ impl<const N: usize> Smoother<N> {
             // The last step was closed: this state is the segment's last node.
             s.nodes.push((*nav, *gb, *ab));
             s.log.finish(SVector::zeros(), *p);
+            s.p_final = Some(*p);
         } else {
             // The last node is open: it ends the segment as it was filtered.
             s.log.finish(SVector::zeros(), s.p_start);
+            s.p_final = Some(s.p_start);
         }
         if s.nodes.len() >= 2 {
             self.done.push(s);
@@ -142,7 +157,8 @@ impl<const N: usize> Smoother<N> {
             self.close(p);
             self.start(nav, gb, ab, p);
             self.cur.log.finish(SVector::zeros(), *p);
-            let s = std::mem::replace(&mut self.cur, Segment::new());
+            self.cur.p_final = Some(*p);
+            let s = std::mem::replace(&mut self.cur, Segment::new(true));
             self.done.push(s);
         }
         let mut out = Vec::new();
@@ -151,15 +167,38 @@ impl<const N: usize> Smoother<N> {
                 t: nav.t,
                 source: e,
             })?;
-            for ((nav, gb, ab), (dx, p)) in seg.nodes.iter().zip(&smoothed) {
+            let last = seg.log.steps().len();
+            for (k, ((nav, gb, ab), (dx, p))) in seg.nodes.iter().zip(&smoothed).enumerate() {
                 let (mut nav, mut gb, mut ab) = (*nav, *gb, *ab);
+                let mut dx = *dx;
+                // Across an unknown heading the mis-rotated accelerations
+                // are smoothed into tilt and sensor errors over the whole
+                // segment: only velocity and position take the smoothed
+                // correction; attitude and sensor errors stay as filtered.
+                let filtered = match (seg.log.steps().get(k), &seg.p_final) {
+                    (Some(step), _) => Some(step.p_filt),
+                    (None, Some(pf)) if k == last => Some(*pf),
+                    _ => None,
+                };
+                if !seg.heading_known {
+                    for i in (0..3).chain(9..N) {
+                        dx[i] = 0.0;
+                    }
+                }
                 let mut nominal = Nominal::<N> {
                     nav: &mut nav,
                     gyro_bias: &mut gb,
                     accel_bias: &mut ab,
                 };
-                nominal.inject(dx);
-                out.push(super::core::record_from::<N>(&nav, p, &gb, &ab, lever));
+                nominal.inject(&dx);
+                let mut r = super::core::record_from::<N>(&nav, p, &gb, &ab, lever);
+                if !seg.heading_known {
+                    if let Some(pf) = filtered {
+                        r.sd_att = super::core::record_from::<N>(&nav, &pf, &gb, &ab, lever).sd_att;
+                    }
+                    r.sd_att[2] = super::core::UNKNOWN_HEADING_SIGMA;
+                }
+                out.push(r);
             }
         }
         Ok(out)
