@@ -155,6 +155,8 @@ pub struct RunOutcome {
     pub time_offset: serde_json::Value,
     /// The IMU timing as a summary object (mean rate, step median, jitter).
     pub imu_timing: serde_json::Value,
+    /// Time of the first IMU sample (s).
+    pub first_imu_t: f64,
 }
 
 /// A lag estimate above this is reported as a warning (s).
@@ -419,6 +421,12 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     let t = Instant::now();
     let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg)?;
     let elapsed_s = t.elapsed().as_secs_f64();
+    for e in &solution.events {
+        if let NavEvent::Warning { t, message } = e {
+            let t0 = imu.first().map_or(0.0, |s| s.t);
+            warnings.push(format!("{message} (at {:.1} s)", t - t0));
+        }
+    }
     if !solution
         .events
         .iter()
@@ -466,11 +474,12 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         warnings,
         time_offset,
         imu_timing,
+        first_imu_t: imu.first().map_or(0.0, |s| s.t),
     })
 }
 
 /// The start-up and heading events of a run as summary objects.
-fn events_json(events: &[NavEvent]) -> (serde_json::Value, serde_json::Value) {
+fn events_json(events: &[NavEvent], t0: f64) -> (serde_json::Value, serde_json::Value) {
     let mut start = serde_json::Value::Null;
     let mut heading = serde_json::Value::Null;
     for e in events {
@@ -483,6 +492,7 @@ fn events_json(events: &[NavEvent]) -> (serde_json::Value, serde_json::Value) {
             } if start.is_null() => {
                 start = json!({
                     "t_s": t,
+                    "after_first_imu_s": t - t0,
                     "method": format!("{method:?}"),
                     "static_span_s": static_span.map(|(a, b)| vec![a, b]),
                     "roll_deg": roll_pitch.0.to_degrees(),
@@ -497,6 +507,7 @@ fn events_json(events: &[NavEvent]) -> (serde_json::Value, serde_json::Value) {
             } if heading.is_null() => {
                 heading = json!({
                     "t_s": t,
+                    "after_first_imu_s": t - t0,
                     "source": format!("{source:?}"),
                     "heading_deg": h.to_degrees(),
                     "sigma_deg": sigma.to_degrees(),
@@ -518,13 +529,12 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
     pb.tick();
     let o = execute(a)?;
     pb.finish_and_clear();
-    if !a.quiet {
-        for w in &o.warnings {
-            eprintln!("warning: {w}");
-        }
+    // Warnings are printed even with --quiet (which silences progress only).
+    for w in &o.warnings {
+        eprintln!("warning: {w}");
     }
     let sol = &o.solution;
-    let (start, heading) = events_json(&sol.events);
+    let (start, heading) = events_json(&sol.events, o.first_imu_t);
     let mut summary = json!({
         "imu_samples": sol.imu_samples,
         "gnss_updates": sol.gnss_updates,
@@ -537,6 +547,17 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
         "heading": heading,
         "time_offset": o.time_offset,
         "imu": o.imu_timing,
+        "gnss_protocol": {
+            "interval_s": a.gnss_interval,
+            "noise_m": a.gnss_noise,
+            "outage": a.outage,
+            "seed": a.seed,
+        },
+        "reference": match (&a.truth, &o.errors) {
+            (Some(p), _) => json!(format!("truth file {}", p.display())),
+            (None, Some(_)) => json!("the RTK-fixed epochs (Q = 1) of the GNSS file"),
+            _ => serde_json::Value::Null,
+        },
     });
     if let Some((rms, max)) = &o.errors {
         summary["rms_m"] = axes_json(rms);

@@ -121,3 +121,104 @@ fn run_with_the_drive_setup_matches_format_drive0708() {
     assert_ne!(sol(&c), sol(&a));
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// A simulated UGV whose imu.csv is written in FRD axes: read with the right
+/// axes it runs clean; read as the default RFU (upside down and turned) it
+/// still runs on precise fixes, but the run names both symptoms in
+/// `warnings`: the start's tilt and the heading that keeps differing from
+/// the GNSS course. GNSS wholly outside the IMU span is refused.
+#[test]
+fn wrong_axes_are_named_and_disjoint_spans_refused() {
+    let d = dir("axes");
+    let sim = d.join("sim");
+    ok(&kestrel(&[
+        "simulate",
+        "--scenario",
+        "ugv",
+        "--seed",
+        "2",
+        "--duration",
+        "90",
+        "--out",
+        sim.to_str().expect("utf-8"),
+        "--quiet",
+    ]));
+    let run = |axes: &str, out: &str| {
+        let setup = d.join(format!("{out}.toml"));
+        std::fs::write(&setup, format!("[imu]\nformat = \"kestrel\"\n{axes}\n")).expect("write");
+        let o = d.join(out);
+        ok(&kestrel(&[
+            "run",
+            "--setup",
+            setup.to_str().expect("utf-8"),
+            "--imu",
+            sim.join("imu.csv").to_str().expect("utf-8"),
+            "--gnss",
+            sim.join("gnss.csv").to_str().expect("utf-8"),
+            "--out",
+            o.to_str().expect("utf-8"),
+            "--quiet",
+        ]));
+        let text = std::fs::read_to_string(o.join("summary.json")).expect("summary");
+        let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+        v["warnings"]
+            .as_array()
+            .expect("warnings list")
+            .iter()
+            .map(|w| w.as_str().unwrap_or("").to_string())
+            .collect::<Vec<_>>()
+    };
+    let right = run("axes = \"FRD\"", "frd");
+    assert!(
+        !right
+            .iter()
+            .any(|w| w.starts_with("start:") || w.starts_with("mounting:")),
+        "{right:?}"
+    );
+    let wrong = run("", "rfu");
+    assert!(
+        wrong
+            .iter()
+            .any(|w| w.starts_with("start: the body frame is tilted")),
+        "{wrong:?}"
+    );
+    assert!(
+        wrong.iter().any(|w| w.starts_with("mounting:")),
+        "{wrong:?}"
+    );
+    // GNSS a day later than the IMU: one line naming both spans.
+    let setup = d.join("late.toml");
+    std::fs::write(
+        &setup,
+        "[imu]\nformat = \"kestrel\"\naxes = \"FRD\"\ntime_offset_s = -86400.0\n",
+    )
+    .expect("write");
+    let o = kestrel(&[
+        "run",
+        "--setup",
+        setup.to_str().expect("utf-8"),
+        "--imu",
+        sim.join("imu.csv").to_str().expect("utf-8"),
+        "--gnss",
+        sim.join("gnss.csv").to_str().expect("utf-8"),
+        "--out",
+        d.join("late").to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("do not overlap the IMU times"), "{err}");
+}
+
+/// A minimum static span longer than the search window cannot qualify: the
+/// set-up is refused naming the key.
+#[test]
+fn min_static_longer_than_search_is_refused() {
+    let d = dir("minstatic");
+    let setup = d.join("s.toml");
+    std::fs::write(&setup, "[startup]\nmin_static_s = 1e308\n").expect("write");
+    let o = kestrel(&["setup", "--check", setup.to_str().expect("utf-8")]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("startup.min_static_s"), "{err}");
+}

@@ -325,6 +325,20 @@ pub fn run(
     cfg: &IntegratorConfig,
 ) -> Result<Solution, NavError> {
     check_inputs(imu, gnss)?;
+    if let (Some(i0), Some(i1), Some(g0), Some(g1)) =
+        (imu.first(), imu.last(), gnss.first(), gnss.last())
+        && (g1.t < i0.t || g0.t > i1.t)
+    {
+        let gap = if g1.t < i0.t {
+            i0.t - g1.t
+        } else {
+            g0.t - i1.t
+        };
+        return Err(NavError::Data(format!(
+            "the GNSS times [{:.3}, {:.3}] s do not overlap the IMU times [{:.3}, {:.3}] s (apart by {gap:.3} s; a UTC time base read as GPST is off by the leap seconds, 18 s; check imu.time_offset_s and gnss.time_base)",
+            g0.t, g1.t, i0.t, i1.t
+        )));
+    }
     let mut nav = Navigator::new(cfg)?;
     let mut records = Vec::with_capacity(imu.len());
     let mut events = Vec::new();
@@ -343,7 +357,8 @@ pub fn run(
     let o = nav.flush()?;
     records.extend_from_slice(o.records);
     events.extend_from_slice(o.events);
-    let f = nav.finish()?;
+    let mut f = nav.finish()?;
+    events.append(&mut f.events);
     Ok(Solution {
         records,
         imu_samples: f.imu_samples,

@@ -392,6 +392,9 @@ pub struct StartupSetup {
     pub course_speed: f64,
     /// Minimum course baseline in horizontal position sigmas (default 10).
     pub course_distance_sigmas: f64,
+    /// The course may reach back to a fix this much older than the newest
+    /// (s; default 3).
+    pub course_window_s: f64,
     /// Run the Gaussian-sum yaw estimator while the heading is unknown
     /// (default true).
     pub yaw_estimator: bool,
@@ -418,6 +421,7 @@ impl Default for StartupSetup {
             heading_deg: None,
             course_speed: 1.0,
             course_distance_sigmas: h.course_distance_sigmas,
+            course_window_s: h.course_window_s,
             yaw_estimator: h.yaw_estimator,
             yaw_handover_sigma_deg: 5.0,
             search_s: a.search_s,
@@ -955,8 +959,19 @@ impl SensorSetup {
             "startup.yaw_handover_sigma_deg",
             s.yaw_handover_sigma_deg,
         )?;
+        positive(origin, "startup.course_window_s", s.course_window_s)?;
         positive(origin, "startup.search_s", s.search_s)?;
         positive(origin, "startup.min_static_s", s.min_static_s)?;
+        if s.min_static_s > s.search_s {
+            return Err(err(
+                origin,
+                "startup.min_static_s",
+                format!(
+                    "{} s is longer than startup.search_s = {} s: no static span could qualify",
+                    s.min_static_s, s.search_s
+                ),
+            ));
+        }
         for (k, v) in [
             ("startup.standstill.window_s", s.standstill.window_s),
             (
@@ -1079,6 +1094,7 @@ impl SensorSetup {
                 initial: heading,
                 course_speed: s.course_speed,
                 course_distance_sigmas: s.course_distance_sigmas,
+                course_window_s: s.course_window_s,
                 yaw_estimator: s.yaw_estimator,
                 yaw_handover_sigma: units::deg(s.yaw_handover_sigma_deg),
                 ..HeadingConfig::default()
@@ -1432,9 +1448,11 @@ static_s = 10.0
 # Known initial heading, clockwise from north (deg); default: unknown.
 # heading_deg = 90.0
 # The GNSS course sets the heading above course_speed (m/s) over a baseline
-# of course_distance_sigmas horizontal sigmas.
+# of course_distance_sigmas horizontal sigmas, reaching back to a fix at most
+# course_window_s (s) older than the newest.
 course_speed = 1.0
 course_distance_sigmas = 10.0
+course_window_s = 3.0
 # Gaussian-sum yaw estimator while the heading is unknown; hand-over sigma (deg).
 yaw_estimator = true
 yaw_handover_sigma_deg = 5.0

@@ -32,6 +32,12 @@ use crate::yaw::YawEstimator;
 /// deviation of a heading uniform on the circle, `pi / sqrt(3)`.
 pub const UNKNOWN_HEADING_SIGMA: f64 = std::f64::consts::PI / 1.732_050_807_568_877_2;
 
+/// Course checks needed before the mounting check speaks.
+const MIN_COURSE_CHECKS: usize = 20;
+
+/// Median |heading - course| above which the mounting check warns (rad).
+const MAX_COURSE_MISMATCH: f64 = std::f64::consts::FRAC_PI_4;
+
 /// The nominal state an error-state correction is injected into.
 pub(crate) struct Nominal<'a, const N: usize> {
     pub(crate) nav: &'a mut NavState,
@@ -90,6 +96,9 @@ pub(crate) struct Core<const N: usize> {
     recent: VecDeque<GnssFix>,
     queue: VecDeque<GnssFix>,
     sm: Option<Smoother<N>>,
+    /// Heading minus GNSS course (rad) at the fixes where a course was
+    /// measurable after the heading was set.
+    course_diffs: Vec<f64>,
     /// The Gaussian-sum yaw estimator, while the heading is unknown.
     yaw: Option<YawEstimator>,
     pub(crate) gnss_updates: usize,
@@ -174,6 +183,7 @@ impl<const N: usize> Core<N> {
             queue: VecDeque::new(),
             sm: cfg.smooth.then(|| Smoother::new(st.heading_known)),
             yaw: None,
+            course_diffs: Vec::new(),
             gnss_updates: 0,
             gnss_rejected: 0,
             imu_samples: 0,
@@ -338,7 +348,9 @@ impl<const N: usize> Core<N> {
                 sm.close(self.kf.covariance());
             }
             on_fix(&fix, &a);
-            if !self.heading_known {
+            if self.heading_known {
+                self.monitor_course(&fix);
+            } else {
                 self.heading_from_course(&fix, (&a, &cur), events)?;
             }
             if !self.heading_known {
@@ -398,6 +410,55 @@ impl<const N: usize> Core<N> {
         Ok(rec)
     }
 
+    /// The horizontal chord (ENU m) to `fix` from the newest earlier fix far
+    /// enough back (the previous fix always counts, older ones within the
+    /// course window), when moving faster than the course speed.
+    fn course_chord(&self, fix: &GnssFix) -> Option<Vector3<f64>> {
+        let hc = &self.cfg.heading;
+        let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt();
+        self.recent.iter().rev().find_map(|lf| {
+            let dp = enu_difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
+            let dt = fix.t - lf.t;
+            let dist = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
+            (dt > 0.0 && dist / dt > hc.course_speed && dist > hc.course_distance_sigmas * noise)
+                .then_some(dp)
+        })
+    }
+
+    /// Once the heading is known: record heading minus course where a course
+    /// is measurable, for the mounting check at the end.
+    fn monitor_course(&mut self, fix: &GnssFix) {
+        if let Some(dp) = self.course_chord(fix) {
+            let course = dp[0].atan2(dp[1]);
+            let (_, _, y) = euler_from_quat(&self.ins.state().q_nb);
+            let d = (y - course + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            self.course_diffs.push(d);
+        }
+    }
+
+    /// Events about the whole run: a heading that keeps differing from the
+    /// direction of travel (axes, mounting, or a hand-held device).
+    pub(crate) fn final_events(&self) -> Vec<NavEvent> {
+        let mut d: Vec<f64> = self.course_diffs.iter().map(|x| x.abs()).collect();
+        if d.len() < MIN_COURSE_CHECKS {
+            return Vec::new();
+        }
+        d.sort_by(f64::total_cmp);
+        let median = d[d.len() / 2];
+        if median <= MAX_COURSE_MISMATCH {
+            return Vec::new();
+        }
+        vec![NavEvent::Warning {
+            t: self.prev.t,
+            message: format!(
+                "mounting: the body forward axis is a median {:.0} deg off the GNSS course over {} epochs: check imu.axes or imu.rpy_deg (expected for a hand-held or sideways-moving platform)",
+                median.to_degrees(),
+                d.len()
+            ),
+        }]
+    }
+
     /// Heading from the GNSS course between the previous fix and `fix`, once
     /// moving fast and far enough.
     fn heading_from_course(
@@ -406,17 +467,7 @@ impl<const N: usize> Core<N> {
         ctx: (&ImuIncrement, &ImuSample),
         events: &mut Vec<NavEvent>,
     ) -> Result<(), NavError> {
-        let hc = &self.cfg.heading;
-        let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt();
-        // The newest earlier fix far enough back gives the shortest chord
-        // (the previous fix always counts, older ones within the window).
-        let chord = self.recent.iter().rev().find_map(|lf| {
-            let dp = enu_difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
-            let dt = fix.t - lf.t;
-            let dist = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
-            (dt > 0.0 && dist / dt > hc.course_speed && dist > hc.course_distance_sigmas * noise)
-                .then_some(dp)
-        });
+        let chord = self.course_chord(fix);
         if let Some(dp) = chord {
             let course = dp[0].atan2(dp[1]);
             let sigma = self.cfg.sigma.heading;

@@ -218,6 +218,15 @@ impl Initialiser {
                     });
                 }
             }
+            if cfg.alignment.min_static_s > cfg.alignment.search_s {
+                return Err(NavError::Config {
+                    name: "alignment min_static_s",
+                    message: format!(
+                        "{} s is longer than search_s = {} s",
+                        cfg.alignment.min_static_s, cfg.alignment.search_s
+                    ),
+                });
+            }
         }
         Ok(Self {
             imu: Vec::new(),

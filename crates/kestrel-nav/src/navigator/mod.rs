@@ -55,6 +55,10 @@ use crate::mechanization::NavState;
 
 pub use self::core::UNKNOWN_HEADING_SIGMA;
 
+/// Roll or pitch at the start beyond which the set-up's axes are suspect
+/// (rad): 60 deg, more than a hand-held device or a vehicle on a slope.
+const MAX_START_TILT: f64 = std::f64::consts::FRAC_PI_3;
+
 /// One input of the navigator.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Event {
@@ -347,6 +351,16 @@ impl Navigator {
             static_span,
             roll_pitch: (r, p),
         });
+        if r.abs().max(p.abs()) > MAX_START_TILT {
+            self.events.push(NavEvent::Warning {
+                t: start.nav.t,
+                message: format!(
+                    "start: the body frame is tilted by roll {:.1} deg, pitch {:.1} deg: its up axis is not up (check imu.axes or imu.rpy_deg; a platform at rest reads +1 g on body up)",
+                    r.to_degrees(),
+                    p.to_degrees()
+                ),
+            });
+        }
         if start.heading_known {
             self.events.push(NavEvent::HeadingSet {
                 t: start.nav.t,
@@ -423,6 +437,7 @@ impl Navigator {
             )));
         };
         let smoothed = with_core!(run, c => c.smooth())?;
+        let events = with_core!(run, c => c.final_events());
         let (imu_samples, gnss_updates, gnss_rejected, pv, heading_known, queued) = with_core!(run, c => (
             c.imu_samples,
             c.gnss_updates,
@@ -440,6 +455,7 @@ impl Navigator {
             heading_known,
             pv_covariance: pv,
             smoothed,
+            events,
         })
     }
 }
@@ -462,4 +478,7 @@ pub struct Finished {
     pub pv_covariance: Vec<(f64, NavState, nalgebra::SMatrix<f64, 6, 6>)>,
     /// With `smooth`: the smoothed solution at the smoother's nodes.
     pub smoothed: Vec<SolutionRecord>,
+    /// What the whole run shows (e.g. a body axis that is not the direction
+    /// of travel).
+    pub events: Vec<NavEvent>,
 }
