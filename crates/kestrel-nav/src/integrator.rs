@@ -215,16 +215,10 @@ impl Default for IntegratorConfig {
             lever_arm: Vector3::zeros(),
             gate: Gate::Off,
             use_gnss_velocity: false,
-            init: Initialization::StaticAlignment {
-                duration: 30.0,
-                heading: None,
-            },
+            init: Initialization::Auto,
             sigma: InitialSigma::default(),
             alignment: AlignmentConfig::default(),
-            heading: HeadingConfig {
-                course_speed: 5.0,
-                ..HeadingConfig::default()
-            },
+            heading: HeadingConfig::default(),
             ins_only: false,
             record_covariance: false,
             smooth: false,
@@ -339,6 +333,13 @@ pub fn run(
             g0.t, g1.t, i0.t, i1.t
         )));
     }
+    // A prefilter that cannot be designed at this record's rate is a
+    // configuration error, reported before any start-up decision.
+    let fs = cfg
+        .imu_rate_hz
+        .or_else(|| crate::navigator::init::mean_rate(imu))
+        .unwrap_or(1.0);
+    cfg.prefilter.build::<f64>(fs)?;
     let mut nav = Navigator::new(cfg)?;
     let mut records = Vec::with_capacity(imu.len());
     let mut events = Vec::new();

@@ -179,6 +179,7 @@ fn drive_setup_reproduces_the_former_config() {
         },
         // The car's heading comes from the GNSS course only (see its set-up).
         heading: kestrel_nav::integrator::HeadingConfig {
+            course_speed: 5.0,
             yaw_estimator: false,
             ..IntegratorConfig::default().heading
         },

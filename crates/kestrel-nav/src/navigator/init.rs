@@ -138,8 +138,8 @@ pub(crate) fn gnss_at(gnss: &[GnssFix], t: f64) -> Option<GnssFix> {
     }
 }
 
-/// Mean sample rate of `imu` (Hz), if it spans time.
-pub(crate) fn mean_rate(imu: &[ImuSample]) -> Option<f64> {
+/// Mean sample rate of `imu` (Hz), if it spans time: `(n - 1) / (t_last - t_first)`.
+pub fn mean_rate(imu: &[ImuSample]) -> Option<f64> {
     let (a, b) = (imu.first()?, imu.last()?);
     let span = b.t - a.t;
     (imu.len() >= 2 && span > 0.0).then(|| (imu.len() - 1) as f64 / span)
