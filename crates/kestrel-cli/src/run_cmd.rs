@@ -360,6 +360,16 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
                 let mut d: Vec<f64> = gnss.windows(2).map(|w| w[1].t - w[0].t).collect();
                 d.sort_by(f64::total_cmp);
                 let med = d.get(d.len() / 2).copied().unwrap_or(1.0);
+                if !(med > 0.0) {
+                    return Err(CliError(format!(
+                        "--gnss-interval: the GNSS file's median step is {med} s"
+                    )));
+                }
+                if s < 0.5 * med {
+                    warnings.push(format!(
+                        "--gnss-interval {s} s is shorter than the fixes' median step {med:.3} s: every fix is kept"
+                    ));
+                }
                 ((s / med).round() as usize).max(1)
             }
             None => 1,

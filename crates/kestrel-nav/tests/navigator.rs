@@ -115,3 +115,80 @@ fn static_window_starts_with_sparse_fixes() {
     );
     assert!(sol.gnss_updates > 40);
 }
+
+/// Bad input is refused without touching the state; an error inside the
+/// navigator (here a prefilter that cannot be designed at the data's rate,
+/// found when the start-up ends) stops it, and every later call says so.
+#[test]
+fn refusals_and_errors_are_explicit() {
+    use kestrel_nav::imu::ImuSample;
+    use kestrel_nav::integrator::{GnssFix, Initialization, IntegratorConfig};
+    use kestrel_nav::mechanization::NavState;
+    use kestrel_nav::navigator::{Event, Navigator};
+    use kestrel_signal::PrefilterSpec;
+    use nalgebra::{UnitQuaternion, Vector3};
+    let start = NavState {
+        t: 0.0,
+        lat: 0.7,
+        lon: 0.1,
+        h: 0.0,
+        vel: Vector3::zeros(),
+        q_nb: UnitQuaternion::identity(),
+    };
+    let sample = |k: usize| ImuSample {
+        t: k as f64 * 0.01,
+        gyro: kestrel_nav::earth::earth_rate_n(0.7),
+        accel: Vector3::new(0.0, 0.0, kestrel_nav::earth::gravity(0.7, 0.0)),
+    };
+    let fix = GnssFix {
+        t: 0.5,
+        lat: f64::NAN,
+        lon: 0.1,
+        h: 0.0,
+        sigma: Vector3::repeat(1.0),
+        vel: None,
+        sigma_vel: Vector3::zeros(),
+    };
+    let good = IntegratorConfig {
+        init: Initialization::Given(start),
+        ..IntegratorConfig::default()
+    };
+    let mut nav = Navigator::new(&good).expect("config");
+    nav.push(Event::Imu(sample(0))).expect("sample");
+    let e = nav
+        .push(Event::Gnss(fix))
+        .expect_err("a NaN fix is refused");
+    assert!(e.to_string().contains("not finite"), "{e}");
+    let zero_sigma = GnssFix {
+        lat: 0.7,
+        sigma: Vector3::new(1.0, 0.0, 1.0),
+        ..fix
+    };
+    assert!(nav.push(Event::Gnss(zero_sigma)).is_err());
+    // The refusals changed nothing: the run goes on.
+    for k in 1..200 {
+        nav.push(Event::Imu(sample(k))).expect("sample");
+    }
+    assert!(nav.solution().is_some());
+
+    let bad = IntegratorConfig {
+        prefilter: PrefilterSpec::parse("butter:2:80").expect("spec"),
+        ..good
+    };
+    let mut nav = Navigator::new(&bad).expect("config");
+    let mut err = None;
+    for k in 0..200 {
+        if let Err(e) = nav.push(Event::Imu(sample(k))) {
+            err = Some(e);
+            break;
+        }
+    }
+    let e = err.expect("the prefilter cannot be designed at 100 Hz");
+    assert!(e.to_string().contains("prefilter"), "{e}");
+    let again = nav.push(Event::Imu(sample(500))).expect_err("stopped");
+    assert!(
+        again.to_string().contains("stopped after an earlier error"),
+        "{again}"
+    );
+    assert!(nav.finish().is_err());
+}

@@ -320,13 +320,11 @@ impl<const N: usize> Core<N> {
 
     /// Process one raw IMU sample (later than the previous one): apply the
     /// queued fixes inside its interval, then mechanize to its time.
-    /// Events go to `events`; `course` lets the caller see every fix used
-    /// (for the yaw estimator).
+    /// Events go to `events`.
     pub(crate) fn push_imu(
         &mut self,
         raw: &ImuSample,
         events: &mut Vec<NavEvent>,
-        on_fix: &mut dyn FnMut(&GnssFix, &ImuIncrement),
     ) -> Result<SolutionRecord, NavError> {
         let cur = compensate(raw, &mut self.pre, &self.gyro_bias, &self.accel_bias);
         let mut inc = ImuIncrement::from_rates(&self.prev, &cur);
@@ -347,7 +345,6 @@ impl<const N: usize> Core<N> {
             if let Some(sm) = &mut self.sm {
                 sm.close(self.kf.covariance());
             }
-            on_fix(&fix, &a);
             if self.heading_known {
                 self.monitor_course(&fix);
             } else {
@@ -356,13 +353,16 @@ impl<const N: usize> Core<N> {
             if !self.heading_known {
                 self.heading_from_yaw_estimator(&fix, (&a, &cur), events)?;
             }
-            self.recent.push_back(fix);
-            let window = self.cfg.heading.course_window_s;
-            while self.recent.len() > 1 && self.recent.front().is_some_and(|g| fix.t - g.t > window)
-            {
-                self.recent.pop_front();
+            if self.update(&fix, &a, &cur, events)? {
+                // Only fixes the gate accepted may form a course.
+                self.recent.push_back(fix);
+                let window = self.cfg.heading.course_window_s;
+                while self.recent.len() > 1
+                    && self.recent.front().is_some_and(|g| fix.t - g.t > window)
+                {
+                    self.recent.pop_front();
+                }
             }
-            self.update(&fix, &a, &cur, events)?;
             if let Some(sm) = &mut self.sm {
                 sm.start(
                     self.ins.state(),
@@ -512,13 +512,14 @@ impl<const N: usize> Core<N> {
         Ok(())
     }
 
+    /// Apply a fix; true when the gate accepted it.
     fn update(
         &mut self,
         fix: &GnssFix,
         a: &ImuIncrement,
         cur: &ImuSample,
         events: &mut Vec<NavEvent>,
-    ) -> Result<(), NavError> {
+    ) -> Result<bool, NavError> {
         let mut nav = *self.ins.state();
         let (accepted, nis, dx) = gnss_update(
             &mut self.kf,
@@ -545,12 +546,7 @@ impl<const N: usize> Core<N> {
             self.gnss_rejected += 1;
             events.push(NavEvent::FixRejected { t: fix.t, nis });
         }
-        Ok(())
-    }
-
-    /// Fixes still queued (beyond the last IMU sample).
-    pub(crate) fn queued(&self) -> usize {
-        self.queue.len()
+        Ok(accepted)
     }
 
     /// The smoothed solution (with `smooth`), from the nodes logged so far.

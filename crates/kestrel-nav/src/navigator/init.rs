@@ -77,6 +77,10 @@ struct AutoState {
     closed: Vec<(usize, usize)>,
 }
 
+/// An automatic start that is still waiting this long after the search
+/// window gives up with an error (s): the start-up buffer stays bounded.
+const GIVE_UP_AFTER_SEARCH_S: f64 = 60.0;
+
 /// GNSS speed above which an epoch contradicts a detected standstill (m/s).
 const STILL_GNSS_SPEED: f64 = 0.2;
 
@@ -376,6 +380,7 @@ impl Initialiser {
         {
             candidates.push(o);
         }
+        let still = still_speed(&self.gnss);
         for (s0, s1) in candidates {
             let span = StaticSpan {
                 start: s0,
@@ -383,12 +388,10 @@ impl Initialiser {
                 t_start: imu[s0].t,
                 t_end: imu[s1 - 1].t,
             };
-            if span.t_start - t0 > al.search_s {
+            if span.t_start - t0 > al.search_s || span.duration() < al.min_static_s {
                 continue;
             }
-            let Some(span) =
-                confirm_span_with_gnss(imu, &span, &self.gnss, still_speed(&self.gnss))
-            else {
+            let Some(span) = confirm_span_with_gnss(imu, &span, &self.gnss, still) else {
                 continue;
             };
             if span.duration() < al.min_static_s {
@@ -407,15 +410,21 @@ impl Initialiser {
                 t_start: imu[s0].t,
                 t_end: imu[s1 - 1].t,
             };
-            confirm_span_with_gnss(imu, &span, &self.gnss, still_speed(&self.gnss))
-                .is_some_and(|c| c.end == s1)
+            confirm_span_with_gnss(imu, &span, &self.gnss, still).is_some_and(|c| c.end == s1)
         });
         let early = al.min_static_s + 2.0 * al.standstill.window_s;
         let moving = (!open_ok && elapsed >= early) || elapsed >= al.search_s || self.eof;
         if !moving {
             return Ok(Decision::Wait);
         }
-        self.in_motion_start(cfg)
+        let d = self.in_motion_start(cfg)?;
+        if matches!(d, Decision::Wait) && elapsed > al.search_s + GIVE_UP_AFTER_SEARCH_S {
+            return Err(NavError::Data(format!(
+                "no start after {elapsed:.1} s of IMU data: no usable static span and {} GNSS fixes (an in-motion start needs two)",
+                self.gnss.len()
+            )));
+        }
+        Ok(d)
     }
 
     /// Start at the end of a static span: static levelling and gyro bias,
@@ -504,9 +513,10 @@ impl Initialiser {
                     .iter()
                     .fold(Vector3::zeros(), |a, s| a + s.accel)
                     / (start + 1) as f64;
+                // f^b = g [-cos p sin r, sin p, cos p cos r] (roll, then pitch).
                 (
-                    f[1].atan2((f[0] * f[0] + f[2] * f[2]).sqrt()),
                     (-f[0]).atan2(f[2]),
+                    f[1].atan2((f[0] * f[0] + f[2] * f[2]).sqrt()),
                     IN_MOTION_LEVEL_SIGMA.max(cfg.sigma.level),
                 )
             }
@@ -588,7 +598,9 @@ impl AutoState {
                     self.open = match self.open {
                         Some((a, b)) if w0 <= b => Some((a, i + 1)),
                         Some(o) => {
-                            self.closed.push(o);
+                            if imu[o.1 - 1].t - imu[o.0].t >= al.min_static_s {
+                                self.closed.push(o);
+                            }
                             Some((w0, i + 1))
                         }
                         None => Some((w0, i + 1)),
@@ -596,7 +608,11 @@ impl AutoState {
                 }
                 Some(false) => {
                     if let Some(o) = self.open.take() {
-                        self.closed.push(o);
+                        // Spans shorter than the minimum can never qualify.
+                        let long = imu[o.1 - 1].t - imu[o.0].t >= al.min_static_s;
+                        if long {
+                            self.closed.push(o);
+                        }
                     }
                 }
                 None => {}

@@ -15,8 +15,9 @@
 //!
 //! A fix is applied when the first IMU sample at or after its time arrives
 //! (the IMU interval is split at the fix time), so push each fix before the
-//! IMU samples later than it; a fix older than the IMU time already
-//! processed is rejected with a [`NavEvent::Warning`]. [`crate::integrator::run`]
+//! first IMU sample at or after its time; a fix at or before the IMU time
+//! already processed is not used and reported with a [`NavEvent::Warning`].
+//! After an error the navigator refuses every further call. [`crate::integrator::run`]
 //! is a loop over this type and gives the same solution.
 //!
 //! ```
@@ -184,6 +185,8 @@ pub struct Navigator {
     last_gnss_t: Option<f64>,
     rate_hz: Option<f64>,
     heading_set_at: Option<f64>,
+    /// Set by the first error: the navigator refuses everything after it.
+    failed: Option<String>,
 }
 
 impl Navigator {
@@ -205,6 +208,7 @@ impl Navigator {
             last_gnss_t: None,
             rate_hz: None,
             heading_set_at: None,
+            failed: None,
         })
     }
 
@@ -216,8 +220,27 @@ impl Navigator {
         }
     }
 
+    /// Refuse any call after an error (the state may be half updated).
+    fn check_alive(&self) -> Result<(), NavError> {
+        match &self.failed {
+            Some(m) => Err(NavError::Data(format!(
+                "the navigator stopped after an earlier error: {m}"
+            ))),
+            None => Ok(()),
+        }
+    }
+
+    /// Remember an error so that later calls are refused.
+    fn note_failure<T>(&mut self, r: Result<T, NavError>) -> Result<T, NavError> {
+        if let Err(e) = &r {
+            self.failed = Some(e.to_string());
+        }
+        r
+    }
+
     /// Push an IMU sample (its time must increase).
     pub fn push_imu(&mut self, s: ImuSample) -> Result<Output<'_>, NavError> {
+        self.check_alive()?;
         self.records.clear();
         self.events.clear();
         if let Some(t0) = self.last_imu_t
@@ -235,25 +258,45 @@ impl Navigator {
             )));
         }
         self.last_imu_t = Some(s.t);
-        if let Some(run) = &mut self.run {
-            let rec = with_core!(run, c => c.push_imu(&s, &mut self.events, &mut |_, _| {}))?;
-            self.records.push(rec);
-            self.note_events();
-        } else if let Some(init) = &mut self.init {
-            init.push_imu(s, &self.cfg)?;
-            self.try_start()?;
-        }
+        let r = self.step_imu(s);
+        self.note_failure(r)?;
         Ok(Output {
             records: &self.records,
             events: &self.events,
         })
     }
 
+    fn step_imu(&mut self, s: ImuSample) -> Result<(), NavError> {
+        if let Some(run) = &mut self.run {
+            let rec = with_core!(run, c => c.push_imu(&s, &mut self.events))?;
+            self.records.push(rec);
+            self.note_events();
+        } else if let Some(init) = &mut self.init {
+            init.push_imu(s, &self.cfg)?;
+            self.try_start()?;
+        }
+        Ok(())
+    }
+
     /// Push a GNSS fix (its time must increase). It is applied when the IMU
     /// sample whose interval holds its time arrives.
     pub fn push_gnss(&mut self, f: GnssFix) -> Result<Output<'_>, NavError> {
+        self.check_alive()?;
         self.records.clear();
         self.events.clear();
+        let finite = [f.t, f.lat, f.lon, f.h]
+            .iter()
+            .chain(f.sigma.iter())
+            .chain(f.vel.iter().flat_map(|v| v.iter()))
+            .chain(f.sigma_vel.iter())
+            .all(|v| v.is_finite());
+        if !finite || !f.sigma.iter().all(|s| *s > 0.0) {
+            return Err(NavError::Data(format!(
+                "GNSS fix at t = {} is not finite or has a sigma <= 0 (sigma {:?} m)",
+                f.t,
+                f.sigma.as_slice()
+            )));
+        }
         if let Some(t0) = self.last_gnss_t
             && !(f.t > t0)
         {
@@ -265,7 +308,9 @@ impl Navigator {
         self.last_gnss_t = Some(f.t);
         if let Some(run) = &mut self.run {
             let now = with_core!(run, c => c.time());
-            if f.t <= now {
+            if self.cfg.ins_only {
+                // INS only: fixes after the start are not used (not queued).
+            } else if f.t <= now {
                 self.events.push(NavEvent::Warning {
                     t: f.t,
                     message: format!(
@@ -278,7 +323,8 @@ impl Navigator {
             }
         } else if let Some(init) = &mut self.init {
             init.push_gnss(f);
-            self.try_start()?;
+            let r = self.try_start();
+            self.note_failure(r)?;
         }
         Ok(Output {
             records: &self.records,
@@ -290,11 +336,13 @@ impl Navigator {
     /// waiting (a static window longer than the record, say). Records of
     /// the replay come back as usual.
     pub fn flush(&mut self) -> Result<Output<'_>, NavError> {
+        self.check_alive()?;
         self.records.clear();
         self.events.clear();
         if let Some(init) = &mut self.init {
             init.end_of_data();
-            self.try_start()?;
+            let r = self.try_start();
+            self.note_failure(r)?;
         }
         Ok(Output {
             records: &self.records,
@@ -373,7 +421,7 @@ impl Navigator {
             with_core!(&mut run, c => c.queue_fix(f));
         }
         for s in &imu[raw_index + 1..] {
-            let rec = with_core!(&mut run, c => c.push_imu(s, &mut self.events, &mut |_, _| {}))?;
+            let rec = with_core!(&mut run, c => c.push_imu(s, &mut self.events))?;
             self.records.push(rec);
         }
         self.run = Some(run);
@@ -426,6 +474,7 @@ impl Navigator {
 
     /// Finish the run: counts, and with `smooth` the smoothed solution.
     pub fn finish(mut self) -> Result<Finished, NavError> {
+        self.check_alive()?;
         let Some(run) = &mut self.run else {
             let why = self
                 .init
@@ -438,15 +487,13 @@ impl Navigator {
         };
         let smoothed = with_core!(run, c => c.smooth())?;
         let events = with_core!(run, c => c.final_events());
-        let (imu_samples, gnss_updates, gnss_rejected, pv, heading_known, queued) = with_core!(run, c => (
+        let (imu_samples, gnss_updates, gnss_rejected, pv, heading_known) = with_core!(run, c => (
             c.imu_samples,
             c.gnss_updates,
             c.gnss_rejected,
             std::mem::take(&mut c.pv_covariance),
             c.heading_known,
-            c.queued(),
         ));
-        let _ = queued;
         Ok(Finished {
             imu_samples,
             gnss_updates,

@@ -198,6 +198,12 @@ impl<const N: usize> Smoother<N> {
                     }
                     r.sd_att[2] = super::core::UNKNOWN_HEADING_SIGMA;
                 }
+                // A segment's first node repeats the time of the previous
+                // segment's last (the epoch of the reset): keep the later,
+                // the state after the reset.
+                if out.last().is_some_and(|q: &SolutionRecord| q.t == r.t) {
+                    out.pop();
+                }
                 out.push(r);
             }
         }
