@@ -1,12 +1,9 @@
-//! The loosely coupled GNSS/INS integrator.
-//!
-//! Data flow per IMU sample: prefilter (any `SignalFilter` per channel) ->
-//! sensor-error compensation -> increments (rate times interval) -> strapdown
-//! mechanization -> covariance propagation (every sample or every `k`) ->
-//! at a GNSS epoch: the IMU interval is split at the epoch time (never snapped
-//! to a sample), the filter is propagated to it and updated with
-//! `z = GNSS - INS` at the antenna -> closed-loop feedback of attitude,
-//! velocity, position and sensor errors -> reset.
+//! The loosely coupled GNSS/INS integrator: its configuration
+//! ([`IntegratorConfig`], start-up, heading sources), its output
+//! ([`Solution`]) and the batch [`run`] over whole recordings, a loop over
+//! the streaming [`Navigator`], where the filter loop lives
+//! (prefilter -> compensation -> strapdown -> propagation -> GNSS update at
+//! the epoch time -> closed-loop feedback; see [`crate::navigator`]).
 //!
 //! Error convention: "computed minus true"; corrections subtract (attitude:
 //! `C <- exp([phi x]) C`).

@@ -409,6 +409,13 @@ impl Navigator {
                 ),
             });
         }
+        if raw_index + 1 >= imu.len() && method == AlignmentMethod::StaticWindow {
+            self.events.push(NavEvent::Warning {
+                t: start.nav.t,
+                message: "start: the static window covers the whole record: no solution after it"
+                    .into(),
+            });
+        }
         if start.heading_known {
             self.events.push(NavEvent::HeadingSet {
                 t: start.nav.t,
