@@ -193,8 +193,15 @@ fn time_offset(
                     configured - to.lag_s
                 ));
             }
+            if !(0.8..=1.25).contains(&to.rate_ratio) {
+                warnings.push(format!(
+                    "plausibility: the gyro turns {:.2} times as fast as the GNSS course ({} epochs): check imu.gyro_unit (deg/s read as rad/s gives 57.3) and imu.axes",
+                    to.rate_ratio, to.epochs_used
+                ));
+            }
             json!({
                 "configured_s": configured,
+                "gyro_to_course_rate": to.rate_ratio,
                 "estimated_lag_s": to.lag_s,
                 "correlation": to.correlation,
                 "epochs_used": to.epochs_used,

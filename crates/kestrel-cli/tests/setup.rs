@@ -222,3 +222,66 @@ fn min_static_longer_than_search_is_refused() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("startup.min_static_s"), "{err}");
 }
+
+/// Unit mistakes in a set-up are named: walk_0827 with its accelerometer
+/// read as m/s^2 instead of g (the standstill's specific force is a tenth
+/// of gravity), and with its gyro read as rad/s instead of deg/s (the gyro
+/// turns about 52 times as fast as the GNSS course).
+#[test]
+fn unit_mistakes_are_named() {
+    let d = dir("units");
+    let walk = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/walk_0827");
+    let base = std::fs::read_to_string(walk.join("setup.toml")).expect("walk set-up");
+    for (key, needle) in [
+        (
+            "accel_unit = \"m/s^2\"",
+            "of local gravity (it looks like g read as m/s^2",
+        ),
+        ("gyro_unit = \"rad/s\"", "check imu.gyro_unit"),
+    ] {
+        let text = base.replacen("[imu]\n", &format!("[imu]\n{key}\n"), 1);
+        let setup = d.join("s.toml");
+        std::fs::write(&setup, text).expect("write");
+        let o = d.join("o");
+        ok(&kestrel(&[
+            "run",
+            "--setup",
+            setup.to_str().expect("utf-8"),
+            "--imu",
+            walk.join("imu_1730.csv").to_str().expect("utf-8"),
+            "--gnss",
+            walk.join("gnss_1730_sf.pos").to_str().expect("utf-8"),
+            "--out",
+            o.to_str().expect("utf-8"),
+            "--quiet",
+        ]));
+        let v: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(o.join("summary.json")).expect("summary"),
+        )
+        .expect("json");
+        let w = v["warnings"].to_string();
+        assert!(w.contains(needle), "{key}: {w}");
+    }
+    // The correct set-up raises neither.
+    let o = d.join("ok");
+    ok(&kestrel(&[
+        "run",
+        "--setup",
+        walk.join("setup.toml").to_str().expect("utf-8"),
+        "--imu",
+        walk.join("imu_1730.csv").to_str().expect("utf-8"),
+        "--gnss",
+        walk.join("gnss_1730_sf.pos").to_str().expect("utf-8"),
+        "--out",
+        o.to_str().expect("utf-8"),
+        "--quiet",
+    ]));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(o.join("summary.json")).expect("summary"))
+            .expect("json");
+    assert!(
+        !v["warnings"].to_string().contains("plausibility"),
+        "{}",
+        v["warnings"]
+    );
+}

@@ -176,6 +176,10 @@ pub struct TimeOffset {
     pub correlation: f64,
     /// GNSS course rates used.
     pub epochs_used: usize,
+    /// Least-squares gain of the gyro heading rate on the GNSS course rate
+    /// at the peak lag: 1 for a consistent gyro scale, about 57.3 for a
+    /// deg/s gyro read as rad/s (a plausibility check of the set-up).
+    pub rate_ratio: f64,
 }
 
 /// The gyro heading `H` and its integral `G` at the IMU sample times.
@@ -402,9 +406,27 @@ pub fn estimate_imu_lag(
             cfg.min_correlation
         )));
     }
+    // The gyro's heading rate against the course rate at the peak lag: the
+    // least-squares gain (1 for a consistent gyro scale).
+    let tau = (jmax as i64 - steps) as f64 * cfg.step_s;
+    for (x, p) in imu_rate.iter_mut().zip(&pairs) {
+        let dm = 0.5 * (p.1.0 + p.1.1) - 0.5 * (p.0.0 + p.0.1);
+        *x = (hbar(p.1, tau) - hbar(p.0, tau)) / dm;
+    }
+    let n = gnss_rate.len() as f64;
+    let (mg, mi) = (
+        gnss_rate.iter().sum::<f64>() / n,
+        imu_rate.iter().sum::<f64>() / n,
+    );
+    let (mut sgi, mut sgg) = (0.0, 0.0);
+    for (g, i) in gnss_rate.iter().zip(&imu_rate) {
+        sgi += (g - mg) * (i - mi);
+        sgg += (g - mg) * (g - mg);
+    }
     Ok(TimeOffset {
         lag_s: lag,
         correlation: peak,
         epochs_used: pairs.len(),
+        rate_ratio: sgi / sgg,
     })
 }

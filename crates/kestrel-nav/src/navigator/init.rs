@@ -39,7 +39,9 @@ const RATE_BUFFER_S: f64 = 1.0;
 /// A fix within this time of an epoch may give its position (s).
 const FIX_WINDOW_S: f64 = 1.0;
 
-/// The outcome of a start-up decision.
+/// The outcome of a start-up decision (one per push during start-up, moved
+/// once: its size does not matter).
+#[allow(clippy::large_enum_variant)]
 pub(crate) enum Decision {
     /// Not yet: more data is needed.
     Wait,
@@ -55,8 +57,42 @@ pub(crate) enum Decision {
         static_span: Option<(f64, f64)>,
         /// IMU rate the prefilters are designed at (Hz).
         fs: f64,
+        /// Plausibility findings of the start-up data (one line each).
+        checks: Vec<String>,
     },
 }
+
+/// Plausibility of IMU data at rest: the specific force should be gravity
+/// and the rate small. A ratio near 1/g0 names an accelerometer in g read as
+/// m/s^2; a rate of several deg/s at rest a gyro in deg/s read as rad/s.
+pub(crate) fn rest_checks(lvl: &crate::alignment::StaticLevel, lat: f64, h: f64) -> Vec<String> {
+    let mut out = Vec::new();
+    let g = crate::earth::gravity(lat, h);
+    let ratio = lvl.accel_norm / g;
+    if !(0.9..=1.1).contains(&ratio) {
+        let hint = if (ratio * crate::imu::units::G0 - 1.0).abs() < 0.1 {
+            " (it looks like g read as m/s^2: check imu.accel_unit)"
+        } else {
+            " (check imu.accel_unit, or the platform was not at rest)"
+        };
+        out.push(format!(
+            "plausibility: mean specific force at rest is {:.3} m/s^2, {ratio:.3} of local gravity{hint}",
+            lvl.accel_norm
+        ));
+    }
+    let w = lvl.gyro_bias.norm();
+    if w > MAX_REST_RATE {
+        out.push(format!(
+            "plausibility: mean angular rate at rest is {w:.3} rad/s ({:.1} deg/s): a deg/s gyro read as rad/s (check imu.gyro_unit), or the platform was turning",
+            w.to_degrees()
+        ));
+    }
+    out
+}
+
+/// Largest plausible gyro bias at rest (rad/s): 5 deg/s, more than any MEMS
+/// turn-on bias.
+const MAX_REST_RATE: f64 = 0.087;
 
 /// The start-up buffers.
 pub(crate) struct Initialiser {
@@ -296,6 +332,7 @@ impl Initialiser {
                     method: AlignmentMethod::Given,
                     static_span: None,
                     fs,
+                    checks: Vec::new(),
                 })
             }
             Initialization::StaticAlignment { duration, heading } => {
@@ -357,6 +394,7 @@ impl Initialiser {
             method: AlignmentMethod::StaticWindow,
             static_span: Some((imu[0].t, t0)),
             fs,
+            checks: rest_checks(&lvl, fix.lat, fix.h),
         })
     }
 
@@ -469,6 +507,7 @@ impl Initialiser {
             method: AlignmentMethod::Standstill,
             static_span: Some((span.t_start, t_end)),
             fs,
+            checks: rest_checks(&lvl, fix.lat, fix.h),
         }))
     }
 
@@ -547,6 +586,7 @@ impl Initialiser {
             method: AlignmentMethod::InMotion,
             static_span: None,
             fs,
+            checks: Vec::new(),
         })
     }
 

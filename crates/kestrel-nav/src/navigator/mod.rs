@@ -373,6 +373,7 @@ impl Navigator {
             method,
             static_span,
             fs,
+            checks,
         } = init.decide(&self.cfg)?
         else {
             return Ok(());
@@ -407,6 +408,12 @@ impl Navigator {
                     r.to_degrees(),
                     p.to_degrees()
                 ),
+            });
+        }
+        for message in checks {
+            self.events.push(NavEvent::Warning {
+                t: start.nav.t,
+                message,
             });
         }
         if raw_index + 1 >= imu.len() && method == AlignmentMethod::StaticWindow {
