@@ -88,7 +88,34 @@ impl<E: std::error::Error> From<E> for CliError {
     }
 }
 
+/// Whether a panic payload is the standard library's "failed printing to
+/// stdout: Broken pipe" (the reader of a pipe, e.g. `head`, went away).
+fn is_broken_pipe(p: &(dyn std::any::Any + Send)) -> bool {
+    let msg = p
+        .downcast_ref::<String>()
+        .map(String::as_str)
+        .or_else(|| p.downcast_ref::<&str>().copied())
+        .unwrap_or("");
+    msg.contains("Broken pipe")
+}
+
 fn main() -> ExitCode {
+    // Output into a closed pipe ends the command quietly, as `cat` does,
+    // instead of a panic and a backtrace.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !is_broken_pipe(info.payload()) {
+            default_hook(info);
+        }
+    }));
+    match std::panic::catch_unwind(run_cli) {
+        Ok(code) => code,
+        Err(p) if is_broken_pipe(&*p) => ExitCode::SUCCESS,
+        Err(p) => std::panic::resume_unwind(p),
+    }
+}
+
+fn run_cli() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

@@ -180,3 +180,44 @@ fn help_shows_examples() {
         );
     }
 }
+
+/// Output into a pipe whose reader has gone (`kestrel response ... | head -c 1`)
+/// ends the command quietly with status 0: no panic, no backtrace. Also a
+/// Chebyshev ripple too small to represent is a one-line error, not a panic.
+#[test]
+fn closed_pipe_and_tiny_ripple_do_not_panic() {
+    use std::io::Read;
+    use std::process::Stdio;
+    // 20,000 frequencies: far more output than a pipe buffers (64 KiB).
+    let freqs: Vec<String> = (1..20_000)
+        .map(|i| format!("{:.3}", 0.001 * i as f64))
+        .collect();
+    let freqs = freqs.join(",");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kestrel"))
+        .args(["response", "butter:4:10", "--fs", "100", "--freqs", &freqs])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawns");
+    // Read one byte, then close the pipe while the command still writes.
+    let mut out = child.stdout.take().expect("stdout");
+    let mut one = [0u8; 1];
+    let _ = out.read(&mut one);
+    drop(out);
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut err);
+    }
+    let status = child.wait().expect("waits");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(status.success(), "status {status:?}, stderr {err}");
+    let o = kestrel(&[
+        "design", "cheby1", "--order", "4", "--ripple", "1e-18", "--cutoff", "10", "--fs", "100",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("invalid ripple") && !e.contains("panicked"),
+        "{e}"
+    );
+}

@@ -136,6 +136,10 @@ fn invalid_designs_name_the_parameter() {
             "ripple",
         ),
         (
+            kestrel_signal::design::cheby1(4, 1e-18, &[10.0], BandType::Lowpass, FS).map(|_| ()),
+            "ripple",
+        ),
+        (
             kestrel_signal::design::bessel(13, &[10.0], BandType::Lowpass, FS).map(|_| ()),
             "order",
         ),

@@ -338,6 +338,15 @@ pub fn iir_design(
                     "a finite pass-band ripple > 0 dB",
                 ));
             }
+            // eps^2 = 10^(rp/10) - 1 must be well represented: below about
+            // 1e-15 dB it rounds to 0 and the poles become infinite.
+            if ripple_db < 1e-12 {
+                return Err(invalid(
+                    "ripple",
+                    format!("{ripple_db} dB"),
+                    "a pass-band ripple of at least 1e-12 dB (smaller rounds to a flat band)",
+                ));
+            }
             cheb1ap(order, ripple_db)
         }
         IirFamily::Bessel => {
@@ -366,6 +375,14 @@ pub fn iir_design(
         }
     };
     let digital = analog.bilinear(2.0);
+    let finite = |c: &C64| c.re.is_finite() && c.im.is_finite();
+    if !(digital.k.is_finite() && digital.p.iter().all(finite) && digital.z.iter().all(finite)) {
+        return Err(invalid(
+            "design",
+            format!("{family:?} order {order}"),
+            "parameters whose poles and zeros are finite",
+        ));
+    }
     Ok(IirDesign {
         family,
         order,
