@@ -96,8 +96,12 @@ pub fn delay_ms(spec: &str, fs: f64) -> Result<f64, CliError> {
 pub fn run(a: &CompareArgs) -> Result<(), CliError> {
     let specs = specs_with_baseline(&a.prefilter)?;
     if let Some(name) = &a.scenario {
-        if a.runs == 0 {
-            return Err(CliError("invalid --runs 0: expected >= 1".into()));
+        if a.runs == 0 || a.runs > kestrel_sim::monte_carlo::MAX_RUNS {
+            return Err(CliError(format!(
+                "invalid --runs {}: expected 1 to {}",
+                a.runs,
+                kestrel_sim::monte_carlo::MAX_RUNS
+            )));
         }
         let s = crate::simulate_cmd::load_scenario(name)?;
         let clean = s.clean(None)?;

@@ -76,10 +76,11 @@ fn comparison_json(c: &Comparison, paper: &[(f64, f64); 3]) -> serde_json::Value
 }
 
 pub fn run(a: &DemoArgs) -> Result<(), CliError> {
-    if a.runs < 2 {
+    if a.runs < 2 || a.runs > kestrel_sim::monte_carlo::MAX_RUNS {
         return Err(CliError(format!(
-            "invalid --runs {}: expected >= 2 (confidence intervals need two runs)",
-            a.runs
+            "invalid --runs {}: expected 2 to {} (confidence intervals need two runs)",
+            a.runs,
+            kestrel_sim::monte_carlo::MAX_RUNS
         )));
     }
     let spec = PrefilterSpec::parse(&a.prefilter)?;

@@ -91,10 +91,11 @@ fn without_constant_errors(mut s: Scenario) -> Scenario {
 }
 
 pub fn run(a: &ReportArgs) -> Result<(), CliError> {
-    if a.runs < 2 || a.study_runs < 2 {
-        return Err(CliError(
-            "invalid --runs/--study-runs: expected >= 2".into(),
-        ));
+    let max = kestrel_sim::monte_carlo::MAX_RUNS;
+    if a.runs < 2 || a.study_runs < 2 || a.runs > max || a.study_runs > max {
+        return Err(CliError(format!(
+            "invalid --runs/--study-runs: expected 2 to {max}"
+        )));
     }
     let t_all = Instant::now();
     let figs = a.out.join("figures");

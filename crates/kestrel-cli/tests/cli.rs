@@ -221,3 +221,66 @@ fn closed_pipe_and_tiny_ripple_do_not_panic() {
         "{e}"
     );
 }
+
+/// Sizes are checked before anything is allocated: a 300-million-tap FIR, a
+/// 300-million-sample moving average, 2^64 - 1 Monte Carlo runs, a 1e9 Hz
+/// GNSS receiver and a 1e9 s scenario each end in one line and status 2,
+/// at once.
+#[test]
+fn huge_sizes_are_refused_before_allocating() {
+    let dir = std::env::temp_dir().join(format!("kestrel-cli-sizes-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let base: serde_json::Value =
+        serde_json::from_str(include_str!("../../kestrel-sim/scenarios/static.json"))
+            .expect("static scenario");
+    let mut fast_gnss = base.clone();
+    fast_gnss["gnss"]["rate_hz"] = serde_json::json!(1e9);
+    let mut long = base;
+    long["motion"]["segments"] = serde_json::json!([{ "kind": "hold", "duration": 1e9 }]);
+    let (g, l) = (dir.join("g.json"), dir.join("l.json"));
+    std::fs::write(&g, fast_gnss.to_string()).expect("write");
+    std::fs::write(&l, long.to_string()).expect("write");
+    let out = dir.join("o");
+    let (g, l, out) = (
+        g.to_str().expect("utf-8"),
+        l.to_str().expect("utf-8"),
+        out.to_str().expect("utf-8"),
+    );
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["response", "fir:300000000:10", "--fs", "100"], "taps"),
+        (vec!["response", "ma:300000000", "--fs", "100"], "len"),
+        (
+            vec![
+                "compare",
+                "--scenario",
+                "paper-uav",
+                "--prefilter",
+                "ma:3",
+                "--runs",
+                "18446744073709551615",
+            ],
+            "--runs",
+        ),
+        (
+            vec!["simulate", "--scenario", g, "--out", out],
+            "gnss.rate_hz",
+        ),
+        (
+            vec!["simulate", "--scenario", l, "--out", out],
+            "IMU samples",
+        ),
+    ];
+    for (args, needle) in cases {
+        let t = std::time::Instant::now();
+        let o = kestrel(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(
+            t.elapsed().as_secs_f64() < 5.0,
+            "{args:?} took {:?}",
+            t.elapsed()
+        );
+    }
+}

@@ -14,9 +14,16 @@ use crate::error::{SignalError, invalid};
 use crate::response::{poly_eval, poly_group_delay};
 use crate::{Real, SignalFilter, cplx};
 
+/// Longest moving-average window (checked before anything is allocated).
+pub const MAX_LEN: usize = 1_000_000;
+
 fn check_len(len: usize) -> Result<(), SignalError> {
-    if len == 0 {
-        return Err(invalid("len", 0, "a window length >= 1"));
+    if len == 0 || len > MAX_LEN {
+        return Err(invalid(
+            "len",
+            len,
+            format_args!("a window length from 1 to {MAX_LEN}"),
+        ));
     }
     Ok(())
 }

@@ -329,6 +329,7 @@ pub fn platform_study(
     score_from_s: f64,
 ) -> Result<Vec<PlatformRun>, SimError> {
     use rayon::prelude::*;
+    crate::monte_carlo::check_runs(runs)?;
     let clean = s.clean(None)?;
     (0..runs as u64)
         .into_par_iter()

@@ -274,6 +274,7 @@ pub fn monte_carlo(
     base_seed: u64,
     progress: Option<&(dyn Fn() + Sync)>,
 ) -> Result<MonteCarlo, SimError> {
+    check_runs(runs)?;
     let results: Vec<RunResult> = (0..runs as u64)
         .into_par_iter()
         .map(|i| {
@@ -285,6 +286,19 @@ pub fn monte_carlo(
         })
         .collect::<Result<_, _>>()?;
     aggregate(results)
+}
+
+/// Most runs one study may ask for (checked before anything is allocated).
+pub const MAX_RUNS: usize = 100_000;
+
+/// Refuse a run count of 0 or above [`MAX_RUNS`].
+pub fn check_runs(runs: usize) -> Result<(), SimError> {
+    if runs == 0 || runs > MAX_RUNS {
+        return Err(SimError::Scenario(format!(
+            "{runs} runs: expected 1 to {MAX_RUNS}"
+        )));
+    }
+    Ok(())
 }
 
 /// Aggregate per-run results.

@@ -180,6 +180,13 @@ pub struct Scenario {
     pub score_from_s: f64,
 }
 
+/// Most IMU samples a scenario may ask for (duration times rate), checked
+/// before anything is allocated: about 28 hours at 100 Hz.
+pub const MAX_SAMPLES: usize = 10_000_000;
+
+/// Highest GNSS rate a scenario may ask for (Hz).
+pub const MAX_GNSS_RATE_HZ: f64 = 100.0;
+
 /// The built-in scenario names.
 pub const BUILT_IN: [&str; 6] = [
     "paper-uav",
@@ -253,7 +260,21 @@ impl Scenario {
             )));
         }
         self.high_frequency.validate(self.rate_hz)?;
-        self.motion.duration().map(|_| ())
+        if !(self.gnss.rate_hz >= 0.0 && self.gnss.rate_hz <= MAX_GNSS_RATE_HZ) {
+            return Err(SimError::Scenario(format!(
+                "gnss.rate_hz {} must be in [0, {MAX_GNSS_RATE_HZ}]",
+                self.gnss.rate_hz
+            )));
+        }
+        let duration = self.motion.duration()?;
+        let samples = duration * self.rate_hz;
+        if !(samples <= MAX_SAMPLES as f64) {
+            return Err(SimError::Scenario(format!(
+                "{duration} s at {} Hz is {samples:.3e} IMU samples: at most {MAX_SAMPLES:.0e} (shorten the motion or lower rate_hz)",
+                self.rate_hz
+            )));
+        }
+        Ok(())
     }
 }
 

@@ -174,6 +174,9 @@ fn sinc(x: f64) -> f64 {
     }
 }
 
+/// Most taps a FIR design may have (checked before anything is allocated).
+pub const MAX_TAPS: usize = 100_000;
+
 /// Window-method FIR (scipy `firwin(numtaps, cutoff, window=..., pass_zero=...,
 /// scale=True, fs=fs)`): the pass band is scaled to unit gain at DC (low-pass,
 /// band-stop), Nyquist (high-pass) or the band centre (band-pass).
@@ -187,8 +190,12 @@ pub fn firwin(
     if !(fs > 0.0 && fs.is_finite()) {
         return Err(invalid("fs", fs, "a finite sample rate > 0 Hz"));
     }
-    if numtaps == 0 {
-        return Err(invalid("taps", 0, "at least 1 tap"));
+    if numtaps == 0 || numtaps > MAX_TAPS {
+        return Err(invalid(
+            "taps",
+            numtaps,
+            format_args!("1 to {MAX_TAPS} taps"),
+        ));
     }
     let nyq = fs / 2.0;
     let need = match band {
