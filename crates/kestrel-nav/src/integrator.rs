@@ -131,6 +131,29 @@ impl Default for HeadingConfig {
     }
 }
 
+/// How IMU sampling faults are handled.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuFaultConfig {
+    /// A step longer than this many nominal sample periods is a gap: it is
+    /// mechanized as it is (the covariance grows with its length) and
+    /// counted in a warning (default 5).
+    pub gap_periods: f64,
+    /// A gap longer than this (s; default 1) is not mechanized at all: the
+    /// rates before it say nothing about the motion across it. The
+    /// position and velocity uncertainty is reopened so that the next GNSS
+    /// fixes re-initialise them, and the event is a warning.
+    pub gap_reset_s: f64,
+}
+
+impl Default for ImuFaultConfig {
+    fn default() -> Self {
+        Self {
+            gap_periods: 5.0,
+            gap_reset_s: 1.0,
+        }
+    }
+}
+
 /// Initial standard deviations of the error state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InitialSigma {
@@ -191,6 +214,8 @@ pub struct IntegratorConfig {
     pub alignment: AlignmentConfig,
     /// Heading initialisation.
     pub heading: HeadingConfig,
+    /// IMU sampling faults (gaps).
+    pub imu_faults: ImuFaultConfig,
     /// Ignore GNSS after initialisation (INS only).
     pub ins_only: bool,
     /// Record the position/velocity covariance after every GNSS update (for
@@ -216,6 +241,7 @@ impl Default for IntegratorConfig {
             sigma: InitialSigma::default(),
             alignment: AlignmentConfig::default(),
             heading: HeadingConfig::default(),
+            imu_faults: ImuFaultConfig::default(),
             ins_only: false,
             record_covariance: false,
             smooth: false,

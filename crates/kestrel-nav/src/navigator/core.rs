@@ -90,6 +90,10 @@ pub(crate) struct Core<const N: usize> {
     /// Heading sigma reported while the heading is unknown (rad).
     pub(crate) unknown_heading_sigma: f64,
     prev: ImuSample,
+    /// Nominal sample period (s).
+    period: f64,
+    /// Gaps mechanized as they were: count, and the longest `(length, t)`.
+    gaps: (usize, f64, f64),
     pending_dt: f64,
     steps_since: usize,
     /// Recent fixes (newest last) within the course window.
@@ -177,6 +181,8 @@ impl<const N: usize> Core<N> {
             heading_known: st.heading_known,
             unknown_heading_sigma: UNKNOWN_HEADING_SIGMA,
             prev,
+            period: 1.0 / fs,
+            gaps: (0, 0.0, 0.0),
             pending_dt: 0.0,
             steps_since: 0,
             recent: last_fix.into_iter().collect(),
@@ -256,7 +262,7 @@ impl<const N: usize> Core<N> {
                 if let Some(dx) = dx {
                     sm.record_injection(&dx);
                 }
-                sm.break_segment(&nav, &gb, &ab, kf.covariance());
+                sm.break_segment(&nav, &gb, &ab, kf.covariance(), true);
             }
         }
         let mut nav = *self.ins.state();
@@ -326,6 +332,15 @@ impl<const N: usize> Core<N> {
         raw: &ImuSample,
         events: &mut Vec<NavEvent>,
     ) -> Result<SolutionRecord, NavError> {
+        let step = raw.t - self.prev.t;
+        if step > self.cfg.imu_faults.gap_reset_s {
+            self.bridge_gap(raw, events)?;
+        } else if step > self.cfg.imu_faults.gap_periods * self.period {
+            self.gaps.0 += 1;
+            if step > self.gaps.1 {
+                self.gaps = (self.gaps.0, step, raw.t);
+            }
+        }
         let cur = compensate(raw, &mut self.pre, &self.gyro_bias, &self.accel_bias);
         let mut inc = ImuIncrement::from_rates(&self.prev, &cur);
         // GNSS epochs inside (prev.t, cur.t]: split the interval at each.
@@ -410,6 +425,78 @@ impl<const N: usize> Core<N> {
         Ok(rec)
     }
 
+    /// A gap too long to mechanize: the nominal state is carried to the
+    /// sample before `raw` unchanged (no integration of stale rates), the
+    /// position and velocity uncertainty is reopened (velocity 5 m/s per
+    /// axis or more, position the distance the current speed covers over the
+    /// gap plus 10 m), the heading is found again as at the start (course or
+    /// yaw estimator), fixes inside the gap are dropped, the smoother's
+    /// segment ends, and the event is a warning.
+    fn bridge_gap(&mut self, raw: &ImuSample, events: &mut Vec<NavEvent>) -> Result<(), NavError> {
+        let gap = raw.t - self.prev.t;
+        if let Some(sm) = &mut self.sm {
+            sm.break_segment(
+                self.ins.state(),
+                &self.gyro_bias,
+                &self.accel_bias,
+                self.kf.covariance(),
+                false,
+            );
+        }
+        // Carry the state to one nominal period before the new sample.
+        let t_new = raw.t - self.period.min(gap);
+        let mut nav = *self.ins.state();
+        nav.t = t_new;
+        self.ins.set_state(nav);
+        self.prev.t = t_new;
+        self.pending_dt = 0.0;
+        self.steps_since = 0;
+        let speed = nav.vel.norm();
+        let (rm, rn) = radii(nav.lat);
+        let pos_sigma = speed * gap + 10.0;
+        let mut p = *self.kf.covariance();
+        let floor = [
+            (3, 25.0),
+            (4, 25.0),
+            (5, 25.0),
+            (6, (pos_sigma / (rm + nav.h)).powi(2)),
+            (7, (pos_sigma / ((rn + nav.h) * nav.lat.cos())).powi(2)),
+            (8, pos_sigma.powi(2)),
+        ];
+        for (i, v) in floor {
+            let d = p[(i, i)].max(v);
+            for j in 0..N {
+                p[(i, j)] = 0.0;
+                p[(j, i)] = 0.0;
+            }
+            p[(i, i)] = d;
+        }
+        self.kf.set_covariance(p).map_err(|e| NavError::Filter {
+            t: raw.t,
+            source: e,
+        })?;
+        // The platform may have turned: the heading is found again (course
+        // or yaw estimator), as at the start.
+        self.heading_known = false;
+        self.unknown_heading_sigma = UNKNOWN_HEADING_SIGMA;
+        self.recent.clear();
+        if self.cfg.heading.yaw_estimator {
+            let (r, p, _) = nav.euler();
+            self.yaw = Some(YawEstimator::new(self.cfg.heading.yaw, r, p)?);
+        }
+        // Fixes inside the gap refer to states never computed: dropped.
+        let before = self.queue.len();
+        self.queue.retain(|g| g.t > t_new);
+        let dropped = before - self.queue.len();
+        events.push(NavEvent::Warning {
+            t: raw.t,
+            message: format!(
+                "IMU gap of {gap:.3} s: not integrated ({dropped} GNSS fixes inside it dropped); position, velocity and heading re-initialised from the following fixes"
+            ),
+        });
+        Ok(())
+    }
+
     /// The horizontal chord (ENU m) to `fix` from the newest earlier fix far
     /// enough back (the previous fix always counts, older ones within the
     /// course window), when moving faster than the course speed.
@@ -440,23 +527,37 @@ impl<const N: usize> Core<N> {
     /// Events about the whole run: a heading that keeps differing from the
     /// direction of travel (axes, mounting, or a hand-held device).
     pub(crate) fn final_events(&self) -> Vec<NavEvent> {
+        let mut out = Vec::new();
+        if self.gaps.0 > 0 {
+            out.push(NavEvent::Warning {
+                t: self.gaps.2,
+                message: format!(
+                    "IMU: {} gaps longer than {} sample periods ({:.1} ms) were integrated; the longest {:.3} s",
+                    self.gaps.0,
+                    self.cfg.imu_faults.gap_periods,
+                    self.cfg.imu_faults.gap_periods * self.period * 1e3,
+                    self.gaps.1
+                ),
+            });
+        }
         let mut d: Vec<f64> = self.course_diffs.iter().map(|x| x.abs()).collect();
         if d.len() < MIN_COURSE_CHECKS {
-            return Vec::new();
+            return out;
         }
         d.sort_by(f64::total_cmp);
         let median = d[d.len() / 2];
         if median <= MAX_COURSE_MISMATCH {
-            return Vec::new();
+            return out;
         }
-        vec![NavEvent::Warning {
+        out.push(NavEvent::Warning {
             t: self.prev.t,
             message: format!(
                 "mounting: the body forward axis is a median {:.0} deg off the GNSS course over {} epochs: check imu.axes or imu.rpy_deg (expected for a hand-held or sideways-moving platform)",
                 median.to_degrees(),
                 d.len()
             ),
-        }]
+        });
+        out
     }
 
     /// Heading from the GNSS course between the previous fix and `fix`, once

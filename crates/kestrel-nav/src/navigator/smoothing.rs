@@ -119,8 +119,9 @@ impl<const N: usize> Smoother<N> {
         gb: &Vector3<f64>,
         ab: &Vector3<f64>,
         p: &SMatrix<f64, N, N>,
+        heading_known_after: bool,
     ) {
-        let mut s = std::mem::replace(&mut self.cur, Segment::new(true));
+        let mut s = std::mem::replace(&mut self.cur, Segment::new(heading_known_after));
         if s.nodes.is_empty() {
             return;
         }
