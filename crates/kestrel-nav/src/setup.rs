@@ -48,8 +48,8 @@ use crate::alignment::StandstillConfig;
 use crate::error::NavError;
 use crate::imu::{ImuSample, units};
 use crate::integrator::{
-    AlignmentConfig, GnssFix, HeadingConfig, InitialSigma, Initialization, IntegratorConfig,
-    ModelKind,
+    AlignmentConfig, GnssFix, HeadingConfig, ImuFaultConfig, InitialSigma, Initialization,
+    IntegratorConfig, ModelKind,
 };
 use crate::io::{self, SensorSample};
 use crate::model::InsNoise;
@@ -196,6 +196,12 @@ pub struct ImuSetup {
     pub range_gyro: Option<f64>,
     /// Accelerometer measurement range (in `accel_unit`).
     pub range_accel: Option<f64>,
+    /// A step longer than this many nominal sample periods counts as a gap
+    /// (integrated, counted in a warning; default 5).
+    pub gap_periods: Option<f64>,
+    /// A gap longer than this (s) is not integrated: position, velocity and
+    /// heading are re-initialised from the following GNSS fixes (default 1).
+    pub gap_reset_s: Option<f64>,
     /// Columns of a `csv` file.
     pub columns: Option<CsvColumns>,
 }
@@ -893,6 +899,12 @@ impl SensorSetup {
         if let Some(r) = i.range_gyro {
             positive(origin, "imu.range_gyro", r)?;
         }
+        if let Some(v) = i.gap_periods {
+            positive(origin, "imu.gap_periods", v)?;
+        }
+        if let Some(v) = i.gap_reset_s {
+            positive(origin, "imu.gap_reset_s", v)?;
+        }
         if let Some(r) = i.range_accel {
             positive(origin, "imu.range_accel", r)?;
         }
@@ -1100,6 +1112,16 @@ impl SensorSetup {
                 ..HeadingConfig::default()
             },
             imu_rate_hz: self.imu.rate_hz,
+            imu_faults: ImuFaultConfig {
+                gap_periods: self
+                    .imu
+                    .gap_periods
+                    .unwrap_or(defaults.imu_faults.gap_periods),
+                gap_reset_s: self
+                    .imu
+                    .gap_reset_s
+                    .unwrap_or(defaults.imu_faults.gap_reset_s),
+            },
             ..defaults
         })
     }
@@ -1410,6 +1432,11 @@ time_offset_estimate = "check"
 # Measurement ranges per axis, in gyro_unit / accel_unit (saturation count).
 # range_gyro = 2000.0
 # range_accel = 16.0
+# A step longer than gap_periods sample periods is a gap (integrated and
+# counted); one longer than gap_reset_s (s) is not integrated: position,
+# velocity and heading are re-initialised from the following GNSS fixes.
+# gap_periods = 5.0
+# gap_reset_s = 1.0
 # Columns of a "csv" file, matched by header name:
 # columns = { t = "time", gyro = ["gx", "gy", "gz"], accel = ["ax", "ay", "az"] }
 
