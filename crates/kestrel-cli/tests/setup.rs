@@ -23,6 +23,23 @@ fn ok(out: &Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// `kestrel run --setup SETUP --imu IMU --gnss GNSS --out OUT` plus `extra`.
+fn run_with(setup: &Path, imu: &Path, gnss: &Path, out: &Path, extra: &[&str]) -> Output {
+    let p = |x: &Path| x.to_str().expect("utf-8").to_string();
+    let (setup, imu, gnss, out) = (p(setup), p(imu), p(gnss), p(out));
+    let mut args = vec![
+        "run", "--setup", &setup, "--imu", &imu, "--gnss", &gnss, "--out", &out,
+    ];
+    args.extend_from_slice(extra);
+    kestrel(&args)
+}
+
+/// The summary.json a run wrote into `out`.
+fn summary(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
+        .expect("json")
+}
+
 fn dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("kestrel-cli-setup-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&d).expect("temp dir");
@@ -147,21 +164,9 @@ fn wrong_axes_are_named_and_disjoint_spans_refused() {
         let setup = d.join(format!("{out}.toml"));
         std::fs::write(&setup, format!("[imu]\nformat = \"kestrel\"\n{axes}\n")).expect("write");
         let o = d.join(out);
-        ok(&kestrel(&[
-            "run",
-            "--setup",
-            setup.to_str().expect("utf-8"),
-            "--imu",
-            sim.join("imu.csv").to_str().expect("utf-8"),
-            "--gnss",
-            sim.join("gnss.csv").to_str().expect("utf-8"),
-            "--out",
-            o.to_str().expect("utf-8"),
-            "--quiet",
-        ]));
-        let text = std::fs::read_to_string(o.join("summary.json")).expect("summary");
-        let v: serde_json::Value = serde_json::from_str(&text).expect("json");
-        v["warnings"]
+        let (imu, gnss) = (sim.join("imu.csv"), sim.join("gnss.csv"));
+        ok(&run_with(&setup, &imu, &gnss, &o, &["--quiet"]));
+        summary(&o)["warnings"]
             .as_array()
             .expect("warnings list")
             .iter()
@@ -193,17 +198,13 @@ fn wrong_axes_are_named_and_disjoint_spans_refused() {
         "[imu]\nformat = \"kestrel\"\naxes = \"FRD\"\ntime_offset_s = -86400.0\n",
     )
     .expect("write");
-    let o = kestrel(&[
-        "run",
-        "--setup",
-        setup.to_str().expect("utf-8"),
-        "--imu",
-        sim.join("imu.csv").to_str().expect("utf-8"),
-        "--gnss",
-        sim.join("gnss.csv").to_str().expect("utf-8"),
-        "--out",
-        d.join("late").to_str().expect("utf-8"),
-    ]);
+    let o = run_with(
+        &setup,
+        &sim.join("imu.csv"),
+        &sim.join("gnss.csv"),
+        &d.join("late"),
+        &[],
+    );
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(err.lines().count(), 1, "{err}");
@@ -232,6 +233,7 @@ fn unit_mistakes_are_named() {
     let d = dir("units");
     let walk = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/walk_0827");
     let base = std::fs::read_to_string(walk.join("setup.toml")).expect("walk set-up");
+    let (imu, gnss) = (walk.join("imu_1730.csv"), walk.join("gnss_1730_sf.pos"));
     for (key, needle) in [
         (
             "accel_unit = \"m/s^2\"",
@@ -243,42 +245,20 @@ fn unit_mistakes_are_named() {
         let setup = d.join("s.toml");
         std::fs::write(&setup, text).expect("write");
         let o = d.join("o");
-        ok(&kestrel(&[
-            "run",
-            "--setup",
-            setup.to_str().expect("utf-8"),
-            "--imu",
-            walk.join("imu_1730.csv").to_str().expect("utf-8"),
-            "--gnss",
-            walk.join("gnss_1730_sf.pos").to_str().expect("utf-8"),
-            "--out",
-            o.to_str().expect("utf-8"),
-            "--quiet",
-        ]));
-        let v: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(o.join("summary.json")).expect("summary"),
-        )
-        .expect("json");
-        let w = v["warnings"].to_string();
+        ok(&run_with(&setup, &imu, &gnss, &o, &["--quiet"]));
+        let w = summary(&o)["warnings"].to_string();
         assert!(w.contains(needle), "{key}: {w}");
     }
     // The correct set-up raises neither.
     let o = d.join("ok");
-    ok(&kestrel(&[
-        "run",
-        "--setup",
-        walk.join("setup.toml").to_str().expect("utf-8"),
-        "--imu",
-        walk.join("imu_1730.csv").to_str().expect("utf-8"),
-        "--gnss",
-        walk.join("gnss_1730_sf.pos").to_str().expect("utf-8"),
-        "--out",
-        o.to_str().expect("utf-8"),
-        "--quiet",
-    ]));
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(o.join("summary.json")).expect("summary"))
-            .expect("json");
+    ok(&run_with(
+        &walk.join("setup.toml"),
+        &imu,
+        &gnss,
+        &o,
+        &["--quiet"],
+    ));
+    let v = summary(&o);
     assert!(
         !v["warnings"].to_string().contains("plausibility"),
         "{}",
