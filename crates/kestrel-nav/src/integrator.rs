@@ -204,6 +204,10 @@ pub struct IntegratorConfig {
     pub lever_arm: Vector3<f64>,
     /// Innovation gate for GNSS updates.
     pub gate: Gate,
+    /// After this many consecutive fixes rejected by the gate, the position
+    /// and velocity uncertainty is reopened and the filter re-acquires from
+    /// the next fix, with a warning (default 5).
+    pub reacquire_after: usize,
     /// Use GNSS velocity when a fix has one.
     pub use_gnss_velocity: bool,
     /// Initialisation.
@@ -236,6 +240,7 @@ impl Default for IntegratorConfig {
             imu_rate_hz: None,
             lever_arm: Vector3::zeros(),
             gate: Gate::Off,
+            reacquire_after: 5,
             use_gnss_velocity: false,
             init: Initialization::Auto,
             sigma: InitialSigma::default(),

@@ -12,7 +12,7 @@
 
 use std::collections::VecDeque;
 
-use kestrel_estimate::{ErrorInjection, ErrorStateFilter, ProcessModel};
+use kestrel_estimate::{ErrorInjection, ErrorStateFilter, Gate, ProcessModel};
 use kestrel_signal::SignalFilter;
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -103,6 +103,8 @@ pub(crate) struct Core<const N: usize> {
     /// Heading minus GNSS course (rad) at the fixes where a course was
     /// measurable after the heading was set.
     course_diffs: Vec<f64>,
+    /// Consecutive fixes the gate rejected.
+    rejections: usize,
     /// The Gaussian-sum yaw estimator, while the heading is unknown.
     yaw: Option<YawEstimator>,
     pub(crate) gnss_updates: usize,
@@ -189,6 +191,7 @@ impl<const N: usize> Core<N> {
             queue: VecDeque::new(),
             sm: cfg.smooth.then(|| Smoother::new(st.heading_known)),
             yaw: None,
+            rejections: 0,
             course_diffs: Vec::new(),
             gnss_updates: 0,
             gnss_rejected: 0,
@@ -256,8 +259,10 @@ impl<const N: usize> Core<N> {
             let mut kf = self.kf.clone();
             let mut nav = *self.ins.state();
             let (mut gb, mut ab) = (self.gyro_bias, self.accel_bias);
-            let (_, _, dx) =
-                gnss_update(&mut kf, &mut nav, &mut gb, &mut ab, &self.cfg, fix, a, cur)?;
+            let gate = self.gate();
+            let (_, _, dx) = gnss_update(
+                &mut kf, &mut nav, &mut gb, &mut ab, &self.cfg, gate, fix, a, cur,
+            )?;
             if let Some(sm) = &mut self.sm {
                 if let Some(dx) = dx {
                     sm.record_injection(&dx);
@@ -451,30 +456,7 @@ impl<const N: usize> Core<N> {
         self.prev.t = t_new;
         self.pending_dt = 0.0;
         self.steps_since = 0;
-        let speed = nav.vel.norm();
-        let (rm, rn) = radii(nav.lat);
-        let pos_sigma = speed * gap + 10.0;
-        let mut p = *self.kf.covariance();
-        let floor = [
-            (3, 25.0),
-            (4, 25.0),
-            (5, 25.0),
-            (6, (pos_sigma / (rm + nav.h)).powi(2)),
-            (7, (pos_sigma / ((rn + nav.h) * nav.lat.cos())).powi(2)),
-            (8, pos_sigma.powi(2)),
-        ];
-        for (i, v) in floor {
-            let d = p[(i, i)].max(v);
-            for j in 0..N {
-                p[(i, j)] = 0.0;
-                p[(j, i)] = 0.0;
-            }
-            p[(i, i)] = d;
-        }
-        self.kf.set_covariance(p).map_err(|e| NavError::Filter {
-            t: raw.t,
-            source: e,
-        })?;
+        self.reopen_position_velocity(nav.vel.norm() * gap + 10.0, raw.t)?;
         // The platform may have turned: the heading is found again (course
         // or yaw estimator), as at the start.
         self.heading_known = false;
@@ -495,6 +477,34 @@ impl<const N: usize> Core<N> {
             ),
         });
         Ok(())
+    }
+
+    /// Reopen the position (to at least `pos_sigma` m per axis) and velocity
+    /// (5 m/s per axis) uncertainty, without their correlations, so that the
+    /// next fixes re-initialise them.
+    fn reopen_position_velocity(&mut self, pos_sigma: f64, t: f64) -> Result<(), NavError> {
+        let nav = *self.ins.state();
+        let (rm, rn) = radii(nav.lat);
+        let mut p = *self.kf.covariance();
+        let floor = [
+            (3, 25.0),
+            (4, 25.0),
+            (5, 25.0),
+            (6, (pos_sigma / (rm + nav.h)).powi(2)),
+            (7, (pos_sigma / ((rn + nav.h) * nav.lat.cos())).powi(2)),
+            (8, pos_sigma.powi(2)),
+        ];
+        for (i, v) in floor {
+            let d = p[(i, i)].max(v);
+            for j in 0..N {
+                p[(i, j)] = 0.0;
+                p[(j, i)] = 0.0;
+            }
+            p[(i, i)] = d;
+        }
+        self.kf
+            .set_covariance(p)
+            .map_err(|e| NavError::Filter { t, source: e })
     }
 
     /// The horizontal chord (ENU m) to `fix` from the newest earlier fix far
@@ -613,6 +623,17 @@ impl<const N: usize> Core<N> {
         Ok(())
     }
 
+    /// The gate in force: the configured one once the heading is known; off
+    /// before (the horizontal solution is knowingly wrong then, and a gate
+    /// would reject the very fixes that carry it).
+    fn gate(&self) -> Gate {
+        if self.heading_known {
+            self.cfg.gate
+        } else {
+            Gate::Off
+        }
+    }
+
     /// Apply a fix; true when the gate accepted it.
     fn update(
         &mut self,
@@ -622,12 +643,14 @@ impl<const N: usize> Core<N> {
         events: &mut Vec<NavEvent>,
     ) -> Result<bool, NavError> {
         let mut nav = *self.ins.state();
+        let gate = self.gate();
         let (accepted, nis, dx) = gnss_update(
             &mut self.kf,
             &mut nav,
             &mut self.gyro_bias,
             &mut self.accel_bias,
             &self.cfg,
+            gate,
             fix,
             a,
             cur,
@@ -643,10 +666,39 @@ impl<const N: usize> Core<N> {
                     .push((fix.t, nav, pv_covariance(&nav, self.kf.covariance())));
             }
         }
-        if !accepted {
-            self.gnss_rejected += 1;
-            events.push(NavEvent::FixRejected { t: fix.t, nis });
+        if accepted {
+            self.rejections = 0;
+            return Ok(true);
         }
+        self.gnss_rejected += 1;
+        self.rejections += 1;
+        events.push(NavEvent::FixRejected { t: fix.t, nis });
+        if self.rejections < self.cfg.reacquire_after {
+            return Ok(false);
+        }
+        // The filter no longer agrees with GNSS: trust GNSS again.
+        let before = *self.ins.state();
+        self.reopen_position_velocity(
+            (fix.sigma.norm() * 10.0).max(10.0) + nav.vel.norm() * 1.0,
+            fix.t,
+        )?;
+        let n = self.rejections;
+        self.rejections = 0;
+        let accepted = self.update(fix, a, cur, events)?;
+        let moved = {
+            let now = self.ins.state();
+            enu_difference(
+                (now.lat, now.lon, now.h),
+                (before.lat, before.lon, before.h),
+            )
+            .norm()
+        };
+        events.push(NavEvent::Warning {
+            t: fix.t,
+            message: format!(
+                "GNSS: {n} consecutive fixes rejected by the gate: position and velocity re-acquired from the fix at this time (moved {moved:.1} m)"
+            ),
+        });
         Ok(accepted)
     }
 
@@ -666,7 +718,8 @@ impl<const N: usize> Core<N> {
 }
 
 /// The GNSS update of `fix` (position, or position and velocity when
-/// configured and present) at the nominal state `nav`, and the closed-loop
+/// configured and present) at the nominal state `nav`, through `gate`, and
+/// the closed-loop
 /// injection into `nav` and the sensor-error estimates: returns whether the
 /// gate accepted it, its NIS and the injected correction.
 #[allow(clippy::too_many_arguments)]
@@ -676,6 +729,7 @@ fn gnss_update<const N: usize>(
     gyro_bias: &mut Vector3<f64>,
     accel_bias: &mut Vector3<f64>,
     cfg: &IntegratorConfig,
+    gate: Gate,
     fix: &GnssFix,
     a: &ImuIncrement,
     cur: &ImuSample,
@@ -699,12 +753,12 @@ fn gnss_update<const N: usize>(
             z.fixed_rows_mut::<3>(0).copy_from(&dz);
             z.fixed_rows_mut::<3>(3).copy_from(&(v - va));
             let m = GnssPosVel::<N>::new(nav, &lever, &w, &fix.sigma, &fix.sigma_vel);
-            let r = kf.update(&m, &z).map_err(err)?;
+            let r = kf.update_gated(&m, &z, gate).map_err(err)?;
             (r.accepted, r.nis)
         }
         _ => {
             let m = GnssPosition::<N>::new(nav, &lever, &fix.sigma);
-            let r = kf.update(&m, &dz).map_err(err)?;
+            let r = kf.update_gated(&m, &dz, gate).map_err(err)?;
             (r.accepted, r.nis)
         }
     };

@@ -198,6 +198,12 @@ impl Navigator {
                 message: "0: expected >= 1".into(),
             });
         }
+        if cfg.reacquire_after == 0 {
+            return Err(NavError::Config {
+                name: "reacquire_after",
+                message: "0: expected >= 1".into(),
+            });
+        }
         Ok(Self {
             cfg: cfg.clone(),
             init: Some(Initialiser::new(cfg)?),
