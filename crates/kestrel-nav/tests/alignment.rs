@@ -403,21 +403,14 @@ fn drive_0708_idle_is_static_and_levels_like_the_30_s_alignment() {
     assert!((ml.roll - lv.roll).abs() < tol && (ml.pitch - lv.pitch).abs() < tol);
 }
 
-fn walk_dir() -> Option<PathBuf> {
-    let local = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/walk_0827");
-    if local.join("imu_1730.csv").exists() {
-        return Some(local);
-    }
-    let shared = PathBuf::from("/work/shared/data/walk_0827");
-    shared.join("imu_1730.csv").exists().then_some(shared)
+/// The walk committed with the repository (data/walk_0827).
+fn walk_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/walk_0827")
 }
 
 #[test]
 fn walk_0827_standing_is_static_and_walking_is_not() {
-    let Some(dir) = walk_dir() else {
-        println!("walk_0827 not present: skipped");
-        return;
-    };
+    let dir = walk_dir();
     let imu = drive0708::read(
         &dir.join("imu_1730.csv"),
         &dir.join("imu_1730.csv.tag"),

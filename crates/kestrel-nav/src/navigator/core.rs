@@ -203,15 +203,20 @@ impl<const N: usize> Core<N> {
             let (r, p, _) = st.nav.euler();
             core.yaw = Some(YawEstimator::new(cfg.heading.yaw, r, p)?);
         }
-        if let Some(sm) = &mut core.sm {
+        core.open_smoother_node();
+        Ok(core)
+    }
+
+    /// With smoothing: a smoother node at the current corrected state.
+    fn open_smoother_node(&mut self) {
+        if let Some(sm) = &mut self.sm {
             sm.start(
-                core.ins.state(),
-                &core.gyro_bias,
-                &core.accel_bias,
-                core.kf.covariance(),
+                self.ins.state(),
+                &self.gyro_bias,
+                &self.accel_bias,
+                self.kf.covariance(),
             );
         }
-        Ok(core)
     }
 
     /// The current nominal state.
@@ -383,14 +388,7 @@ impl<const N: usize> Core<N> {
                     self.recent.pop_front();
                 }
             }
-            if let Some(sm) = &mut self.sm {
-                sm.start(
-                    self.ins.state(),
-                    &self.gyro_bias,
-                    &self.accel_bias,
-                    self.kf.covariance(),
-                );
-            }
+            self.open_smoother_node();
             inc = b;
         }
         self.ins.step(&inc);
@@ -406,12 +404,7 @@ impl<const N: usize> Core<N> {
                 && sm.cur.count >= 10
             {
                 sm.close(self.kf.covariance());
-                sm.start(
-                    self.ins.state(),
-                    &self.gyro_bias,
-                    &self.accel_bias,
-                    self.kf.covariance(),
-                );
+                self.open_smoother_node();
             }
         }
         self.prev = cur;
