@@ -1,6 +1,7 @@
 //! The `kestrel` command line.
 //!
-//! Every failure prints one line `error: ...` on stderr and exits with status 2.
+//! Every failure prints one line `error: ...` on stderr and exits with status 2;
+//! `kestrel run --strict` exits with status 3 when the run raised warnings.
 
 mod analyze_cmd;
 mod compare_cmd;
@@ -140,7 +141,16 @@ fn run_cli() -> ExitCode {
     let result = match cli.command {
         Command::Demo(args) => demo_cmd::run(&args),
         Command::Simulate(args) => simulate_cmd::run(&args),
-        Command::Run(args) => run_cmd::run(&args),
+        Command::Run(args) => match run_cmd::run(&args) {
+            Ok(0) => Ok(()),
+            Ok(n) => {
+                eprintln!(
+                    "error: --strict: the run raised {n} warnings (listed above and in summary.json)"
+                );
+                return ExitCode::from(3);
+            }
+            Err(e) => Err(e),
+        },
         Command::Setup(args) => setup_cmd::run(&args),
         Command::Compare(args) => compare_cmd::run(&args),
         Command::Report(args) => report_cmd::run(&args),

@@ -88,6 +88,16 @@ pub struct RunArgs {
     /// Also write the RTS-smoothed solution (solution_smoothed.csv).
     #[arg(long)]
     pub smooth: bool,
+    /// GNSS innovation gate: "off", "nis:T" (a NIS threshold) or a
+    /// probability such as 0.999 (the chi-square quantile) [default: the
+    /// set-up's, else 0.999999].
+    #[arg(long)]
+    pub gate: Option<String>,
+    /// Exit with status 3 when the run raised any warning (the outputs and
+    /// summary.json are written as usual), for scripts that must not accept
+    /// a questionable result.
+    #[arg(long)]
+    pub strict: bool,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -435,6 +445,15 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         cfg.noise = load_noise(p)?;
     }
     cfg.smooth = a.smooth;
+    if let Some(g) = &a.gate {
+        let setting = match g.trim().parse::<f64>() {
+            Ok(p) => kestrel_nav::setup::GateSetting::Probability(p),
+            Err(_) => kestrel_nav::setup::GateSetting::Text(g.clone()),
+        };
+        cfg.gate = setting
+            .gate()
+            .map_err(|m| CliError(format!("invalid --gate {m}")))?;
+    }
     let t = Instant::now();
     let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg)?;
     let elapsed_s = t.elapsed().as_secs_f64();
@@ -541,7 +560,9 @@ pub fn axes_json(v: &[f64; 4]) -> serde_json::Value {
     json!({"east": v[0], "north": v[1], "up": v[2], "horizontal": v[3]})
 }
 
-pub fn run(a: &RunArgs) -> Result<(), CliError> {
+/// Run the command; `Ok(n)` with `n > 0` when `--strict` is given and the
+/// run raised `n` warnings (the caller exits with status 3).
+pub fn run(a: &RunArgs) -> Result<usize, CliError> {
     let pb = crate::output::progress(1, "integrating", a.quiet);
     pb.tick();
     let o = execute(a)?;
@@ -556,6 +577,15 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
         "imu_samples": sol.imu_samples,
         "gnss_updates": sol.gnss_updates,
         "gnss_rejected": sol.gnss_rejected,
+        "consistency": {
+            "updates": sol.consistency.updates,
+            "nis_per_dof": sol.consistency.nis_per_dof,
+            "windows": sol.consistency.windows,
+            "windows_over_confident": sol.consistency.windows_over,
+            "outside_3sigma_fraction": sol.consistency.outside_3sigma,
+            "worst_window_nis_per_dof": sol.consistency.worst_window.map(|w| w.0),
+            "worst_window_end_s": sol.consistency.worst_window.map(|w| w.1 - o.first_imu_t),
+        },
         "elapsed_s": o.elapsed_s,
         "prefilter": o.prefilter,
         "setup": o.setup,
@@ -622,7 +652,7 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
             );
         }
     }
-    Ok(())
+    Ok(if a.strict { o.warnings.len() } else { 0 })
 }
 
 fn plots(

@@ -202,7 +202,9 @@ pub struct IntegratorConfig {
     pub imu_rate_hz: Option<f64>,
     /// Antenna lever arm in the body frame, right-forward-up (m).
     pub lever_arm: Vector3<f64>,
-    /// Innovation gate for GNSS updates.
+    /// Innovation gate for GNSS updates (default: the chi-square quantile of
+    /// [`DEFAULT_GATE_PROBABILITY`], a false alarm in a million epochs of a
+    /// consistent filter; a 10 km outlier is rejected, clean fixes are not).
     pub gate: Gate,
     /// After this many consecutive fixes rejected by the gate, the position
     /// and velocity uncertainty is reopened and the filter re-acquires from
@@ -220,6 +222,8 @@ pub struct IntegratorConfig {
     pub heading: HeadingConfig,
     /// IMU sampling faults (gaps).
     pub imu_faults: ImuFaultConfig,
+    /// Limits of the consistency monitor (windowed NIS, 3-sigma residuals).
+    pub consistency: crate::navigator::ConsistencyConfig,
     /// Ignore GNSS after initialisation (INS only).
     pub ins_only: bool,
     /// Record the position/velocity covariance after every GNSS update (for
@@ -239,7 +243,7 @@ impl Default for IntegratorConfig {
             propagate_every: 1,
             imu_rate_hz: None,
             lever_arm: Vector3::zeros(),
-            gate: Gate::Off,
+            gate: Gate::Probability(DEFAULT_GATE_PROBABILITY),
             reacquire_after: 5,
             use_gnss_velocity: false,
             init: Initialization::Auto,
@@ -247,12 +251,25 @@ impl Default for IntegratorConfig {
             alignment: AlignmentConfig::default(),
             heading: HeadingConfig::default(),
             imu_faults: ImuFaultConfig::default(),
+            consistency: crate::navigator::ConsistencyConfig::default(),
             ins_only: false,
             record_covariance: false,
             smooth: false,
         }
     }
 }
+
+/// The default GNSS innovation gate: reject a fix whose NIS exceeds the
+/// chi-square quantile of this probability (1 - 1e-6: 24.5 for a
+/// position fix, 35.9 for position and velocity).
+///
+/// Chosen on clean data, where it changes nothing measurable: drive_0708
+/// (paper and outage protocols identical to the gate off; the all-RTK run
+/// rejects 2 of 2056 fixes), the simulated pedestrian, ugv and slow-rover
+/// with native RTK and 3 s + 2 m GNSS (RMS identical over 8 seeds). A
+/// tighter 0.9999 rejected good fixes while the heading converged (ugv,
+/// 3 s + 2 m: 2.93 / 2.39 m E / N against 2.39 / 2.05 m).
+pub const DEFAULT_GATE_PROBABILITY: f64 = 1.0 - 1e-6;
 
 /// One output epoch.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -307,6 +324,8 @@ pub struct Solution {
     pub smoothed: Vec<SolutionRecord>,
     /// What the navigator reported, in time order.
     pub events: Vec<NavEvent>,
+    /// Filter consistency over the run (windowed NIS, 3-sigma residuals).
+    pub consistency: crate::navigator::Consistency,
 }
 
 fn check_inputs(imu: &[ImuSample], gnss: &[GnssFix]) -> Result<(), NavError> {
@@ -397,5 +416,6 @@ pub fn run(
         pv_covariance: f.pv_covariance,
         smoothed: f.smoothed,
         events,
+        consistency: f.consistency,
     })
 }

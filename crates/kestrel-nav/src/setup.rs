@@ -450,8 +450,10 @@ pub enum GateSetting {
 }
 
 impl Default for GateSetting {
+    /// The integrator's default gate,
+    /// [`crate::integrator::DEFAULT_GATE_PROBABILITY`].
     fn default() -> Self {
-        GateSetting::Text("off".into())
+        GateSetting::Probability(crate::integrator::DEFAULT_GATE_PROBABILITY)
     }
 }
 
@@ -487,7 +489,7 @@ pub struct FilterSetup {
     pub model: u32,
     /// Prefilter spec for every IMU channel (default `none`; e.g. `butter:2:10`).
     pub prefilter: String,
-    /// Innovation gate (default `off`).
+    /// Innovation gate (default 0.999999, the integrator's default).
     pub gate: GateSetting,
     /// Propagate the covariance every `k` IMU samples (default 1).
     pub propagate_every: usize,
@@ -1510,8 +1512,10 @@ model = 18
 # Prefilter spec for every IMU channel: none, ma:LEN, ema:HZ, fir:TAPS:HZ,
 # butter:ORDER:HZ, cheby1:ORDER:RIPPLE_DB:HZ, bessel:ORDER:HZ.
 prefilter = "none"
-# Innovation gate: "off", "nis:T", or a probability such as 0.999.
-gate = "off"
+# Innovation gate: "off", "nis:T", or a probability such as 0.999 (the
+# chi-square quantile of the NIS); after 5 consecutive
+# rejections the filter re-acquires from GNSS, with a warning.
+gate = 0.999999
 # Propagate the covariance every k IMU samples.
 propagate_every = 1
 "#;

@@ -16,6 +16,7 @@ use kestrel_estimate::{ErrorInjection, ErrorStateFilter, Gate, ProcessModel};
 use kestrel_signal::SignalFilter;
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
+use super::consistency::Monitor;
 use super::smoothing::Smoother;
 use super::{HeadingSource, NavEvent};
 use crate::attitude::{euler_from_quat, quat_from_euler, quat_from_rotvec};
@@ -31,6 +32,9 @@ use crate::yaw::YawEstimator;
 /// Heading sigma reported while the heading is unknown (rad): the standard
 /// deviation of a heading uniform on the circle, `pi / sqrt(3)`.
 pub const UNKNOWN_HEADING_SIGMA: f64 = std::f64::consts::PI / 1.732_050_807_568_877_2;
+
+/// Fixes over which the gate's NIS level is averaged (exponential weight).
+const GATE_LEVEL_UPDATES: f64 = 20.0;
 
 /// Course checks needed before the mounting check speaks.
 const MIN_COURSE_CHECKS: usize = 20;
@@ -105,6 +109,14 @@ pub(crate) struct Core<const N: usize> {
     course_diffs: Vec<f64>,
     /// Consecutive fixes the gate rejected.
     rejections: usize,
+    /// Time of the first rejected fix, and the largest rejected NIS.
+    first_rejection: Option<f64>,
+    max_rejected_nis: f64,
+    /// Windowed NIS and 3-sigma residual monitor.
+    pub(crate) consistency: Monitor,
+    /// Running mean NIS per degree of freedom of the accepted fixes (the
+    /// gate's scale; starts at 1).
+    nis_level: f64,
     /// The Gaussian-sum yaw estimator, while the heading is unknown.
     yaw: Option<YawEstimator>,
     pub(crate) gnss_updates: usize,
@@ -192,6 +204,10 @@ impl<const N: usize> Core<N> {
             sm: cfg.smooth.then(|| Smoother::new(st.heading_known)),
             yaw: None,
             rejections: 0,
+            first_rejection: None,
+            max_rejected_nis: 0.0,
+            consistency: Monitor::new(cfg.consistency),
+            nis_level: 1.0,
             course_diffs: Vec::new(),
             gnss_updates: 0,
             gnss_rejected: 0,
@@ -264,10 +280,11 @@ impl<const N: usize> Core<N> {
             let mut kf = self.kf.clone();
             let mut nav = *self.ins.state();
             let (mut gb, mut ab) = (self.gyro_bias, self.accel_bias);
-            let gate = self.gate();
-            let (_, _, dx) = gnss_update(
+            let gate = self.gate(fix);
+            let dx = gnss_update(
                 &mut kf, &mut nav, &mut gb, &mut ab, &self.cfg, gate, fix, a, cur,
-            )?;
+            )?
+            .dx;
             if let Some(sm) = &mut self.sm {
                 if let Some(dx) = dx {
                     sm.record_injection(&dx);
@@ -543,6 +560,21 @@ impl<const N: usize> Core<N> {
                 ),
             });
         }
+        if let Some(t) = self.first_rejection {
+            out.push(NavEvent::Warning {
+                t,
+                message: format!(
+                    "GNSS: {} fixes rejected by the innovation gate ({:?}), the first here, largest NIS {:.3e}",
+                    self.gnss_rejected, self.cfg.gate, self.max_rejected_nis
+                ),
+            });
+        }
+        if let Some(w) = self.consistency.final_warning() {
+            out.push(NavEvent::Warning {
+                t: self.prev.t,
+                message: w,
+            });
+        }
         let mut d: Vec<f64> = self.course_diffs.iter().map(|x| x.abs()).collect();
         if d.len() < MIN_COURSE_CHECKS {
             return out;
@@ -616,14 +648,32 @@ impl<const N: usize> Core<N> {
         Ok(())
     }
 
-    /// The gate in force: the configured one once the heading is known; off
-    /// before (the horizontal solution is knowingly wrong then, and a gate
-    /// would reject the very fixes that carry it).
-    fn gate(&self) -> Gate {
-        if self.heading_known {
-            self.cfg.gate
+    /// The gate in force for `fix`: off while the heading is unknown (the
+    /// horizontal solution is knowingly wrong then, and a gate would reject
+    /// the very fixes that carry it); else the configured threshold times
+    /// the recent NIS level `max(1, nbar)`, where `nbar` is the running mean
+    /// NIS per degree of freedom of the accepted fixes (exponential, over
+    /// about [`GATE_LEVEL_UPDATES`] fixes).
+    ///
+    /// The scaling is the covariance-matching idea (Mehra, IEEE TAC 17(5),
+    /// 1972) applied to the gate only: a filter whose noise is understated
+    /// (unknown IMU, correlated RTK errors, a time offset) sees NIS values
+    /// well above their chi-square law at every fix, and an unscaled gate
+    /// would reject good fixes one after another (walk_0827: 344 of 552
+    /// with a 1 - 1e-6 gate). Gross outliers stay orders of magnitude above
+    /// the scaled threshold. The consistency monitor reports the level.
+    fn gate(&self, fix: &GnssFix) -> Gate {
+        if !self.heading_known {
+            return Gate::Off;
+        }
+        let dof = if self.cfg.use_gnss_velocity && fix.vel.is_some() {
+            6
         } else {
-            Gate::Off
+            3
+        };
+        match self.cfg.gate.threshold(dof) {
+            Some(t) => Gate::Nis(t * self.nis_level.max(1.0)),
+            None => Gate::Off,
         }
     }
 
@@ -636,8 +686,14 @@ impl<const N: usize> Core<N> {
         events: &mut Vec<NavEvent>,
     ) -> Result<bool, NavError> {
         let mut nav = *self.ins.state();
-        let gate = self.gate();
-        let (accepted, nis, dx) = gnss_update(
+        let gate = self.gate(fix);
+        let UpdateOutcome {
+            accepted,
+            nis,
+            dof,
+            outside_3sigma,
+            dx,
+        } = gnss_update(
             &mut self.kf,
             &mut nav,
             &mut self.gyro_bias,
@@ -661,10 +717,26 @@ impl<const N: usize> Core<N> {
         }
         if accepted {
             self.rejections = 0;
+            if self.heading_known && nis.is_finite() {
+                let decay = (-1.0 / GATE_LEVEL_UPDATES).exp();
+                self.nis_level = (self.nis_level * decay).max(nis / dof as f64);
+            }
+            if self.heading_known
+                && let Some(w) = self.consistency.push(fix.t, nis, dof, outside_3sigma)
+            {
+                events.push(NavEvent::Warning {
+                    t: fix.t,
+                    message: w,
+                });
+            }
             return Ok(true);
         }
         self.gnss_rejected += 1;
         self.rejections += 1;
+        if self.first_rejection.is_none() {
+            self.first_rejection = Some(fix.t);
+        }
+        self.max_rejected_nis = self.max_rejected_nis.max(nis);
         events.push(NavEvent::FixRejected { t: fix.t, nis });
         if self.rejections < self.cfg.reacquire_after {
             return Ok(false);
@@ -726,7 +798,7 @@ fn gnss_update<const N: usize>(
     fix: &GnssFix,
     a: &ImuIncrement,
     cur: &ImuSample,
-) -> Result<(bool, f64, Option<SVector<f64, N>>), NavError> {
+) -> Result<UpdateOutcome<N>, NavError> {
     let lever = cfg.lever_arm;
     let ant = antenna_position(nav, &lever);
     let dz = enu_difference((fix.lat, fix.lon, fix.h), ant);
@@ -734,7 +806,10 @@ fn gnss_update<const N: usize>(
         t: fix.t,
         source: e,
     };
-    let (accepted, nis) = match (cfg.use_gnss_velocity, fix.vel) {
+    // Any horizontal innovation component outside 3 sigma of S.
+    let outside =
+        |y: &[f64], s: &dyn Fn(usize) -> f64| (0..2).any(|i| y[i].abs() > 3.0 * s(i).sqrt());
+    let (accepted, nis, dof, out3) = match (cfg.use_gnss_velocity, fix.vel) {
         (true, Some(v)) => {
             let w = if a.dt > 0.0 {
                 a.dtheta / a.dt
@@ -747,24 +822,47 @@ fn gnss_update<const N: usize>(
             z.fixed_rows_mut::<3>(3).copy_from(&(v - va));
             let m = GnssPosVel::<N>::new(nav, &lever, &w, &fix.sigma, &fix.sigma_vel);
             let r = kf.update_gated(&m, &z, gate).map_err(err)?;
-            (r.accepted, r.nis)
+            let o = outside(r.innovation.as_slice(), &|i| r.innovation_cov[(i, i)]);
+            (r.accepted, r.nis, 6, o)
         }
         _ => {
             let m = GnssPosition::<N>::new(nav, &lever, &fix.sigma);
             let r = kf.update_gated(&m, &dz, gate).map_err(err)?;
-            (r.accepted, r.nis)
+            let o = outside(r.innovation.as_slice(), &|i| r.innovation_cov[(i, i)]);
+            (r.accepted, r.nis, 3, o)
         }
     };
+    let mut outcome = UpdateOutcome {
+        accepted,
+        nis,
+        dof,
+        outside_3sigma: out3,
+        dx: None,
+    };
     if !accepted {
-        return Ok((false, nis, None));
+        return Ok(outcome);
     }
     let mut nominal = Nominal::<N> {
         nav,
         gyro_bias,
         accel_bias,
     };
-    let dx = kf.inject(&mut nominal).map_err(err)?;
-    Ok((true, nis, Some(dx)))
+    outcome.dx = Some(kf.inject(&mut nominal).map_err(err)?);
+    Ok(outcome)
+}
+
+/// What [`gnss_update`] did.
+struct UpdateOutcome<const N: usize> {
+    /// Whether the gate accepted the fix.
+    accepted: bool,
+    /// Its NIS.
+    nis: f64,
+    /// The measurement dimension.
+    dof: usize,
+    /// Whether a horizontal innovation component was outside 3 sigma.
+    outside_3sigma: bool,
+    /// The injected correction (when accepted).
+    dx: Option<SVector<f64, N>>,
 }
 
 /// Prefilter a raw sample and remove the estimated sensor errors.

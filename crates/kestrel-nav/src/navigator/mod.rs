@@ -41,6 +41,7 @@
 //! assert!((sol.lat - 0.5).abs() < 1e-9 && sol.vel.norm() < 1e-3);
 //! ```
 
+mod consistency;
 mod core;
 pub mod init;
 mod smoothing;
@@ -54,6 +55,7 @@ use crate::imu::ImuSample;
 use crate::integrator::{GnssFix, IntegratorConfig, ModelKind, SolutionRecord};
 use crate::mechanization::NavState;
 
+pub use self::consistency::{Consistency, ConsistencyConfig};
 pub use self::core::UNKNOWN_HEADING_SIGMA;
 
 /// Roll or pitch at the start beyond which the set-up's axes are suspect
@@ -507,12 +509,13 @@ impl Navigator {
         };
         let smoothed = with_core!(run, c => c.smooth())?;
         let events = with_core!(run, c => c.final_events());
-        let (imu_samples, gnss_updates, gnss_rejected, pv, heading_known) = with_core!(run, c => (
+        let (imu_samples, gnss_updates, gnss_rejected, pv, heading_known, consistency) = with_core!(run, c => (
             c.imu_samples,
             c.gnss_updates,
             c.gnss_rejected,
             std::mem::take(&mut c.pv_covariance),
             c.heading_known,
+            c.consistency.stats(),
         ));
         Ok(Finished {
             imu_samples,
@@ -523,6 +526,7 @@ impl Navigator {
             pv_covariance: pv,
             smoothed,
             events,
+            consistency,
         })
     }
 }
@@ -548,4 +552,6 @@ pub struct Finished {
     /// What the whole run shows (e.g. a body axis that is not the direction
     /// of travel).
     pub events: Vec<NavEvent>,
+    /// Filter consistency over the run (windowed NIS, 3-sigma residuals).
+    pub consistency: Consistency,
 }
