@@ -10,7 +10,7 @@ use plotters::prelude::*;
 use serde_json::json;
 
 use crate::CliError;
-use crate::output::Outputs;
+use crate::output::Staging;
 use crate::run_cmd::{Format, load_imu};
 
 /// Arguments of `kestrel analyze`.
@@ -115,17 +115,19 @@ fn noise_json(
 /// A named line `(label, points, thin)`.
 type LogSeries = (String, Vec<(f64, f64)>, bool);
 
+/// Log-log panels as SVG text; `path` names the plot in errors.
 fn loglog(
     path: &std::path::Path,
     title: &str,
     xlab: &str,
     panels: &[(&str, Vec<LogSeries>)],
-) -> Result<(), CliError> {
+) -> Result<String, CliError> {
     let err =
         |e: &dyn std::fmt::Display| CliError(format!("cannot write plot {}: {e}", path.display()));
-    let tmp = path.with_extension("svg.part");
+    let mut svg = String::new();
     {
-        let root = SVGBackend::new(&tmp, (900, 300 * panels.len() as u32 + 40)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, (900, 300 * panels.len() as u32 + 40))
+            .into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(&e))?;
         let root = root
             .titled(title, ("sans-serif", 20))
@@ -188,10 +190,13 @@ fn loglog(
         }
         root.present().map_err(|e| err(&e))?;
     }
-    std::fs::rename(&tmp, path).map_err(|e| err(&e))
+    Ok(svg)
 }
 
+/// `kestrel analyze`: commit spectrum.svg, allan.svg and noise.json as one
+/// set.
 pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
+    let mut st = Staging::begin(&a.out)?;
     let imu = window(load_imu(&a.imu, a.format)?, a.from, a.to)?;
     let overlay = a
         .prefilter
@@ -244,12 +249,13 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
         }
         spec_panels.push((title, series));
     }
-    loglog(
-        &a.out_dir()?.join("spectrum.svg"),
+    let svg = loglog(
+        &st.target("spectrum.svg"),
         "Welch spectra (Hann, 50 % overlap)",
         "frequency [Hz]",
         &spec_panels,
     )?;
+    st.add("spectrum.svg", svg)?;
     let mut al_panels = Vec::new();
     for (title, range) in [
         ("gyro Allan deviation [rad/s]", 0..3),
@@ -284,18 +290,18 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
         }
         al_panels.push((title, series));
     }
-    loglog(
-        &a.out_dir()?.join("allan.svg"),
+    let svg = loglog(
+        &st.target("allan.svg"),
         "overlapping Allan deviation with the fitted random-walk lines",
         "tau [s]",
         &al_panels,
     )?;
-    let mut out = Outputs::default();
-    out.add(
-        a.out.join("noise.json"),
+    st.add("allan.svg", svg)?;
+    st.add(
+        "noise.json",
         serde_json::to_string_pretty(&nj).unwrap_or_default(),
-    );
-    out.commit(&a.out)?;
+    )?;
+    st.commit()?;
     if a.json {
         println!("{nj}");
         return Ok(());
@@ -354,12 +360,4 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
         );
     }
     Ok(())
-}
-
-impl AnalyzeArgs {
-    fn out_dir(&self) -> Result<&std::path::Path, CliError> {
-        std::fs::create_dir_all(&self.out)
-            .map_err(|e| CliError(format!("cannot create {}: {e}", self.out.display())))?;
-        Ok(&self.out)
-    }
 }

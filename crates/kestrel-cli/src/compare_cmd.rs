@@ -11,6 +11,7 @@ use kestrel_sim::monte_carlo::monte_carlo;
 use serde_json::json;
 
 use crate::CliError;
+use crate::output::Staging;
 use crate::plot::bars;
 use crate::run_cmd::Format;
 
@@ -93,8 +94,11 @@ pub fn delay_ms(spec: &str, fs: f64) -> Result<f64, CliError> {
     Ok(f.group_delay(fc / fs) / fs * 1000.0)
 }
 
+/// `kestrel compare`: print the table; with `--out`, commit compare.json
+/// and compare.svg as one set.
 pub fn run(a: &CompareArgs) -> Result<(), CliError> {
     let specs = specs_with_baseline(&a.prefilter)?;
+    let mut st = a.out.as_deref().map(Staging::begin).transpose()?;
     if let Some(name) = &a.scenario {
         if a.runs == 0 || a.runs > kestrel_sim::monte_carlo::MAX_RUNS {
             return Err(CliError(format!(
@@ -161,9 +165,9 @@ pub fn run(a: &CompareArgs) -> Result<(), CliError> {
                 );
             }
         }
-        if let Some(dir) = &a.out {
+        if let Some(st) = st {
             write_plot(
-                dir,
+                st,
                 &format!("{}: per-axis RMS (mean of {} runs)", s.name, a.runs),
                 &rows
                     .iter()
@@ -252,9 +256,9 @@ pub fn run(a: &CompareArgs) -> Result<(), CliError> {
             );
         }
     }
-    if let Some(dir) = &a.out {
+    if let Some(st) = st.take() {
         write_plot(
-            dir,
+            st,
             "recording: paper-protocol RMS per axis",
             &res.iter()
                 .map(|r| {
@@ -271,22 +275,29 @@ pub fn run(a: &CompareArgs) -> Result<(), CliError> {
 }
 
 fn write_plot(
-    dir: &Path,
+    mut st: Staging,
     title: &str,
     rows: &[(String, [f64; 3])],
     obj: &serde_json::Value,
 ) -> Result<(), CliError> {
-    let mut out = crate::output::Outputs::default();
-    out.add(
-        dir.join("compare.json"),
+    st.add(
+        "compare.json",
         serde_json::to_string_pretty(obj).unwrap_or_default(),
-    );
-    out.commit(dir)?;
+    )?;
     let labels: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
     let series = [
         ("east", rows.iter().map(|r| r.1[0]).collect()),
         ("north", rows.iter().map(|r| r.1[1]).collect()),
         ("up", rows.iter().map(|r| r.1[2]).collect()),
     ];
-    bars(&dir.join("compare.svg"), title, "RMS [m]", &labels, &series)
+    let svg = bars(
+        &st.target("compare.svg"),
+        title,
+        "RMS [m]",
+        &labels,
+        &series,
+    )?;
+    st.add("compare.svg", svg)?;
+    st.commit()?;
+    Ok(())
 }

@@ -13,7 +13,7 @@ use kestrel_sim::scenario::Scenario;
 use serde_json::json;
 
 use crate::CliError;
-use crate::output::Outputs;
+use crate::output::Staging;
 use crate::plot::{Series, axis_labels, bars, comparison_bars, horizontal_trace, panels};
 
 /// Arguments of `kestrel demo`.
@@ -75,6 +75,8 @@ fn comparison_json(c: &Comparison, paper: &[(f64, f64); 3]) -> serde_json::Value
     })
 }
 
+/// `kestrel demo`: the tables and the drive, then commit summary.json and
+/// the plots as one set.
 pub fn run(a: &DemoArgs) -> Result<(), CliError> {
     if a.runs < 2 || a.runs > kestrel_sim::monte_carlo::MAX_RUNS {
         return Err(CliError(format!(
@@ -84,6 +86,7 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
         )));
     }
     let spec = PrefilterSpec::parse(&a.prefilter)?;
+    let mut st = Staging::begin(&a.out)?;
     let t0 = Instant::now();
     let pb = crate::output::progress((4 * a.runs + 1) as u64, "demo", a.quiet);
     let tick = || pb.inc(1);
@@ -141,18 +144,18 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
         "seed": a.seed,
         "elapsed_s": t0.elapsed().as_secs_f64(),
     });
-    let mut out = Outputs::default();
-    out.add(
-        a.out.join("summary.json"),
+    st.add(
+        "summary.json",
         serde_json::to_string_pretty(&summary).unwrap_or_default(),
-    );
-    out.commit(&a.out)?;
+    )?;
     let labels = axis_labels();
     for (name, c) in [("table1", &t1), ("table2", &t2)] {
-        comparison_bars(&a.out.join(format!("{name}.svg")), c)?;
+        let name = format!("{name}.svg");
+        let svg = comparison_bars(&st.target(&name), c)?;
+        st.add(&name, svg)?;
     }
-    bars(
-        &a.out.join("drive0708.svg"),
+    let svg = bars(
+        &st.target("drive0708.svg"),
         "drive_0708, paper protocol: position RMS per axis",
         "RMS [m]",
         &labels,
@@ -161,9 +164,10 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
             .map(|r| (r.spec.as_str(), r.paper_rms.as_slice().to_vec()))
             .collect::<Vec<_>>(),
     )?;
+    st.add("drive0708.svg", svg)?;
     // Horizontal error against time of the first vehicle run, without and with.
-    panels(
-        &a.out.join("vehicle_error.svg"),
+    let svg = panels(
+        &st.target("vehicle_error.svg"),
         &format!("paper-vehicle, seed {}: horizontal position error", a.seed),
         "time [s]",
         &[(
@@ -185,6 +189,8 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
         )],
         false,
     )?;
+    st.add("vehicle_error.svg", svg)?;
+    st.commit()?;
     if !a.quiet {
         println!(
             "\nwrote {} (summary.json, table1.svg, table2.svg, drive0708.svg, vehicle_error.svg) in {:.1} s",

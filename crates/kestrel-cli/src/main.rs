@@ -1,6 +1,9 @@
 //! The `kestrel` command line.
 //!
 //! Every failure prints one line `error: ...` on stderr and exits with status 2.
+//! A command's output files are committed as one set (see `output.rs`); once
+//! they are, the command exits 0 whatever happens after (warnings instead).
+//! SIGINT, SIGTERM or SIGHUP before that exits with status 130.
 
 mod analyze_cmd;
 mod compare_cmd;
@@ -8,6 +11,7 @@ mod demo_cmd;
 mod design_cmd;
 mod output;
 mod plot;
+mod recover_cmd;
 mod report_cmd;
 mod response_cmd;
 mod run_cmd;
@@ -76,6 +80,9 @@ enum Command {
         after_help = "Examples:\n  kestrel response butter:4:10 --fs 100\n  kestrel response bessel:4:10 --fs 100 --freqs 1,5,10,31 --json\n  kestrel response fir:31:10 --fs 100 --plot bode.svg\n\nSpecs: none, ma:LEN, ema:CUTOFF_HZ, fir:TAPS:CUTOFF_HZ[:WINDOW], butter:ORDER:CUTOFF_HZ,\n       cheby1:ORDER:RIPPLE_DB:CUTOFF_HZ, bessel:ORDER:CUTOFF_HZ"
     )]
     Response(response_cmd::ResponseArgs),
+    /// Finish or delete what a killed command left in an output directory (any command writing there does it first).
+    #[command(after_help = "Examples:\n  kestrel recover --out run")]
+    Recover(recover_cmd::RecoverArgs),
 }
 
 /// A command failure: one line for the user.
@@ -88,29 +95,36 @@ impl<E: std::error::Error> From<E> for CliError {
     }
 }
 
+/// The message of a panic payload.
+fn panic_message(p: &(dyn std::any::Any + Send)) -> &str {
+    p.downcast_ref::<String>()
+        .map(String::as_str)
+        .or_else(|| p.downcast_ref::<&str>().copied())
+        .unwrap_or("")
+}
+
 /// Whether a panic payload is the standard library's "failed printing to
 /// stdout: Broken pipe" (the reader of a pipe, e.g. `head`, went away).
 fn is_broken_pipe(p: &(dyn std::any::Any + Send)) -> bool {
-    let msg = p
-        .downcast_ref::<String>()
-        .map(String::as_str)
-        .or_else(|| p.downcast_ref::<&str>().copied())
-        .unwrap_or("");
-    msg.contains("Broken pipe")
+    panic_message(p).contains("Broken pipe")
 }
 
 fn main() -> ExitCode {
     // Output into a closed pipe ends the command quietly, as `cat` does,
     // instead of a panic and a backtrace.
     let default_hook = std::panic::take_hook();
+    // After the outputs are committed a failure (e.g. printing into a closed
+    // terminal) is a warning: the command has done its work.
     std::panic::set_hook(Box::new(move |info| {
-        if !is_broken_pipe(info.payload()) {
+        if output::committed() {
+            eprintln!("warning: {}", panic_message(info.payload()));
+        } else if !is_broken_pipe(info.payload()) {
             default_hook(info);
         }
     }));
     match std::panic::catch_unwind(run_cli) {
         Ok(code) => code,
-        Err(p) if is_broken_pipe(&*p) => ExitCode::SUCCESS,
+        Err(p) if is_broken_pipe(&*p) || output::committed() => ExitCode::SUCCESS,
         Err(p) => std::panic::resume_unwind(p),
     }
 }
@@ -147,9 +161,14 @@ fn run_cli() -> ExitCode {
         Command::Analyze(args) => analyze_cmd::run(&args),
         Command::Design(args) => design_cmd::run(&args),
         Command::Response(args) => response_cmd::run(&args),
+        Command::Recover(args) => recover_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(CliError(msg)) if output::committed() => {
+            eprintln!("warning: {}", msg.replace('\n', " "));
+            ExitCode::SUCCESS
+        }
         Err(CliError(msg)) => {
             eprintln!("error: {}", msg.replace('\n', " "));
             ExitCode::from(2)

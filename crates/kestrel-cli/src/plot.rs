@@ -1,4 +1,5 @@
-//! SVG plots (plotters).
+//! SVG plots (plotters), rendered into memory: the caller stages them with
+//! the rest of the command's outputs (see `output.rs`).
 
 use std::path::Path;
 
@@ -11,26 +12,26 @@ fn plot_err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> CliError + '_ {
     move |e| CliError(format!("cannot write plot {}: {e}", path.display()))
 }
 
-/// Write the SVG to a temporary name and rename it into place, so a failed
-/// run never leaves a half-written file that looks complete.
-fn with_temp_svg(
+/// Render an SVG into a string; `path` (where it will be written) names it
+/// in error messages.
+fn render_svg(
     path: &Path,
     size: (u32, u32),
     draw: impl FnOnce(&DrawingArea<SVGBackend<'_>, plotters::coord::Shift>) -> Result<(), CliError>,
-) -> Result<(), CliError> {
-    let tmp = path.with_extension("svg.part");
+) -> Result<String, CliError> {
+    let mut svg = String::new();
     {
-        let root = SVGBackend::new(&tmp, size).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err(path))?;
         draw(&root)?;
         root.present().map_err(plot_err(path))?;
     }
-    std::fs::rename(&tmp, path).map_err(plot_err(path))
+    Ok(svg)
 }
 
-/// Bode plot: magnitude in dB and group delay in samples against frequency.
-pub fn bode(path: &Path, title: &str, fs: f64, pts: &[Point]) -> Result<(), CliError> {
-    with_temp_svg(path, (800, 640), |root| {
+/// Bode plot (SVG text; `path` names it in errors): magnitude in dB and group delay in samples against frequency.
+pub fn bode(path: &Path, title: &str, fs: f64, pts: &[Point]) -> Result<String, CliError> {
+    render_svg(path, (800, 640), |root| {
         let (top, bottom) = root.split_vertically(320);
         let err = plot_err(path);
         let lo_db = pts
@@ -126,16 +127,17 @@ fn bounds(series: &[Series]) -> ((f64, f64), (f64, f64)) {
     (xr, (y.0 - pad, y.1 + pad))
 }
 
-/// Several panels of line plots stacked vertically, sharing the x label.
+/// Several panels of line plots stacked vertically, sharing the x label
+/// (SVG text; `path` names it in errors).
 pub fn panels(
     path: &Path,
     title: &str,
     x_label: &str,
     panels: &[(&str, Vec<Series>)],
     equal_axes: bool,
-) -> Result<(), CliError> {
+) -> Result<String, CliError> {
     let h = 260 * panels.len() as u32 + 40;
-    with_temp_svg(path, (900, h.max(400)), |root| {
+    render_svg(path, (900, h.max(400)), |root| {
         let err = plot_err(path);
         let root = root.titled(title, ("sans-serif", 20)).map_err(&err)?;
         let areas = root.split_evenly((panels.len(), 1));
@@ -190,15 +192,16 @@ pub fn panels(
     })
 }
 
-/// Grouped bars: one group per label, one bar per series (e.g. E, N, U).
+/// Grouped bars: one group per label, one bar per series (e.g. E, N, U)
+/// (SVG text; `path` names it in errors).
 pub fn bars(
     path: &Path,
     title: &str,
     y_label: &str,
     labels: &[String],
     series: &[(&str, Vec<f64>)],
-) -> Result<(), CliError> {
-    with_temp_svg(path, (900, 480), |root| {
+) -> Result<String, CliError> {
+    render_svg(path, (900, 480), |root| {
         let err = plot_err(path);
         let ymax = series
             .iter()
@@ -255,7 +258,7 @@ pub fn axis_labels() -> Vec<String> {
 pub fn comparison_bars(
     path: &Path,
     c: &kestrel_sim::experiments::Comparison,
-) -> Result<(), CliError> {
+) -> Result<String, CliError> {
     bars(
         path,
         &format!(

@@ -15,7 +15,7 @@ use kestrel_sim::monte_carlo::monte_carlo;
 use kestrel_sim::scenario::Scenario;
 
 use crate::CliError;
-use crate::output::Outputs;
+use crate::output::Staging;
 use crate::plot::{Series, bars, comparison_bars, horizontal_trace, panels};
 
 /// Arguments of `kestrel report`.
@@ -90,6 +90,8 @@ fn without_constant_errors(mut s: Scenario) -> Scenario {
     s
 }
 
+/// `kestrel report`: run the studies, then commit results.md and
+/// figures/*.svg as one set.
 pub fn run(a: &ReportArgs) -> Result<(), CliError> {
     let max = kestrel_sim::monte_carlo::MAX_RUNS;
     if a.runs < 2 || a.study_runs < 2 || a.runs > max || a.study_runs > max {
@@ -99,8 +101,7 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
     }
     let t_all = Instant::now();
     let figs = a.out.join("figures");
-    std::fs::create_dir_all(&figs)
-        .map_err(|e| CliError(format!("cannot create {}: {e}", figs.display())))?;
+    let mut st = Staging::begin(&a.out)?;
     let sweep = default_sweep();
     let total = 4 * a.runs + 2 * a.runs + 2 * sweep.len() * a.study_runs + 1;
     let pb = crate::output::progress(total as u64, "report", a.quiet);
@@ -181,10 +182,12 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         ("table1_calibrated", &t1c),
         ("table2", &t2),
     ] {
-        comparison_bars(&figs.join(format!("{name}.svg")), c)?;
+        let name = format!("figures/{name}.svg");
+        let svg = comparison_bars(&st.target(&name), c)?;
+        st.add(&name, svg)?;
     }
-    panels(
-        &figs.join("vehicle_error.svg"),
+    let svg = panels(
+        &st.target("figures/vehicle_error.svg"),
         "paper-vehicle, seed 1: horizontal position error against time",
         "time [s]",
         &[(
@@ -206,8 +209,9 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         )],
         false,
     )?;
-    panels(
-        &figs.join("vehicle_nees.svg"),
+    st.add("figures/vehicle_error.svg", svg)?;
+    let svg = panels(
+        &st.target("figures/vehicle_nees.svg"),
         &format!(
             "paper-vehicle: average NEES over {} runs (position + velocity, 6 dof)",
             a.runs
@@ -248,6 +252,7 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         )],
         false,
     )?;
+    st.add("figures/vehicle_nees.svg", svg)?;
     // RMS against cutoff for Butterworth orders, both scenarios.
     let cutoff_series = |rows: &[StudyRow], family: &str, color: usize| -> Series {
         let pts = rows
@@ -279,8 +284,8 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         color: 5,
         light: true,
     };
-    panels(
-        &figs.join("rms_vs_cutoff.svg"),
+    let svg = panels(
+        &st.target("figures/rms_vs_cutoff.svg"),
         "horizontal RMS against cutoff frequency",
         "cutoff [Hz]",
         &[
@@ -305,8 +310,9 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         ],
         false,
     )?;
-    bars(
-        &figs.join("drive0708_outage.svg"),
+    st.add("figures/rms_vs_cutoff.svg", svg)?;
+    let svg = bars(
+        &st.target("figures/drive0708_outage.svg"),
         "drive_0708, outage protocol: RMS of the per-outage maximum drift",
         "drift [m]",
         &drive_all.iter().map(|r| r.spec.clone()).collect::<Vec<_>>(),
@@ -321,6 +327,7 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
             ),
         ],
     )?;
+    st.add("figures/drive0708_outage.svg", svg)?;
 
     // The document.
     let mut md = String::new();
@@ -454,9 +461,8 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         md,
         "- Free-inertial errors over tens of seconds are dominated by turn-on biases; no prefilter can reduce them. The paper's Table 1 is only reproducible in magnitude once those are calibrated out."
     );
-    let mut out = Outputs::default();
-    out.add(a.out.join("results.md"), md);
-    out.commit(&a.out)?;
+    st.add("results.md", md)?;
+    st.commit()?;
     if !a.quiet {
         println!(
             "wrote {} and {} in {:.0} s",

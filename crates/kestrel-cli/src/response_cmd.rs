@@ -1,11 +1,12 @@
 //! `kestrel response`: magnitude, phase and group delay of a spec.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 use kestrel_signal::{PrefilterSpec, SignalFilter};
 use serde_json::json;
 
+use crate::output::Staging;
 use crate::{CliError, parse_list, plot};
 
 /// Arguments of `kestrel response`.
@@ -50,6 +51,8 @@ pub fn evaluate(filter: &dyn SignalFilter<f64>, f: f64, fs: f64) -> Point {
     }
 }
 
+/// `kestrel response`: print the table or JSON; with `--plot FILE`, the Bode
+/// plot is staged beside FILE and moved into place at the end.
 pub fn run(a: &ResponseArgs) -> Result<(), CliError> {
     if !(a.fs > 0.0 && a.fs.is_finite()) {
         return Err(CliError(format!(
@@ -107,10 +110,37 @@ pub fn run(a: &ResponseArgs) -> Result<(), CliError> {
         let grid: Vec<Point> = (0..=512)
             .map(|i| evaluate(filter.as_ref(), a.fs / 2.0 * i as f64 / 512.0, a.fs))
             .collect();
-        plot::bode(path, &spec.to_string(), a.fs, &grid)?;
+        let svg = plot::bode(path, &spec.to_string(), a.fs, &grid)?;
+        stage_plot(path, &svg)?;
         if !a.json {
             println!("wrote {}", path.display());
         }
     }
+    Ok(())
+}
+
+/// Write `svg` to `path` through a staging directory beside it (the parent
+/// directory must exist, as before).
+fn stage_plot(path: &Path, svg: &str) -> Result<(), CliError> {
+    let name = path.file_name().and_then(|n| n.to_str()).ok_or_else(|| {
+        CliError(format!(
+            "cannot write plot {}: expected a file name in UTF-8",
+            path.display()
+        ))
+    })?;
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(CliError(format!(
+            "cannot write plot {}: no directory {}",
+            path.display(),
+            dir.display()
+        )));
+    }
+    let mut st = Staging::begin(dir)?;
+    st.add(name, svg)?;
+    st.commit()?;
     Ok(())
 }

@@ -18,7 +18,7 @@ use nalgebra::Vector3;
 use serde_json::json;
 
 use crate::CliError;
-use crate::output::Outputs;
+use crate::output::Staging;
 use crate::plot::{Series, panels};
 
 /// Input formats of the IMU file.
@@ -541,7 +541,11 @@ pub fn axes_json(v: &[f64; 4]) -> serde_json::Value {
     json!({"east": v[0], "north": v[1], "up": v[2], "horizontal": v[3]})
 }
 
+/// `kestrel run`: integrate, then commit solution.csv (and
+/// solution_smoothed.csv), summary.json, trajectory.svg and errors.svg as
+/// one set.
 pub fn run(a: &RunArgs) -> Result<(), CliError> {
+    let mut st = Staging::begin(&a.out)?;
     let pb = crate::output::progress(1, "integrating", a.quiet);
     pb.tick();
     let o = execute(a)?;
@@ -584,23 +588,21 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
         summary["smoothed_rms_m"] = axes_json(rms);
         summary["smoothed_max_m"] = axes_json(max);
     }
-    let mut out = Outputs::default();
-    out.add(
-        a.out.join("solution.csv"),
-        kestrel_csv::format_solution(&sol.records),
-    );
+    st.add("solution.csv", kestrel_csv::format_solution(&sol.records))?;
     if a.smooth {
-        out.add(
-            a.out.join("solution_smoothed.csv"),
+        st.add(
+            "solution_smoothed.csv",
             kestrel_csv::format_solution(&sol.smoothed),
-        );
+        )?;
+    } else {
+        st.remove_stale("solution_smoothed.csv");
     }
-    out.add(
-        a.out.join("summary.json"),
+    st.add(
+        "summary.json",
         serde_json::to_string_pretty(&summary).unwrap_or_default(),
-    );
-    out.commit(&a.out)?;
-    plots(&a.out, sol, &o.trace)?;
+    )?;
+    plots(&mut st, sol, &o.trace)?;
+    st.commit()?;
     if !a.quiet {
         println!(
             "{} IMU samples, {} GNSS updates in {:.2} s -> {}",
@@ -626,11 +628,13 @@ pub fn run(a: &RunArgs) -> Result<(), CliError> {
 }
 
 fn plots(
-    dir: &Path,
+    st: &mut Staging,
     sol: &Solution,
     trace: &[(f64, Vector3<f64>, Vector3<f64>)],
 ) -> Result<(), CliError> {
     let Some(first) = sol.records.first() else {
+        st.remove_stale("trajectory.svg");
+        st.remove_stale("errors.svg");
         return Ok(());
     };
     let o = (first.lat, first.lon, first.h);
@@ -643,8 +647,8 @@ fn plots(
             (d[0], d[1])
         })
         .collect();
-    panels(
-        &dir.join("trajectory.svg"),
+    let svg = panels(
+        &st.target("trajectory.svg"),
         "trajectory (east/north from the start)",
         "east [m]",
         &[(
@@ -658,7 +662,9 @@ fn plots(
         )],
         true,
     )?;
+    st.add("trajectory.svg", svg)?;
     if trace.is_empty() {
+        st.remove_stale("errors.svg");
         return Ok(());
     }
     let t0 = trace[0].0;
@@ -700,11 +706,12 @@ fn plots(
             ],
         )
     };
-    panels(
-        &dir.join("errors.svg"),
+    let svg = panels(
+        &st.target("errors.svg"),
         "position error and the filter's 3-sigma envelope",
         "time [s]",
         &[mk(0, "error"), mk(1, "error"), mk(2, "error")],
         false,
-    )
+    )?;
+    st.add("errors.svg", svg)
 }

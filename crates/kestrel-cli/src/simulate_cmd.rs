@@ -10,7 +10,7 @@ use kestrel_nav::io::kestrel_csv::{TruthRecord, format_gnss, format_imu, format_
 use kestrel_sim::scenario::Scenario;
 
 use crate::CliError;
-use crate::output::Outputs;
+use crate::output::Staging;
 
 /// Arguments of `kestrel simulate`.
 #[derive(Debug, Args)]
@@ -49,6 +49,8 @@ pub fn load_scenario(s: &str) -> Result<Scenario, CliError> {
     Scenario::from_json(&text).map_err(|e| CliError(format!("{s}: {e}")))
 }
 
+/// `kestrel simulate`: commit imu.csv, gnss.csv, truth.csv and
+/// scenario.json as one set.
 pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
     let s = load_scenario(&a.scenario)?;
     if let Some(d) = a.duration
@@ -56,6 +58,7 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
     {
         return Err(CliError(format!("invalid --duration {d}: expected > 0 s")));
     }
+    let mut st = Staging::begin(&a.out)?;
     let data = s.simulate(a.seed, a.duration)?;
     let truth: Vec<TruthRecord> = data
         .truth
@@ -72,15 +75,11 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
             }
         })
         .collect();
-    let mut out = Outputs::default();
-    out.add(
-        a.out.join("imu.csv"),
-        format_imu(&s.imu_in_file_axes(&data.imu)),
-    );
-    out.add(a.out.join("gnss.csv"), format_gnss(&data.gnss));
-    out.add(a.out.join("truth.csv"), format_truth(&truth));
-    out.add(a.out.join("scenario.json"), s.to_json());
-    out.commit(&a.out)?;
+    st.add("imu.csv", format_imu(&s.imu_in_file_axes(&data.imu)))?;
+    st.add("gnss.csv", format_gnss(&data.gnss))?;
+    st.add("truth.csv", format_truth(&truth))?;
+    st.add("scenario.json", s.to_json())?;
+    st.commit()?;
     if !a.quiet {
         println!(
             "{}: {} IMU samples, {} GNSS fixes, seed {} -> {}",
