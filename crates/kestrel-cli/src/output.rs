@@ -492,11 +492,12 @@ impl Staging {
 
 impl Drop for Staging {
     fn drop(&mut self) {
+        // Under the phase lock: an interrupt now finds either the staging
+        // directory to remove or nothing left to do.
         let mut g = phase();
         if matches!(*g, Phase::Staging { .. }) {
             *g = Phase::Idle;
         }
-        drop(g);
         if self.decided {
             return;
         }
@@ -508,6 +509,7 @@ impl Drop for Staging {
         if self.created_out {
             let _ = fs::remove_dir(&self.out);
         }
+        drop(g);
     }
 }
 

@@ -356,7 +356,7 @@ fn broken_inputs_give_one_line_and_status_2() {
 #[test]
 fn every_command_help_shows_an_example() {
     for cmd in [
-        "demo", "simulate", "run", "compare", "report", "design", "response",
+        "demo", "simulate", "run", "compare", "report", "design", "response", "recover",
     ] {
         let out = kestrel(&[cmd, "--help"]);
         ok(&out);
