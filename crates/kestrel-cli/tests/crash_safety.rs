@@ -265,8 +265,8 @@ struct Case<'a> {
     spread_kills: usize,
     /// See `spread_kills`.
     spread: f64,
-    /// Kills at uniform points of the commit window, found by watching for
-    /// the journal.
+    /// Kills at uniform points of the first 80 % of the commit window, found
+    /// by watching for the journal.
     commit_kills: usize,
     /// Recover every other kill point by running the command again instead
     /// of `kestrel recover` (for the quick commands).
@@ -317,7 +317,8 @@ fn kill_at_random_points(case: &Case, d: &Path, old: &Set, rng: &mut Rng) -> Vec
             ));
         } else {
             wait_for_journal(&mut child, d);
-            std::thread::sleep(Duration::from_secs_f64(rng.uniform(0.0, window)));
+            // Short of the window's end, so that the kill lands inside it.
+            std::thread::sleep(Duration::from_secs_f64(rng.uniform(0.0, 0.8 * window)));
         }
         let _ = child.kill();
         let _ = child.wait();
