@@ -95,3 +95,70 @@ fn imu_gaps_are_bridged_and_named() {
     let m = max_h_error(&sol, &data.truth, (f64::NAN, f64::NAN));
     assert!(m < 1.5 * clean_max, "{m} m against clean {clean_max} m");
 }
+
+/// The names of the warnings of a run.
+fn warnings(sol: &kestrel::nav::integrator::Solution) -> Vec<String> {
+    sol.events
+        .iter()
+        .filter_map(|e| match e {
+            NavEvent::Warning { message, .. } => Some(message.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Sample faults on the same run (seed 1): a single 1e6 rad/s gyro sample,
+/// 2 s of the accelerometer at its 16 g rail (the range in the
+/// configuration), and a gyro frozen for 60 s. Each is named in a warning
+/// and the whole solution stays within 3x the clean run's maximum
+/// horizontal error (8.45 m); the figures are printed.
+#[test]
+fn spikes_saturation_and_a_frozen_gyro_are_named_and_bounded() {
+    let s = Scenario::built_in("paper-vehicle").expect("built-in");
+    let data = s.simulate(1, None).expect("simulate");
+    let mut cfg = config_for(&s, &data.truth[0], &PrefilterSpec::None, 1);
+    cfg.imu_faults.accel_range = Some(16.0 * 9.80665);
+    let t0 = data.imu[0].t;
+    let clean = run(&data.imu, &data.gnss, &cfg).expect("clean run");
+    assert!(warnings(&clean).is_empty(), "{:?}", warnings(&clean));
+    let clean_max = max_h_error(&clean, &data.truth, (f64::NAN, f64::NAN));
+    let idx = |t: f64| {
+        data.imu
+            .iter()
+            .position(|x| x.t >= t0 + t)
+            .expect("in range")
+    };
+    // One gyro spike.
+    let mut spiked = data.imu.clone();
+    spiked[idx(150.0)].gyro[2] = 1e6;
+    // 2 s at the accelerometer rail.
+    let mut railed = data.imu.clone();
+    for x in &mut railed[idx(150.0)..idx(152.0)] {
+        x.accel[0] = 16.0 * 9.80665;
+    }
+    // The vertical gyro frozen for 60 s at the value it had.
+    let mut frozen = data.imu.clone();
+    let (a, b) = (idx(150.0), idx(210.0));
+    let v = frozen[a].gyro[2];
+    for x in &mut frozen[a..b] {
+        x.gyro[2] = v;
+    }
+    for (name, imu, key) in [
+        ("spike", spiked, "spike"),
+        ("saturation", railed, "saturated"),
+        ("frozen gyro", frozen, "stuck"),
+    ] {
+        let sol = run(&imu, &data.gnss, &cfg).expect("runs");
+        let w = warnings(&sol);
+        assert!(
+            w.iter().any(|m| m.starts_with("IMU: ") && m.contains(key)),
+            "{name}: {w:?}"
+        );
+        let m = max_h_error(&sol, &data.truth, (f64::NAN, f64::NAN));
+        println!("{name}: max horizontal error {m:.2} m (clean {clean_max:.2} m)");
+        assert!(
+            m < 3.0 * clean_max,
+            "{name}: {m} m against clean {clean_max} m"
+        );
+    }
+}

@@ -143,6 +143,27 @@ pub struct ImuFaultConfig {
     /// position and velocity uncertainty is reopened so that the next GNSS
     /// fixes re-initialise them, and the event is a warning.
     pub gap_reset_s: f64,
+    /// Physical limit of a gyro sample (rad/s; default 4000 deg/s, above
+    /// the largest range of common MEMS gyros): a sample beyond it is a
+    /// spike, replaced by the channel's last good value.
+    pub gyro_limit: f64,
+    /// Physical limit of an accelerometer sample (m/s^2; default 50 g).
+    pub accel_limit: f64,
+    /// Gyro range of the sensor (rad/s), if known: samples at 99.9 % of it
+    /// or more are saturated and replaced by the last good value.
+    pub gyro_range: Option<f64>,
+    /// Accelerometer range of the sensor (m/s^2), if known.
+    pub accel_range: Option<f64>,
+    /// A channel that repeats exactly the same value for this long is stuck
+    /// (s; default 1: the bundled recordings' quantised accelerometers
+    /// repeat values for 0.3 s at most, at rest).
+    pub stuck_s: f64,
+    /// Rate error a bad gyro sample may hide (rad/s; default 0.5): the
+    /// attitude covariance grows by it over a bad episode.
+    pub gyro_fault_rate: f64,
+    /// Specific-force error a bad accelerometer sample may hide (m/s^2;
+    /// default 5): the velocity covariance grows by it over a bad episode.
+    pub accel_fault: f64,
 }
 
 impl Default for ImuFaultConfig {
@@ -150,7 +171,35 @@ impl Default for ImuFaultConfig {
         Self {
             gap_periods: 5.0,
             gap_reset_s: 1.0,
+            gyro_limit: 4000f64.to_radians(),
+            accel_limit: 50.0 * 9.80665,
+            gyro_range: None,
+            accel_range: None,
+            stuck_s: 1.0,
+            gyro_fault_rate: 0.5,
+            accel_fault: 5.0,
         }
+    }
+}
+
+impl ImuFaultConfig {
+    /// Check the values: one line naming the first invalid field.
+    pub fn validate(&self) -> Result<(), NavError> {
+        use crate::error::positive;
+        positive("imu_faults.gap_periods", self.gap_periods)?;
+        positive("imu_faults.gap_reset_s", self.gap_reset_s)?;
+        positive("imu_faults.gyro_limit", self.gyro_limit)?;
+        positive("imu_faults.accel_limit", self.accel_limit)?;
+        positive("imu_faults.stuck_s", self.stuck_s)?;
+        positive("imu_faults.gyro_fault_rate", self.gyro_fault_rate)?;
+        positive("imu_faults.accel_fault", self.accel_fault)?;
+        if let Some(r) = self.gyro_range {
+            positive("imu_faults.gyro_range", r)?;
+        }
+        if let Some(r) = self.accel_range {
+            positive("imu_faults.accel_range", r)?;
+        }
+        Ok(())
     }
 }
 

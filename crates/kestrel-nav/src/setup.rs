@@ -1123,6 +1123,15 @@ impl SensorSetup {
                     .imu
                     .gap_reset_s
                     .unwrap_or(defaults.imu_faults.gap_reset_s),
+                gyro_range: self.imu.range_gyro.map(|r| match self.imu.gyro_unit() {
+                    GyroUnit::RadPerS => r,
+                    GyroUnit::DegPerS => units::deg_per_s(r),
+                }),
+                accel_range: self.imu.range_accel.map(|r| match self.imu.accel_unit() {
+                    AccelUnit::MPerS2 => r,
+                    AccelUnit::G => units::g(r),
+                }),
+                ..defaults.imu_faults
             },
             ..defaults
         })
@@ -1431,7 +1440,10 @@ time_offset_s = 0.0
 # rate against the GNSS course rate): "check" (report it, warn above 50 ms),
 # "apply" (also remove it from the IMU times) or "off".
 time_offset_estimate = "check"
-# Measurement ranges per axis, in gyro_unit / accel_unit (saturation count).
+# Measurement ranges per axis, in gyro_unit / accel_unit: samples at the
+# range are saturated, replaced by the last good value with the covariance
+# grown, and named in a warning (checked in body axes: exact for axis
+# permutations, approximate for other mountings).
 # range_gyro = 2000.0
 # range_accel = 16.0
 # A step longer than gap_periods sample periods is a gap (integrated and

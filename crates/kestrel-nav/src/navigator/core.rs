@@ -17,6 +17,7 @@ use kestrel_signal::SignalFilter;
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
 use super::consistency::Monitor;
+use super::faults::FaultDetector;
 use super::smoothing::Smoother;
 use super::{HeadingSource, NavEvent};
 use crate::attitude::{euler_from_quat, quat_from_euler, quat_from_rotvec};
@@ -112,6 +113,8 @@ pub(crate) struct Core<const N: usize> {
     /// Time of the first rejected fix, and the largest rejected NIS.
     first_rejection: Option<f64>,
     max_rejected_nis: f64,
+    /// Spike, saturation and stuck-channel checks of the raw samples.
+    faults: FaultDetector,
     /// Windowed NIS and 3-sigma residual monitor.
     pub(crate) consistency: Monitor,
     /// Running mean NIS per degree of freedom of the accepted fixes (the
@@ -207,6 +210,7 @@ impl<const N: usize> Core<N> {
             first_rejection: None,
             max_rejected_nis: 0.0,
             consistency: Monitor::new(cfg.consistency),
+            faults: FaultDetector::new(cfg.imu_faults),
             nis_level: 1.0,
             course_diffs: Vec::new(),
             gnss_updates: 0,
@@ -360,6 +364,18 @@ impl<const N: usize> Core<N> {
         events: &mut Vec<NavEvent>,
     ) -> Result<SolutionRecord, NavError> {
         let step = raw.t - self.prev.t;
+        let mut found = Vec::new();
+        let checked = self.faults.check(raw, self.period, &mut found);
+        for message in found {
+            events.push(NavEvent::Warning { t: raw.t, message });
+        }
+        let raw = &checked.sample;
+        if self.heading_known && self.faults.gyro_stuck() {
+            // The gyro no longer measures the turns: the heading comes from
+            // the GNSS course at every fix that gives one, until it recovers.
+            self.heading_known = false;
+            self.unknown_heading_sigma = UNKNOWN_HEADING_SIGMA;
+        }
         if step > self.cfg.imu_faults.gap_reset_s {
             self.bridge_gap(raw, events)?;
         } else if step > self.cfg.imu_faults.gap_periods * self.period {
@@ -369,6 +385,9 @@ impl<const N: usize> Core<N> {
             }
         }
         let cur = compensate(raw, &mut self.pre, &self.gyro_bias, &self.accel_bias);
+        if checked.inflation.iter().any(|v| *v > 0.0) {
+            self.inflate(&checked.inflation, raw.t)?;
+        }
         let mut inc = ImuIncrement::from_rates(&self.prev, &cur);
         // GNSS epochs inside (prev.t, cur.t]: split the interval at each.
         while !self.cfg.ins_only && self.queue.front().is_some_and(|g| g.t <= cur.t) {
@@ -438,6 +457,30 @@ impl<const N: usize> Core<N> {
         }
         self.last_record = Some(rec);
         Ok(rec)
+    }
+
+    /// Add the variance a bad IMU sample leaves (see [`super::faults`]):
+    /// per body axis, rotated into the navigation frame, to the attitude
+    /// (gyro) and velocity (accelerometer) blocks of `P`.
+    fn inflate(&mut self, inc: &[f64; 6], t: f64) -> Result<(), NavError> {
+        let c = self.ins.state().q_nb.to_rotation_matrix().into_inner();
+        let mut p = *self.kf.covariance();
+        for (block, off) in [(0usize, 0usize), (3, 3)] {
+            let d = nalgebra::Matrix3::from_diagonal(&Vector3::new(
+                inc[off],
+                inc[off + 1],
+                inc[off + 2],
+            ));
+            let add = c * d * c.transpose();
+            for i in 0..3 {
+                for j in 0..3 {
+                    p[(block + i, block + j)] += add[(i, j)];
+                }
+            }
+        }
+        self.kf
+            .set_covariance(p)
+            .map_err(|e| NavError::Filter { t, source: e })
     }
 
     /// A gap too long to mechanize: the nominal state is carried to the
@@ -559,6 +602,9 @@ impl<const N: usize> Core<N> {
                     self.gaps.1
                 ),
             });
+        }
+        for (t, message) in self.faults.summary(self.period) {
+            out.push(NavEvent::Warning { t, message });
         }
         if let Some(t) = self.first_rejection {
             out.push(NavEvent::Warning {

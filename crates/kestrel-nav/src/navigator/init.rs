@@ -245,6 +245,7 @@ impl Initialiser {
             open: None,
             closed: Vec::new(),
         });
+        cfg.imu_faults.validate()?;
         if auto.is_some() {
             cfg.alignment.standstill.validate()?;
             for (name, v) in [

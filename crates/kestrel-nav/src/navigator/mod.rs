@@ -43,6 +43,7 @@
 
 mod consistency;
 mod core;
+mod faults;
 pub mod init;
 mod smoothing;
 

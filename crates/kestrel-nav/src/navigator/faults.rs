@@ -1,0 +1,356 @@
+//! IMU sample faults: spikes beyond physical limits, samples at the sensor's
+//! range (saturation) and stuck channels, found per channel before the
+//! prefilter sees the sample.
+//!
+//! # What is done with a bad sample
+//! - *Spike* (`|x|` above the physical limit, or not finite) and *saturated*
+//!   (`|x|` at 99.9 % of the set-up's range or more): the value is replaced
+//!   by the channel's last good value, and the uncertainty the replacement
+//!   leaves is added to the filter covariance (below).
+//! - *Stuck* (exactly the same value for [`ImuFaultConfig::stuck_s`] or
+//!   longer): the value is kept (it is the last good one), the same
+//!   uncertainty is added for as long as it stays stuck.
+//!
+//! # Covariance inflation
+//! A channel that is bad for `n` consecutive samples of period `dt` leaves
+//! an unknown error up to `u` (rad/s or m/s^2) over `n dt`: its integral has
+//! standard deviation `u n dt`. Sample `n` adds the increment
+//! `u^2 dt^2 (2n - 1)` of that variance (a telescoping sum) along the
+//! channel's body axis rotated into the navigation frame, `C e_i e_i^T C^T`,
+//! to the attitude block (gyro) or the velocity block (accelerometer) of
+//! `P`. `u` is [`ImuFaultConfig::gyro_fault_rate`] /
+//! [`ImuFaultConfig::accel_fault`], or for a channel stuck at a value far
+//! from where it was the size of that jump, whichever is larger.
+//!
+//! While a gyro channel is stuck the heading is not trusted: the navigator
+//! treats it as unknown and re-sets it from the GNSS course at every fix
+//! that gives one.
+//!
+//! Every kind is counted and named in one warning per kind at the end of the
+//! run (count, first time, longest episode), and a stuck episode also warns
+//! when it is found.
+
+use crate::imu::ImuSample;
+use crate::integrator::ImuFaultConfig;
+
+/// Kinds of sample faults.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Kind {
+    Spike,
+    Saturated,
+    Stuck,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Tally {
+    samples: usize,
+    first_t: Option<f64>,
+    longest: usize,
+}
+
+/// Per-channel state.
+#[derive(Debug, Clone, Copy, Default)]
+struct Channel {
+    last_good: f64,
+    has_good: bool,
+    /// Raw value of the previous sample and how many samples in a row
+    /// repeated it exactly.
+    prev_raw: f64,
+    repeats: usize,
+    /// Value before the repeats started (for the stuck jump size).
+    before_run: f64,
+    /// Consecutive bad samples.
+    bad_run: usize,
+    /// Whether the current stuck episode was announced.
+    announced: bool,
+    /// Whether the channel is stuck now.
+    stuck_now: bool,
+}
+
+/// Attitude standard deviation up to which a gyro fault episode grows the
+/// covariance as `u n dt` (rad, 20 deg); beyond it a random walk.
+const MAX_GYRO_SIGMA: f64 = 0.35;
+
+/// Velocity standard deviation up to which an accelerometer fault episode
+/// grows the covariance as `u n dt` (m/s); beyond it a random walk.
+const MAX_ACCEL_SIGMA: f64 = 20.0;
+
+/// A sample after the checks: the cleaned sample and, per channel, the
+/// variance increment to add along that body axis (0 where good).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Checked {
+    pub(crate) sample: ImuSample,
+    /// Variance increments: gyro x, y, z (rad^2), accel x, y, z ((m/s)^2).
+    pub(crate) inflation: [f64; 6],
+}
+
+/// The fault detector of one IMU stream.
+#[derive(Debug, Clone)]
+pub(crate) struct FaultDetector {
+    cfg: ImuFaultConfig,
+    ch: [Channel; 6],
+    tally: [[Tally; 3]; 2],
+}
+
+impl FaultDetector {
+    pub(crate) fn new(cfg: ImuFaultConfig) -> Self {
+        Self {
+            cfg,
+            ch: [Channel::default(); 6],
+            tally: [[Tally::default(); 3]; 2],
+        }
+    }
+
+    /// Check `raw` (period `dt`); warnings found now go to `warnings`.
+    pub(crate) fn check(
+        &mut self,
+        raw: &ImuSample,
+        dt: f64,
+        warnings: &mut Vec<String>,
+    ) -> Checked {
+        let mut out = *raw;
+        let mut inflation = [0.0; 6];
+        let stuck_samples = if dt > 0.0 {
+            ((self.cfg.stuck_s / dt).ceil() as usize).max(2)
+        } else {
+            usize::MAX
+        };
+        for c in 0..6 {
+            let gyro = c < 3;
+            let v = if gyro { raw.gyro[c] } else { raw.accel[c - 3] };
+            let (limit, range, u0) = if gyro {
+                (
+                    self.cfg.gyro_limit,
+                    self.cfg.gyro_range,
+                    self.cfg.gyro_fault_rate,
+                )
+            } else {
+                (
+                    self.cfg.accel_limit,
+                    self.cfg.accel_range,
+                    self.cfg.accel_fault,
+                )
+            };
+            let ch = &mut self.ch[c];
+            // Exact repeats (for the stuck check) on the raw stream.
+            if ch.has_good && v == ch.prev_raw {
+                ch.repeats += 1;
+            } else {
+                ch.before_run = ch.prev_raw;
+                ch.repeats = 0;
+                ch.announced = false;
+            }
+            ch.prev_raw = v;
+            let kind = if !v.is_finite() || v.abs() > limit {
+                Some(Kind::Spike)
+            } else if range.is_some_and(|r| v.abs() >= 0.999 * r) {
+                Some(Kind::Saturated)
+            } else if ch.repeats + 1 >= stuck_samples {
+                Some(Kind::Stuck)
+            } else {
+                None
+            };
+            let Some(kind) = kind else {
+                ch.last_good = v;
+                ch.has_good = true;
+                ch.bad_run = 0;
+                ch.stuck_now = false;
+                continue;
+            };
+            let replaced = if kind == Kind::Stuck {
+                v
+            } else if ch.has_good {
+                ch.last_good
+            } else {
+                0.0
+            };
+            if gyro {
+                out.gyro[c] = replaced;
+            } else {
+                out.accel[c - 3] = replaced;
+            }
+            // A stuck episode is found `stuck_samples` late: it counts from
+            // its first repeated sample.
+            let n_new = if kind == Kind::Stuck && ch.bad_run == 0 {
+                ch.repeats + 1
+            } else {
+                1
+            };
+            let u = if kind == Kind::Stuck {
+                u0.max((v - ch.before_run).abs())
+            } else {
+                u0
+            };
+            let n0 = ch.bad_run;
+            ch.bad_run += n_new;
+            ch.stuck_now = kind == Kind::Stuck;
+            let n1 = ch.bad_run;
+            // sum over k in (n0, n1] of u^2 dt^2 (2k - 1) = u^2 dt^2 (n1^2 - n0^2),
+            // with k capped where u k dt reaches the cap (then a random walk
+            // at the rate reached: the linearised filter cannot carry more).
+            let cap = if gyro {
+                MAX_GYRO_SIGMA
+            } else {
+                MAX_ACCEL_SIGMA
+            };
+            let k_cap = if u * dt > 0.0 {
+                (cap / (u * dt)).max(1.0)
+            } else {
+                1.0
+            };
+            let sq = |k: usize| {
+                let k = k as f64;
+                if k <= k_cap {
+                    k * k
+                } else {
+                    k_cap * k_cap + (k - k_cap) * (2.0 * k_cap - 1.0)
+                }
+            };
+            inflation[c] = (u * dt).powi(2) * (sq(n1) - sq(n0));
+            let k = kind as usize;
+            let t = &mut self.tally[usize::from(!gyro)][k];
+            t.samples += n_new;
+            t.first_t.get_or_insert(raw.t);
+            t.longest = t.longest.max(n1);
+            if kind == Kind::Stuck && !ch.announced {
+                ch.announced = true;
+                warnings.push(format!(
+                    "IMU: {} {} stuck at {v} for {:.2} s so far (exactly repeated): its content is not trusted, the covariance grows while it lasts",
+                    if gyro { "gyro" } else { "accelerometer" },
+                    ["x", "y", "z"][c % 3],
+                    n1 as f64 * dt
+                ));
+            }
+        }
+        Checked {
+            sample: out,
+            inflation,
+        }
+    }
+
+    /// Whether a gyro channel is stuck now.
+    pub(crate) fn gyro_stuck(&self) -> bool {
+        self.ch[..3].iter().any(|c| c.stuck_now)
+    }
+
+    /// One warning per sensor and kind seen, for the end of the run.
+    pub(crate) fn summary(&self, dt: f64) -> Vec<(f64, String)> {
+        let mut out = Vec::new();
+        for (s, name) in ["gyro", "accelerometer"].iter().enumerate() {
+            for (k, kind) in ["spike", "saturated", "stuck"].iter().enumerate() {
+                let t = &self.tally[s][k];
+                let Some(t0) = t.first_t else {
+                    continue;
+                };
+                let what = match k {
+                    0 => format!(
+                        "beyond the physical limit {} (or not finite)",
+                        if s == 0 {
+                            format!("{:.0} deg/s", self.cfg.gyro_limit.to_degrees())
+                        } else {
+                            format!("{:.1} g", self.cfg.accel_limit / 9.80665)
+                        }
+                    ),
+                    1 => "at the sensor range (imu.range_gyro / imu.range_accel)".to_string(),
+                    _ => format!(
+                        "stuck (exactly repeated for {} s or longer)",
+                        self.cfg.stuck_s
+                    ),
+                };
+                out.push((
+                    t0,
+                    format!(
+                        "IMU: {} {name} channel samples {kind}: {what}; {} (longest run {:.3} s), first here; covariance inflated",
+                        t.samples,
+                        if k == 2 { "kept" } else { "replaced by the last good value" },
+                        t.longest as f64 * dt
+                    ),
+                ));
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn sample(t: f64, g: f64, a: f64) -> ImuSample {
+        ImuSample {
+            t,
+            gyro: Vector3::new(g, 0.001 * t.sin(), 0.002 * t.cos()),
+            accel: Vector3::new(a, 0.01 * t.sin(), 9.81 + 0.01 * t.cos()),
+        }
+    }
+
+    #[test]
+    fn spikes_saturation_and_stuck_channels_are_found() {
+        let cfg = ImuFaultConfig {
+            accel_range: Some(16.0 * 9.80665),
+            ..ImuFaultConfig::default()
+        };
+        let mut d = FaultDetector::new(cfg);
+        let mut w = Vec::new();
+        let dt = 0.01;
+        // Clean samples: nothing flagged.
+        for k in 0..100 {
+            let t = k as f64 * dt;
+            let c = d.check(&sample(t, 0.01 * t.sin(), 0.1 * t.cos()), dt, &mut w);
+            assert_eq!(c.inflation, [0.0; 6]);
+        }
+        // A 1e6 rad/s gyro spike is replaced by the last good value.
+        let good = 0.01 * (0.99f64).sin();
+        let c = d.check(&sample(1.0, 1e6, 0.1), dt, &mut w);
+        assert_eq!(c.sample.gyro[0], good);
+        assert!(c.inflation[0] > 0.0);
+        // Accelerometer at the rail for 0.5 s: replaced, variance grows as
+        // (u n dt)^2.
+        let mut total = 0.0;
+        for k in 0..50 {
+            let c = d.check(
+                &sample(1.01 + k as f64 * dt, 0.0, 16.0 * 9.80665),
+                dt,
+                &mut w,
+            );
+            assert!(c.sample.accel[0].abs() < 1.0);
+            total += c.inflation[3];
+        }
+        assert!((total - (cfg.accel_fault * 0.5).powi(2)).abs() < 1e-9);
+        // A gyro frozen at 0.3 rad/s for 2 s: found after stuck_s, with a
+        // warning, and inflated from its first repeated sample on.
+        let mut total = 0.0;
+        for k in 0..200 {
+            let t = 2.0 + k as f64 * dt;
+            let c = d.check(&sample(t, 0.3, 0.1 + 0.01 * t.sin()), dt, &mut w);
+            total += c.inflation[0];
+        }
+        assert!(w.iter().any(|m| m.contains("gyro x stuck")), "{w:?}");
+        // u n dt up to 0.35 rad (n = 70 here), then a random walk.
+        let u = cfg.gyro_fault_rate.max(0.3);
+        let k_cap = MAX_GYRO_SIGMA / (u * dt);
+        let want = u * dt * (k_cap * k_cap + (200.0 - k_cap) * (2.0 * k_cap - 1.0)).sqrt();
+        assert!(
+            (total.sqrt() - want).abs() < 1e-9,
+            "{} vs {want}",
+            total.sqrt()
+        );
+        let s = d.summary(dt);
+        assert_eq!(s.len(), 3, "{s:?}");
+    }
+
+    #[test]
+    fn a_quantised_channel_at_rest_is_not_stuck() {
+        // The walk's accelerometer repeats values for up to 0.3 s at rest.
+        let mut d = FaultDetector::new(ImuFaultConfig::default());
+        let mut w = Vec::new();
+        for k in 0..1000 {
+            let t = k as f64 * 0.01;
+            let a = ((k / 30) % 2) as f64 * 0.001;
+            let c = d.check(&sample(t, 0.0001 * t.sin(), a), 0.01, &mut w);
+            assert_eq!(c.inflation[3], 0.0);
+        }
+        assert!(w.is_empty());
+    }
+}
