@@ -546,6 +546,9 @@ pub struct GnssRead {
     pub dropped_quality: usize,
     /// Epochs whose position sigma was floored.
     pub floored: usize,
+    /// Epochs in the file with a standard deviation below
+    /// [`io::SIGMA_FLOOR_M`] (zero included) that the reader raised to it.
+    pub reader_floored: usize,
     /// One-line warnings.
     pub warnings: Vec<String>,
 }
@@ -1279,19 +1282,20 @@ impl SensorSetup {
             GnssFormat::Kestrel => io::GnssFileKind::Kestrel,
             GnssFormat::Kfgins => io::GnssFileKind::Kfgins,
         };
-        let epochs: Vec<(GnssFix, Option<u8>)> = match kind {
-            io::GnssFileKind::Rtklib => io::rtklib::parse_pos(path, &text)?
-                .into_iter()
-                .map(|e| (e.fix, Some(e.q)))
-                .collect(),
-            io::GnssFileKind::Kestrel => io::kestrel_csv::read_gnss(path)?
-                .into_iter()
-                .map(|f| (f, None))
-                .collect(),
-            io::GnssFileKind::Kfgins => io::kfgins::read_gnss(path)?
-                .into_iter()
-                .map(|f| (f, None))
-                .collect(),
+        let (epochs, reader_floored): (Vec<(GnssFix, Option<u8>)>, usize) = match kind {
+            io::GnssFileKind::Rtklib => {
+                let e = io::rtklib::parse_pos(path, &text)?;
+                let floored = e.iter().filter(|e| e.floored).count();
+                (e.into_iter().map(|e| (e.fix, Some(e.q))).collect(), floored)
+            }
+            io::GnssFileKind::Kestrel | io::GnssFileKind::Kfgins => {
+                let g = if kind == io::GnssFileKind::Kestrel {
+                    io::kestrel_csv::parse_gnss(path, &text)?
+                } else {
+                    io::kfgins::parse_gnss(path, &text)?
+                };
+                (g.fixes.into_iter().map(|f| (f, None)).collect(), g.floored)
+            }
         };
         let shift = match g.time_base {
             TimeBase::Gpst => 0.0,
@@ -1326,6 +1330,12 @@ impl SensorSetup {
             fixes.push(f);
         }
         let mut warnings = Vec::new();
+        if reader_floored > 0 {
+            warnings.push(format!(
+                "gnss: {reader_floored} of {n} epochs in the file had a standard deviation below {} m (zero included; raised to it by the reader)",
+                io::SIGMA_FLOOR_M
+            ));
+        }
         if floored > 0 {
             warnings.push(format!(
                 "gnss: {floored} of {} epochs had a position sigma below sigma_floor_m = {} m (raised to it)",
@@ -1346,6 +1356,7 @@ impl SensorSetup {
             epochs: n,
             dropped_quality: dropped,
             floored,
+            reader_floored,
             warnings,
         })
     }

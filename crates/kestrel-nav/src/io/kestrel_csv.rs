@@ -7,13 +7,20 @@
 //! - GNSS: `t,lat_deg,lon_deg,h,sd_e,sd_n,sd_u` optionally followed by
 //!   `ve,vn,vu,sd_ve,sd_vn,sd_vu` (s, deg, m, m; m/s).
 //! - Truth: `t,lat_deg,lon_deg,h,ve,vn,vu,roll_deg,pitch_deg,yaw_deg`.
+//!
+//! The readers match columns by their header names, so a file with its
+//! columns reordered reads the same; an unknown, repeated or missing column
+//! is an error naming it.
 
 use std::fmt::Write as _;
 use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::{check_time, numbers, parse_err, read_text};
+use super::{
+    GnssFile, check_position, check_time, floor_sigmas, number, parse_err, read_text, shorten,
+    shorten_to,
+};
 use crate::error::NavError;
 use crate::imu::ImuSample;
 use crate::integrator::{GnssFix, SolutionRecord};
@@ -42,64 +49,146 @@ pub struct TruthRecord {
     pub rpy: Vector3<f64>,
 }
 
-fn rows<'a>(
+/// The data lines of a kestrel CSV with, for each of `expected`'s names,
+/// its column in the file (matched by header name, in any order).
+/// `expected[..required]` must all be present; the rest (optional) all or
+/// none. Unknown and repeated names are errors naming them; every data line
+/// must have as many fields as the header.
+struct Table<'a> {
+    /// (1-based line, fields).
+    rows: Vec<(usize, Vec<&'a str>)>,
+    /// Column of each expected name, `None` for an absent optional one.
+    cols: Vec<Option<usize>>,
+}
+
+fn table<'a>(
     path: &Path,
     text: &'a str,
     header: &str,
-    min_cols: usize,
-    max_cols: usize,
-) -> Result<Vec<(usize, Vec<&'a str>)>, NavError> {
-    let mut out = Vec::new();
+    required: usize,
+) -> Result<Table<'a>, NavError> {
+    let expected: Vec<&str> = header.split(',').collect();
     let mut lines = text.lines().enumerate();
-    match lines.next() {
-        Some((_, h))
-            if h.trim()
-                .starts_with(header.split(',').next().unwrap_or("t")) => {}
-        Some(_) => {
+    let head = match lines.next() {
+        Some((_, h)) if !h.trim().is_empty() => h.trim_start_matches('\u{feff}'),
+        _ => return Err(parse_err(path, 1, "empty file (expected a header line)")),
+    };
+    let names: Vec<&str> = head.split(',').map(str::trim).collect();
+    let mut cols: Vec<Option<usize>> = vec![None; expected.len()];
+    for (i, n) in names.iter().enumerate() {
+        let k = expected.iter().position(|e| e == n).ok_or_else(|| {
+            parse_err(
+                path,
+                1,
+                format!(
+                    "unknown column '{}' in the header (expected the columns '{header}')",
+                    shorten(n)
+                ),
+            )
+        })?;
+        if cols[k].replace(i).is_some() {
             return Err(parse_err(
                 path,
                 1,
-                format!("expected the header line '{header}'"),
+                format!("column '{}' appears twice in the header", shorten(n)),
             ));
         }
-        None => return Err(parse_err(path, 1, "empty file")),
     }
+    let missing = |range: std::ops::Range<usize>| {
+        range
+            .filter(|&k| cols[k].is_none())
+            .map(|k| expected[k])
+            .collect::<Vec<_>>()
+    };
+    let absent = missing(0..required);
+    if !absent.is_empty() {
+        return Err(parse_err(
+            path,
+            1,
+            format!(
+                "no column named '{}' in the header (columns: {})",
+                absent.join("', '"),
+                shorten_to(&names.join(", "), 200)
+            ),
+        ));
+    }
+    let absent = missing(required..expected.len());
+    if !absent.is_empty() && absent.len() < expected.len() - required {
+        return Err(parse_err(
+            path,
+            1,
+            format!(
+                "no column named '{}' in the header: the optional columns '{}' come all or none",
+                absent.join("', '"),
+                expected[required..].join(",")
+            ),
+        ));
+    }
+    let mut rows = Vec::new();
     for (i, line) in lines {
         if line.trim().is_empty() {
             continue;
         }
         let f: Vec<&str> = line.split(',').collect();
-        if f.len() < min_cols || f.len() > max_cols {
-            let want = if min_cols == max_cols {
-                format!("{min_cols}")
-            } else {
-                format!("{min_cols} or {max_cols}")
-            };
+        if f.len() != names.len() {
             return Err(parse_err(
                 path,
                 i + 1,
                 format!(
-                    "expected {want} columns, found {} (truncated line?)",
+                    "expected {} columns as in the header, found {} (truncated line?)",
+                    names.len(),
                     f.len()
                 ),
             ));
         }
-        out.push((i + 1, f));
+        rows.push((i + 1, f));
     }
-    if out.is_empty() {
+    if rows.is_empty() {
         return Err(parse_err(path, 2, "no data lines after the header"));
     }
-    Ok(out)
+    Ok(Table { rows, cols })
+}
+
+impl Table<'_> {
+    /// The values of row `r` in the order of the expected names (absent
+    /// optional ones left at 0), each a finite number.
+    fn values<const N: usize>(
+        &self,
+        path: &Path,
+        r: usize,
+        names: &[&str],
+    ) -> Result<[f64; N], NavError> {
+        let (line, f) = &self.rows[r];
+        let mut v = [0.0; N];
+        for (k, (c, o)) in self.cols.iter().zip(v.iter_mut()).enumerate() {
+            if let Some(c) = *c {
+                *o = number(
+                    path,
+                    *line,
+                    c,
+                    names.get(k).copied().unwrap_or("value"),
+                    f[c],
+                )?;
+            }
+        }
+        Ok(v)
+    }
 }
 
 /// Read an IMU file.
 pub fn read_imu(path: &Path) -> Result<Vec<ImuSample>, NavError> {
-    let text = read_text(path)?;
+    parse_imu(path, &read_text(path)?)
+}
+
+/// Parse IMU CSV text (`path` only names the source in errors). Columns
+/// are matched by their header names ([`IMU_HEADER`], any order).
+pub fn parse_imu(path: &Path, text: &str) -> Result<Vec<ImuSample>, NavError> {
     let names: Vec<&str> = IMU_HEADER.split(',').collect();
-    let mut out: Vec<ImuSample> = Vec::new();
-    for (line, f) in rows(path, &text, IMU_HEADER, 7, 7)? {
-        let v = numbers(path, line, &f, &names)?;
-        check_time(path, line, out.last().map(|s| s.t), v[0])?;
+    let tab = table(path, text, IMU_HEADER, 7)?;
+    let mut out: Vec<ImuSample> = Vec::with_capacity(tab.rows.len());
+    for r in 0..tab.rows.len() {
+        let v: [f64; 7] = tab.values(path, r, &names)?;
+        check_time(path, tab.rows[r].0, out.last().map(|s| s.t), v[0])?;
         out.push(ImuSample {
             t: v[0],
             gyro: Vector3::new(v[1], v[2], v[3]),
@@ -111,31 +200,43 @@ pub fn read_imu(path: &Path) -> Result<Vec<ImuSample>, NavError> {
 
 /// Read a GNSS file (7 or 13 columns).
 pub fn read_gnss(path: &Path) -> Result<Vec<GnssFix>, NavError> {
-    let text = read_text(path)?;
+    Ok(parse_gnss(path, &read_text(path)?)?.fixes)
+}
+
+/// Parse GNSS CSV text (`path` only names the source in errors): the
+/// columns of [`GNSS_HEADER`] by name in any order, the velocity columns
+/// all or none. Positions are range-checked and sigmas floored at
+/// [`super::SIGMA_FLOOR_M`] (counted in [`GnssFile::floored`]).
+pub fn parse_gnss(path: &Path, text: &str) -> Result<GnssFile, NavError> {
     let names: Vec<&str> = GNSS_HEADER.split(',').collect();
-    let mut out: Vec<GnssFix> = Vec::new();
-    for (line, f) in rows(path, &text, GNSS_HEADER, 7, 13)? {
-        if f.len() != 7 && f.len() != 13 {
-            return Err(parse_err(
+    let tab = table(path, text, GNSS_HEADER, 7)?;
+    let has_vel = tab.cols[7].is_some();
+    let mut out: Vec<GnssFix> = Vec::with_capacity(tab.rows.len());
+    let mut floored = 0;
+    for r in 0..tab.rows.len() {
+        let line = tab.rows[r].0;
+        let v: [f64; 13] = tab.values(path, r, &names)?;
+        check_time(path, line, out.last().map(|s| s.t), v[0])?;
+        check_position(path, line, v[1], v[2], v[3])?;
+        let (sigma, mut raised) = floor_sigmas(
+            path,
+            line,
+            ["sd_e", "sd_n", "sd_u"],
+            Vector3::new(v[4], v[5], v[6]),
+        )?;
+        let (vel, sigma_vel) = if has_vel {
+            let (sv, f) = floor_sigmas(
                 path,
                 line,
-                format!("expected 7 or 13 columns, found {}", f.len()),
-            ));
-        }
-        let v = numbers(path, line, &f, &names)?;
-        check_time(path, line, out.last().map(|s| s.t), v[0])?;
-        let sigma = Vector3::new(v[4], v[5], v[6]);
-        if sigma.iter().any(|s| *s <= 0.0) {
-            return Err(parse_err(path, line, "standard deviations must be > 0"));
-        }
-        let (vel, sigma_vel) = if v.len() == 13 {
-            (
-                Some(Vector3::new(v[7], v[8], v[9])),
+                ["sd_ve", "sd_vn", "sd_vu"],
                 Vector3::new(v[10], v[11], v[12]),
-            )
+            )?;
+            raised |= f;
+            (Some(Vector3::new(v[7], v[8], v[9])), sv)
         } else {
             (None, Vector3::repeat(0.1))
         };
+        floored += usize::from(raised);
         out.push(GnssFix {
             t: v[0],
             lat: v[1].to_radians(),
@@ -146,17 +247,28 @@ pub fn read_gnss(path: &Path) -> Result<Vec<GnssFix>, NavError> {
             sigma_vel,
         });
     }
-    Ok(out)
+    Ok(GnssFile {
+        fixes: out,
+        floored,
+    })
 }
 
 /// Read a truth file.
 pub fn read_truth(path: &Path) -> Result<Vec<TruthRecord>, NavError> {
-    let text = read_text(path)?;
+    parse_truth(path, &read_text(path)?)
+}
+
+/// Parse truth CSV text (`path` only names the source in errors): the
+/// columns of [`TRUTH_HEADER`] by name in any order.
+pub fn parse_truth(path: &Path, text: &str) -> Result<Vec<TruthRecord>, NavError> {
     let names: Vec<&str> = TRUTH_HEADER.split(',').collect();
-    let mut out: Vec<TruthRecord> = Vec::new();
-    for (line, f) in rows(path, &text, TRUTH_HEADER, 10, 10)? {
-        let v = numbers(path, line, &f, &names)?;
+    let tab = table(path, text, TRUTH_HEADER, 10)?;
+    let mut out: Vec<TruthRecord> = Vec::with_capacity(tab.rows.len());
+    for r in 0..tab.rows.len() {
+        let line = tab.rows[r].0;
+        let v: [f64; 10] = tab.values(path, r, &names)?;
         check_time(path, line, out.last().map(|s| s.t), v[0])?;
+        check_position(path, line, v[1], v[2], v[3])?;
         out.push(TruthRecord {
             t: v[0],
             lat: v[1].to_radians(),
@@ -373,4 +485,113 @@ fn write_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
         }
     }
     out.extend_from_slice(&buf[i..]);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `text` with its comma-separated columns taken in `order`.
+    fn reorder(text: &str, order: &[usize]) -> String {
+        text.lines()
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                order.iter().map(|&k| f[k]).collect::<Vec<_>>().join(",") + "\n"
+            })
+            .collect()
+    }
+
+    fn parse_message<T: std::fmt::Debug>(r: Result<T, NavError>) -> (usize, String) {
+        match r {
+            Err(NavError::Parse { line, message, .. }) => (line, message),
+            other => panic!("expected a parse error, got {other:?}"),
+        }
+    }
+
+    const GNSS: &str = "t,lat_deg,lon_deg,h,sd_e,sd_n,sd_u,ve,vn,vu,sd_ve,sd_vn,sd_vu\n\
+        1.0,40.0,-105.0,1600.0,0.5,0.6,1.0,1,2,3,0.1,0.2,0.3\n\
+        2.0,40.00001,-105.0,1600.1,0.5,0.6,1.0,1,2,3,0.1,0.2,0.3\n";
+
+    #[test]
+    fn reordered_columns_read_identically() {
+        let p = Path::new("x.csv");
+        let imu = format!("{IMU_HEADER}\n0,1,2,3,4,5,6\n0.01,1.5,2,3,4,5,6\n");
+        let order = [3, 0, 6, 1, 5, 2, 4];
+        assert_eq!(
+            parse_imu(p, &imu).expect("reads"),
+            parse_imu(p, &reorder(&imu, &order)).expect("reordered reads")
+        );
+        let order = [12, 5, 0, 7, 1, 9, 2, 11, 3, 4, 6, 8, 10];
+        let a = parse_gnss(p, GNSS).expect("reads");
+        assert_eq!(a, parse_gnss(p, &reorder(GNSS, &order)).expect("reads"));
+        assert_eq!(a.fixes[0].sigma, Vector3::new(0.5, 0.6, 1.0));
+        let seven: String = reorder(GNSS, &[0, 1, 2, 3, 4, 5, 6]);
+        assert!(parse_gnss(p, &seven).expect("reads").fixes[0].vel.is_none());
+        let truth = format!("{TRUTH_HEADER}\n0,40,-105,1600,1,2,3,0.5,1.5,90\n");
+        assert_eq!(
+            parse_truth(p, &truth).expect("reads"),
+            parse_truth(p, &reorder(&truth, &[9, 8, 7, 6, 5, 4, 3, 2, 1, 0])).expect("reads")
+        );
+    }
+
+    #[test]
+    fn unknown_missing_or_repeated_columns_are_named() {
+        let p = Path::new("x.csv");
+        let unknown = GNSS.replacen("sd_u", "sd_up", 1);
+        let (line, m) = parse_message(parse_gnss(p, &unknown));
+        assert!(line == 1 && m.contains("unknown column 'sd_up'"), "{m}");
+        let missing = reorder(GNSS, &[0, 1, 2, 4, 5, 6]);
+        let (line, m) = parse_message(parse_gnss(p, &missing));
+        assert!(line == 1 && m.contains("no column named 'h'"), "{m}");
+        let partial = reorder(GNSS, &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]);
+        let (_, m) = parse_message(parse_gnss(p, &partial));
+        assert!(m.contains("'sd_vu'") && m.contains("all or none"), "{m}");
+        let twice = reorder(GNSS, &[0, 1, 2, 3, 4, 5, 6, 6]);
+        let (_, m) = parse_message(parse_gnss(p, &twice));
+        assert!(m.contains("'sd_u' appears twice"), "{m}");
+        let (_, m) = parse_message(parse_imu(p, "0,1,2,3,4,5,6\n"));
+        assert!(m.contains("unknown column '0'"), "{m}");
+    }
+
+    #[test]
+    fn positions_are_range_checked() {
+        let p = Path::new("x.csv");
+        for (bad, needle) in [
+            ("40.00001,-105.0,1600.1", "ok"),
+            ("90.5,-105.0,1600.1", "latitude 90.5"),
+            ("40.0,180.5,1600.1", "longitude 180.5"),
+            ("40.0,-105.0,-1500", "height -1500"),
+            ("40.0,-105.0,2e5", "height 200000"),
+        ] {
+            let text = GNSS.replace("40.00001,-105.0,1600.1", bad);
+            let r = parse_gnss(p, &text);
+            if needle == "ok" {
+                assert!(r.is_ok());
+                continue;
+            }
+            let (line, m) = parse_message(r);
+            assert!(line == 3 && m.contains(needle), "{line}: {m}");
+        }
+        let truth = format!("{TRUTH_HEADER}\n0,-91,-105,1600,1,2,3,0.5,1.5,90\n");
+        let (line, m) = parse_message(parse_truth(p, &truth));
+        assert!(line == 2 && m.contains("latitude -91"), "{m}");
+    }
+
+    #[test]
+    fn sigmas_are_floored_and_counted() {
+        let p = Path::new("x.csv");
+        let text = GNSS.replacen(
+            "0.5,0.6,1.0,1,2,3,0.1,0.2,0.3",
+            "0,0.6,1.0,1,2,3,0.1,0.0001,0.3",
+            1,
+        );
+        let g = parse_gnss(p, &text).expect("reads");
+        assert_eq!(g.floored, 1);
+        assert_eq!(g.fixes[0].sigma[0], super::super::SIGMA_FLOOR_M);
+        assert_eq!(g.fixes[0].sigma_vel[1], super::super::SIGMA_FLOOR_M);
+        assert_eq!(g.fixes[1].sigma[0], 0.5);
+        let text = GNSS.replacen("0.5,0.6,1.0", "0.5,-0.6,1.0", 1);
+        let (line, m) = parse_message(parse_gnss(p, &text));
+        assert!(line == 2 && m.contains("sd_n"), "{m}");
+    }
 }

@@ -13,6 +13,12 @@
 //! | KF-GINS | [`kfgins`] | IMU increments file (FRD) and GNSS file |
 //! | named columns | [`named_csv`] | any IMU CSV with a header, columns chosen by name |
 //!
+//! Every GNSS reader also checks positions (finite, `|lat| <= 90` deg,
+//! `|lon| <= 180` deg, height within [`HEIGHT_RANGE_M`]) and raises standard
+//! deviations below [`SIGMA_FLOOR_M`] (zero included) to it, counting the
+//! fixes so raised ([`GnssFile::floored`], [`rtklib::PosEpoch::floored`]);
+//! a negative standard deviation is an error.
+//!
 //! Readers of raw formats ([`logger`], [`named_csv`], [`kfgins::read_imu_raw`])
 //! return [`SensorSample`]s in the file's own axes and units; a set-up file
 //! ([`crate::setup`]) converts them to body right-forward-up, SI and GNSS time.
@@ -29,6 +35,93 @@ use std::path::Path;
 use nalgebra::Vector3;
 
 use crate::error::NavError;
+use crate::integrator::GnssFix;
+
+/// The smallest standard deviation (m for positions, m/s for velocities) a
+/// GNSS reader passes on: smaller ones, zero included, are raised to it and
+/// the fix is counted as floored (the navigator refuses a sigma <= 0). The
+/// RTKLIB `.pos` files write 4 decimals, so a sigma of 0 there means "below
+/// 0.5 mm". The set-up's `gnss.sigma_floor_m` (default 0.01 m) applies on
+/// top of this.
+pub const SIGMA_FLOOR_M: f64 = 1e-3;
+
+/// Ellipsoidal heights (m) the GNSS readers accept: from the Dead Sea shore
+/// with margin to well above any aircraft (a larger value is a unit or
+/// column error).
+pub const HEIGHT_RANGE_M: (f64, f64) = (-1000.0, 1e5);
+
+/// GNSS fixes as a reader returns them, with what it changed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GnssFile {
+    /// The fixes in file order.
+    pub fixes: Vec<GnssFix>,
+    /// Fixes with a standard deviation raised to [`SIGMA_FLOOR_M`].
+    pub floored: usize,
+}
+
+/// Check a position read from `line`: all finite, `|lat| <= 90` deg,
+/// `|lon| <= 180` deg, height within [`HEIGHT_RANGE_M`].
+pub(crate) fn check_position(
+    path: &Path,
+    line: usize,
+    lat_deg: f64,
+    lon_deg: f64,
+    h: f64,
+) -> Result<(), NavError> {
+    if !(lat_deg.abs() <= 90.0) {
+        return Err(parse_err(
+            path,
+            line,
+            format!("latitude {lat_deg} deg out of range (|lat| <= 90)"),
+        ));
+    }
+    if !(lon_deg.abs() <= 180.0) {
+        return Err(parse_err(
+            path,
+            line,
+            format!("longitude {lon_deg} deg out of range (|lon| <= 180)"),
+        ));
+    }
+    let (lo, hi) = HEIGHT_RANGE_M;
+    if !(lo..=hi).contains(&h) {
+        return Err(parse_err(
+            path,
+            line,
+            format!("height {h} m out of range ({lo} to {hi} m)"),
+        ));
+    }
+    Ok(())
+}
+
+/// Floor standard deviations at [`SIGMA_FLOOR_M`]; `names` name them in
+/// the error for a negative or non-finite one. Returns the floored values
+/// and whether any was raised.
+pub(crate) fn floor_sigmas(
+    path: &Path,
+    line: usize,
+    names: [&str; 3],
+    v: Vector3<f64>,
+) -> Result<(Vector3<f64>, bool), NavError> {
+    let mut raised = false;
+    let mut out = v;
+    for (k, s) in out.iter_mut().enumerate() {
+        if !(*s >= 0.0 && s.is_finite()) {
+            return Err(parse_err(
+                path,
+                line,
+                format!(
+                    "{}: standard deviation {s} must be finite and >= 0",
+                    names[k]
+                ),
+            ));
+        }
+        if *s < SIGMA_FLOOR_M {
+            *s = SIGMA_FLOOR_M;
+            raised = true;
+        }
+    }
+    Ok((out, raised))
+}
 
 /// One IMU sample as a file holds it: time in the file's scale, gyro and
 /// accelerometer triads in the sensor's own axes and the file's units
@@ -55,7 +148,8 @@ pub enum GnssFileKind {
 }
 
 /// Recognise a GNSS file from its first non-empty line: `%` or a
-/// `YYYY/MM/DD` date first is RTKLIB, a `t,` header is kestrel, anything
+/// `YYYY/MM/DD` date first is RTKLIB, a `t,` header or one with a
+/// `lat_deg` column (the kestrel columns in any order) is kestrel, anything
 /// else is read as KF-GINS. `None` for an empty file.
 pub fn sniff_gnss(text: &str) -> Option<GnssFileKind> {
     let first = text.lines().map(str::trim).find(|l| !l.is_empty())?;
@@ -67,7 +161,7 @@ pub fn sniff_gnss(text: &str) -> Option<GnssFileKind> {
                 .is_some_and(|t| t.contains('/'))
         {
             GnssFileKind::Rtklib
-        } else if first.starts_with("t,") {
+        } else if first.starts_with("t,") || first.split(',').any(|c| c.trim() == "lat_deg") {
             GnssFileKind::Kestrel
         } else {
             GnssFileKind::Kfgins
@@ -111,24 +205,58 @@ pub(crate) fn numbers_into(
     out: &mut [f64],
 ) -> Result<(), NavError> {
     for (i, (f, o)) in fields.iter().zip(out.iter_mut()).enumerate() {
-        let name = names.get(i).copied().unwrap_or("value");
-        let v: f64 = f.trim().parse().map_err(|_| {
-            parse_err(
-                path,
-                line,
-                format!("column {} ({name}): '{}' is not a number", i + 1, f.trim()),
-            )
-        })?;
-        if !v.is_finite() {
-            return Err(parse_err(
-                path,
-                line,
-                format!("column {} ({name}): {v} is not finite", i + 1),
-            ));
-        }
-        *o = v;
+        *o = number(path, line, i, names.get(i).copied().unwrap_or("value"), f)?;
     }
     Ok(())
+}
+
+/// Parse the field of 0-based column `col` named `name` as a finite number.
+pub(crate) fn number(
+    path: &Path,
+    line: usize,
+    col: usize,
+    name: &str,
+    field: &str,
+) -> Result<f64, NavError> {
+    let f = field.trim();
+    let v: f64 = f.parse().map_err(|_| {
+        parse_err(
+            path,
+            line,
+            format!(
+                "column {} ({name}): '{}' is not a number",
+                col + 1,
+                shorten(f)
+            ),
+        )
+    })?;
+    if !v.is_finite() {
+        return Err(parse_err(
+            path,
+            line,
+            format!("column {} ({name}): {v} is not finite", col + 1),
+        ));
+    }
+    Ok(v)
+}
+
+/// `s` for an error message: cut to at most 40 characters (with `...`),
+/// control characters shown as `?` so that the message stays one line.
+pub(crate) fn shorten(s: &str) -> String {
+    shorten_to(s, 40)
+}
+
+/// [`shorten`] to at most `n` characters.
+pub(crate) fn shorten_to(s: &str, n: usize) -> String {
+    let mut out: String = s
+        .chars()
+        .take(n)
+        .map(|c| if c.is_control() { '?' } else { c })
+        .collect();
+    if s.chars().nth(n).is_some() {
+        out.push_str("...");
+    }
+    out
 }
 
 /// Check that a new timestamp increases strictly.

@@ -17,7 +17,7 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::{SensorSample, check_time, parse_err, read_text};
+use super::{SensorSample, check_time, parse_err, read_text, shorten, shorten_to};
 use crate::error::NavError;
 
 /// Which header names hold which quantity.
@@ -84,8 +84,9 @@ pub fn parse(
                 path,
                 header_line,
                 format!(
-                    "no column named '{w}' in the header (columns: {})",
-                    names.join(", ")
+                    "no column named '{}' in the header (columns: {})",
+                    shorten(w),
+                    shorten_to(&names.join(", "), 200)
                 ),
             )
         })?;
@@ -119,8 +120,8 @@ pub fn parse(
                     format!(
                         "column {} ({}): '{}' is not a number",
                         c + 1,
-                        wanted[k],
-                        f[c]
+                        shorten(wanted[k]),
+                        shorten(f[c])
                     ),
                 )
             })?;
@@ -128,7 +129,11 @@ pub fn parse(
                 return Err(parse_err(
                     path,
                     line,
-                    format!("column {} ({}): {x} is not finite", c + 1, wanted[k]),
+                    format!(
+                        "column {} ({}): {x} is not finite",
+                        c + 1,
+                        shorten(wanted[k])
+                    ),
                 ));
             }
             v[k] = x;

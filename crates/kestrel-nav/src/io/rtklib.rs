@@ -11,15 +11,19 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::{check_time, civil_to_seconds, numbers, parse_err, read_text};
+use super::{
+    check_position, check_time, civil_to_seconds, floor_sigmas, numbers, parse_err, read_text,
+};
 use crate::error::NavError;
 use crate::integrator::GnssFix;
 
 /// One `.pos` epoch: the fix plus RTKLIB's quality flag and satellite count.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PosEpoch {
-    /// The solution as a fix (sigmas floored at 1 mm).
+    /// The solution as a fix (sigmas floored at [`super::SIGMA_FLOOR_M`]).
     pub fix: GnssFix,
+    /// Whether a standard deviation was raised to [`super::SIGMA_FLOOR_M`].
+    pub floored: bool,
     /// Quality: 1 fixed, 2 float, 3 SBAS, 4 DGPS, 5 single, 6 PPP.
     pub q: u8,
     /// Number of satellites.
@@ -80,20 +84,22 @@ pub fn parse_pos(path: &Path, text: &str) -> Result<Vec<PosEpoch>, NavError> {
         let t = parse_time(path, line, f[0], f[1])?;
         let v = numbers(path, line, &f[2..], &NAMES)?;
         check_time(path, line, out.last().map(|e| e.fix.t), t)?;
-        if !(-90.0..=90.0).contains(&v[0]) || !(-180.0..=360.0).contains(&v[1]) {
-            return Err(parse_err(
+        check_position(path, line, v[0], v[1], v[2])?;
+        let (sigma, mut floored) = floor_sigmas(
+            path,
+            line,
+            ["sde", "sdn", "sdu"],
+            Vector3::new(v[6], v[5], v[7]),
+        )?;
+        let (vel, sigma_vel) = if v.len() >= 19 {
+            let (sv, f) = floor_sigmas(
                 path,
                 line,
-                format!("latitude/longitude out of range: {}, {}", v[0], v[1]),
-            ));
-        }
-        let floor = |x: f64| x.abs().max(1e-3);
-        let sigma = Vector3::new(floor(v[6]), floor(v[5]), floor(v[7]));
-        let (vel, sigma_vel) = if v.len() >= 19 {
-            (
-                Some(Vector3::new(v[14], v[13], v[15])),
-                Vector3::new(floor(v[17]), floor(v[16]), floor(v[18])),
-            )
+                ["sdve", "sdvn", "sdvu"],
+                Vector3::new(v[17], v[16], v[18]),
+            )?;
+            floored |= f;
+            (Some(Vector3::new(v[14], v[13], v[15])), sv)
         } else {
             (None, Vector3::repeat(0.1))
         };
@@ -107,6 +113,7 @@ pub fn parse_pos(path: &Path, text: &str) -> Result<Vec<PosEpoch>, NavError> {
                 vel,
                 sigma_vel,
             },
+            floored,
             q: v[3] as u8,
             ns: v[4] as u32,
         });
@@ -124,4 +131,34 @@ pub fn parse_pos(path: &Path, text: &str) -> Result<Vec<PosEpoch>, NavError> {
 /// Read a `.pos` file.
 pub fn read_pos(path: &Path) -> Result<Vec<PosEpoch>, NavError> {
     parse_pos(path, &read_text(path)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LINE: &str = "2025/07/08 19:34:18.499 40.0966268 -105.1474483 1601.4740000 1 21 0.0099 0.0099 0.0100 0.0 0.0 0.0 0.0 0.0 0.0100 -0.0020 0.0090 0.05 0.05 0.05 0.0 0.0 0.0";
+
+    #[test]
+    fn range_checks_and_sigma_floor() {
+        let p = Path::new("x.pos");
+        let zero = LINE.replace("0.0099 0.0099 0.0100", "0.0000 0.0099 0.0100");
+        let e = parse_pos(p, &zero).expect("reads");
+        assert!(e[0].floored);
+        assert_eq!(e[0].fix.sigma[1], super::super::SIGMA_FLOOR_M);
+        assert!(!parse_pos(p, LINE).expect("reads")[0].floored);
+        for (from, to, needle) in [
+            ("40.0966268", "-90.01", "latitude"),
+            ("-105.1474483", "181.0", "longitude"),
+            ("1601.4740000", "-2000", "height"),
+            ("0.0099 0.0099 0.0100", "0.0099 -0.0099 0.0100", "sde"),
+        ] {
+            match parse_pos(p, &format!("% h\n{}", LINE.replace(from, to))) {
+                Err(NavError::Parse { line, message, .. }) => {
+                    assert!(line == 2 && message.contains(needle), "{message}");
+                }
+                other => panic!("expected a parse error for {to}, got {other:?}"),
+            }
+        }
+    }
 }
