@@ -596,7 +596,18 @@ fn direction_name(v: &Vector3<f64>) -> Option<&'static str> {
 /// `C_s^b` from an axes string (see the module docs), or why it is not a
 /// rotation.
 pub fn parse_axes(text: &str) -> Result<Matrix3<f64>, String> {
-    let s = text.trim();
+    // One line however the text was mangled: control characters as `?`.
+    axes_from_text(text).map_err(|m| {
+        m.chars()
+            .map(|c| if c.is_control() { '?' } else { c })
+            .collect()
+    })
+}
+
+fn axes_from_text(input: &str) -> Result<Matrix3<f64>, String> {
+    let s = input.trim();
+    // The text as the messages show it (shortened).
+    let text = io::shorten(input);
     let bad = |why: String| format!("'{text}' is not a rotation ({why})");
     let mut cols: [Option<Vector3<f64>>; 3] = [None; 3];
     if !s.contains('=') {
@@ -1526,3 +1537,19 @@ gate = "off"
 # Propagate the covariance every k IMU samples.
 propagate_every = 1
 "#;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A mangled axes text gives a one-line error (found by
+    /// tests/fuzz_inputs.rs: the text was echoed verbatim).
+    #[test]
+    fn axes_errors_stay_on_one_line() {
+        let long = "F".repeat(5000);
+        for text in ["FR\nD", "F\nF", "x=f,y=l\n,z=q", long.as_str()] {
+            let m = parse_axes(text).expect_err("not axes");
+            assert!(!m.contains(['\n', '\r']) && m.len() < 1000, "{m:?}");
+        }
+    }
+}

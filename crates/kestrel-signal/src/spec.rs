@@ -76,10 +76,25 @@ pub enum PrefilterSpec {
     },
 }
 
+/// `s` for an error message: at most `n` characters (then `...`), control
+/// characters (line breaks included) shown as `?`, so that the message
+/// stays one line however the spec was mangled.
+fn one_line(s: &str, n: usize) -> String {
+    let mut out: String = s
+        .chars()
+        .take(n)
+        .map(|c| if c.is_control() { '?' } else { c })
+        .collect();
+    if s.chars().nth(n).is_some() {
+        out.push_str("...");
+    }
+    out
+}
+
 fn bad(spec: &str, reason: impl Into<String>) -> SignalError {
     SignalError::BadSpec {
-        spec: spec.to_string(),
-        reason: reason.into(),
+        spec: one_line(spec, 60),
+        reason: one_line(&reason.into(), 200),
         expected: SPEC_GRAMMAR,
     }
 }
@@ -224,6 +239,24 @@ impl fmt::Display for PrefilterSpec {
                 cutoff_hz,
             } => write!(f, "cheby1:{order}:{ripple_db}:{cutoff_hz}"),
             PrefilterSpec::Bessel { order, cutoff_hz } => write!(f, "bessel:{order}:{cutoff_hz}"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A spec with line breaks or of any length gives a one-line error
+    /// (found by tests/fuzz_inputs.rs: the spec was echoed verbatim).
+    #[test]
+    fn errors_stay_on_one_line() {
+        let long = "x".repeat(10_000);
+        for spec in ["none\nnone", "no\rne", "ma:\n3", long.as_str()] {
+            let e = PrefilterSpec::parse(spec).expect_err("not a spec");
+            let m = e.to_string();
+            assert!(!m.contains(['\n', '\r']), "{m:?}");
+            assert!(m.len() < 1000, "{} bytes", m.len());
         }
     }
 }

@@ -80,13 +80,29 @@ pub fn parse_axes(text: &str) -> Result<Matrix3<f64>, SimError> {
     axes_matrix(text).map_err(SimError::Scenario)
 }
 
+/// [`axes_matrix_of`] with an error that stays one line however the text
+/// was mangled (control characters shown as `?`).
 fn axes_matrix(text: &str) -> Result<Matrix3<f64>, String> {
+    axes_matrix_of(text).map_err(|m| {
+        m.chars()
+            .map(|c| if c.is_control() { '?' } else { c })
+            .collect()
+    })
+}
+
+fn axes_matrix_of(input: &str) -> Result<Matrix3<f64>, String> {
+    let text: String = input.chars().take(40).collect();
+    let text = if input.chars().nth(40).is_some() {
+        text + "..."
+    } else {
+        text
+    };
     let bad = |why: &str| {
         format!(
             "imu_axes '{text}': {why} (expected three letters from F/B/R/L/U/D such as RFU or FRD, or x=...,y=...,z=... with forward/back/right/left/up/down)"
         )
     };
-    let t = text.trim();
+    let t = input.trim();
     let mut rows: [Option<Vector3<f64>>; 3] = [None; 3];
     if t.contains('=') {
         for part in t.split(',') {
@@ -222,5 +238,16 @@ mod tests {
         }
         let a = ImuAxes::parse("FLU").expect("FLU");
         assert_eq!(a.describe(), "x=forward, y=left, z=up");
+    }
+
+    /// A mangled spelling gives a one-line error (found by
+    /// tests/fuzz_inputs.rs: the text was echoed verbatim).
+    #[test]
+    fn errors_stay_on_one_line() {
+        let long = "F".repeat(5000);
+        for text in ["FR\nD", "F\rRD", "x=f,y=l\n,z=q", long.as_str()] {
+            let m = ImuAxes::parse(text).expect_err("not axes").to_string();
+            assert!(!m.contains(['\n', '\r']) && m.len() < 1000, "{m:?}");
+        }
     }
 }
