@@ -548,6 +548,9 @@ pub struct GnssRead {
     pub dropped_quality: usize,
     /// Epochs whose position sigma was floored.
     pub floored: usize,
+    /// Epochs in the file with a standard deviation below
+    /// [`io::SIGMA_FLOOR_M`] (zero included) that the reader raised to it.
+    pub reader_floored: usize,
     /// One-line warnings.
     pub warnings: Vec<String>,
 }
@@ -595,7 +598,18 @@ fn direction_name(v: &Vector3<f64>) -> Option<&'static str> {
 /// `C_s^b` from an axes string (see the module docs), or why it is not a
 /// rotation.
 pub fn parse_axes(text: &str) -> Result<Matrix3<f64>, String> {
-    let s = text.trim();
+    // One line however the text was mangled: control characters as `?`.
+    axes_from_text(text).map_err(|m| {
+        m.chars()
+            .map(|c| if c.is_control() { '?' } else { c })
+            .collect()
+    })
+}
+
+fn axes_from_text(input: &str) -> Result<Matrix3<f64>, String> {
+    let s = input.trim();
+    // The text as the messages show it (shortened).
+    let text = io::shorten(input);
     let bad = |why: String| format!("'{text}' is not a rotation ({why})");
     let mut cols: [Option<Vector3<f64>>; 3] = [None; 3];
     if !s.contains('=') {
@@ -1290,19 +1304,20 @@ impl SensorSetup {
             GnssFormat::Kestrel => io::GnssFileKind::Kestrel,
             GnssFormat::Kfgins => io::GnssFileKind::Kfgins,
         };
-        let epochs: Vec<(GnssFix, Option<u8>)> = match kind {
-            io::GnssFileKind::Rtklib => io::rtklib::parse_pos(path, &text)?
-                .into_iter()
-                .map(|e| (e.fix, Some(e.q)))
-                .collect(),
-            io::GnssFileKind::Kestrel => io::kestrel_csv::read_gnss(path)?
-                .into_iter()
-                .map(|f| (f, None))
-                .collect(),
-            io::GnssFileKind::Kfgins => io::kfgins::read_gnss(path)?
-                .into_iter()
-                .map(|f| (f, None))
-                .collect(),
+        let (epochs, reader_floored): (Vec<(GnssFix, Option<u8>)>, usize) = match kind {
+            io::GnssFileKind::Rtklib => {
+                let e = io::rtklib::parse_pos(path, &text)?;
+                let floored = e.iter().filter(|e| e.floored).count();
+                (e.into_iter().map(|e| (e.fix, Some(e.q))).collect(), floored)
+            }
+            io::GnssFileKind::Kestrel | io::GnssFileKind::Kfgins => {
+                let g = if kind == io::GnssFileKind::Kestrel {
+                    io::kestrel_csv::parse_gnss(path, &text)?
+                } else {
+                    io::kfgins::parse_gnss(path, &text)?
+                };
+                (g.fixes.into_iter().map(|f| (f, None)).collect(), g.floored)
+            }
         };
         let shift = match g.time_base {
             TimeBase::Gpst => 0.0,
@@ -1337,6 +1352,12 @@ impl SensorSetup {
             fixes.push(f);
         }
         let mut warnings = Vec::new();
+        if reader_floored > 0 {
+            warnings.push(format!(
+                "gnss: {reader_floored} of {n} epochs in the file had a standard deviation below {} m (zero included; raised to it by the reader)",
+                io::SIGMA_FLOOR_M
+            ));
+        }
         if floored > 0 {
             warnings.push(format!(
                 "gnss: {floored} of {} epochs had a position sigma below sigma_floor_m = {} m (raised to it)",
@@ -1357,6 +1378,7 @@ impl SensorSetup {
             epochs: n,
             dropped_quality: dropped,
             floored,
+            reader_floored,
             warnings,
         })
     }
@@ -1531,3 +1553,19 @@ gate = 0.999999
 # Propagate the covariance every k IMU samples.
 propagate_every = 1
 "#;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A mangled axes text gives a one-line error (found by
+    /// tests/fuzz_inputs.rs: the text was echoed verbatim).
+    #[test]
+    fn axes_errors_stay_on_one_line() {
+        let long = "F".repeat(5000);
+        for text in ["FR\nD", "F\nF", "x=f,y=l\n,z=q", long.as_str()] {
+            let m = parse_axes(text).expect_err("not axes");
+            assert!(!m.contains(['\n', '\r']) && m.len() < 1000, "{m:?}");
+        }
+    }
+}
