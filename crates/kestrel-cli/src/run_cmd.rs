@@ -172,22 +172,144 @@ pub struct RunOutcome {
 /// A lag estimate above this is reported as a warning (s).
 const LAG_WARNING_S: f64 = 0.05;
 
+/// Fraction of the GNSS fixes that may lie outside the IMU span without a
+/// warning.
+const MAX_GNSS_OUTSIDE: f64 = 0.05;
+
+/// Fraction of the IMU span the GNSS fixes must cover without a warning.
+const MIN_GNSS_COVERAGE: f64 = 0.5;
+
+/// Warnings about how the GNSS fixes cover the IMU record: fixes outside
+/// it (unused), and a record mostly without fixes (INS only there).
+/// Records that do not overlap at all are refused by the integrator.
+fn coverage(imu: &[ImuSample], gnss: &[GnssFix], warnings: &mut Vec<String>) {
+    let (Some(a), Some(b)) = (imu.first(), imu.last()) else {
+        return;
+    };
+    let inside: Vec<f64> = gnss
+        .iter()
+        .map(|f| f.t)
+        .filter(|t| *t >= a.t && *t <= b.t)
+        .collect();
+    let outside = gnss.len() - inside.len();
+    // A few at either end are normal (receivers start and stop apart).
+    if outside as f64 > MAX_GNSS_OUTSIDE * gnss.len() as f64 && !inside.is_empty() {
+        warnings.push(format!(
+            "GNSS: {outside} of {} fixes lie outside the IMU span [{:.3}, {:.3}] s and are not used (a truncated IMU file?)",
+            gnss.len(),
+            a.t,
+            b.t
+        ));
+    }
+    let span = b.t - a.t;
+    if let (Some(f), Some(l)) = (inside.first(), inside.last())
+        && span > 0.0
+        && (l - f) / span < MIN_GNSS_COVERAGE
+    {
+        warnings.push(format!(
+            "GNSS: the {} fixes inside the IMU record cover only {:.0} % of it ([{f:.3}, {l:.3}] s of [{:.3}, {:.3}] s): the rest is INS only",
+            inside.len(),
+            100.0 * (l - f) / span,
+            a.t,
+            b.t
+        ));
+    }
+}
+
+/// A coarse lag estimate beyond this is a different time base (s).
+const TIME_BASE_LAG_S: f64 = 2.0;
+
+/// Correlation the coarse estimate needs to refuse a run, and the factor by
+/// which it must exceed the best correlation within +-1 s.
+const TIME_BASE_CORRELATION: f64 = 0.2;
+const TIME_BASE_FACTOR: f64 = 2.0;
+
+/// Gyro-to-course turn ratios beyond this factor (either way) are a unit
+/// error (deg/s read as rad/s gives 57.3), refused.
+const GYRO_UNIT_RATIO: f64 = 20.0;
+
 /// Estimate the IMU-to-GNSS lag left after the set-up's `time_offset_s` and
-/// check or apply it (the set-up's `imu.time_offset_estimate`).
+/// check or apply it (the set-up's `imu.time_offset_estimate`). Refused: a
+/// gyro turning 20 times faster or slower than the GNSS course (a unit
+/// error), and GNSS and IMU time bases more than 2 s apart (UTC against GPS
+/// time is 18 s), found by a coarse search over +-30 s.
 fn time_offset(
     setup: &SensorSetup,
     imu: &mut [ImuSample],
     gnss: &[GnssFix],
     warnings: &mut Vec<String>,
-) -> serde_json::Value {
+) -> Result<serde_json::Value, CliError> {
     use kestrel_nav::setup::TimeOffsetUse;
     use kestrel_nav::time_offset::{TimeOffsetConfig, estimate_imu_lag};
     let mode = setup.imu.time_offset_estimate;
     let configured = setup.imu.time_offset_s;
     if mode == TimeOffsetUse::Off {
-        return json!({"configured_s": configured, "estimate": "off"});
+        return Ok(json!({"configured_s": configured, "estimate": "off"}));
     }
-    match estimate_imu_lag(imu, gnss, &TimeOffsetConfig::default()) {
+    let fine = estimate_imu_lag(imu, gnss, &TimeOffsetConfig::default());
+    // Coarse: +-30 s on a 0.1 s grid, chords of 1 s or more and up to 5 s
+    // (GNSS every 3 s still gives course rates).
+    let coarse_cfg = TimeOffsetConfig {
+        max_lag_s: 30.0,
+        step_s: 0.1,
+        chord_s: 1.0,
+        max_gap_s: 4.0,
+        min_correlation: TIME_BASE_CORRELATION,
+        ..TimeOffsetConfig::default()
+    };
+    let coarse = estimate_imu_lag(imu, gnss, &coarse_cfg);
+    // The same chords within +-1 s: the correlation a consistent time base
+    // gives (0 when it cannot be estimated).
+    let near = estimate_imu_lag(
+        imu,
+        gnss,
+        &TimeOffsetConfig {
+            max_lag_s: 1.0,
+            step_s: 0.05,
+            min_correlation: -1.0,
+            ..coarse_cfg
+        },
+    )
+    .map_or(0.0, |n| n.correlation.max(0.0));
+    let time_base = match &coarse {
+        Ok(c) => json!({
+            "lag_s": c.lag_s,
+            "correlation": c.correlation,
+            "correlation_within_1s": near,
+            "gyro_to_course_rate": c.rate_ratio,
+            "epochs_used": c.epochs_used,
+        }),
+        Err(e) => json!(format!("not estimated: {e}")),
+    };
+    if let Ok(c) = &coarse
+        && c.lag_s.abs() > TIME_BASE_LAG_S
+        && c.correlation > TIME_BASE_FACTOR * near
+    {
+        return Err(CliError(format!(
+            "time bases: the IMU turns match the GNSS course {:.1} s apart (correlation {:.2} against {near:.2} within +-1 s, {} epochs): are the GNSS times UTC and the IMU's GPS time (GPS - UTC = 18 s since 2017), or the other way round? Set imu.time_offset_s = {:.1} in the set-up (or imu.time_offset_estimate = \"off\" to skip this check)",
+            c.lag_s,
+            c.correlation,
+            c.epochs_used,
+            configured - c.lag_s
+        )));
+    }
+    // Gyro units: from the fine estimate, else the coarse one (sparse GNSS).
+    if let Some(to) = fine.as_ref().ok().or(coarse.as_ref().ok()) {
+        let r = to.rate_ratio;
+        if r > GYRO_UNIT_RATIO || (r > 0.0 && r < 1.0 / GYRO_UNIT_RATIO) {
+            return Err(CliError(format!(
+                "gyro units: the gyro turns {r:.2} times as fast as the GNSS course ({} epochs, correlation {:.2}): {}; set imu.gyro_unit in the set-up",
+                to.epochs_used,
+                to.correlation,
+                if r > 1.0 {
+                    "deg/s read as rad/s gives 57.3"
+                } else {
+                    "rad/s read as deg/s gives 0.017"
+                }
+            )));
+        }
+    }
+    match fine {
         Ok(to) => {
             let apply = mode == TimeOffsetUse::Apply;
             if apply {
@@ -209,16 +331,21 @@ fn time_offset(
                     to.rate_ratio, to.epochs_used
                 ));
             }
-            json!({
+            Ok(json!({
                 "configured_s": configured,
                 "gyro_to_course_rate": to.rate_ratio,
                 "estimated_lag_s": to.lag_s,
                 "correlation": to.correlation,
                 "epochs_used": to.epochs_used,
                 "applied": apply,
-            })
+                "time_base_check": time_base,
+            }))
         }
-        Err(e) => json!({"configured_s": configured, "estimate": format!("not estimated: {e}")}),
+        Err(e) => Ok(json!({
+            "configured_s": configured,
+            "estimate": format!("not estimated: {e}"),
+            "time_base_check": time_base,
+        })),
     }
 }
 
@@ -345,8 +472,10 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     let mut warnings = imu_read.warnings.clone();
     warnings.extend(gnss_read.warnings.iter().cloned());
     let mut imu = imu_read.samples;
+    kestrel_nav::imu::check_units(&imu)?;
     let gnss_all = gnss_read.fixes.clone();
-    let time_offset = time_offset(&setup, &mut imu, &gnss_all, &mut warnings);
+    let time_offset = time_offset(&setup, &mut imu, &gnss_all, &mut warnings)?;
+    coverage(&imu, &gnss_all, &mut warnings);
     let imu_timing = json!({
         "mean_rate_hz": imu_read.mean_rate_hz,
         "median_step_s": imu_read.median_step_s,

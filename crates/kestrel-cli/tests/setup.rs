@@ -224,10 +224,10 @@ fn min_static_longer_than_search_is_refused() {
     assert!(err.contains("startup.min_static_s"), "{err}");
 }
 
-/// Unit mistakes in a set-up are named: walk_0827 with its accelerometer
-/// read as m/s^2 instead of g (the standstill's specific force is a tenth
-/// of gravity), and with its gyro read as rad/s instead of deg/s (the gyro
-/// turns about 52 times as fast as the GNSS course).
+/// Unit mistakes in a set-up are refused with the key to fix: walk_0827
+/// with its accelerometer read as m/s^2 instead of g (the median specific
+/// force is a tenth of gravity), and with its gyro read as rad/s instead of
+/// deg/s (a median rate of 27 rad/s).
 #[test]
 fn unit_mistakes_are_named() {
     let d = dir("units");
@@ -237,17 +237,22 @@ fn unit_mistakes_are_named() {
     for (key, needle) in [
         (
             "accel_unit = \"m/s^2\"",
-            "of local gravity (it looks like g read as m/s^2",
+            "it looks like g read as m/s^2): check imu.accel_unit",
         ),
-        ("gyro_unit = \"rad/s\"", "check imu.gyro_unit"),
+        ("gyro_unit = \"rad/s\"", "imu.gyro_unit"),
     ] {
         let text = base.replacen("[imu]\n", &format!("[imu]\n{key}\n"), 1);
         let setup = d.join("s.toml");
         std::fs::write(&setup, text).expect("write");
         let o = d.join("o");
-        ok(&run_with(&setup, &imu, &gnss, &o, &["--quiet"]));
-        let w = summary(&o)["warnings"].to_string();
-        assert!(w.contains(needle), "{key}: {w}");
+        let out = run_with(&setup, &imu, &gnss, &o, &["--quiet"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{key}: {err}");
+        assert!(err.contains(needle), "{key}: {err}");
+        assert!(
+            !o.join("summary.json").exists(),
+            "{key}: a refused run writes nothing"
+        );
     }
     // The correct set-up raises neither.
     let o = d.join("ok");

@@ -71,6 +71,64 @@ impl ImuIncrement {
     }
 }
 
+/// Median specific-force magnitude, as a fraction of standard gravity,
+/// outside which [`check_units`] refuses a recording (0.5 to 2: no platform
+/// that navigates spends half its time in free fall or at 2 g).
+pub const SPECIFIC_FORCE_RANGE: (f64, f64) = (0.5, 2.0);
+
+/// Mean IMU sample rates [`check_units`] accepts (Hz): 1 Hz to 100 kHz.
+pub const RATE_RANGE_HZ: (f64, f64) = (1.0, 1e5);
+
+/// Median angular-rate magnitude above which [`check_units`] refuses a
+/// recording (rad/s; 1 rad/s = 57 deg/s: a vehicle, a walker or a drone
+/// turns much less than that half of the time, a deg/s gyro read as rad/s
+/// reads 57 times its rate).
+pub const MAX_MEDIAN_RATE: f64 = 1.0;
+
+/// Check the units of a whole recording (SI, body axes, s): the mean sample
+/// rate must be plausible, the median specific force about gravity and the
+/// median angular rate modest.
+/// A one-line error names the likely unit mistake.
+pub fn check_units(imu: &[ImuSample]) -> Result<(), crate::error::NavError> {
+    if imu.len() < 2 {
+        return Ok(());
+    }
+    let (t0, t1) = (imu[0].t, imu[imu.len() - 1].t);
+    let rate = (imu.len() - 1) as f64 / (t1 - t0);
+    if !(RATE_RANGE_HZ.0..=RATE_RANGE_HZ.1).contains(&rate) {
+        return Err(crate::error::NavError::Data(format!(
+            "plausibility: the IMU's mean sample rate is {rate:.3} Hz over [{t0:.3}, {t1:.3}] s, outside {} to {} Hz: are the times in ms or us (check imu.time_unit in the set-up)?",
+            RATE_RANGE_HZ.0, RATE_RANGE_HZ.1
+        )));
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let f = median(imu.iter().map(|s| s.accel.norm()).collect());
+    let w = median(imu.iter().map(|s| s.gyro.norm()).collect());
+    let ratio = f / units::G0;
+    if !(SPECIFIC_FORCE_RANGE.0..=SPECIFIC_FORCE_RANGE.1).contains(&ratio) {
+        let hint = if (ratio * units::G0 - 1.0).abs() < 0.2 {
+            "it looks like g read as m/s^2"
+        } else if (ratio / units::G0 - 1.0).abs() < 0.2 {
+            "it looks like m/s^2 read as g"
+        } else {
+            "a unit or scale mistake"
+        };
+        return Err(crate::error::NavError::Data(format!(
+            "plausibility: the median specific force of the IMU is {f:.3} m/s^2, {ratio:.3} of gravity ({hint}): check imu.accel_unit in the set-up"
+        )));
+    }
+    if w > MAX_MEDIAN_RATE {
+        return Err(crate::error::NavError::Data(format!(
+            "plausibility: the median angular rate of the IMU is {w:.2} rad/s ({:.0} deg/s; a deg/s gyro read as rad/s reads 57 times its rate): check imu.gyro_unit in the set-up",
+            w.to_degrees()
+        )));
+    }
+    Ok(())
+}
+
 /// Datasheet units to SI. Each function names the unit it converts from.
 pub mod units {
     /// Standard gravity used by datasheets for `g` and `mg` (m/s^2).

@@ -60,6 +60,10 @@ use crate::error::NavError;
 use crate::imu::ImuSample;
 use crate::integrator::GnssFix;
 
+/// Gyro rates beyond this (rad/s, 4000 deg/s) are spikes, left out of the
+/// heading integral.
+const SPIKE_RATE: f64 = 69.8;
+
 /// Parameters of [`estimate_imu_lag`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimeOffsetConfig {
@@ -176,9 +180,13 @@ pub struct TimeOffset {
     pub correlation: f64,
     /// GNSS course rates used.
     pub epochs_used: usize,
-    /// Least-squares gain of the gyro heading rate on the GNSS course rate
-    /// at the peak lag: 1 for a consistent gyro scale, about 57.3 for a
-    /// deg/s gyro read as rad/s (a plausibility check of the set-up).
+    /// Gain of the gyro heading rate over the GNSS course rate at the peak
+    /// lag: 1 for a consistent gyro scale, about 57.3 for a deg/s gyro read
+    /// as rad/s (a plausibility check of the set-up). It is the inverse
+    /// slope of the regression of the course rate on the gyro rate,
+    /// `var(i) / cov(c, i)`, unbiased when the noise is in the course (GNSS
+    /// position noise), which it is: the plain gain `cov / var(c)` shrinks
+    /// with the correlation (0.07 instead of 1 for 2 m fixes every 3 s).
     pub rate_ratio: f64,
 }
 
@@ -298,6 +306,9 @@ pub fn estimate_imu_lag(
         } else {
             0.0
         };
+        // A spike beyond any gyro's range (the navigator's default physical
+        // limit) would put a step into the heading integral: left out.
+        let rate = if rate.abs() <= SPIKE_RATE { rate } else { 0.0 };
         let dt = times[k] - times[k - 1];
         let hk = h[k - 1] + rate * dt;
         g.push(g[k - 1] + 0.5 * (h[k - 1] + hk) * dt);
@@ -418,15 +429,15 @@ pub fn estimate_imu_lag(
         gnss_rate.iter().sum::<f64>() / n,
         imu_rate.iter().sum::<f64>() / n,
     );
-    let (mut sgi, mut sgg) = (0.0, 0.0);
+    let (mut sgi, mut sii) = (0.0, 0.0);
     for (g, i) in gnss_rate.iter().zip(&imu_rate) {
         sgi += (g - mg) * (i - mi);
-        sgg += (g - mg) * (g - mg);
+        sii += (i - mi) * (i - mi);
     }
     Ok(TimeOffset {
         lag_s: lag,
         correlation: peak,
         epochs_used: pairs.len(),
-        rate_ratio: sgi / sgg,
+        rate_ratio: sii / sgi,
     })
 }

@@ -224,7 +224,13 @@ pub fn parse_gnss(path: &Path, text: &str) -> Result<GnssFile, NavError> {
             ["sd_e", "sd_n", "sd_u"],
             Vector3::new(v[4], v[5], v[6]),
         )?;
-        let (vel, sigma_vel) = if has_vel {
+        let no_vel = [v[10], v[11], v[12]]
+            .iter()
+            .all(|s| *s >= NO_VELOCITY_SIGMA);
+        let (vel, sigma_vel) = if has_vel && no_vel {
+            // What format_gnss writes for a fix without velocity.
+            (None, Vector3::repeat(0.1))
+        } else if has_vel {
             let (sv, f) = floor_sigmas(
                 path,
                 line,
@@ -296,8 +302,12 @@ pub fn format_imu(samples: &[ImuSample]) -> String {
     s
 }
 
+/// Velocity sigma (m/s, all three axes) that marks a fix without velocity in
+/// the kestrel GNSS CSV: written by [`format_gnss`], read back as none.
+pub const NO_VELOCITY_SIGMA: f64 = 1e6;
+
 /// Format GNSS fixes as the kestrel GNSS CSV (13 columns; velocity 0 and
-/// sigma 1e6 where a fix has none).
+/// sigma [`NO_VELOCITY_SIGMA`] where a fix has none).
 pub fn format_gnss(fixes: &[GnssFix]) -> String {
     let mut s = String::new();
     s.push_str(GNSS_HEADER);
@@ -305,7 +315,7 @@ pub fn format_gnss(fixes: &[GnssFix]) -> String {
     for g in fixes {
         let (v, sv) = match g.vel {
             Some(v) => (v, g.sigma_vel),
-            None => (Vector3::zeros(), Vector3::repeat(1e6)),
+            None => (Vector3::zeros(), Vector3::repeat(NO_VELOCITY_SIGMA)),
         };
         let _ = writeln!(
             s,
@@ -575,6 +585,27 @@ mod tests {
         let truth = format!("{TRUTH_HEADER}\n0,-91,-105,1600,1,2,3,0.5,1.5,90\n");
         let (line, m) = parse_message(parse_truth(p, &truth));
         assert!(line == 2 && m.contains("latitude -91"), "{m}");
+    }
+
+    #[test]
+    fn fixes_without_velocity_round_trip() {
+        let f = GnssFix {
+            t: 1.0,
+            lat: 0.5,
+            lon: 0.1,
+            h: 10.0,
+            sigma: Vector3::repeat(2.0),
+            vel: None,
+            sigma_vel: Vector3::repeat(0.1),
+        };
+        let with = GnssFix {
+            vel: Some(Vector3::new(1.0, 2.0, 0.0)),
+            ..f
+        };
+        let text = format_gnss(&[f, GnssFix { t: 2.0, ..with }]);
+        let back = parse_gnss(Path::new("x.csv"), &text).expect("parses");
+        assert_eq!(back.fixes[0].vel, None);
+        assert_eq!(back.fixes[1].vel, with.vel);
     }
 
     #[test]
