@@ -597,7 +597,7 @@ fn cases() -> Vec<Case> {
             true
         }),
         &[],
-        Expect::Warned("raised", false),
+        Expect::Warned("estimated from the innovations", true),
     );
     add(
         "gnss sigma 1e-12",
@@ -608,7 +608,7 @@ fn cases() -> Vec<Case> {
             true
         }),
         &[],
-        Expect::Warned("raised", false),
+        Expect::Warned("estimated from the innovations", true),
     );
     add(
         "gnss sigma negative",

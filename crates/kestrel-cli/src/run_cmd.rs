@@ -574,6 +574,11 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         cfg.noise = load_noise(p)?;
     }
     cfg.smooth = a.smooth;
+    // Sigmas the file did not really give: estimated from the innovations.
+    let floored = gnss_read.reader_floored.max(gnss_read.floored);
+    if 2 * floored > gnss_read.fixes.len() {
+        cfg.adaptive_gnss_sigma = true;
+    }
     if let Some(g) = &a.gate {
         let setting = match g.trim().parse::<f64>() {
             Ok(p) => kestrel_nav::setup::GateSetting::Probability(p),
@@ -586,6 +591,13 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     let t = Instant::now();
     let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg)?;
     let elapsed_s = t.elapsed().as_secs_f64();
+    if cfg.adaptive_gnss_sigma {
+        warnings.push(format!(
+            "GNSS sigmas: {floored} of {} fixes had sigmas below the floor (missing or meaningless): the sigmas were estimated from the innovations instead (covariance matching; final factor {:.3e} on the floored sigmas)",
+            gnss_read.fixes.len(),
+            solution.consistency.gnss_sigma_factor
+        ));
+    }
     for e in &solution.events {
         if let NavEvent::Warning { t, message } = e {
             let t0 = imu.first().map_or(0.0, |s| s.t);
@@ -717,6 +729,7 @@ pub fn run(a: &RunArgs) -> Result<usize, CliError> {
             "outside_3sigma_fraction": sol.consistency.outside_3sigma,
             "worst_window_nis_per_dof": sol.consistency.worst_window.map(|w| w.0),
             "worst_window_end_s": sol.consistency.worst_window.map(|w| w.1 - o.first_imu_t),
+            "gnss_sigma_factor": sol.consistency.gnss_sigma_factor,
         },
         "elapsed_s": o.elapsed_s,
         "prefilter": o.prefilter,

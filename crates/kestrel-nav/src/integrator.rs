@@ -261,6 +261,12 @@ pub struct IntegratorConfig {
     pub reacquire_after: usize,
     /// Use GNSS velocity when a fix has one.
     pub use_gnss_velocity: bool,
+    /// Estimate the GNSS sigmas from the innovations: the fixes' variances
+    /// are scaled by a factor driven to a mean NIS of 1 per degree of
+    /// freedom (for files whose sigmas are missing, zero or meaningless;
+    /// the CLI turns it on when the reader had to floor most of them).
+    /// Default false.
+    pub adaptive_gnss_sigma: bool,
     /// Initialisation.
     pub init: Initialization,
     /// Initial error-state standard deviations.
@@ -295,6 +301,7 @@ impl Default for IntegratorConfig {
             gate: Gate::Probability(DEFAULT_GATE_PROBABILITY),
             reacquire_after: 5,
             use_gnss_velocity: false,
+            adaptive_gnss_sigma: false,
             init: Initialization::Auto,
             sigma: InitialSigma::default(),
             alignment: AlignmentConfig::default(),

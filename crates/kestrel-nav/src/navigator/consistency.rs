@@ -80,6 +80,9 @@ pub struct Consistency {
     pub outside_3sigma: f64,
     /// The largest window NIS per degree of freedom and its end time (s).
     pub worst_window: Option<(f64, f64)>,
+    /// The factor on the GNSS sigmas at the end (1 unless
+    /// `adaptive_gnss_sigma` is on).
+    pub gnss_sigma_factor: f64,
 }
 
 /// The running monitor.
@@ -148,6 +151,7 @@ impl Monitor {
     /// The statistics so far.
     pub(crate) fn stats(&self) -> Consistency {
         let mut s = self.stats;
+        s.gnss_sigma_factor = 1.0;
         if self.dof_sum > 0.0 {
             s.nis_per_dof = self.nis_sum / self.dof_sum;
         }

@@ -34,6 +34,14 @@ use crate::yaw::YawEstimator;
 /// deviation of a heading uniform on the circle, `pi / sqrt(3)`.
 pub const UNKNOWN_HEADING_SIGMA: f64 = std::f64::consts::PI / 1.732_050_807_568_877_2;
 
+/// The GNSS sigma an adaptive run starts from (m): conservative for any
+/// receiver, and driven to the data's level within tens of fixes.
+const UNKNOWN_GNSS_SIGMA: f64 = 10.0;
+
+/// Gain of the adaptive GNSS variance factor per fix
+/// ([`IntegratorConfig::adaptive_gnss_sigma`]).
+const R_SCALE_GAIN: f64 = 0.1;
+
 /// Fixes over which the gate's NIS level is averaged (exponential weight).
 const GATE_LEVEL_UPDATES: f64 = 20.0;
 
@@ -120,6 +128,9 @@ pub(crate) struct Core<const N: usize> {
     /// Running mean NIS per degree of freedom of the accepted fixes (the
     /// gate's scale; starts at 1).
     nis_level: f64,
+    /// With `adaptive_gnss_sigma`: the factor on the fixes' variances (set
+    /// at the first fix).
+    pub(crate) r_scale: Option<f64>,
     /// The Gaussian-sum yaw estimator, while the heading is unknown.
     yaw: Option<YawEstimator>,
     pub(crate) gnss_updates: usize,
@@ -212,6 +223,7 @@ impl<const N: usize> Core<N> {
             consistency: Monitor::new(cfg.consistency),
             faults: FaultDetector::new(cfg.imu_faults),
             nis_level: 1.0,
+            r_scale: None,
             course_diffs: Vec::new(),
             gnss_updates: 0,
             gnss_rejected: 0,
@@ -733,6 +745,26 @@ impl<const N: usize> Core<N> {
     ) -> Result<bool, NavError> {
         let mut nav = *self.ins.state();
         let gate = self.gate(fix);
+        // Sigmas estimated from the innovations: the fix's scaled by the
+        // running factor.
+        let scaled;
+        let fix = if self.cfg.adaptive_gnss_sigma {
+            // Start from a conservative prior: the fix's sigma as
+            // UNKNOWN_GNSS_SIGMA (then driven down by the innovations).
+            if self.r_scale.is_none() {
+                let s = fix.sigma.max().max(1e-9);
+                self.r_scale = Some((UNKNOWN_GNSS_SIGMA / s).powi(2).max(1.0));
+            }
+            let k = self.r_scale.unwrap_or(1.0).sqrt();
+            scaled = GnssFix {
+                sigma: fix.sigma * k,
+                sigma_vel: fix.sigma_vel * k,
+                ..*fix
+            };
+            &scaled
+        } else {
+            fix
+        };
         let UpdateOutcome {
             accepted,
             nis,
@@ -760,6 +792,13 @@ impl<const N: usize> Core<N> {
                 self.pv_covariance
                     .push((fix.t, nav, pv_covariance(&nav, self.kf.covariance())));
             }
+        }
+        if self.cfg.adaptive_gnss_sigma && self.heading_known && nis.is_finite() {
+            // Covariance matching (Mehra, IEEE TAC 17(5), 1972): drive the
+            // mean NIS per degree of freedom to 1 by scaling R, at most 4x
+            // up or 2x down per fix, within [1e-4, 1e12].
+            let f = (1.0 + R_SCALE_GAIN * (nis / dof as f64 - 1.0)).clamp(0.5, 4.0);
+            self.r_scale = self.r_scale.map(|r| (r * f).clamp(1e-4, 1e12));
         }
         if accepted {
             self.rejections = 0;

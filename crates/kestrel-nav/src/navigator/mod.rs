@@ -516,7 +516,11 @@ impl Navigator {
             c.gnss_rejected,
             std::mem::take(&mut c.pv_covariance),
             c.heading_known,
-            c.consistency.stats(),
+            {
+                let mut s = c.consistency.stats();
+                s.gnss_sigma_factor = c.r_scale.unwrap_or(1.0).sqrt();
+                s
+            },
         ));
         Ok(Finished {
             imu_samples,
