@@ -33,11 +33,40 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         specs
     };
+    // NHC=1: with the non-holonomic constraint, its mounting from a
+    // calibration pass on the same GNSS without it.
+    let nhc = std::env::var("NHC").is_ok_and(|v| v == "1");
     for spec in specs {
         let cfg = IntegratorConfig {
             prefilter: PrefilterSpec::parse(&spec)?,
             ..drive0708::recommended_config()
         };
+        let run =
+            |imu: &[kestrel::nav::imu::ImuSample],
+             gnss: &[kestrel::nav::integrator::GnssFix],
+             cfg: &IntegratorConfig|
+             -> Result<kestrel::nav::integrator::Solution, Box<dyn std::error::Error>> {
+                if !nhc {
+                    return Ok(run(imu, gnss, cfg)?);
+                }
+                let cal = run(
+                    imu,
+                    gnss,
+                    &IntegratorConfig {
+                        smooth: false,
+                        ..cfg.clone()
+                    },
+                )?;
+                let mut c = cfg.clone();
+                c.nhc.enabled = true;
+                if let Some((m, _)) =
+                    kestrel::nav::constraints::estimate_mounting(&cal.records, 3.0)
+                {
+                    c.nhc.mounting = m;
+                }
+                Ok(run(imu, gnss, &c)?)
+            };
+        let spec = if nhc { format!("{spec}+nhc") } else { spec };
         let t = Instant::now();
         let sol = run(&imu.samples, &reference, &cfg)?;
         let all = stats(&errors_at(&sol.records, &reference));

@@ -93,6 +93,11 @@ pub struct RunArgs {
     /// set-up's, else 0.999999].
     #[arg(long)]
     pub gate: Option<String>,
+    /// Motion constraints, comma-separated: "nhc" (a land vehicle's zero
+    /// lateral and vertical velocity) or "none" [default: the set-up's,
+    /// else none].
+    #[arg(long)]
+    pub constraints: Option<String>,
     /// Exit with status 3 when the run raised any warning (the outputs and
     /// summary.json are written as usual), for scripts that must not accept
     /// a questionable result.
@@ -165,12 +170,53 @@ pub struct RunOutcome {
     pub time_offset: serde_json::Value,
     /// The IMU timing as a summary object (mean rate, step median, jitter).
     pub imu_timing: serde_json::Value,
+    /// The NHC mounting and where it came from (null without the NHC).
+    pub nhc_mounting: serde_json::Value,
     /// Time of the first IMU sample (s).
     pub first_imu_t: f64,
 }
 
 /// A lag estimate above this is reported as a warning (s).
 const LAG_WARNING_S: f64 = 0.05;
+
+/// With the NHC on: the mounting from the set-up, or from a calibration
+/// pass (the same run without the constraint; the median direction of the
+/// body velocity above 3 m/s). Returns the summary object.
+fn nhc_mounting(
+    setup: &SensorSetup,
+    configures: bool,
+    imu: &[ImuSample],
+    gnss: &[GnssFix],
+    cfg: &mut IntegratorConfig,
+    warnings: &mut Vec<String>,
+) -> Result<serde_json::Value, CliError> {
+    if !cfg.nhc.enabled {
+        return Ok(serde_json::Value::Null);
+    }
+    if let (true, Some(m)) = (configures, setup.filter.nhc_mounting_deg) {
+        return Ok(json!({"mounting_deg": m, "source": "set-up"}));
+    }
+    let mut c = cfg.clone();
+    c.nhc.enabled = false;
+    c.smooth = false;
+    let cal = kestrel_nav::integrator::run(imu, gnss, &c)?;
+    match kestrel_nav::constraints::estimate_mounting(&cal.records, 3.0) {
+        Some((m, n)) => {
+            cfg.nhc.mounting = m;
+            let deg = [m[0].to_degrees(), m[1].to_degrees()];
+            Ok(json!({
+                "mounting_deg": deg,
+                "source": format!("calibration pass ({n} records above 3 m/s)"),
+            }))
+        }
+        None => {
+            warnings.push(
+                "nhc: too little driving above 3 m/s to estimate the mounting; 0 deg assumed (give filter.nhc_mounting_deg)".to_string(),
+            );
+            Ok(json!({"mounting_deg": [0.0, 0.0], "source": "default (calibration failed)"}))
+        }
+    }
+}
 
 /// Fraction of the GNSS fixes that may lie outside the IMU span without a
 /// warning.
@@ -579,6 +625,21 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     if 2 * floored > gnss_read.fixes.len() {
         cfg.adaptive_gnss_sigma = true;
     }
+    if let Some(list) = &a.constraints {
+        cfg.nhc.enabled = false;
+        for c in list.split(',').map(str::trim).filter(|c| !c.is_empty()) {
+            match c {
+                "none" => {}
+                "nhc" => cfg.nhc.enabled = true,
+                _ => {
+                    return Err(CliError(format!(
+                        "invalid --constraints '{c}': expected a comma-separated list of {:?}, or none",
+                        kestrel_nav::setup::CONSTRAINTS
+                    )));
+                }
+            }
+        }
+    }
     if let Some(g) = &a.gate {
         let setting = match g.trim().parse::<f64>() {
             Ok(p) => kestrel_nav::setup::GateSetting::Probability(p),
@@ -588,6 +649,7 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
             .gate()
             .map_err(|m| CliError(format!("invalid --gate {m}")))?;
     }
+    let nhc_mounting = nhc_mounting(&setup, configures, &imu, &gnss, &mut cfg, &mut warnings)?;
     let t = Instant::now();
     let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg)?;
     let elapsed_s = t.elapsed().as_secs_f64();
@@ -651,6 +713,7 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         warnings,
         time_offset,
         imu_timing,
+        nhc_mounting,
         first_imu_t: imu.first().map_or(0.0, |s| s.t),
     })
 }
@@ -730,6 +793,14 @@ pub fn run(a: &RunArgs) -> Result<usize, CliError> {
             "worst_window_nis_per_dof": sol.consistency.worst_window.map(|w| w.0),
             "worst_window_end_s": sol.consistency.worst_window.map(|w| w.1 - o.first_imu_t),
             "gnss_sigma_factor": sol.consistency.gnss_sigma_factor,
+        },
+        "constraints": {
+            "nhc": {
+                "updates": sol.nhc_updates.0,
+                "rejected": sol.nhc_updates.1,
+                "skipped_slow_or_turning": sol.nhc_updates.2,
+                "mounting": o.nhc_mounting,
+            },
         },
         "elapsed_s": o.elapsed_s,
         "prefilter": o.prefilter,

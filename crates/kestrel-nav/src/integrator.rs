@@ -279,6 +279,8 @@ pub struct IntegratorConfig {
     pub imu_faults: ImuFaultConfig,
     /// Limits of the consistency monitor (windowed NIS, 3-sigma residuals).
     pub consistency: crate::navigator::ConsistencyConfig,
+    /// The non-holonomic constraint of a land vehicle (off by default).
+    pub nhc: crate::constraints::NhcConfig,
     /// Ignore GNSS after initialisation (INS only).
     pub ins_only: bool,
     /// Record the position/velocity covariance after every GNSS update (for
@@ -308,6 +310,7 @@ impl Default for IntegratorConfig {
             heading: HeadingConfig::default(),
             imu_faults: ImuFaultConfig::default(),
             consistency: crate::navigator::ConsistencyConfig::default(),
+            nhc: crate::constraints::NhcConfig::default(),
             ins_only: false,
             record_covariance: false,
             smooth: false,
@@ -382,6 +385,9 @@ pub struct Solution {
     pub events: Vec<NavEvent>,
     /// Filter consistency over the run (windowed NIS, 3-sigma residuals).
     pub consistency: crate::navigator::Consistency,
+    /// Non-holonomic constraint updates: applied, rejected by its gate,
+    /// skipped (slow or turning).
+    pub nhc_updates: (usize, usize, usize),
 }
 
 fn check_inputs(imu: &[ImuSample], gnss: &[GnssFix]) -> Result<(), NavError> {
@@ -473,5 +479,6 @@ pub fn run(
         smoothed: f.smoothed,
         events,
         consistency: f.consistency,
+        nhc_updates: f.nhc_updates,
     })
 }

@@ -27,6 +27,7 @@
 
 pub mod alignment;
 pub mod attitude;
+pub mod constraints;
 pub mod earth;
 pub mod error;
 pub mod gnss;

@@ -493,6 +493,16 @@ pub struct FilterSetup {
     pub gate: GateSetting,
     /// Propagate the covariance every `k` IMU samples (default 1).
     pub propagate_every: usize,
+    /// Motion constraints to apply: `"nhc"` (a land vehicle's zero lateral
+    /// and vertical velocity); default none.
+    pub constraints: Vec<String>,
+    /// Standard deviation of the NHC's lateral and vertical velocity (m/s;
+    /// default 0.1).
+    pub nhc_sigma_mps: f64,
+    /// The direction of travel in the body frame, `[pitch, yaw]` (deg; see
+    /// `constraints::NhcConfig::mounting`); default: estimated by a
+    /// calibration pass without the constraint.
+    pub nhc_mounting_deg: Option<[f64; 2]>,
 }
 
 impl Default for FilterSetup {
@@ -502,9 +512,15 @@ impl Default for FilterSetup {
             prefilter: "none".into(),
             gate: GateSetting::default(),
             propagate_every: 1,
+            constraints: Vec::new(),
+            nhc_sigma_mps: crate::constraints::NhcConfig::default().sigma,
+            nhc_mounting_deg: None,
         }
     }
 }
+
+/// The constraint names a set-up or `--constraints` may give.
+pub const CONSTRAINTS: [&str; 1] = ["nhc"];
 
 /// The IMU as the integrator takes it, with what the reader found.
 #[derive(Debug, Clone, PartialEq)]
@@ -1041,6 +1057,25 @@ impl SensorSetup {
         if f.propagate_every == 0 {
             return Err(err(origin, "filter.propagate_every", "0: expected >= 1"));
         }
+        for c in &f.constraints {
+            if !CONSTRAINTS.contains(&c.as_str()) {
+                return Err(err(
+                    origin,
+                    "filter.constraints",
+                    format!("'{}': expected one of {CONSTRAINTS:?}", io::shorten(c)),
+                ));
+            }
+        }
+        positive(origin, "filter.nhc_sigma_mps", f.nhc_sigma_mps)?;
+        if let Some(m) = f.nhc_mounting_deg
+            && !m.iter().all(|a| a.is_finite() && a.abs() < 45.0)
+        {
+            return Err(err(
+                origin,
+                "filter.nhc_mounting_deg",
+                format!("{m:?}: expected finite angles within 45 deg"),
+            ));
+        }
         Ok(())
     }
 
@@ -1104,6 +1139,15 @@ impl SensorSetup {
                 .gate()
                 .map_err(|m| err(origin, "filter.gate", m))?,
             use_gnss_velocity: self.gnss.use_velocity,
+            nhc: crate::constraints::NhcConfig {
+                enabled: self.filter.constraints.iter().any(|c| c == "nhc"),
+                sigma: self.filter.nhc_sigma_mps,
+                mounting: self
+                    .filter
+                    .nhc_mounting_deg
+                    .map_or([0.0, 0.0], |m| [units::deg(m[0]), units::deg(m[1])]),
+                ..crate::constraints::NhcConfig::default()
+            },
             init,
             sigma: InitialSigma {
                 level: units::deg(s.sigma.level_deg),
@@ -1552,6 +1596,13 @@ prefilter = "none"
 gate = 0.999999
 # Propagate the covariance every k IMU samples.
 propagate_every = 1
+# Motion constraints: [] or ["nhc"] (a car's zero lateral and vertical
+# velocity, at 10 Hz above 1 m/s, off in hard turns, gated), with its sigma.
+constraints = []
+nhc_sigma_mps = 0.1
+# Direction of travel in the body frame [pitch, yaw] (deg); without it a
+# calibration pass without the constraint estimates it.
+# nhc_mounting_deg = [0.0, 0.0]
 "#;
 
 #[cfg(test)]

@@ -38,12 +38,40 @@ pub const UNKNOWN_HEADING_SIGMA: f64 = std::f64::consts::PI / 1.732_050_807_568_
 /// receiver, and driven to the data's level within tens of fixes.
 const UNKNOWN_GNSS_SIGMA: f64 = 10.0;
 
+/// Gate of the non-holonomic constraint (chi-square probability, 2 dof).
+const NHC_GATE: f64 = 0.9999;
+
+/// Constraint updates over which its rejections are counted.
+const NHC_WINDOW: usize = 50;
+
+/// Fraction of rejected constraint updates in the window that suspends it.
+const NHC_MAX_REJECTED: f64 = 0.2;
+
+/// How long a suspension lasts (s).
+const NHC_SUSPEND_S: f64 = 10.0;
+
+/// Fixes over which the GNSS NIS watchdog of the NHC averages.
+const NHC_GNSS_NIS_FIXES: f64 = 5.0;
+
+/// GNSS NIS per degree of freedom above which the NHC is suspended.
+const NHC_MAX_GNSS_NIS: f64 = 4.0;
+
+/// GNSS NIS per degree of freedom of a single fix above which the NHC is
+/// suspended (10: a chi-square false alarm below 1e-5 per fix).
+const NHC_MAX_GNSS_NIS_ONE: f64 = 10.0;
+
+/// How long a suspension by the GNSS watchdog lasts (s).
+const NHC_GNSS_SUSPEND_S: f64 = 30.0;
+
 /// Gain of the adaptive GNSS variance factor per fix
 /// ([`IntegratorConfig::adaptive_gnss_sigma`]).
 const R_SCALE_GAIN: f64 = 0.1;
 
 /// Fixes over which the gate's NIS level is averaged (exponential weight).
 const GATE_LEVEL_UPDATES: f64 = 20.0;
+
+/// Longest chord (s) from the previous fix that may give a course.
+const MAX_COURSE_CHORD_S: f64 = 5.0;
 
 /// Course checks needed before the mounting check speaks.
 const MIN_COURSE_CHECKS: usize = 20;
@@ -128,6 +156,21 @@ pub(crate) struct Core<const N: usize> {
     /// Running mean NIS per degree of freedom of the accepted fixes (the
     /// gate's scale; starts at 1).
     nis_level: f64,
+    /// Non-holonomic constraint: updates applied, rejected by its gate,
+    /// skipped (slow or turning).
+    pub(crate) nhc: (usize, usize, usize),
+    /// Time to the next constraint update (s).
+    nhc_due: f64,
+    /// Whether each of the latest constraint updates was rejected.
+    nhc_recent: VecDeque<bool>,
+    /// The constraint is suspended until this time (s).
+    nhc_suspended_until: f64,
+    /// Times it was suspended.
+    pub(crate) nhc_suspensions: usize,
+    /// Running mean GNSS NIS per degree of freedom (the NHC's watchdog).
+    gnss_nis_ema: f64,
+    /// Suspensions of the NHC by the GNSS watchdog.
+    nhc_gnss_suspensions: usize,
     /// With `adaptive_gnss_sigma`: the factor on the fixes' variances (set
     /// at the first fix).
     pub(crate) r_scale: Option<f64>,
@@ -224,6 +267,13 @@ impl<const N: usize> Core<N> {
             faults: FaultDetector::new(cfg.imu_faults),
             nis_level: 1.0,
             r_scale: None,
+            nhc: (0, 0, 0),
+            nhc_due: 0.0,
+            nhc_recent: VecDeque::new(),
+            nhc_suspended_until: f64::NEG_INFINITY,
+            nhc_suspensions: 0,
+            gnss_nis_ema: 1.0,
+            nhc_gnss_suspensions: 0,
             course_diffs: Vec::new(),
             gnss_updates: 0,
             gnss_rejected: 0,
@@ -455,6 +505,17 @@ impl<const N: usize> Core<N> {
                 self.open_smoother_node();
             }
         }
+        if self.cfg.nhc.enabled && self.heading_known {
+            self.nhc_due -= inc.dt;
+            if self.nhc_due <= 0.0 {
+                self.nhc_due += 1.0 / self.cfg.nhc.rate_hz;
+                if cur.t >= self.nhc_suspended_until {
+                    self.nhc_update(&inc, &cur, events)?;
+                } else {
+                    self.nhc.2 += 1;
+                }
+            }
+        }
         self.prev = cur;
         self.imu_samples += 1;
         let mut rec = record_from::<N>(
@@ -469,6 +530,85 @@ impl<const N: usize> Core<N> {
         }
         self.last_record = Some(rec);
         Ok(rec)
+    }
+
+    /// The non-holonomic constraint at the current sample (see
+    /// [`crate::constraints`]): skipped below the minimum speed or above the
+    /// turn rate, gated (a skid, a ferry or a train: its assumption is wrong,
+    /// the update is rejected and counted).
+    fn nhc_update(
+        &mut self,
+        inc: &ImuIncrement,
+        cur: &ImuSample,
+        events: &mut Vec<NavEvent>,
+    ) -> Result<(), NavError> {
+        let c = self.cfg.nhc;
+        let nav = *self.ins.state();
+        let heading_sigma = self.kf.covariance()[(2, 2)].max(0.0).sqrt();
+        if nav.vel.norm() < c.min_speed
+            || cur.gyro.amax() > c.max_rate
+            || heading_sigma > c.max_heading_sigma
+        {
+            self.nhc.2 += 1;
+            return Ok(());
+        }
+        if self.pending_dt > 0.0 {
+            self.propagate(inc, cur.t)?;
+        }
+        if let Some(sm) = &mut self.sm {
+            sm.close(self.kf.covariance());
+        }
+        let (m, z) = crate::constraints::NonHolonomic::<N>::new(&nav, &c.axes(), c.sigma);
+        let r = self
+            .kf
+            .update_gated(&m, &z, Gate::Probability(NHC_GATE))
+            .map_err(|e| NavError::Filter {
+                t: cur.t,
+                source: e,
+            })?;
+        if r.accepted {
+            let mut nav = nav;
+            let mut nominal = Nominal::<N> {
+                nav: &mut nav,
+                gyro_bias: &mut self.gyro_bias,
+                accel_bias: &mut self.accel_bias,
+            };
+            let dx = self.kf.inject(&mut nominal).map_err(|e| NavError::Filter {
+                t: cur.t,
+                source: e,
+            })?;
+            self.ins.set_state(nav);
+            if let Some(sm) = &mut self.sm {
+                sm.record_injection(&dx);
+            }
+            self.nhc.0 += 1;
+        } else {
+            self.nhc.1 += 1;
+        }
+        // Its assumption does not hold (skidding, crabbing, a wrong
+        // mounting, a platform that is not a car): suspended for a while.
+        self.nhc_recent.push_back(!r.accepted);
+        if self.nhc_recent.len() > NHC_WINDOW {
+            self.nhc_recent.pop_front();
+        }
+        let rejected = self.nhc_recent.iter().filter(|x| **x).count();
+        if self.nhc_recent.len() == NHC_WINDOW
+            && rejected as f64 > NHC_MAX_REJECTED * NHC_WINDOW as f64
+        {
+            self.nhc_recent.clear();
+            self.nhc_suspended_until = cur.t + NHC_SUSPEND_S;
+            self.nhc_suspensions += 1;
+            if self.nhc_suspensions == 1 {
+                events.push(NavEvent::Warning {
+                    t: cur.t,
+                    message: format!(
+                        "nhc: {rejected} of the last {NHC_WINDOW} constraint updates rejected: the vehicle slides sideways or the mounting is wrong (filter.nhc_mounting_deg); suspended for {NHC_SUSPEND_S} s each time this happens"
+                    ),
+                });
+            }
+        }
+        self.open_smoother_node();
+        Ok(())
     }
 
     /// Add the variance a bad IMU sample leaves (see [`super::faults`]):
@@ -573,14 +713,20 @@ impl<const N: usize> Core<N> {
     }
 
     /// The horizontal chord (ENU m) to `fix` from the newest earlier fix far
-    /// enough back (the previous fix always counts, older ones within the
-    /// course window), when moving faster than the course speed.
+    /// enough back (the previous fix counts when at most
+    /// [`MAX_COURSE_CHORD_S`] back, older ones within the course window),
+    /// when moving faster than the course speed. A chord across a GNSS
+    /// outage is not a course: the platform may have turned.
     fn course_chord(&self, fix: &GnssFix) -> Option<Vector3<f64>> {
         let hc = &self.cfg.heading;
         let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt();
-        self.recent.iter().rev().find_map(|lf| {
+        let newest = self.recent.len().saturating_sub(1);
+        self.recent.iter().enumerate().rev().find_map(|(i, lf)| {
             let dp = enu_difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
             let dt = fix.t - lf.t;
+            if i == newest && dt > MAX_COURSE_CHORD_S.max(hc.course_window_s) {
+                return None;
+            }
             let dist = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
             (dt > 0.0 && dist / dt > hc.course_speed && dist > hc.course_distance_sigmas * noise)
                 .then_some(dp)
@@ -799,6 +945,32 @@ impl<const N: usize> Core<N> {
             // up or 2x down per fix, within [1e-4, 1e12].
             let f = (1.0 + R_SCALE_GAIN * (nis / dof as f64 - 1.0)).clamp(0.5, 4.0);
             self.r_scale = self.r_scale.map(|r| (r * f).clamp(1e-4, 1e12));
+        }
+        if self.heading_known && nis.is_finite() {
+            let a = 1.0 / NHC_GNSS_NIS_FIXES;
+            self.gnss_nis_ema = (1.0 - a) * self.gnss_nis_ema + a * (nis / dof as f64).min(1e6);
+            // The GNSS disagrees while the constraint is on: its assumption
+            // (or the mounting) is wrong; it is suspended.
+            if self.cfg.nhc.enabled
+                && (self.gnss_nis_ema > NHC_MAX_GNSS_NIS || nis / dof as f64 > NHC_MAX_GNSS_NIS_ONE)
+                && fix.t >= self.nhc_suspended_until
+                && self.nhc.0 > 0
+            {
+                // Each time longer: 30 s, 60 s, 120 s, ...
+                let n = self.nhc_gnss_suspensions.min(16) as i32;
+                self.nhc_suspended_until = fix.t + NHC_GNSS_SUSPEND_S * 2f64.powi(n);
+                self.nhc_gnss_suspensions += 1;
+                self.nhc_suspensions += 1;
+                if self.nhc_suspensions == 1 {
+                    events.push(NavEvent::Warning {
+                        t: fix.t,
+                        message: format!(
+                            "nhc: the GNSS innovations grew to {:.1} per degree of freedom with the constraint on: the vehicle slides or the mounting is wrong (filter.nhc_mounting_deg); suspended for {NHC_GNSS_SUSPEND_S} s, twice as long each time this happens again",
+                            self.gnss_nis_ema
+                        ),
+                    });
+                }
+            }
         }
         if accepted {
             self.rejections = 0;

@@ -246,6 +246,7 @@ impl Initialiser {
             closed: Vec::new(),
         });
         cfg.imu_faults.validate()?;
+        cfg.nhc.validate()?;
         if auto.is_some() {
             cfg.alignment.standstill.validate()?;
             for (name, v) in [

@@ -510,6 +510,7 @@ impl Navigator {
         };
         let smoothed = with_core!(run, c => c.smooth())?;
         let events = with_core!(run, c => c.final_events());
+        let nhc_updates = with_core!(run, c => c.nhc);
         let (imu_samples, gnss_updates, gnss_rejected, pv, heading_known, consistency) = with_core!(run, c => (
             c.imu_samples,
             c.gnss_updates,
@@ -532,6 +533,7 @@ impl Navigator {
             smoothed,
             events,
             consistency,
+            nhc_updates,
         })
     }
 }
@@ -559,4 +561,6 @@ pub struct Finished {
     pub events: Vec<NavEvent>,
     /// Filter consistency over the run (windowed NIS, 3-sigma residuals).
     pub consistency: Consistency,
+    /// Non-holonomic constraint updates: applied, rejected, skipped.
+    pub nhc_updates: (usize, usize, usize),
 }
