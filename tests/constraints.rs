@@ -74,3 +74,39 @@ fn nhc_helps_where_it_holds_and_does_no_harm_where_it_does_not() {
         assert!(named, "{name}: the wrong mounting is not named");
     }
 }
+
+/// Zero-velocity updates on drive_0708 (the bundled car, which stops at
+/// junctions; its set-up, GNSS every 3 s with 2 m noise, seed 1): applied
+/// at the stops and no worse than 2 % per axis; measured 2.466 / 2.002 /
+/// 1.322 m E / N / U RMS without, 2.397 / 2.018 / 1.195 m with (322 applied,
+/// 22 rejected).
+#[test]
+fn zupt_applies_at_stops_and_does_no_harm() {
+    use kestrel::nav::io::drive0708;
+    use kestrel::nav::protocol::{decimate_with_noise, errors_at, stats};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/drive_0708");
+    let (imu, reference) = drive0708::read_recording(&dir).expect("the bundled drive");
+    let gnss = decimate_with_noise(&reference, 12, 2.0, 1);
+    let cfg = drive0708::recommended_config();
+    let mut z = cfg.clone();
+    z.zupt.enabled = true;
+    let base = run(&imu.samples, &gnss, &cfg).expect("runs");
+    let with = run(&imu.samples, &gnss, &z).expect("runs");
+    let (b, w) = (
+        stats(&errors_at(&base.records, &reference)),
+        stats(&errors_at(&with.records, &reference)),
+    );
+    println!(
+        "ZUPT: E/N/U RMS without {:.3} / {:.3} / {:.3} m, with {:.3} / {:.3} / {:.3} m ({:?} applied / rejected)",
+        b.rms[0], b.rms[1], b.rms[2], w.rms[0], w.rms[1], w.rms[2], with.zupt_updates
+    );
+    assert!(with.zupt_updates.0 > 100, "{:?}", with.zupt_updates);
+    for i in 0..3 {
+        assert!(
+            w.rms[i] < 1.02 * b.rms[i],
+            "axis {i}: {:?} against {:?}",
+            w.rms,
+            b.rms
+        );
+    }
+}

@@ -94,8 +94,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub gate: Option<String>,
     /// Motion constraints, comma-separated: "nhc" (a land vehicle's zero
-    /// lateral and vertical velocity) or "none" [default: the set-up's,
-    /// else none].
+    /// lateral and vertical velocity), "zupt" (zero velocity at a detected
+    /// standstill), or "none" [default: the set-up's, else none].
     #[arg(long)]
     pub constraints: Option<String>,
     /// Exit with status 3 when the run raised any warning (the outputs and
@@ -627,10 +627,12 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     }
     if let Some(list) = &a.constraints {
         cfg.nhc.enabled = false;
+        cfg.zupt.enabled = false;
         for c in list.split(',').map(str::trim).filter(|c| !c.is_empty()) {
             match c {
                 "none" => {}
                 "nhc" => cfg.nhc.enabled = true,
+                "zupt" => cfg.zupt.enabled = true,
                 _ => {
                     return Err(CliError(format!(
                         "invalid --constraints '{c}': expected a comma-separated list of {:?}, or none",
@@ -800,6 +802,10 @@ pub fn run(a: &RunArgs) -> Result<usize, CliError> {
                 "rejected": sol.nhc_updates.1,
                 "skipped_slow_or_turning": sol.nhc_updates.2,
                 "mounting": o.nhc_mounting,
+            },
+            "zupt": {
+                "updates": sol.zupt_updates.0,
+                "rejected": sol.zupt_updates.1,
             },
         },
         "elapsed_s": o.elapsed_s,

@@ -1,5 +1,6 @@
 //! Motion constraints as measurement models: the non-holonomic constraint
-//! (NHC) of a land vehicle.
+//! (NHC) of a land vehicle and the zero-velocity update (ZUPT) at a
+//! standstill.
 //!
 //! # Symbols and frames
 //! - `n`: local ENU navigation frame; `b`: body right-forward-up (the
@@ -181,6 +182,93 @@ impl<const N: usize> MeasurementModel<f64, N, 2> for NonHolonomic<N> {
         self.h
     }
     fn noise(&self, _dx: &SVector<f64, N>) -> Matrix2<f64> {
+        self.r
+    }
+}
+
+/// Settings of the zero-velocity update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZuptConfig {
+    /// Apply it at all (default false).
+    pub enabled: bool,
+    /// Standard deviation of the velocity at a standstill (m/s per axis;
+    /// default 0.02: an idling engine, a hand holding a device).
+    pub sigma: f64,
+    /// Rate at which it is applied while standing (Hz; default 10).
+    pub rate_hz: f64,
+    /// Off when the INS speed exceeds this (m/s; default 1): the standstill
+    /// detector also fires, rarely, on smooth cruising or creeping, where a
+    /// zero velocity would be a gross error.
+    pub max_speed: f64,
+    /// The standstill detector (the start-up's by default).
+    pub standstill: crate::alignment::StandstillConfig,
+    /// Applied only once the detector has said "still" this long in a row
+    /// (s; default 1): its window statistic lags the start of motion
+    /// (drive_0708, 3 s + 2 m: applied at once, the ZUPT made the north RMS
+    /// 3.08 m against 2.11 m without; after 1 s still, 2.105 m, and the up
+    /// RMS 1.205 m against 1.303 m).
+    pub min_still_s: f64,
+}
+
+impl Default for ZuptConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            sigma: 0.02,
+            rate_hz: 10.0,
+            max_speed: 1.0,
+            standstill: crate::alignment::StandstillConfig::default(),
+            min_still_s: 1.0,
+        }
+    }
+}
+
+impl ZuptConfig {
+    /// Check the values.
+    pub fn validate(&self) -> Result<(), crate::error::NavError> {
+        use crate::error::positive;
+        positive("zupt.sigma", self.sigma)?;
+        positive("zupt.rate_hz", self.rate_hz)?;
+        positive("zupt.max_speed", self.max_speed)?;
+        positive("zupt.min_still_s", self.min_still_s)?;
+        self.standstill.validate()
+    }
+}
+
+/// The ZUPT measurement `z = 0 - v` (ENU) at a nominal state; to first
+/// order `-dv` (Groves 2013, sec. 15.3.1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ZeroVelocity<const N: usize> {
+    h: SMatrix<f64, 3, N>,
+    r: nalgebra::Matrix3<f64>,
+}
+
+impl<const N: usize> ZeroVelocity<N> {
+    /// The model with standard deviation `sigma` (m/s per axis) and the
+    /// measurement at `nav`.
+    pub fn new(nav: &NavState, sigma: f64) -> (Self, Vector3<f64>) {
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        for i in 0..3 {
+            h[(i, 3 + i)] = -1.0;
+        }
+        (
+            Self {
+                h,
+                r: nalgebra::Matrix3::identity() * sigma * sigma,
+            },
+            -nav.vel,
+        )
+    }
+}
+
+impl<const N: usize> MeasurementModel<f64, N, 3> for ZeroVelocity<N> {
+    fn predict(&self, dx: &SVector<f64, N>) -> Vector3<f64> {
+        self.h * dx
+    }
+    fn jacobian(&self, _dx: &SVector<f64, N>) -> SMatrix<f64, 3, N> {
+        self.h
+    }
+    fn noise(&self, _dx: &SVector<f64, N>) -> nalgebra::Matrix3<f64> {
         self.r
     }
 }

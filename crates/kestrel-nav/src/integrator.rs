@@ -281,6 +281,8 @@ pub struct IntegratorConfig {
     pub consistency: crate::navigator::ConsistencyConfig,
     /// The non-holonomic constraint of a land vehicle (off by default).
     pub nhc: crate::constraints::NhcConfig,
+    /// Zero-velocity updates at a standstill (off by default).
+    pub zupt: crate::constraints::ZuptConfig,
     /// Ignore GNSS after initialisation (INS only).
     pub ins_only: bool,
     /// Record the position/velocity covariance after every GNSS update (for
@@ -311,6 +313,7 @@ impl Default for IntegratorConfig {
             imu_faults: ImuFaultConfig::default(),
             consistency: crate::navigator::ConsistencyConfig::default(),
             nhc: crate::constraints::NhcConfig::default(),
+            zupt: crate::constraints::ZuptConfig::default(),
             ins_only: false,
             record_covariance: false,
             smooth: false,
@@ -388,6 +391,8 @@ pub struct Solution {
     /// Non-holonomic constraint updates: applied, rejected by its gate,
     /// skipped (slow or turning).
     pub nhc_updates: (usize, usize, usize),
+    /// Zero-velocity updates: applied, rejected by their gate.
+    pub zupt_updates: (usize, usize),
 }
 
 fn check_inputs(imu: &[ImuSample], gnss: &[GnssFix]) -> Result<(), NavError> {
@@ -480,5 +485,6 @@ pub fn run(
         events,
         consistency: f.consistency,
         nhc_updates: f.nhc_updates,
+        zupt_updates: f.zupt_updates,
     })
 }

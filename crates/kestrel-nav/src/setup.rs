@@ -494,7 +494,8 @@ pub struct FilterSetup {
     /// Propagate the covariance every `k` IMU samples (default 1).
     pub propagate_every: usize,
     /// Motion constraints to apply: `"nhc"` (a land vehicle's zero lateral
-    /// and vertical velocity); default none.
+    /// and vertical velocity), `"zupt"` (zero velocity at a detected
+    /// standstill); default none.
     pub constraints: Vec<String>,
     /// Standard deviation of the NHC's lateral and vertical velocity (m/s;
     /// default 0.1).
@@ -520,7 +521,7 @@ impl Default for FilterSetup {
 }
 
 /// The constraint names a set-up or `--constraints` may give.
-pub const CONSTRAINTS: [&str; 1] = ["nhc"];
+pub const CONSTRAINTS: [&str; 2] = ["nhc", "zupt"];
 
 /// The IMU as the integrator takes it, with what the reader found.
 #[derive(Debug, Clone, PartialEq)]
@@ -1139,6 +1140,11 @@ impl SensorSetup {
                 .gate()
                 .map_err(|m| err(origin, "filter.gate", m))?,
             use_gnss_velocity: self.gnss.use_velocity,
+            zupt: crate::constraints::ZuptConfig {
+                enabled: self.filter.constraints.iter().any(|c| c == "zupt"),
+                standstill: standstill_config(&s.standstill),
+                ..crate::constraints::ZuptConfig::default()
+            },
             nhc: crate::constraints::NhcConfig {
                 enabled: self.filter.constraints.iter().any(|c| c == "nhc"),
                 sigma: self.filter.nhc_sigma_mps,
@@ -1596,8 +1602,9 @@ prefilter = "none"
 gate = 0.999999
 # Propagate the covariance every k IMU samples.
 propagate_every = 1
-# Motion constraints: [] or ["nhc"] (a car's zero lateral and vertical
-# velocity, at 10 Hz above 1 m/s, off in hard turns, gated), with its sigma.
+# Motion constraints: any of "nhc" (a car's zero lateral and vertical
+# velocity, at 10 Hz above 1 m/s, off in hard turns, gated) and "zupt"
+# (zero velocity at a standstill, by [startup.standstill]'s detector).
 constraints = []
 nhc_sigma_mps = 0.1
 # Direction of travel in the body frame [pitch, yaw] (deg); without it a

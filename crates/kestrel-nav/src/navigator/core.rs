@@ -161,6 +161,14 @@ pub(crate) struct Core<const N: usize> {
     pub(crate) nhc: (usize, usize, usize),
     /// Time to the next constraint update (s).
     nhc_due: f64,
+    /// With ZUPT: the standstill detector on the raw samples.
+    standstill: Option<crate::alignment::StandstillDetector>,
+    /// Time to the next ZUPT (s).
+    zupt_due: f64,
+    /// ZUPTs applied, rejected.
+    pub(crate) zupt: (usize, usize),
+    /// How long the standstill detector has said "still" (s).
+    still_for: f64,
     /// Whether each of the latest constraint updates was rejected.
     nhc_recent: VecDeque<bool>,
     /// The constraint is suspended until this time (s).
@@ -269,6 +277,17 @@ impl<const N: usize> Core<N> {
             r_scale: None,
             nhc: (0, 0, 0),
             nhc_due: 0.0,
+            standstill: if cfg.zupt.enabled {
+                Some(crate::alignment::StandstillDetector::new(
+                    cfg.zupt.standstill,
+                    fs,
+                )?)
+            } else {
+                None
+            },
+            zupt_due: 0.0,
+            zupt: (0, 0),
+            still_for: 0.0,
             nhc_recent: VecDeque::new(),
             nhc_suspended_until: f64::NEG_INFINITY,
             nhc_suspensions: 0,
@@ -505,6 +524,21 @@ impl<const N: usize> Core<N> {
                 self.open_smoother_node();
             }
         }
+        if let Some(d) = &mut self.standstill {
+            // Standing for min_still_s in a row: the window statistic lags
+            // the start of motion by up to a window.
+            if d.push(raw) == Some(true) {
+                self.still_for += inc.dt;
+            } else {
+                self.still_for = 0.0;
+            }
+            let still = self.still_for >= self.cfg.zupt.min_still_s;
+            self.zupt_due -= inc.dt;
+            if still && self.zupt_due <= 0.0 {
+                self.zupt_due = 1.0 / self.cfg.zupt.rate_hz;
+                self.zupt_update(&inc, &cur)?;
+            }
+        }
         if self.cfg.nhc.enabled && self.heading_known {
             self.nhc_due -= inc.dt;
             if self.nhc_due <= 0.0 {
@@ -530,6 +564,51 @@ impl<const N: usize> Core<N> {
         }
         self.last_record = Some(rec);
         Ok(rec)
+    }
+
+    /// A zero-velocity update at the current sample (standing still by the
+    /// detector), unless the INS moves faster than the ZUPT's limit; gated.
+    fn zupt_update(&mut self, inc: &ImuIncrement, cur: &ImuSample) -> Result<(), NavError> {
+        let c = self.cfg.zupt;
+        let nav = *self.ins.state();
+        if nav.vel.norm() > c.max_speed {
+            return Ok(());
+        }
+        if self.pending_dt > 0.0 {
+            self.propagate(inc, cur.t)?;
+        }
+        if let Some(sm) = &mut self.sm {
+            sm.close(self.kf.covariance());
+        }
+        let (m, z) = crate::constraints::ZeroVelocity::<N>::new(&nav, c.sigma);
+        let r = self
+            .kf
+            .update_gated(&m, &z, Gate::Probability(NHC_GATE))
+            .map_err(|e| NavError::Filter {
+                t: cur.t,
+                source: e,
+            })?;
+        if r.accepted {
+            let mut nav = nav;
+            let mut nominal = Nominal::<N> {
+                nav: &mut nav,
+                gyro_bias: &mut self.gyro_bias,
+                accel_bias: &mut self.accel_bias,
+            };
+            let dx = self.kf.inject(&mut nominal).map_err(|e| NavError::Filter {
+                t: cur.t,
+                source: e,
+            })?;
+            self.ins.set_state(nav);
+            if let Some(sm) = &mut self.sm {
+                sm.record_injection(&dx);
+            }
+            self.zupt.0 += 1;
+        } else {
+            self.zupt.1 += 1;
+        }
+        self.open_smoother_node();
+        Ok(())
     }
 
     /// The non-holonomic constraint at the current sample (see

@@ -247,6 +247,7 @@ impl Initialiser {
         });
         cfg.imu_faults.validate()?;
         cfg.nhc.validate()?;
+        cfg.zupt.validate()?;
         if auto.is_some() {
             cfg.alignment.standstill.validate()?;
             for (name, v) in [

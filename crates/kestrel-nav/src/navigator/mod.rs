@@ -511,6 +511,7 @@ impl Navigator {
         let smoothed = with_core!(run, c => c.smooth())?;
         let events = with_core!(run, c => c.final_events());
         let nhc_updates = with_core!(run, c => c.nhc);
+        let zupt_updates = with_core!(run, c => c.zupt);
         let (imu_samples, gnss_updates, gnss_rejected, pv, heading_known, consistency) = with_core!(run, c => (
             c.imu_samples,
             c.gnss_updates,
@@ -534,6 +535,7 @@ impl Navigator {
             events,
             consistency,
             nhc_updates,
+            zupt_updates,
         })
     }
 }
@@ -563,4 +565,6 @@ pub struct Finished {
     pub consistency: Consistency,
     /// Non-holonomic constraint updates: applied, rejected, skipped.
     pub nhc_updates: (usize, usize, usize),
+    /// Zero-velocity updates: applied, rejected.
+    pub zupt_updates: (usize, usize),
 }
