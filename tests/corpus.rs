@@ -529,7 +529,10 @@ fn cases() -> Vec<Case> {
             true
         }),
         &[],
-        Expect::Refused("utc"),
+        // 200 s of fixes every 3 s give too few course rates for a
+        // significant time-base estimate (drive_0708 below is refused): the
+        // run is named inconsistent instead.
+        Expect::Warned("over-confident", false),
     );
     add(
         "gnss one fix 10 km off",

@@ -270,6 +270,10 @@ const TIME_BASE_LAG_S: f64 = 2.0;
 const TIME_BASE_CORRELATION: f64 = 0.2;
 const TIME_BASE_FACTOR: f64 = 2.0;
 
+/// Significance (`r sqrt(n)`) and course rates a coarse estimate needs.
+const TIME_BASE_Z: f64 = 3.0;
+const TIME_BASE_MIN_EPOCHS: usize = 40;
+
 /// Gyro-to-course turn ratios beyond this factor (either way) are a unit
 /// error (deg/s read as rad/s gives 57.3), refused.
 const GYRO_UNIT_RATIO: f64 = 20.0;
@@ -327,7 +331,16 @@ fn time_offset(
         }),
         Err(e) => json!(format!("not estimated: {e}")),
     };
+    // A coarse peak counts only when significant: z = r sqrt(n) against
+    // the ~600 lags searched (noise alone reaches z = 3 rarely), over 40
+    // course rates or more (a short overlap gave a false 26 s at r = 0.34
+    // over 45: z = 2.3).
+    let significant = |c: &kestrel_nav::time_offset::TimeOffset| {
+        c.epochs_used >= TIME_BASE_MIN_EPOCHS
+            && c.correlation * (c.epochs_used as f64).sqrt() >= TIME_BASE_Z
+    };
     if let Ok(c) = &coarse
+        && significant(c)
         && c.lag_s.abs() > TIME_BASE_LAG_S
         && c.correlation > TIME_BASE_FACTOR * near
     {
@@ -340,7 +353,11 @@ fn time_offset(
         )));
     }
     // Gyro units: from the fine estimate, else the coarse one (sparse GNSS).
-    if let Some(to) = fine.as_ref().ok().or(coarse.as_ref().ok()) {
+    if let Some(to) = fine
+        .as_ref()
+        .ok()
+        .or(coarse.as_ref().ok().filter(|c| significant(c)))
+    {
         let r = to.rate_ratio;
         if r > GYRO_UNIT_RATIO || (r > 0.0 && r < 1.0 / GYRO_UNIT_RATIO) {
             return Err(CliError(format!(
@@ -595,7 +612,18 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
             let t0 = imu.first().map_or(0.0, |s| s.t);
             let tr0 = kestrel_sim::sensors::truth_at(tr, t0)
                 .ok_or_else(|| CliError("the truth does not cover the first IMU sample".into()))?;
-            kestrel_sim::monte_carlo::config_for(&s, &tr0, &spec, a.seed)
+            // The scenario's file axes, unless a set-up already rotated them.
+            if !s.imu_axes.is_body() && a.setup.is_none() {
+                for x in imu.iter_mut() {
+                    *x = s.imu_axes.to_body(x);
+                }
+            }
+            let mut c = kestrel_sim::monte_carlo::config_for(&s, &tr0, &spec, a.seed);
+            // A set-up given too still says what the sensor is (its ranges).
+            if a.setup.is_some() {
+                c.imu_faults = setup.integrator_config()?.imu_faults;
+            }
+            c
         }
         (Some(_), None) => {
             return Err(CliError(
@@ -620,9 +648,11 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         cfg.noise = load_noise(p)?;
     }
     cfg.smooth = a.smooth;
-    // Sigmas the file did not really give: estimated from the innovations.
-    let floored = gnss_read.reader_floored.max(gnss_read.floored);
-    if 2 * floored > gnss_read.fixes.len() {
+    // Sigmas the file did not really give (below the reader's 1 mm floor,
+    // zero included, for a tenth of the fixes or more): estimated from the
+    // innovations. The set-up's own floor is a deliberate choice, not this.
+    let floored = gnss_read.reader_floored;
+    if 10 * floored >= gnss_read.fixes.len() && floored > 0 {
         cfg.adaptive_gnss_sigma = true;
     }
     if let Some(list) = &a.constraints {
@@ -657,7 +687,7 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     let elapsed_s = t.elapsed().as_secs_f64();
     if cfg.adaptive_gnss_sigma {
         warnings.push(format!(
-            "GNSS sigmas: {floored} of {} fixes had sigmas below the floor (missing or meaningless): the sigmas were estimated from the innovations instead (covariance matching; final factor {:.3e} on the floored sigmas)",
+            "GNSS sigmas: {floored} of {} fixes had sigmas below the reader's floor (missing or meaningless): all sigmas were estimated from the innovations instead (covariance matching; final factor {:.3e} on the file's variances)",
             gnss_read.fixes.len(),
             solution.consistency.gnss_sigma_factor
         ));

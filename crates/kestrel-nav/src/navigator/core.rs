@@ -146,6 +146,8 @@ pub(crate) struct Core<const N: usize> {
     course_diffs: Vec<f64>,
     /// Consecutive fixes the gate rejected.
     rejections: usize,
+    /// The next update is a re-acquisition: no gate.
+    force_next: bool,
     /// Time of the first rejected fix, and the largest rejected NIS.
     first_rejection: Option<f64>,
     max_rejected_nis: f64,
@@ -269,6 +271,7 @@ impl<const N: usize> Core<N> {
             sm: cfg.smooth.then(|| Smoother::new(st.heading_known)),
             yaw: None,
             rejections: 0,
+            force_next: false,
             first_rejection: None,
             max_rejected_nis: 0.0,
             consistency: Monitor::new(cfg.consistency),
@@ -969,7 +972,12 @@ impl<const N: usize> Core<N> {
         events: &mut Vec<NavEvent>,
     ) -> Result<bool, NavError> {
         let mut nav = *self.ins.state();
-        let gate = self.gate(fix);
+        // A re-acquisition takes the fix whatever its NIS.
+        let gate = if self.force_next {
+            Gate::Off
+        } else {
+            self.gate(fix)
+        };
         // Sigmas estimated from the innovations: the fix's scaled by the
         // running factor.
         let scaled;
@@ -1085,7 +1093,12 @@ impl<const N: usize> Core<N> {
         )?;
         let n = self.rejections;
         self.rejections = 0;
-        let accepted = self.update(fix, a, cur, events)?;
+        self.force_next = true;
+        let accepted = self.update(fix, a, cur, events);
+        self.force_next = false;
+        let accepted = accepted?;
+        // The fix was used after all: an update, not a rejection.
+        self.gnss_rejected -= 1;
         let moved = {
             let now = self.ins.state();
             enu_difference(

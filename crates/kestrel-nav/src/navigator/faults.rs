@@ -5,7 +5,9 @@
 //! # What is done with a bad sample
 //! - *Spike* (`|x|` above the physical limit, or not finite) and *saturated*
 //!   (`|x|` at 99.9 % of the set-up's range or more): the value is replaced
-//!   by the channel's last good value, and the uncertainty the replacement
+//!   by the channel's good value before the last one (the sample just
+//!   before a fault is often half in it: loggers' instantaneous samples
+//!   become interval means), and the uncertainty the replacement
 //!   leaves is added to the filter covariance (below).
 //! - *Stuck* (exactly the same value for [`ImuFaultConfig::stuck_s`] or
 //!   longer): the value is kept (it is the last good one), the same
@@ -52,6 +54,10 @@ struct Tally {
 #[derive(Debug, Clone, Copy, Default)]
 struct Channel {
     last_good: f64,
+    /// The good value before `last_good`: the replacement, since the
+    /// sample just before a fault is often half in it (interval means of
+    /// instantaneous samples, a filtered output).
+    prev_good: f64,
     has_good: bool,
     /// Raw value of the previous sample and how many samples in a row
     /// repeated it exactly.
@@ -151,6 +157,7 @@ impl FaultDetector {
                 None
             };
             let Some(kind) = kind else {
+                ch.prev_good = if ch.has_good { ch.last_good } else { v };
                 ch.last_good = v;
                 ch.has_good = true;
                 ch.bad_run = 0;
@@ -160,7 +167,7 @@ impl FaultDetector {
             let replaced = if kind == Kind::Stuck {
                 v
             } else if ch.has_good {
-                ch.last_good
+                ch.prev_good
             } else {
                 0.0
             };
@@ -300,8 +307,9 @@ mod tests {
             let c = d.check(&sample(t, 0.01 * t.sin(), 0.1 * t.cos()), dt, &mut w);
             assert_eq!(c.inflation, [0.0; 6]);
         }
-        // A 1e6 rad/s gyro spike is replaced by the last good value.
-        let good = 0.01 * (0.99f64).sin();
+        // A 1e6 rad/s gyro spike is replaced by the good value before the
+        // last one.
+        let good = 0.01 * (0.98f64).sin();
         let c = d.check(&sample(1.0, 1e6, 0.1), dt, &mut w);
         assert_eq!(c.sample.gyro[0], good);
         assert!(c.inflation[0] > 0.0);
