@@ -577,41 +577,58 @@ impl<const N: usize> Core<N> {
         if nav.vel.norm() > c.max_speed {
             return Ok(());
         }
+        let (m, z) = crate::constraints::ZeroVelocity::<N>::new(&nav, c.sigma);
+        let accepted = self.constraint_update(&m, &z, inc, cur)?;
+        if accepted {
+            self.zupt.0 += 1;
+        } else {
+            self.zupt.1 += 1;
+        }
+        Ok(())
+    }
+
+    /// A constraint update at the current sample, gated at [`NHC_GATE`]:
+    /// propagate to it, close the smoother node, update, inject, open the
+    /// next node. Returns whether the gate accepted it.
+    fn constraint_update<Mm, const M: usize>(
+        &mut self,
+        m: &Mm,
+        z: &SVector<f64, M>,
+        inc: &ImuIncrement,
+        cur: &ImuSample,
+    ) -> Result<bool, NavError>
+    where
+        Mm: kestrel_estimate::MeasurementModel<f64, N, M>,
+    {
         if self.pending_dt > 0.0 {
             self.propagate(inc, cur.t)?;
         }
         if let Some(sm) = &mut self.sm {
             sm.close(self.kf.covariance());
         }
-        let (m, z) = crate::constraints::ZeroVelocity::<N>::new(&nav, c.sigma);
+        let err = |e| NavError::Filter {
+            t: cur.t,
+            source: e,
+        };
         let r = self
             .kf
-            .update_gated(&m, &z, Gate::Probability(NHC_GATE))
-            .map_err(|e| NavError::Filter {
-                t: cur.t,
-                source: e,
-            })?;
+            .update_gated(m, z, Gate::Probability(NHC_GATE))
+            .map_err(err)?;
         if r.accepted {
-            let mut nav = nav;
+            let mut nav = *self.ins.state();
             let mut nominal = Nominal::<N> {
                 nav: &mut nav,
                 gyro_bias: &mut self.gyro_bias,
                 accel_bias: &mut self.accel_bias,
             };
-            let dx = self.kf.inject(&mut nominal).map_err(|e| NavError::Filter {
-                t: cur.t,
-                source: e,
-            })?;
+            let dx = self.kf.inject(&mut nominal).map_err(err)?;
             self.ins.set_state(nav);
             if let Some(sm) = &mut self.sm {
                 sm.record_injection(&dx);
             }
-            self.zupt.0 += 1;
-        } else {
-            self.zupt.1 += 1;
         }
         self.open_smoother_node();
-        Ok(())
+        Ok(r.accepted)
     }
 
     /// The non-holonomic constraint at the current sample (see
@@ -634,42 +651,16 @@ impl<const N: usize> Core<N> {
             self.nhc.2 += 1;
             return Ok(());
         }
-        if self.pending_dt > 0.0 {
-            self.propagate(inc, cur.t)?;
-        }
-        if let Some(sm) = &mut self.sm {
-            sm.close(self.kf.covariance());
-        }
         let (m, z) = crate::constraints::NonHolonomic::<N>::new(&nav, &c.axes(), c.sigma);
-        let r = self
-            .kf
-            .update_gated(&m, &z, Gate::Probability(NHC_GATE))
-            .map_err(|e| NavError::Filter {
-                t: cur.t,
-                source: e,
-            })?;
-        if r.accepted {
-            let mut nav = nav;
-            let mut nominal = Nominal::<N> {
-                nav: &mut nav,
-                gyro_bias: &mut self.gyro_bias,
-                accel_bias: &mut self.accel_bias,
-            };
-            let dx = self.kf.inject(&mut nominal).map_err(|e| NavError::Filter {
-                t: cur.t,
-                source: e,
-            })?;
-            self.ins.set_state(nav);
-            if let Some(sm) = &mut self.sm {
-                sm.record_injection(&dx);
-            }
+        let accepted = self.constraint_update(&m, &z, inc, cur)?;
+        if accepted {
             self.nhc.0 += 1;
         } else {
             self.nhc.1 += 1;
         }
         // Its assumption does not hold (skidding, crabbing, a wrong
         // mounting, a platform that is not a car): suspended for a while.
-        self.nhc_recent.push_back(!r.accepted);
+        self.nhc_recent.push_back(!accepted);
         if self.nhc_recent.len() > NHC_WINDOW {
             self.nhc_recent.pop_front();
         }
@@ -689,7 +680,6 @@ impl<const N: usize> Core<N> {
                 });
             }
         }
-        self.open_smoother_node();
         Ok(())
     }
 
