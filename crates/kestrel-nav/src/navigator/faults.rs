@@ -10,7 +10,8 @@
 //!   become interval means), and the uncertainty the replacement
 //!   leaves is added to the filter covariance (below).
 //! - *Stuck* (exactly the same value for [`ImuFaultConfig::stuck_s`] or
-//!   longer): the value is kept (it is the last good one), the same
+//!   longer): a channel frozen where it was is kept, one stuck after a jump
+//!   (at a rail, at zero) gets the value from before the jump; the same
 //!   uncertainty is added for as long as it stays stuck.
 //!
 //! # Covariance inflation
@@ -73,6 +74,15 @@ struct Channel {
     stuck_now: bool,
 }
 
+/// Exact repeats for this long (s) at a large value are a rail or a stuck
+/// channel at once: no real sensor repeats a large reading exactly (the
+/// quantised repeats of the bundled recordings are at rest, below 1.1 g).
+const FAST_STUCK_S: f64 = 0.1;
+
+/// "Large" for [`FAST_STUCK_S`]: accelerometer 3 g (m/s^2), gyro 5 rad/s.
+const FAST_STUCK_ACCEL: f64 = 3.0 * 9.80665;
+const FAST_STUCK_GYRO: f64 = 5.0;
+
 /// Attitude standard deviation up to which a gyro fault episode grows the
 /// covariance as `u n dt` (rad, 20 deg); beyond it a random walk.
 const MAX_GYRO_SIGMA: f64 = 0.35;
@@ -121,6 +131,11 @@ impl FaultDetector {
         } else {
             usize::MAX
         };
+        let fast_samples = if dt > 0.0 {
+            ((FAST_STUCK_S / dt).ceil() as usize).max(2)
+        } else {
+            usize::MAX
+        };
         for c in 0..6 {
             let gyro = c < 3;
             let v = if gyro { raw.gyro[c] } else { raw.accel[c - 3] };
@@ -142,7 +157,7 @@ impl FaultDetector {
             if ch.has_good && v == ch.prev_raw {
                 ch.repeats += 1;
             } else {
-                ch.before_run = ch.prev_raw;
+                ch.before_run = if ch.has_good { ch.prev_raw } else { v };
                 ch.repeats = 0;
                 ch.announced = false;
             }
@@ -151,7 +166,15 @@ impl FaultDetector {
                 Some(Kind::Spike)
             } else if range.is_some_and(|r| v.abs() >= 0.999 * r) {
                 Some(Kind::Saturated)
-            } else if ch.repeats + 1 >= stuck_samples {
+            } else if ch.repeats + 1 >= stuck_samples
+                || (ch.repeats + 1 >= fast_samples
+                    && v.abs()
+                        >= if gyro {
+                            FAST_STUCK_GYRO
+                        } else {
+                            FAST_STUCK_ACCEL
+                        })
+            {
                 Some(Kind::Stuck)
             } else {
                 None
@@ -165,7 +188,13 @@ impl FaultDetector {
                 continue;
             };
             let replaced = if kind == Kind::Stuck {
-                v
+                // Frozen where it was: kept; stuck after a jump (at a rail,
+                // at zero): the value from before the jump.
+                if (v - ch.before_run).abs() > u0 {
+                    ch.before_run
+                } else {
+                    v
+                }
             } else if ch.has_good {
                 ch.prev_good
             } else {
@@ -260,7 +289,7 @@ impl FaultDetector {
                     ),
                     1 => "at the sensor range (imu.range_gyro / imu.range_accel)".to_string(),
                     _ => format!(
-                        "stuck (exactly repeated for {} s or longer)",
+                        "stuck (exactly repeated for {} s, or {FAST_STUCK_S} s at a large value)",
                         self.cfg.stuck_s
                     ),
                 };
