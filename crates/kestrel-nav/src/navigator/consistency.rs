@@ -172,12 +172,12 @@ impl Monitor {
         let bad_outside = s.outside_3sigma > self.cfg.max_outside_fraction;
         (bad_windows || bad_outside).then(|| {
             format!(
-                "consistency: {} of {} windows over-confident (limit {:.0} %), {:.1} % of GNSS residuals outside the filter's 3-sigma bound (limit {:.0} %, 0.5 % expected), mean NIS {:.1} per degree of freedom (1 expected): the reported sigmas understate the error",
+                "consistency: the reported sigmas understate the error: {:.1} % of GNSS residuals outside the filter's 3-sigma bound (limit {:.0} %, 0.5 % expected), {} of {} windows over-confident (limit {:.0} %), mean NIS {:.1} per degree of freedom (1 expected)",
+                s.outside_3sigma * 100.0,
+                self.cfg.max_outside_fraction * 100.0,
                 s.windows_over,
                 s.windows,
                 self.cfg.max_flagged_fraction * 100.0,
-                s.outside_3sigma * 100.0,
-                self.cfg.max_outside_fraction * 100.0,
                 s.nis_per_dof
             )
         })

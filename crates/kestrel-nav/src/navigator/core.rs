@@ -53,12 +53,9 @@ const NHC_SUSPEND_S: f64 = 10.0;
 /// Fixes over which the GNSS NIS watchdog of the NHC averages.
 const NHC_GNSS_NIS_FIXES: f64 = 5.0;
 
-/// GNSS NIS per degree of freedom above which the NHC is suspended.
-const NHC_MAX_GNSS_NIS: f64 = 4.0;
-
-/// GNSS NIS per degree of freedom of a single fix above which the NHC is
-/// suspended (10: a chi-square false alarm below 1e-5 per fix).
-const NHC_MAX_GNSS_NIS_ONE: f64 = 10.0;
+/// GNSS NIS per degree of freedom above which the NHC is suspended (8:
+/// drive_0708's own RTK fixes reach 4 with a correct mounting).
+const NHC_MAX_GNSS_NIS: f64 = 8.0;
 
 /// How long a suspension by the GNSS watchdog lasts (s).
 const NHC_GNSS_SUSPEND_S: f64 = 30.0;
@@ -840,8 +837,15 @@ impl<const N: usize> Core<N> {
             out.push(NavEvent::Warning {
                 t,
                 message: format!(
-                    "GNSS: {} fixes rejected by the innovation gate ({:?}), the first here, largest NIS {:.3e}",
-                    self.gnss_rejected, self.cfg.gate, self.max_rejected_nis
+                    "GNSS: {} fix{} rejected by the innovation gate ({}), the first at this time, largest NIS {:.3e}",
+                    self.gnss_rejected,
+                    if self.gnss_rejected == 1 { "" } else { "es" },
+                    match self.cfg.gate {
+                        Gate::Probability(p) => format!("chi-square probability {p}"),
+                        Gate::Nis(t) => format!("NIS above {t}"),
+                        _ => "off".to_string(),
+                    },
+                    self.max_rejected_nis
                 ),
             });
         }
@@ -1029,7 +1033,7 @@ impl<const N: usize> Core<N> {
             // The GNSS disagrees while the constraint is on: its assumption
             // (or the mounting) is wrong; it is suspended.
             if self.cfg.nhc.enabled
-                && (self.gnss_nis_ema > NHC_MAX_GNSS_NIS || nis / dof as f64 > NHC_MAX_GNSS_NIS_ONE)
+                && self.gnss_nis_ema > NHC_MAX_GNSS_NIS
                 && fix.t >= self.nhc_suspended_until
                 && self.nhc.0 > 0
             {
