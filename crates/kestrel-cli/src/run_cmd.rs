@@ -695,7 +695,10 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     for e in &solution.events {
         if let NavEvent::Warning { t, message } = e {
             let t0 = imu.first().map_or(0.0, |s| s.t);
-            warnings.push(format!("{message} (at {:.1} s)", t - t0));
+            warnings.push(format!(
+                "{message} (at {:.1} s into the IMU record)",
+                t - t0
+            ));
         }
     }
     if !solution
