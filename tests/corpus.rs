@@ -184,6 +184,37 @@ fn gnss_edit(f: impl Fn(&[String], usize, &mut Vec<String>) -> bool + Sync + 'st
     })
 }
 
+/// A case that sets one cell of the simulated IMU file (data row `row`).
+fn imu_cell(row: usize, column: &'static str, value: &'static str) -> Make {
+    imu_edit(move |h, i, r| {
+        if i == row {
+            r[col(h, column)] = value.into();
+        }
+        true
+    })
+}
+
+/// A case that sets one cell of the simulated GNSS file (data row `row`).
+fn gnss_cell(row: usize, column: &'static str, value: &'static str) -> Make {
+    gnss_edit(move |h, i, r| {
+        if i == row {
+            r[col(h, column)] = value.into();
+        }
+        true
+    })
+}
+
+/// A case with data row 60 of the simulated GNSS 10 km north (0.09 deg).
+fn outlier_10km() -> Make {
+    gnss_edit(|h, i, r| {
+        if i == 60 {
+            let c = col(h, "lat_deg");
+            r[c] = format!("{:.12}", num(&r[c]) + 0.09);
+        }
+        true
+    })
+}
+
 /// A case writing the IMU file from text.
 fn imu_text(text: &'static str) -> Make {
     Box::new(move |b, d| {
@@ -237,7 +268,6 @@ fn no_config(make: Make) -> Make {
 }
 
 fn cases() -> Vec<Case> {
-    let g0 = "gyro_x";
     let mut v: Vec<Case> = Vec::new();
     let mut add = |name, make, extra, expect| {
         v.push(Case {
@@ -263,45 +293,25 @@ fn cases() -> Vec<Case> {
     );
     add(
         "imu text in a number",
-        imu_edit(move |h, i, r| {
-            if i == 5000 {
-                r[col(h, g0)] = "abc".into();
-            }
-            true
-        }),
+        imu_cell(5000, "gyro_x", "abc"),
         &[],
         Expect::Refused("not a number"),
     );
     add(
         "imu NaN gyro",
-        imu_edit(move |h, i, r| {
-            if i == 5000 {
-                r[col(h, g0)] = "NaN".into();
-            }
-            true
-        }),
+        imu_cell(5000, "gyro_x", "NaN"),
         &[],
         Expect::Refused("imu"),
     );
     add(
         "imu inf accel",
-        imu_edit(|h, i, r| {
-            if i == 7000 {
-                r[col(h, "accel_z")] = "inf".into();
-            }
-            true
-        }),
+        imu_cell(7000, "accel_z", "inf"),
         &[],
         Expect::Refused("imu"),
     );
     add(
         "imu time backwards",
-        imu_edit(|h, i, r| {
-            if i == 6000 {
-                r[col(h, "t")] = "1.0".into();
-            }
-            true
-        }),
+        imu_cell(6000, "t", "1.0"),
         &[],
         Expect::Refused("time"),
     );
@@ -405,23 +415,13 @@ fn cases() -> Vec<Case> {
     );
     add(
         "imu gyro spike",
-        imu_edit(move |h, i, r| {
-            if i == 15000 {
-                r[col(h, "gyro_z")] = "1e6".into();
-            }
-            true
-        }),
+        imu_cell(15000, "gyro_z", "1e6"),
         &[],
         Expect::Warned("spike", true),
     );
     add(
         "imu accel spike",
-        imu_edit(|h, i, r| {
-            if i == 15000 {
-                r[col(h, "accel_x")] = "-3e4".into();
-            }
-            true
-        }),
+        imu_cell(15000, "accel_x", "-3e4"),
         &[],
         Expect::Warned("spike", true),
     );
@@ -536,13 +536,7 @@ fn cases() -> Vec<Case> {
     );
     add(
         "gnss one fix 10 km off",
-        gnss_edit(|h, i, r| {
-            if i == 60 {
-                let c = col(h, "lat_deg");
-                r[c] = format!("{:.12}", num(&r[c]) + 0.09);
-            }
-            true
-        }),
+        outlier_10km(),
         &[],
         Expect::Warned("rejected", true),
     );
@@ -560,34 +554,19 @@ fn cases() -> Vec<Case> {
     );
     add(
         "gnss latitude 91",
-        gnss_edit(|h, i, r| {
-            if i == 10 {
-                r[col(h, "lat_deg")] = "91.0".into();
-            }
-            true
-        }),
+        gnss_cell(10, "lat_deg", "91.0"),
         &[],
         Expect::Refused("latitude"),
     );
     add(
         "gnss longitude 181",
-        gnss_edit(|h, i, r| {
-            if i == 10 {
-                r[col(h, "lon_deg")] = "181.0".into();
-            }
-            true
-        }),
+        gnss_cell(10, "lon_deg", "181.0"),
         &[],
         Expect::Refused("longitude"),
     );
     add(
         "gnss height 1e9",
-        gnss_edit(|h, i, r| {
-            if i == 10 {
-                r[col(h, "h")] = "1e9".into();
-            }
-            true
-        }),
+        gnss_cell(10, "h", "1e9"),
         &[],
         Expect::Refused("height"),
     );
@@ -615,34 +594,19 @@ fn cases() -> Vec<Case> {
     );
     add(
         "gnss sigma negative",
-        gnss_edit(|h, i, r| {
-            if i == 20 {
-                r[col(h, "sd_n")] = "-2".into();
-            }
-            true
-        }),
+        gnss_cell(20, "sd_n", "-2"),
         &[],
         Expect::Refused("sd_n"),
     );
     add(
         "gnss NaN position",
-        gnss_edit(|h, i, r| {
-            if i == 20 {
-                r[col(h, "lat_deg")] = "nan".into();
-            }
-            true
-        }),
+        gnss_cell(20, "lat_deg", "nan"),
         &[],
         Expect::Refused("gnss"),
     );
     add(
         "gnss time backwards",
-        gnss_edit(|h, i, r| {
-            if i == 30 {
-                r[col(h, "t")] = "5".into();
-            }
-            true
-        }),
+        gnss_cell(30, "t", "5"),
         &[],
         Expect::Refused("time"),
     );
@@ -821,13 +785,7 @@ fn cases() -> Vec<Case> {
     );
     add(
         "strict with a warning",
-        gnss_edit(|h, i, r| {
-            if i == 60 {
-                let c = col(h, "lat_deg");
-                r[c] = format!("{:.12}", num(&r[c]) + 0.09);
-            }
-            true
-        }),
+        outlier_10km(),
         &["--strict"],
         Expect::Strict,
     );
