@@ -38,8 +38,8 @@ pub const UNKNOWN_HEADING_SIGMA: f64 = std::f64::consts::PI / 1.732_050_807_568_
 /// receiver, and driven to the data's level within tens of fixes.
 const UNKNOWN_GNSS_SIGMA: f64 = 10.0;
 
-/// Gate of the non-holonomic constraint (chi-square probability, 2 dof).
-const NHC_GATE: f64 = 0.9999;
+/// Gate of the motion constraints, NHC and ZUPT (chi-square probability).
+const CONSTRAINT_GATE: f64 = 0.9999;
 
 /// Constraint updates over which its rejections are counted.
 const NHC_WINDOW: usize = 50;
@@ -584,7 +584,7 @@ impl<const N: usize> Core<N> {
         Ok(())
     }
 
-    /// A constraint update at the current sample, gated at [`NHC_GATE`]:
+    /// A constraint update at the current sample, gated at [`CONSTRAINT_GATE`]:
     /// propagate to it, close the smoother node, update, inject, open the
     /// next node. Returns whether the gate accepted it.
     fn constraint_update<Mm, const M: usize>(
@@ -609,7 +609,7 @@ impl<const N: usize> Core<N> {
         };
         let r = self
             .kf
-            .update_gated(m, z, Gate::Probability(NHC_GATE))
+            .update_gated(m, z, Gate::Probability(CONSTRAINT_GATE))
             .map_err(err)?;
         if r.accepted {
             let mut nav = *self.ins.state();
