@@ -1,10 +1,14 @@
-//! `kestrel analyze`: spectra, vibration lines, Allan deviation, noise parameters.
+//! `kestrel analyze`: spectra, spectrograms, vibration lines and bands (in
+//! standstill and in motion), Allan deviation, noise parameters.
 
 use std::path::PathBuf;
 
 use clap::Args;
 use kestrel_nav::imu::ImuSample;
-use kestrel_nav::sensor_noise::{CHANNELS, NoiseReport, analyse};
+use kestrel_nav::sensor_noise::{
+    AnalysisConfig, CHANNELS, NoiseReport, PrefilterSuggestion, analyse_with,
+};
+use kestrel_signal::vibration::{BandConfig, BandKind, SpectrogramConfig};
 use kestrel_signal::{PrefilterSpec, SignalFilter};
 use plotters::prelude::*;
 use serde_json::json;
@@ -34,10 +38,23 @@ pub struct AnalyzeArgs {
     /// Upper edge of the motion band the prefilter must pass (Hz).
     #[arg(long, default_value_t = 5.0)]
     pub motion_band: f64,
+    /// Spectrogram window length (s).
+    #[arg(long, default_value_t = SpectrogramConfig::default().window_s)]
+    pub window: f64,
+    /// Advance between spectrogram windows (s).
+    #[arg(long, default_value_t = SpectrogramConfig::default().step_s)]
+    pub step: f64,
+    /// Welch segment inside a window (s): sets the frequency resolution.
+    #[arg(long, default_value_t = SpectrogramConfig::default().segment_s)]
+    pub segment: f64,
+    /// Height a vibration peak must stand above the spectrum's floor (dB).
+    #[arg(long, default_value_t = BandConfig::default().min_prominence_db)]
+    pub min_prominence: f64,
     /// Print noise.json to stdout instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Output directory (spectrum.svg, allan.svg, noise.json).
+    /// Output directory (spectrum.svg, spectrogram_<channel>.svg, allan.svg,
+    /// noise.json).
     #[arg(long)]
     pub out: PathBuf,
     /// No progress output.
@@ -74,8 +91,36 @@ fn noise_json(
     r: &NoiseReport,
     from: f64,
     to: f64,
-    suggestion: &Option<(PrefilterSpec, f64, f64)>,
+    suggestion: &Option<PrefilterSuggestion>,
+    motion_band: f64,
 ) -> serde_json::Value {
+    let sg = &r.channels[0].spectrogram;
+    let vibration: Vec<_> = r
+        .vibration
+        .iter()
+        .map(|v| {
+            let b = &v.band;
+            json!({
+                "channel": v.channel,
+                "segment": v.segment.as_str(),
+                "kind": match b.kind { BandKind::Line => "line", BandKind::Band => "band" },
+                "f_low_hz": b.f_low_hz,
+                "f_high_hz": b.f_high_hz,
+                "f_peak_hz": b.f_peak_hz,
+                "centre_range_hz": [b.centre_range_hz.0, b.centre_range_hz.1],
+                "power": b.power,
+                "prominence_db": b.prominence_db,
+                "present_fraction": b.present_fraction,
+                "span_s": [b.span_s.0, b.span_s.1],
+                "harmonic": b.harmonic,
+                "fundamental_hz": b.fundamental_hz,
+                "above_motion_band": b.f_peak_hz > motion_band,
+            })
+        })
+        .collect();
+    let count = |s: kestrel_nav::sensor_noise::Segment| {
+        r.window_segments.iter().filter(|w| **w == Some(s)).count()
+    };
     let n = r.ins_noise();
     let chans: Vec<_> = r
         .channels
@@ -94,6 +139,15 @@ fn noise_json(
         .collect();
     json!({
         "fs_hz": r.fs, "samples": r.samples, "window_s": [from, to],
+        "time_base": r.time_base.as_str(),
+        "spectrogram": {
+            "window_s": sg.window_s, "step_s": sg.step_s, "bin_hz": sg.df(),
+            "windows": sg.windows(),
+            "standstill_windows": count(kestrel_nav::sensor_noise::Segment::Standstill),
+            "motion_windows": count(kestrel_nav::sensor_noise::Segment::Motion),
+        },
+        "motion_band_hz": motion_band,
+        "vibration": vibration,
         "channels": chans,
         "datasheet": {
             "gyro_arw_deg_per_sqrt_h": r.gyro_arw_deg_sqrt_h(),
@@ -106,9 +160,16 @@ fn noise_json(
             "gyro_gm_sigma": n.gyro_gm.0, "gyro_gm_tau_s": n.gyro_gm.1,
             "accel_gm_sigma": n.accel_gm.0, "accel_gm_tau_s": n.accel_gm.1,
         },
-        "suggested_prefilter": suggestion.as_ref().map(|s| s.0.to_string()),
-        "suggested_attenuation_db": suggestion.as_ref().map(|s| s.1),
-        "suggested_group_delay_ms": suggestion.as_ref().map(|s| s.2),
+        "suggested_prefilter": suggestion.as_ref().map(|s| s.spec.to_string()),
+        "suggested_from": suggestion.as_ref().map(|s| json!({
+            "channel": s.limiting.channel, "segment": s.limiting.segment.as_str(),
+            "lowest_hz": s.lowest_hz,
+        })),
+        "suggested_attenuation_db": suggestion.as_ref().map(|s| s.attenuation_db),
+        "suggested_band_attenuation_db": suggestion.as_ref().map(|s| s.band_attenuation_db.iter()
+            .map(|(i, db)| json!({"vibration_index": i, "attenuation_db": db})).collect::<Vec<_>>()),
+        "suggested_group_delay_ms": suggestion.as_ref().map(|s| s.group_delay_ms),
+        "suggested_max_group_delay_ms": suggestion.as_ref().map(|s| s.max_group_delay_ms),
     })
 }
 
@@ -205,14 +266,26 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
         .transpose()?;
     let pb = crate::output::progress(1, "analysing", a.quiet || a.json);
     pb.tick();
-    let r = analyse(&imu)?;
+    let cfg = AnalysisConfig {
+        spectrogram: SpectrogramConfig {
+            window_s: a.window,
+            step_s: a.step,
+            segment_s: a.segment,
+        },
+        bands: BandConfig {
+            min_prominence_db: a.min_prominence,
+            ..BandConfig::default()
+        },
+        ..AnalysisConfig::default()
+    };
+    let r = analyse_with(&imu, &cfg)?;
     pb.finish_and_clear();
     let overlay_filter = overlay.as_ref().map(|s| s.build::<f64>(r.fs)).transpose()?;
     let suggestion = r.suggest_prefilter(a.motion_band);
     let t0 = imu.first().map_or(0.0, |s| s.t);
     let from = a.from.unwrap_or(0.0);
     let to = imu.last().map_or(0.0, |s| s.t - t0);
-    let nj = noise_json(&r, from, to, &suggestion);
+    let nj = noise_json(&r, from, to, &suggestion, a.motion_band);
     // Spectra, with the prefiltered spectrum |H|^2 PSD where a prefilter is given.
     let mut spec_panels = Vec::new();
     for (title, range) in [
@@ -256,6 +329,40 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
         &spec_panels,
     )?;
     st.add("spectrum.svg", svg)?;
+    // Spectrograms, with the given prefilter's -3 dB frequency (else the
+    // suggested one's) drawn across.
+    let cutoff = match (&overlay, &overlay_filter) {
+        (Some(spec), Some(f)) => {
+            minus_3db_hz(f.as_ref(), r.fs).map(|fc| (fc, format!("{spec}: -3 dB at {fc:.1} Hz")))
+        }
+        _ => suggestion.as_ref().and_then(|s| {
+            s.spec
+                .build::<f64>(r.fs)
+                .ok()
+                .and_then(|f| minus_3db_hz(f.as_ref(), r.fs))
+                .map(|fc| (fc, format!("suggested {}: -3 dB at {fc:.1} Hz", s.spec)))
+        }),
+    };
+    let above = r.bands_above(a.motion_band);
+    for (i, c) in r.channels.iter().enumerate() {
+        let name = format!("spectrogram_{}.svg", c.name);
+        let plot = crate::spectrogram_plot::SpectrogramPlot {
+            channel: c.name,
+            unit: if i < 3 { "rad/s" } else { "m/s^2" },
+            spec: &c.spectrogram,
+            segments: &r.window_segments,
+            // The vibration a prefilter is for: bands above the motion band
+            // (not harmonics of motion); the rest is in noise.json.
+            bands: above
+                .iter()
+                .map(|&k| &r.vibration[k])
+                .filter(|v| v.channel == c.name)
+                .collect(),
+            cutoff: cutoff.clone(),
+        };
+        let svg = crate::spectrogram_plot::spectrogram_svg(&st.target(&name), &plot)?;
+        st.add(&name, svg)?;
+    }
     let mut al_panels = Vec::new();
     for (title, range) in [
         ("gyro Allan deviation [rad/s]", 0..3),
@@ -341,23 +448,115 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
                 CHANNELS[i], c.white_density, rw, bi, line
             );
         }
-        if let Some((spec, att, delay)) = &suggestion {
-            if let Some((ch, l)) = r.strongest_line(a.motion_band) {
+        print_vibration(&r, a.motion_band);
+        if let Some(sg) = &suggestion {
+            let b = &sg.limiting.band;
+            println!(
+                "lowest vibration above {} Hz: {:.1} Hz ({} {:.1}-{:.1} Hz on {}, {}); suggested prefilter {} ({:.0} dB down at {:.1} Hz; group delay {:.1} ms at 1 Hz, at most {:.1} ms up to {} Hz)",
+                a.motion_band,
+                sg.lowest_hz,
+                if b.kind == BandKind::Line {
+                    "line"
+                } else {
+                    "band"
+                },
+                b.f_low_hz,
+                b.f_high_hz,
+                sg.limiting.channel,
+                sg.limiting.segment.as_str(),
+                sg.spec,
+                sg.attenuation_db,
+                sg.lowest_hz,
+                sg.group_delay_ms,
+                sg.max_group_delay_ms,
+                a.motion_band
+            );
+            for (i, att) in &sg.band_attenuation_db {
+                let v = &r.vibration[*i];
                 println!(
-                    "strongest vibration line: {:.2} Hz on {ch}; suggested prefilter {spec} (passes {} Hz, {:.0} dB down at the line, group delay {:.1} ms at 1 Hz)",
-                    l.freq_hz, a.motion_band, att, delay
+                    "  {:>5.1} dB at {:.1} Hz ({} {}, {})",
+                    att,
+                    v.band.f_peak_hz,
+                    v.channel,
+                    if v.band.kind == BandKind::Line {
+                        "line"
+                    } else {
+                        "band"
+                    },
+                    v.segment.as_str()
                 );
             }
         } else {
             println!(
-                "no vibration line above {} Hz: a prefilter would only add group delay",
+                "no vibration line or band above {} Hz: a prefilter would only add group delay",
                 a.motion_band
             );
         }
         println!(
-            "wrote {}/{{spectrum.svg, allan.svg, noise.json}}",
+            "wrote {}/{{spectrum.svg, spectrogram_<channel>.svg, allan.svg, noise.json}}",
             a.out.display()
         );
     }
     Ok(())
+}
+
+/// The lowest frequency where `|H|` falls below `1/sqrt(2)` (Hz), on a grid
+/// of 2000 points up to Nyquist; `None` for a filter that never does.
+fn minus_3db_hz(f: &dyn SignalFilter<f64>, fs: f64) -> Option<f64> {
+    (1..=2000)
+        .map(|k| 0.5 * k as f64 / 2000.0)
+        .find(|&u| f.frequency_response(u).norm() < std::f64::consts::FRAC_1_SQRT_2)
+        .map(|u| u * fs)
+}
+
+/// The vibration table: every line and band, strongest first (at most 16
+/// rows; noise.json has them all).
+fn print_vibration(r: &NoiseReport, motion_band: f64) {
+    if r.vibration.is_empty() {
+        println!("vibration: no line or band found in the spectrogram");
+        return;
+    }
+    let sg = &r.channels[0].spectrogram;
+    println!(
+        "vibration ({} windows of {:.0} s every {:.1} s{}):",
+        sg.windows(),
+        sg.window_s,
+        sg.step_s,
+        match r.time_base {
+            kestrel_nav::sensor_noise::TimeBase::Median => "",
+            kestrel_nav::sensor_noise::TimeBase::MeanRate =>
+                ", irregular time tags: samples taken as uniform at the mean rate",
+            kestrel_nav::sensor_noise::TimeBase::Interpolated =>
+                ", gaps: interpolated onto a uniform grid at the mean rate",
+        }
+    );
+    println!(
+        "  {:<8} {:<10} {:<5} {:>13} {:>9} {:>8} {:>10}  note",
+        "channel", "segment", "kind", "range [Hz]", "peak [Hz]", "present", "prominence"
+    );
+    for v in r.vibration.iter().take(16) {
+        let b = &v.band;
+        let note = match (b.harmonic, b.fundamental_hz) {
+            (Some(k), Some(f0)) => format!("harmonic {k} of {f0:.1} Hz"),
+            _ if b.f_peak_hz <= motion_band => "inside the motion band".to_string(),
+            _ => String::new(),
+        };
+        println!(
+            "  {:<8} {:<10} {:<5} {:>13} {:>9.1} {:>7.0}% {:>7.1} dB  {note}",
+            v.channel,
+            v.segment.as_str(),
+            if b.kind == BandKind::Line {
+                "line"
+            } else {
+                "band"
+            },
+            format!("{:.1}-{:.1}", b.f_low_hz, b.f_high_hz),
+            b.f_peak_hz,
+            100.0 * b.present_fraction,
+            b.prominence_db,
+        );
+    }
+    if r.vibration.len() > 16 {
+        println!("  ... {} more in noise.json", r.vibration.len() - 16);
+    }
 }

@@ -19,6 +19,7 @@ mod response_cmd;
 mod run_cmd;
 mod setup_cmd;
 mod simulate_cmd;
+mod spectrogram_plot;
 
 use std::process::ExitCode;
 

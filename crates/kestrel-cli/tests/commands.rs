@@ -403,6 +403,123 @@ fn reduced_report_writes_results_and_figures() {
     std::fs::remove_dir_all(&d).ok();
 }
 
+/// The vibration list of a noise.json.
+fn vibration(n: &serde_json::Value) -> Vec<serde_json::Value> {
+    n["vibration"].as_array().cloned().unwrap_or_default()
+}
+
+#[test]
+fn analyze_whole_drive_finds_the_engine_band_in_motion() {
+    let d = dir("analyze_drive");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/drive_0708");
+    let imu = data.join("imu_1934.csv");
+    let out = kestrel(&[
+        "analyze",
+        "--format",
+        "drive0708",
+        "--imu",
+        imu.to_str().expect("utf-8"),
+        "--out",
+        d.to_str().expect("utf-8"),
+    ]);
+    ok(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let n = json_file(&d.join("noise.json"));
+    let v = vibration(&n);
+    let f = |b: &serde_json::Value, k: &str| b[k].as_f64().unwrap_or(f64::NAN);
+    // In motion the engine line is smeared by the engine speed: a band
+    // covering 28-31 Hz on a gyro, present most of the time.
+    let engine = v
+        .iter()
+        .find(|b| {
+            b["segment"] == "motion"
+                && b["channel"].as_str().is_some_and(|c| c.starts_with("gyro"))
+                && f(b, "f_low_hz") <= 28.0
+                && f(b, "f_high_hz") >= 31.0
+                && f(b, "f_low_hz") > 15.0
+        })
+        .unwrap_or_else(|| panic!("no engine band in motion: {v:#?}"));
+    assert_eq!(engine["kind"], "band");
+    assert!(f(engine, "present_fraction") >= 0.8, "{engine}");
+    // At standstill the idle line at 30.9 Hz is a line.
+    assert!(
+        v.iter().any(|b| b["segment"] == "standstill"
+            && b["kind"] == "line"
+            && (f(b, "f_peak_hz") - 30.9).abs() < 0.3),
+        "no idle line: {v:#?}"
+    );
+    // The suggestion is placed from the lowest band above the motion band.
+    let lowest = v
+        .iter()
+        .filter(|b| b["above_motion_band"] == true && b["harmonic"].is_null())
+        .map(|b| f(b, "f_low_hz"))
+        .fold(f64::INFINITY, f64::min);
+    let from = f(&n["suggested_from"], "lowest_hz");
+    assert!((from - lowest.max(5.0)).abs() < 1e-9, "{from} vs {lowest}");
+    assert!(n["suggested_max_group_delay_ms"].as_f64().is_some());
+    assert!(text.contains("vibration ("), "{text}");
+    // The spectrogram shows it: an embedded image and the band's label.
+    let svg = std::fs::read_to_string(d.join(format!(
+        "spectrogram_{}.svg",
+        engine["channel"].as_str().unwrap_or("")
+    )))
+    .expect("spectrogram svg");
+    assert!(svg.contains("data:image/png;base64,"));
+    let label = format!(
+        "band {:.1}-{:.1} Hz (motion)",
+        f(engine, "f_low_hz"),
+        f(engine, "f_high_hz")
+    );
+    assert!(svg.contains(&label), "{label} not drawn");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn analyze_walk_finds_the_step_cadence_and_no_engine_band() {
+    let d = dir("analyze_walk");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/walk_0827");
+    let imu = data.join("imu_1730.csv");
+    ok(&kestrel(&[
+        "analyze",
+        "--format",
+        "drive0708",
+        "--imu",
+        imu.to_str().expect("utf-8"),
+        "--out",
+        d.to_str().expect("utf-8"),
+        "--quiet",
+    ]));
+    let n = json_file(&d.join("noise.json"));
+    // Irregular tags (6 / 12-15 ms): the mean rate, not the median's 83 Hz.
+    assert_eq!(n["time_base"], "mean_rate");
+    assert!((n["fs_hz"].as_f64().unwrap_or(0.0) - 100.5).abs() < 0.5);
+    let v = vibration(&n);
+    let f = |b: &serde_json::Value, k: &str| b[k].as_f64().unwrap_or(f64::NAN);
+    // The step cadence (about 1.9 Hz) on the accelerometers, in motion.
+    let cadence = v
+        .iter()
+        .find(|b| {
+            b["segment"] == "motion"
+                && b["channel"]
+                    .as_str()
+                    .is_some_and(|c| c.starts_with("accel"))
+                && (1.5..=2.5).contains(&f(b, "f_peak_hz"))
+                && f(b, "f_low_hz") >= 1.0
+                && f(b, "f_high_hz") <= 3.0
+        })
+        .unwrap_or_else(|| panic!("no cadence band: {v:#?}"));
+    assert!(f(cadence, "present_fraction") >= 0.9, "{cadence}");
+    // No engine band: nothing above 15 Hz present in more than half of
+    // the motion (drive_0708's engine band is present in all of it).
+    for b in &v {
+        assert!(
+            !(f(b, "f_peak_hz") > 15.0 && f(b, "present_fraction") > 0.5),
+            "engine-like band on a walk: {b}"
+        );
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
 #[test]
 fn analyze_finds_the_idle_vibration_and_feeds_run() {
     let d = dir("analyze");
@@ -425,8 +542,14 @@ fn analyze_finds_the_idle_vibration_and_feeds_run() {
     ]);
     ok(&out);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("strongest vibration line"), "{text}");
-    for f in ["spectrum.svg", "allan.svg", "noise.json"] {
+    assert!(text.contains("suggested prefilter butter:2:"), "{text}");
+    for f in [
+        "spectrum.svg",
+        "allan.svg",
+        "noise.json",
+        "spectrogram_gyro_x.svg",
+        "spectrogram_accel_z.svg",
+    ] {
         assert!(d.join(f).exists(), "missing {f}");
     }
     let n = json_file(&d.join("noise.json"));

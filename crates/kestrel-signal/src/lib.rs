@@ -46,6 +46,8 @@ pub mod real;
 mod response;
 pub mod simple;
 pub mod spec;
+#[cfg(feature = "analysis")]
+pub mod vibration;
 
 pub use bank::Bank;
 pub use chain::{Cascade, Chain};
