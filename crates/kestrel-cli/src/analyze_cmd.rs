@@ -448,11 +448,12 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
                 CHANNELS[i], c.white_density, rw, bi, line
             );
         }
-        print_vibration(&r, a.motion_band);
+        let rows = vibration_rows(&r, a.motion_band);
+        print_vibration(&r, &rows);
         if let Some(sg) = &suggestion {
             let b = &sg.limiting.band;
             println!(
-                "lowest vibration above {} Hz: {:.1} Hz ({} {:.1}-{:.1} Hz on {}, {}); suggested prefilter {} ({:.0} dB down at {:.1} Hz; group delay {:.1} ms at 1 Hz, at most {:.1} ms up to {} Hz)",
+                "lowest vibration above {} Hz: {:.1} Hz ({} {:.1}-{:.1} Hz on {}, {}); suggested prefilter {}: group delay {:.1} ms at 1 Hz, at most {:.1} ms up to {} Hz; attenuation:",
                 a.motion_band,
                 sg.lowest_hz,
                 if b.kind == BandKind::Line {
@@ -465,26 +466,31 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
                 sg.limiting.channel,
                 sg.limiting.segment.as_str(),
                 sg.spec,
-                sg.attenuation_db,
-                sg.lowest_hz,
                 sg.group_delay_ms,
                 sg.max_group_delay_ms,
                 a.motion_band
             );
-            for (i, att) in &sg.band_attenuation_db {
-                let v = &r.vibration[*i];
-                println!(
-                    "  {:>5.1} dB at {:.1} Hz ({} {}, {})",
-                    att,
-                    v.band.f_peak_hz,
-                    v.channel,
-                    if v.band.kind == BandKind::Line {
-                        "line"
-                    } else {
-                        "band"
-                    },
-                    v.segment.as_str()
-                );
+            println!(
+                "  {:>5.1} dB at {:.1} Hz (the lowest edge)",
+                sg.attenuation_db, sg.lowest_hz
+            );
+            for row in rows.iter().filter(|r| r.class == 0) {
+                let att = sg
+                    .band_attenuation_db
+                    .iter()
+                    .filter(|(k, _)| row.members.contains(k))
+                    .map(|(_, db)| *db)
+                    .fold(f64::INFINITY, f64::min);
+                if att.is_finite() {
+                    println!(
+                        "  {:>5.1} dB at {:.1} Hz ({} {}, {})",
+                        att,
+                        row.peak,
+                        row.kind,
+                        row.segment,
+                        row.channels.join(" ")
+                    );
+                }
             }
         } else {
             println!(
@@ -509,10 +515,100 @@ fn minus_3db_hz(f: &dyn SignalFilter<f64>, fs: f64) -> Option<f64> {
         .map(|u| u * fs)
 }
 
-/// The vibration table: every line and band, strongest first (at most 16
-/// rows; noise.json has them all).
-fn print_vibration(r: &NoiseReport, motion_band: f64) {
-    if r.vibration.is_empty() {
+/// One printed vibration row: the bands of several channels at one
+/// frequency in one segment.
+struct VibrationRow {
+    /// 0: above the motion band (to be filtered), 1: harmonic of motion,
+    /// 2: inside the motion band.
+    class: u8,
+    segment: &'static str,
+    kind: &'static str,
+    lo: f64,
+    hi: f64,
+    peak: f64,
+    present: f64,
+    prominence: f64,
+    channels: Vec<&'static str>,
+    note: String,
+    /// Indices into `NoiseReport::vibration`.
+    members: Vec<usize>,
+}
+
+/// Rows of the vibration table: bands of the same segment and class whose
+/// edges and peaks agree (within 1 Hz or 10 %) are one row
+/// listing the channels; rows to filter first, then harmonics of motion,
+/// then motion; motion before standstill; by prominence.
+fn vibration_rows(r: &NoiseReport, motion_band: f64) -> Vec<VibrationRow> {
+    let above = r.bands_above(motion_band);
+    let mut rows: Vec<VibrationRow> = Vec::new();
+    for (i, v) in r.vibration.iter().enumerate() {
+        let b = &v.band;
+        let class = if above.contains(&i) {
+            0
+        } else if b.fundamental_hz.is_some() {
+            1
+        } else {
+            2
+        };
+        let kind = if b.kind == BandKind::Line {
+            "line"
+        } else {
+            "band"
+        };
+        let seg = v.segment.as_str();
+        let tol = (0.1 * b.f_peak_hz).max(1.0);
+        let same = rows.iter_mut().find(|row| {
+            row.class == class
+                && row.segment == seg
+                && (b.f_low_hz - row.lo).abs() <= tol
+                && (b.f_high_hz - row.hi).abs() <= tol
+                && (b.f_peak_hz - row.peak).abs() <= tol
+        });
+        match same {
+            Some(row) => {
+                // The row keeps its first (most prominent) member's edges.
+                row.present = row.present.max(b.present_fraction);
+                row.prominence = row.prominence.max(b.prominence_db);
+                if kind == "band" {
+                    row.kind = "band";
+                }
+                if !row.channels.contains(&v.channel) {
+                    row.channels.push(v.channel);
+                }
+                row.members.push(i);
+            }
+            None => rows.push(VibrationRow {
+                class,
+                segment: seg,
+                kind,
+                lo: b.f_low_hz,
+                hi: b.f_high_hz,
+                peak: b.f_peak_hz,
+                present: b.present_fraction,
+                prominence: b.prominence_db,
+                channels: vec![v.channel],
+                note: match (b.harmonic, b.fundamental_hz) {
+                    (Some(k), Some(f0)) => format!("harmonic {k} of {f0:.1} Hz"),
+                    _ if class == 2 => "inside the motion band".to_string(),
+                    _ => String::new(),
+                },
+                members: vec![i],
+            }),
+        }
+    }
+    rows.sort_by(|a, b| {
+        a.class
+            .cmp(&b.class)
+            .then((a.segment != "motion").cmp(&(b.segment != "motion")))
+            .then(b.prominence.total_cmp(&a.prominence))
+    });
+    rows
+}
+
+/// The vibration table (at most 20 rows; noise.json has every band of
+/// every channel).
+fn print_vibration(r: &NoiseReport, rows: &[VibrationRow]) {
+    if rows.is_empty() {
         println!("vibration: no line or band found in the spectrogram");
         return;
     }
@@ -531,32 +627,26 @@ fn print_vibration(r: &NoiseReport, motion_band: f64) {
         }
     );
     println!(
-        "  {:<8} {:<10} {:<5} {:>13} {:>9} {:>8} {:>10}  note",
-        "channel", "segment", "kind", "range [Hz]", "peak [Hz]", "present", "prominence"
+        "  {:<10} {:<5} {:>11} {:>9} {:>7} {:>10}  {:<28} note",
+        "segment", "kind", "range [Hz]", "peak [Hz]", "present", "prominence", "channels"
     );
-    for v in r.vibration.iter().take(16) {
-        let b = &v.band;
-        let note = match (b.harmonic, b.fundamental_hz) {
-            (Some(k), Some(f0)) => format!("harmonic {k} of {f0:.1} Hz"),
-            _ if b.f_peak_hz <= motion_band => "inside the motion band".to_string(),
-            _ => String::new(),
-        };
+    for row in rows.iter().take(20) {
         println!(
-            "  {:<8} {:<10} {:<5} {:>13} {:>9.1} {:>7.0}% {:>7.1} dB  {note}",
-            v.channel,
-            v.segment.as_str(),
-            if b.kind == BandKind::Line {
-                "line"
-            } else {
-                "band"
-            },
-            format!("{:.1}-{:.1}", b.f_low_hz, b.f_high_hz),
-            b.f_peak_hz,
-            100.0 * b.present_fraction,
-            b.prominence_db,
+            "  {:<10} {:<5} {:>11} {:>9.1} {:>6.0}% {:>7.1} dB  {:<28} {}",
+            row.segment,
+            row.kind,
+            format!("{:.1}-{:.1}", row.lo, row.hi),
+            row.peak,
+            100.0 * row.present,
+            row.prominence,
+            row.channels.join(" "),
+            row.note
         );
     }
-    if r.vibration.len() > 16 {
-        println!("  ... {} more in noise.json", r.vibration.len() - 16);
+    if rows.len() > 20 {
+        println!(
+            "  ... {} more rows; noise.json lists every band",
+            rows.len() - 20
+        );
     }
 }
