@@ -69,7 +69,7 @@ pub use model::{
     ConstantVelocity, LinearMeasurement, LinearProcess, MeasurementModel, ProcessModel,
 };
 pub use nalgebra;
-pub use simd_backend::Simd;
+pub use simd_backend::{Simd, SimdTier};
 pub use smoother::{RtsLog, RtsStep};
 pub use sqrt::SqrtKalmanFilter;
 pub use ukf::{UkfParams, UnscentedKalmanFilter};

@@ -4,11 +4,15 @@
 //! Every product is a sequence of column updates `c_j += a_k b_kj` over whole
 //! columns: with `N` a const generic, the compiler unrolls the row loop, keeps
 //! the output column in vector registers and vectorises across rows. On
-//! `x86_64` with `std` the kernels are compiled twice, portable (SSE2) and with
-//! AVX2 + FMA, and the second is chosen at run time when the CPU has those
-//! features (a build with `-C target-feature=+avx2,+fma` or
-//! `-C target-cpu=native` that includes them uses it without a check).
-//! `no_std` and other architectures get the portable kernels.
+//! `x86_64` with `std` the kernels are compiled three times ([`SimdTier`]):
+//! portable (the build target's features, SSE2 by default), AVX2 + FMA
+//! (4-lane columns) and AVX-512 (8-lane columns: 18 rows are two full
+//! vectors and a 2-lane tail instead of four and a tail), and the best the CPU
+//! has is chosen at run time ([`Simd::tier`]; [`Simd::limit_tier`] caps it,
+//! for side-by-side measurements). Every tier evaluates each entry by the
+//! same sequence of fused multiply-adds, so the FMA tiers agree bit for bit
+//! (tested for every tail length). `no_std` and other architectures get the
+//! portable kernels.
 //!
 //! The `M x M` innovation covariance is factorised by a fixed-size
 //! square-root-free Cholesky (`S = L_u D L_u^T`), and the solve for the gain
@@ -33,34 +37,117 @@ use crate::backend::{
 };
 use crate::error::EstimateError;
 
-/// Hand-written fixed-size kernels, vectorised across rows, AVX2 + FMA chosen
-/// at run time where available. Zero-sized: no workspace, no allocation.
+/// Hand-written fixed-size kernels, vectorised across rows, the best
+/// [`SimdTier`] of the CPU chosen at run time (AVX-512, AVX2 + FMA, or the
+/// portable build). Zero-sized: no workspace, no allocation.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Simd;
 
-impl Simd {
-    /// Whether this process runs the AVX2 + FMA kernels.
-    pub fn uses_fma() -> bool {
-        fma_available()
+/// Which compilation of the kernels runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum SimdTier {
+    /// The build target's own features (SSE2 on the default `x86_64`
+    /// target; FMA only if the target has it).
+    Portable,
+    /// AVX2 + FMA, 4-lane `f64` columns.
+    Avx2Fma,
+    /// AVX-512 (F, VL) + FMA, 8-lane `f64` columns.
+    Avx512,
+}
+
+impl SimdTier {
+    /// `"portable"`, `"avx2+fma"` or `"avx512"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SimdTier::Portable => "portable",
+            SimdTier::Avx2Fma => "avx2+fma",
+            SimdTier::Avx512 => "avx512",
+        }
+    }
+
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    fn code(self) -> u8 {
+        match self {
+            SimdTier::Portable => 0,
+            SimdTier::Avx2Fma => 1,
+            SimdTier::Avx512 => 2,
+        }
     }
 }
 
-#[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma")))]
-fn fma_available() -> bool {
-    std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+/// The cap set by [`Simd::limit_tier`] (a [`SimdTier::code`]; 255: none).
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+static TIER_CAP: core::sync::atomic::AtomicU8 = core::sync::atomic::AtomicU8::new(255);
+
+impl Simd {
+    /// Whether this process runs fused multiply-adds (an FMA tier, or a
+    /// build target with FMA).
+    pub fn uses_fma() -> bool {
+        BUILD_FMA || Self::tier() != SimdTier::Portable
+    }
+
+    /// The best tier this CPU (or the build target) supports.
+    pub fn best_tier() -> SimdTier {
+        best_tier()
+    }
+
+    /// The tier the kernels run now: [`Self::best_tier`], or less where
+    /// [`Self::limit_tier`] capped it.
+    pub fn tier() -> SimdTier {
+        current_tier()
+    }
+
+    /// Cap the tier for the whole process (`None`: no cap); returns the tier
+    /// now in effect. For measuring tiers side by side on one machine: the
+    /// results of the FMA tiers are identical, only their speed differs.
+    #[cfg(feature = "std")]
+    pub fn limit_tier(cap: Option<SimdTier>) -> SimdTier {
+        #[cfg(target_arch = "x86_64")]
+        TIER_CAP.store(
+            cap.map_or(255, SimdTier::code),
+            core::sync::atomic::Ordering::Relaxed,
+        );
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = cap;
+        current_tier()
+    }
 }
 
-#[cfg(all(target_arch = "x86_64", target_feature = "fma"))]
-fn fma_available() -> bool {
-    true
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+fn best_tier() -> SimdTier {
+    if std::is_x86_feature_detected!("avx512f")
+        && std::is_x86_feature_detected!("avx512vl")
+        && std::is_x86_feature_detected!("avx2")
+        && std::is_x86_feature_detected!("fma")
+    {
+        SimdTier::Avx512
+    } else if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        SimdTier::Avx2Fma
+    } else {
+        SimdTier::Portable
+    }
 }
 
-#[cfg(not(any(
-    all(feature = "std", target_arch = "x86_64"),
-    all(target_arch = "x86_64", target_feature = "fma")
-)))]
-fn fma_available() -> bool {
-    false
+#[cfg(not(all(feature = "std", target_arch = "x86_64")))]
+fn best_tier() -> SimdTier {
+    SimdTier::Portable
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[inline]
+fn current_tier() -> SimdTier {
+    let best = best_tier();
+    match TIER_CAP.load(core::sync::atomic::Ordering::Relaxed) {
+        0 => SimdTier::Portable,
+        1 if best == SimdTier::Avx512 => SimdTier::Avx2Fma,
+        _ => best,
+    }
+}
+
+#[cfg(not(all(feature = "std", target_arch = "x86_64")))]
+#[inline]
+fn current_tier() -> SimdTier {
+    SimdTier::Portable
 }
 
 /// `acc + a b`, fused when `FMA`.
@@ -838,121 +925,143 @@ mod avx2 {
     }
 }
 
-#[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma")))]
-mod dispatch {
-    //! The AVX2 + FMA instantiations. Each is a `#[target_feature]` function
-    //! whose body is the portable kernel inlined: calling one is sound only on
-    //! a CPU with both features, which [`super::fma_available`] checks.
-    use super::*;
+/// The instantiations of one tier: module `$name`, compiled with
+/// `$features`.
+macro_rules! tier_module {
+    ($name:ident, $features:literal) => {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        mod $name {
 
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn gemm_nn<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
-        c: &mut [[T; R]; C],
-        alpha: T,
-        a: &[[T; R]; K],
-        b: &[[T; K]; C],
-    ) {
-        super::gemm_nn::<T, R, K, C, true>(c, alpha, a, b)
-    }
+            //! A tier's instantiations. Each is a `#[target_feature]` function
+            //! whose body is the portable kernel inlined: calling one is sound
+            //! only on a CPU with the tier's features, which
+            //! [`super::current_tier`] checks.
+            use super::*;
 
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn gemm_nt<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
-        c: &mut [[T; R]; C],
-        alpha: T,
-        a: &[[T; R]; K],
-        b: &[[T; C]; K],
-    ) {
-        super::gemm_nt::<T, R, K, C, true>(c, alpha, a, b)
-    }
+            #[target_feature(enable = $features)]
+            pub(super) fn gemm_nn<
+                T: RealField + Copy,
+                const R: usize,
+                const K: usize,
+                const C: usize,
+            >(
+                c: &mut [[T; R]; C],
+                alpha: T,
+                a: &[[T; R]; K],
+                b: &[[T; K]; C],
+            ) {
+                super::gemm_nn::<T, R, K, C, true>(c, alpha, a, b)
+            }
 
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn gemm_nn_set<
-        T: RealField + Copy,
-        const R: usize,
-        const K: usize,
-        const C: usize,
-    >(
-        c: &mut [[T; R]; C],
-        alpha: T,
-        a: &[[T; R]; K],
-        b: &[[T; K]; C],
-    ) {
-        super::gemm_nn_set::<T, R, K, C, true>(c, alpha, a, b)
-    }
+            #[target_feature(enable = $features)]
+            pub(super) fn gemm_nt<
+                T: RealField + Copy,
+                const R: usize,
+                const K: usize,
+                const C: usize,
+            >(
+                c: &mut [[T; R]; C],
+                alpha: T,
+                a: &[[T; R]; K],
+                b: &[[T; C]; K],
+            ) {
+                super::gemm_nt::<T, R, K, C, true>(c, alpha, a, b)
+            }
 
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn gemm_nt_set<
-        T: RealField + Copy,
-        const R: usize,
-        const K: usize,
-        const C: usize,
-    >(
-        c: &mut [[T; R]; C],
-        alpha: T,
-        a: &[[T; R]; K],
-        b: &[[T; C]; K],
-    ) {
-        super::gemm_nt_set::<T, R, K, C, true>(c, alpha, a, b)
-    }
+            #[target_feature(enable = $features)]
+            pub(super) fn gemm_nn_set<
+                T: RealField + Copy,
+                const R: usize,
+                const K: usize,
+                const C: usize,
+            >(
+                c: &mut [[T; R]; C],
+                alpha: T,
+                a: &[[T; R]; K],
+                b: &[[T; K]; C],
+            ) {
+                super::gemm_nn_set::<T, R, K, C, true>(c, alpha, a, b)
+            }
 
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn propagate<T: RealField + Copy, const N: usize>(
-        p: &mut SMatrix<T, N, N>,
-        phi: &SMatrix<T, N, N>,
-        q: &SMatrix<T, N, N>,
-    ) {
-        propagate_kernel::<T, N, true>(p, phi, q)
-    }
+            #[target_feature(enable = $features)]
+            pub(super) fn gemm_nt_set<
+                T: RealField + Copy,
+                const R: usize,
+                const K: usize,
+                const C: usize,
+            >(
+                c: &mut [[T; R]; C],
+                alpha: T,
+                a: &[[T; R]; K],
+                b: &[[T; C]; K],
+            ) {
+                super::gemm_nt_set::<T, R, K, C, true>(c, alpha, a, b)
+            }
 
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn gain_step<T: RealField + Copy, const N: usize, const M: usize>(
-        p: &SMatrix<T, N, N>,
-        h: &SMatrix<T, M, N>,
-        r: &SMatrix<T, M, M>,
-        g: &mut Gain<T, N, M>,
-    ) -> Result<(), EstimateError> {
-        gain_step_kernel::<T, N, M, true>(p, h, r, g)
-    }
+            #[target_feature(enable = $features)]
+            pub(super) fn propagate<T: RealField + Copy, const N: usize>(
+                p: &mut SMatrix<T, N, N>,
+                phi: &SMatrix<T, N, N>,
+                q: &SMatrix<T, N, N>,
+            ) {
+                propagate_kernel::<T, N, true>(p, phi, q)
+            }
 
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn commit<T: RealField + Copy, const N: usize, const MIRROR: bool>(
-        dst: &mut [[T; N]; N],
-        src: &[[T; N]; N],
-    ) -> bool {
-        super::commit_kernel::<T, N, true, MIRROR>(dst, src)
-    }
+            #[target_feature(enable = $features)]
+            pub(super) fn gain_step<T: RealField + Copy, const N: usize, const M: usize>(
+                p: &SMatrix<T, N, N>,
+                h: &SMatrix<T, M, N>,
+                r: &SMatrix<T, M, M>,
+                g: &mut Gain<T, N, M>,
+            ) -> Result<(), EstimateError> {
+                gain_step_kernel::<T, N, M, true>(p, h, r, g)
+            }
 
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn posterior<'o, T: RealField + Copy, const N: usize, const M: usize>(
-        p: &SMatrix<T, N, N>,
-        h: &SMatrix<T, M, N>,
-        r: &SMatrix<T, M, M>,
-        gain: &SMatrix<T, N, M>,
-        pht: &SMatrix<T, N, M>,
-        form: CovarianceForm,
-        out: &'o mut MaybeUninit<[[T; N]; N]>,
-    ) -> &'o [[T; N]; N] {
-        posterior_kernel::<T, N, M, true>(p, h, r, gain, pht, form, out)
-    }
-}
+            #[target_feature(enable = $features)]
+            pub(super) fn commit<T: RealField + Copy, const N: usize, const MIRROR: bool>(
+                dst: &mut [[T; N]; N],
+                src: &[[T; N]; N],
+            ) -> bool {
+                super::commit_kernel::<T, N, true, MIRROR>(dst, src)
+            }
 
-/// Run `$fma` when the CPU has AVX2 + FMA, `$portable` otherwise.
-macro_rules! dispatch {
-    ($fma:expr, $portable:expr) => {{
-        #[cfg(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma")))]
-        {
-            if fma_available() {
-                // SAFETY: the CPU supports AVX2 and FMA (checked at run time
-                // just above), the only requirement of the `#[target_feature]`
-                // functions in `dispatch`.
-                #[allow(unsafe_code)]
-                let out = unsafe { $fma };
-                out
-            } else {
-                $portable
+            #[target_feature(enable = $features)]
+            pub(super) fn posterior<'o, T: RealField + Copy, const N: usize, const M: usize>(
+                p: &SMatrix<T, N, N>,
+                h: &SMatrix<T, M, N>,
+                r: &SMatrix<T, M, M>,
+                gain: &SMatrix<T, N, M>,
+                pht: &SMatrix<T, N, M>,
+                form: CovarianceForm,
+                out: &'o mut MaybeUninit<[[T; N]; N]>,
+            ) -> &'o [[T; N]; N] {
+                posterior_kernel::<T, N, M, true>(p, h, r, gain, pht, form, out)
             }
         }
-        #[cfg(not(all(feature = "std", target_arch = "x86_64", not(target_feature = "fma"))))]
+    };
+}
+
+tier_module!(tier_avx2, "avx2,fma");
+tier_module!(tier_avx512, "avx512f,avx512vl,avx2,fma");
+
+/// Run `$name(args)` from the tier [`current_tier`] picks: [`tier_avx512`],
+/// [`tier_avx2`], or `$portable`.
+macro_rules! dispatch {
+    ($f:ident $(::<$($g:tt),*>)? ($($a:expr),* $(,)?), $portable:expr) => {{
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        {
+            match current_tier() {
+                // SAFETY: `current_tier` returns a tier only where the CPU
+                // has its features (detected at run time), the only
+                // requirement of the `#[target_feature]` functions.
+                #[allow(unsafe_code)]
+                SimdTier::Avx512 => unsafe { tier_avx512::$f $(::<$($g),*>)? ($($a),*) },
+                #[allow(unsafe_code)]
+                SimdTier::Avx2Fma => unsafe { tier_avx2::$f $(::<$($g),*>)? ($($a),*) },
+                SimdTier::Portable => $portable,
+            }
+        }
+        #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
         {
             $portable
         }
@@ -976,7 +1085,7 @@ pub fn gemm_nn_into<T: RealField + Copy, const R: usize, const K: usize, const C
     b: &SMatrix<T, K, C>,
 ) {
     dispatch!(
-        dispatch::gemm_nn(&mut c.data.0, alpha, &a.data.0, &b.data.0),
+        gemm_nn(&mut c.data.0, alpha, &a.data.0, &b.data.0),
         gemm_nn::<T, R, K, C, BUILD_FMA>(&mut c.data.0, alpha, &a.data.0, &b.data.0)
     )
 }
@@ -989,7 +1098,7 @@ pub fn gemm_nt_into<T: RealField + Copy, const R: usize, const K: usize, const C
     b: &SMatrix<T, C, K>,
 ) {
     dispatch!(
-        dispatch::gemm_nt(&mut c.data.0, alpha, &a.data.0, &b.data.0),
+        gemm_nt(&mut c.data.0, alpha, &a.data.0, &b.data.0),
         gemm_nt::<T, R, K, C, BUILD_FMA>(&mut c.data.0, alpha, &a.data.0, &b.data.0)
     )
 }
@@ -1002,7 +1111,7 @@ pub fn gemm_nn_set_into<T: RealField + Copy, const R: usize, const K: usize, con
     b: &SMatrix<T, K, C>,
 ) {
     dispatch!(
-        dispatch::gemm_nn_set(&mut c.data.0, alpha, &a.data.0, &b.data.0),
+        gemm_nn_set(&mut c.data.0, alpha, &a.data.0, &b.data.0),
         gemm_nn_set::<T, R, K, C, BUILD_FMA>(&mut c.data.0, alpha, &a.data.0, &b.data.0)
     )
 }
@@ -1015,7 +1124,7 @@ pub fn gemm_nt_set_into<T: RealField + Copy, const R: usize, const K: usize, con
     b: &SMatrix<T, C, K>,
 ) {
     dispatch!(
-        dispatch::gemm_nt_set(&mut c.data.0, alpha, &a.data.0, &b.data.0),
+        gemm_nt_set(&mut c.data.0, alpha, &a.data.0, &b.data.0),
         gemm_nt_set::<T, R, K, C, BUILD_FMA>(&mut c.data.0, alpha, &a.data.0, &b.data.0)
     )
 }
@@ -1051,7 +1160,7 @@ fn commit<T: RealField + Copy, const N: usize, const MIRROR: bool>(
     src: &[[T; N]; N],
 ) -> bool {
     dispatch!(
-        dispatch::commit::<T, N, MIRROR>(dst, src),
+        commit::<T, N, MIRROR>(dst, src),
         commit_kernel::<T, N, BUILD_AVX2, MIRROR>(dst, src)
     )
 }
@@ -1064,7 +1173,7 @@ impl<T: RealField + Copy> Backend<T> for Simd {
         q: &SMatrix<T, N, N>,
     ) {
         dispatch!(
-            dispatch::propagate(p, phi, q),
+            propagate(p, phi, q),
             propagate_kernel::<T, N, BUILD_FMA>(p, phi, q)
         );
     }
@@ -1077,7 +1186,7 @@ impl<T: RealField + Copy> Backend<T> for Simd {
         out: &mut Gain<T, N, M>,
     ) -> Result<(), EstimateError> {
         dispatch!(
-            dispatch::gain_step(p, h, r, out),
+            gain_step(p, h, r, out),
             gain_step_kernel::<T, N, M, BUILD_FMA>(p, h, r, out)
         )
     }
@@ -1092,7 +1201,7 @@ impl<T: RealField + Copy> Backend<T> for Simd {
     ) -> Result<(), EstimateError> {
         let mut out = MaybeUninit::uninit();
         let out = dispatch!(
-            dispatch::posterior(p, h, r, &g.gain, &g.pht, form, &mut out),
+            posterior(p, h, r, &g.gain, &g.pht, form, &mut out),
             posterior_kernel::<T, N, M, BUILD_FMA>(p, h, r, &g.gain, &g.pht, form, &mut out)
         );
         // The Joseph product's symmetric products are computed on their
@@ -1122,6 +1231,148 @@ impl<T: RealField + Copy> Backend<T> for Simd {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Inputs of size `N` x `M` that exercise every element (no zeros, a
+    /// spread of magnitudes) and a positive definite `S`.
+    /// `(P, Phi, Q, H, R)`.
+    type Inputs<const N: usize, const M: usize> = (
+        SMatrix<f64, N, N>,
+        SMatrix<f64, N, N>,
+        SMatrix<f64, N, N>,
+        SMatrix<f64, M, N>,
+        SMatrix<f64, M, M>,
+    );
+
+    fn inputs<const N: usize, const M: usize>() -> Inputs<N, M> {
+        let f = |i: usize, j: usize, s: usize| {
+            ((((i * 37 + j * 11 + s * 5) % 17) as f64) - 8.3) * 0.07 * (1.0 + (i + j) as f64 * 1e-3)
+        };
+        let a = SMatrix::<f64, N, N>::from_fn(|i, j| f(i, j, 1));
+        let p = a * a.transpose() + SMatrix::identity() * N as f64;
+        let phi = SMatrix::<f64, N, N>::identity() + SMatrix::from_fn(|i, j| 0.01 * f(i, j, 2));
+        let b = SMatrix::<f64, N, N>::from_fn(|i, j| 0.01 * f(i, j, 3));
+        let q = b * b.transpose();
+        let h = SMatrix::<f64, M, N>::from_fn(|i, j| f(i, j, 4));
+        let c = SMatrix::<f64, M, M>::from_fn(|i, j| f(i, j, 5));
+        let r = c * c.transpose() + SMatrix::identity();
+        (p, phi, q, h, r)
+    }
+
+    fn bits<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<u64> {
+        m.iter().map(|v| v.to_bits()).collect()
+    }
+
+    /// Propagate, gain and posterior (all three forms) of one FMA tier
+    /// against the portable kernels with fused multiply-adds, bit for bit.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    fn tier_matches_portable<const N: usize, const M: usize>(tier: SimdTier) {
+        let (p0, phi, q, h, r) = inputs::<N, M>();
+        let mut want = p0;
+        propagate_kernel::<f64, N, true>(&mut want, &phi, &q);
+        let mut got = p0;
+        #[allow(unsafe_code)]
+        // SAFETY: the caller runs this only for a tier the CPU has.
+        unsafe {
+            match tier {
+                SimdTier::Avx512 => tier_avx512::propagate(&mut got, &phi, &q),
+                _ => tier_avx2::propagate(&mut got, &phi, &q),
+            }
+        }
+        assert_eq!(bits(&got), bits(&want), "propagate, N = {N}, {tier:?}");
+        let mut gw = Gain::<f64, N, M>::zeros();
+        let mut gg = Gain::<f64, N, M>::zeros();
+        gain_step_kernel::<f64, N, M, true>(&p0, &h, &r, &mut gw).expect("pd");
+        #[allow(unsafe_code)]
+        // SAFETY: as above.
+        unsafe {
+            match tier {
+                SimdTier::Avx512 => tier_avx512::gain_step(&p0, &h, &r, &mut gg),
+                _ => tier_avx2::gain_step(&p0, &h, &r, &mut gg),
+            }
+        }
+        .expect("pd");
+        assert_eq!(bits(&gg.gain), bits(&gw.gain), "gain, N = {N}, {tier:?}");
+        assert_eq!(bits(&gg.pht), bits(&gw.pht), "P H^T, N = {N}, {tier:?}");
+        for form in [
+            CovarianceForm::Joseph,
+            CovarianceForm::JosephFactored,
+            CovarianceForm::Standard,
+        ] {
+            let (mut ow, mut og) = (MaybeUninit::uninit(), MaybeUninit::uninit());
+            let w =
+                *posterior_kernel::<f64, N, M, true>(&p0, &h, &r, &gw.gain, &gw.pht, form, &mut ow);
+            #[allow(unsafe_code)]
+            // SAFETY: as above.
+            let g = *unsafe {
+                match tier {
+                    SimdTier::Avx512 => {
+                        tier_avx512::posterior(&p0, &h, &r, &gw.gain, &gw.pht, form, &mut og)
+                    }
+                    _ => tier_avx2::posterior(&p0, &h, &r, &gw.gain, &gw.pht, form, &mut og),
+                }
+            };
+            let (w, g) = (SMatrix::<f64, N, N>::from(w), SMatrix::<f64, N, N>::from(g));
+            assert_eq!(bits(&g), bits(&w), "posterior {form:?}, N = {N}, {tier:?}");
+        }
+    }
+
+    /// Every FMA tier this CPU has, for N = 1..=17 (every tail of the 4- and
+    /// 8-lane columns, twice) and 18, 19, 36, with M = 1, 2, 3, 6. On a CPU
+    /// without a tier its half of the test cannot run; it says so.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[test]
+    fn fma_tiers_are_the_portable_fma_kernels_bit_for_bit() {
+        fn all<const M: usize>(tier: SimdTier) {
+            tier_matches_portable::<1, M>(tier);
+            tier_matches_portable::<2, M>(tier);
+            tier_matches_portable::<3, M>(tier);
+            tier_matches_portable::<4, M>(tier);
+            tier_matches_portable::<5, M>(tier);
+            tier_matches_portable::<6, M>(tier);
+            tier_matches_portable::<7, M>(tier);
+            tier_matches_portable::<8, M>(tier);
+            tier_matches_portable::<9, M>(tier);
+            tier_matches_portable::<10, M>(tier);
+            tier_matches_portable::<11, M>(tier);
+            tier_matches_portable::<12, M>(tier);
+            tier_matches_portable::<13, M>(tier);
+            tier_matches_portable::<14, M>(tier);
+            tier_matches_portable::<15, M>(tier);
+            tier_matches_portable::<16, M>(tier);
+            tier_matches_portable::<17, M>(tier);
+            tier_matches_portable::<18, M>(tier);
+            tier_matches_portable::<19, M>(tier);
+            tier_matches_portable::<36, M>(tier);
+        }
+        let best = best_tier();
+        for tier in [SimdTier::Avx2Fma, SimdTier::Avx512] {
+            if best < tier {
+                eprintln!("this CPU has no {}: not tested here", tier.as_str());
+                continue;
+            }
+            all::<1>(tier);
+            all::<2>(tier);
+            all::<3>(tier);
+            all::<6>(tier);
+        }
+    }
+
+    /// The cap moves the tier down and back, never above what the CPU has.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[test]
+    fn limit_tier_caps_and_restores() {
+        let best = Simd::best_tier();
+        assert_eq!(
+            Simd::limit_tier(Some(SimdTier::Portable)),
+            SimdTier::Portable
+        );
+        assert_eq!(
+            Simd::limit_tier(Some(SimdTier::Avx2Fma)),
+            best.min(SimdTier::Avx2Fma)
+        );
+        assert_eq!(Simd::limit_tier(Some(SimdTier::Avx512)), best);
+        assert_eq!(Simd::limit_tier(None), best);
+    }
 
     /// Both commits, with the AVX2 kernels where the CPU has them, against
     /// the generic code bit for bit, for sizes with every tail past the 4 x 4
