@@ -12,7 +12,7 @@ use serde_json::json;
 
 use crate::CliError;
 use crate::output::Staging;
-use crate::plot::bars;
+use crate::plot::{BarSeries, KF_GINS_DRIVE0708_RMS, Marker, RefAt, RefSet, bars};
 use crate::run_cmd::Format;
 
 /// Arguments of `kestrel compare`.
@@ -171,8 +171,15 @@ pub fn run(a: &CompareArgs) -> Result<(), CliError> {
                 &format!("{}: per-axis RMS (mean of {} runs)", s.name, a.runs),
                 &rows
                     .iter()
-                    .map(|r| (r.0.clone(), [r.1.mean[0], r.1.mean[1], r.1.mean[2]]))
+                    .map(|r| {
+                        (
+                            r.0.clone(),
+                            [r.1.mean[0], r.1.mean[1], r.1.mean[2]],
+                            (a.runs > 1).then(|| [r.1.ci95[0], r.1.ci95[1], r.1.ci95[2]]),
+                        )
+                    })
                     .collect::<Vec<_>>(),
+                &[],
                 &obj,
             )?;
         }
@@ -257,27 +264,55 @@ pub fn run(a: &CompareArgs) -> Result<(), CliError> {
         }
     }
     if let Some(st) = st.take() {
+        // KF-GINS was measured on drive_0708 with this very protocol; on
+        // another recording there is no reference to mark.
+        let peer: Vec<RefSet> = if a.data.as_deref() == Some("drive0708") {
+            vec![RefSet {
+                name: "KF-GINS, same protocol".into(),
+                marker: Marker::Peer,
+                marks: (0..res.len())
+                    .flat_map(|g| (0..3).map(move |i| (RefAt::Bar(g, i), KF_GINS_DRIVE0708_RMS[i])))
+                    .collect(),
+            }]
+        } else {
+            Vec::new()
+        };
         write_plot(
             st,
-            "recording: paper-protocol RMS per axis",
+            &format!(
+                "{}: paper-protocol RMS per axis (one run, seed {})",
+                if a.data.is_some() {
+                    "drive_0708"
+                } else {
+                    "recording"
+                },
+                a.seed
+            ),
             &res.iter()
                 .map(|r| {
                     (
                         r.spec.clone(),
                         [r.paper_rms[0], r.paper_rms[1], r.paper_rms[2]],
+                        None,
                     )
                 })
                 .collect::<Vec<_>>(),
+            &peer,
             &obj,
         )?;
     }
     Ok(())
 }
 
+/// One compared spec in the plot: its name, E/N/U values and their 95 % CI
+/// half-widths where it has them.
+type PlotRow = (String, [f64; 3], Option<[f64; 3]>);
+
 fn write_plot(
     mut st: Staging,
     title: &str,
-    rows: &[(String, [f64; 3])],
+    rows: &[PlotRow],
+    refs: &[RefSet],
     obj: &serde_json::Value,
 ) -> Result<(), CliError> {
     st.add(
@@ -285,17 +320,25 @@ fn write_plot(
         serde_json::to_string_pretty(obj).unwrap_or_default(),
     )?;
     let labels: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
-    let series = [
-        ("east", rows.iter().map(|r| r.1[0]).collect()),
-        ("north", rows.iter().map(|r| r.1[1]).collect()),
-        ("up", rows.iter().map(|r| r.1[2]).collect()),
-    ];
+    let series: Vec<BarSeries> = ["east", "north", "up"]
+        .iter()
+        .enumerate()
+        .map(|(i, name)| BarSeries {
+            name: (*name).into(),
+            values: rows.iter().map(|r| r.1[i]).collect(),
+            ci95: rows
+                .iter()
+                .map(|r| r.2.map(|c| c[i]))
+                .collect::<Option<Vec<f64>>>(),
+        })
+        .collect();
     let svg = bars(
         &st.target("compare.svg"),
         title,
         "RMS [m]",
         &labels,
         &series,
+        refs,
     )?;
     st.add("compare.svg", svg)?;
     st.commit()?;

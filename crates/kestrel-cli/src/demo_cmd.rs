@@ -14,7 +14,10 @@ use serde_json::json;
 
 use crate::CliError;
 use crate::output::Staging;
-use crate::plot::{Series, axis_labels, bars, comparison_bars, horizontal_trace, panels};
+use crate::plot::{
+    BarSeries, KF_GINS_DRIVE0708_RMS, Marker, PaperRef, RefAt, RefSet, Series, axis_labels, bars,
+    comparison_bars, horizontal_trace, panels, with_difference,
+};
 
 /// Arguments of `kestrel demo`.
 #[derive(Debug, Args)]
@@ -149,44 +152,78 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
         serde_json::to_string_pretty(&summary).unwrap_or_default(),
     )?;
     let labels = axis_labels();
-    for (name, c) in [("table1", &t1), ("table2", &t2)] {
+    for (name, c, paper, label) in [
+        (
+            "table1",
+            &t1,
+            &PAPER_TABLE1,
+            "paper's Table 1 (INS / LP-INS)",
+        ),
+        (
+            "table2",
+            &t2,
+            &PAPER_TABLE2,
+            "paper's Table 2 (GPS/INS / LP)",
+        ),
+    ] {
         let name = format!("{name}.svg");
-        let svg = comparison_bars(&st.target(&name), c)?;
+        let svg = comparison_bars(
+            &st.target(&name),
+            c,
+            Some(PaperRef {
+                values: paper,
+                name: label.into(),
+            }),
+        )?;
         st.add(&name, svg)?;
     }
     let svg = bars(
         &st.target("drive0708.svg"),
-        "drive_0708, paper protocol: position RMS per axis",
+        &format!(
+            "drive_0708, paper protocol: position RMS per axis (one run, seed {})",
+            a.seed
+        ),
         "RMS [m]",
         &labels,
         &drive
             .iter()
-            .map(|r| (r.spec.as_str(), r.paper_rms.as_slice().to_vec()))
+            .map(|r| BarSeries {
+                name: r.spec.clone(),
+                values: r.paper_rms.as_slice().to_vec(),
+                ci95: None,
+            })
             .collect::<Vec<_>>(),
+        &[RefSet {
+            name: "KF-GINS, same protocol".into(),
+            marker: Marker::Peer,
+            marks: (0..3)
+                .map(|i| (RefAt::Group(i), KF_GINS_DRIVE0708_RMS[i]))
+                .collect(),
+        }],
     )?;
     st.add("drive0708.svg", svg)?;
-    // Horizontal error against time of the first vehicle run, without and with.
+    // Horizontal error against time of the first vehicle run, without and
+    // with (and their difference where the two curves overlap).
     let svg = panels(
         &st.target("vehicle_error.svg"),
         &format!("paper-vehicle, seed {}: horizontal position error", a.seed),
         "time [s]",
-        &[(
+        &with_difference(
             "horizontal error [m]",
-            vec![
-                Series {
-                    name: "none".into(),
-                    points: horizontal_trace(&t2.without, 10),
-                    color: 0,
-                    light: false,
-                },
-                Series {
-                    name: t2.prefilter.clone(),
-                    points: horizontal_trace(&t2.with, 10),
-                    color: 1,
-                    light: false,
-                },
-            ],
-        )],
+            "difference [m]",
+            Series {
+                name: "none".into(),
+                points: horizontal_trace(&t2.without, 10),
+                color: 0,
+                light: false,
+            },
+            Series {
+                name: t2.prefilter.clone(),
+                points: horizontal_trace(&t2.with, 10),
+                color: 1,
+                light: false,
+            },
+        ),
         false,
     )?;
     st.add("vehicle_error.svg", svg)?;

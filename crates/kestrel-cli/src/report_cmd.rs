@@ -16,7 +16,10 @@ use kestrel_sim::scenario::Scenario;
 
 use crate::CliError;
 use crate::output::Staging;
-use crate::plot::{Series, bars, comparison_bars, horizontal_trace, panels};
+use crate::plot::{
+    BarSeries, KF_GINS_DRIVE0708_OUTAGE_H, Marker, PaperRef, RefAt, RefSet, Series, bars,
+    comparison_bars, horizontal_trace, panels, with_difference,
+};
 
 /// Arguments of `kestrel report`.
 #[derive(Debug, Args)]
@@ -177,36 +180,57 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         .unwrap_or_else(|| "none".into());
 
     // Figures.
-    for (name, c) in [
-        ("table1", &t1),
-        ("table1_calibrated", &t1c),
-        ("table2", &t2),
+    for (name, c, paper, label) in [
+        (
+            "table1",
+            &t1,
+            &PAPER_TABLE1,
+            "paper's Table 1 (INS / LP-INS)",
+        ),
+        (
+            "table1_calibrated",
+            &t1c,
+            &PAPER_TABLE1,
+            "paper's Table 1 (INS / LP-INS)",
+        ),
+        (
+            "table2",
+            &t2,
+            &PAPER_TABLE2,
+            "paper's Table 2 (GPS/INS / LP)",
+        ),
     ] {
         let name = format!("figures/{name}.svg");
-        let svg = comparison_bars(&st.target(&name), c)?;
+        let svg = comparison_bars(
+            &st.target(&name),
+            c,
+            Some(PaperRef {
+                values: paper,
+                name: label.into(),
+            }),
+        )?;
         st.add(&name, svg)?;
     }
     let svg = panels(
         &st.target("figures/vehicle_error.svg"),
         "paper-vehicle, seed 1: horizontal position error against time",
         "time [s]",
-        &[(
+        &with_difference(
             "horizontal error [m]",
-            vec![
-                Series {
-                    name: "none".into(),
-                    points: horizontal_trace(&t2.without, 5),
-                    color: 0,
-                    light: false,
-                },
-                Series {
-                    name: "butter:2:10".into(),
-                    points: horizontal_trace(&t2.with, 5),
-                    color: 1,
-                    light: false,
-                },
-            ],
-        )],
+            "difference [m]",
+            Series {
+                name: "none".into(),
+                points: horizontal_trace(&t2.without, 5),
+                color: 0,
+                light: false,
+            },
+            Series {
+                name: "butter:2:10".into(),
+                points: horizontal_trace(&t2.with, 5),
+                color: 1,
+                light: false,
+            },
+        ),
         false,
     )?;
     st.add("figures/vehicle_error.svg", svg)?;
@@ -313,19 +337,26 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
     st.add("figures/rms_vs_cutoff.svg", svg)?;
     let svg = bars(
         &st.target("figures/drive0708_outage.svg"),
-        "drive_0708, outage protocol: RMS of the per-outage maximum drift",
+        "drive_0708, outage protocol: RMS of the per-outage maximum drift (one run)",
         "drift [m]",
         &drive_all.iter().map(|r| r.spec.clone()).collect::<Vec<_>>(),
         &[
-            (
-                "horizontal",
-                drive_all.iter().map(|r| r.outage_rms_h).collect(),
-            ),
-            (
-                "vertical",
-                drive_all.iter().map(|r| r.outage_rms_v).collect(),
-            ),
+            BarSeries {
+                name: "horizontal".into(),
+                values: drive_all.iter().map(|r| r.outage_rms_h).collect(),
+                ci95: None,
+            },
+            BarSeries {
+                name: "vertical".into(),
+                values: drive_all.iter().map(|r| r.outage_rms_v).collect(),
+                ci95: None,
+            },
         ],
+        &[RefSet {
+            name: "KF-GINS horizontal, same protocol".into(),
+            marker: Marker::Peer,
+            marks: vec![(RefAt::All, KF_GINS_DRIVE0708_OUTAGE_H)],
+        }],
     )?;
     st.add("figures/drive0708_outage.svg", svg)?;
 

@@ -973,13 +973,13 @@ fn plots(
                     light: false,
                 },
                 Series {
-                    name: "+3 sigma".into(),
+                    name: "filter's 3 sigma".into(),
                     points: pts(&|x| x.2[i]),
                     color: 1,
                     light: true,
                 },
                 Series {
-                    name: "-3 sigma".into(),
+                    name: "filter's 3 sigma".into(),
                     points: pts(&|x| -x.2[i]),
                     color: 1,
                     light: true,
