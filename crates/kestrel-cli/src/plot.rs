@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
 
 use crate::CliError;
@@ -103,7 +104,7 @@ fn color(i: usize) -> RGBColor {
         RGBColor(44, 160, 44),
         RGBColor(255, 127, 14),
         RGBColor(148, 103, 189),
-        RGBColor(127, 127, 127),
+        RGBColor(90, 90, 90),
     ];
     P[i % P.len()]
 }
@@ -180,7 +181,7 @@ fn draw_key(area: &Area<'_>, key: Key, x: i32, y: i32) -> Result<(), String> {
     match key {
         Key::Line { color, light } => {
             let style = if light {
-                color.mix(0.6).stroke_width(1)
+                color.mix(0.7).stroke_width(2)
             } else {
                 color.stroke_width(3)
             };
@@ -256,6 +257,22 @@ fn draw_legend(area: &Area<'_>, items: &[(Key, String)]) -> Result<(), String> {
     Ok(())
 }
 
+/// A tick label with as many decimals as ticks about a tenth of `span`
+/// apart need, and no "-0".
+fn tick_label(v: f64, span: f64) -> String {
+    let step = (span.abs() / 10.0).max(1e-12);
+    let decimals = (-step.log10().floor()).clamp(0.0, 9.0) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.trim_start_matches('-')
+        .chars()
+        .all(|c| c == '0' || c == '.')
+    {
+        "0".into()
+    } else {
+        s
+    }
+}
+
 fn bounds(series: &[Series]) -> ((f64, f64), (f64, f64)) {
     let mut x = (f64::INFINITY, f64::NEG_INFINITY);
     let mut y = (f64::INFINITY, f64::NEG_INFINITY);
@@ -319,12 +336,19 @@ pub fn panels(
             let ((x0, x1), (mut y0, mut y1)) = bounds(series);
             let (mut x0, mut x1) = (x0, x1);
             if equal_axes {
-                let span = (x1 - x0).max(y1 - y0) / 2.0;
+                // The same metres per pixel on both axes: widen the axis
+                // whose span is the smaller at the plot's own size.
+                let (w, h) = area.dim_in_pixel();
+                let (pw, ph) = (
+                    (w as f64 - 70.0 - 28.0).max(1.0),
+                    (h as f64 - 40.0 - 16.0).max(1.0),
+                );
+                let scale = ((x1 - x0) / pw).max((y1 - y0) / ph);
                 let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-                x0 = cx - span;
-                x1 = cx + span;
-                y0 = cy - span;
-                y1 = cy + span;
+                x0 = cx - scale * pw / 2.0;
+                x1 = cx + scale * pw / 2.0;
+                y0 = cy - scale * ph / 2.0;
+                y1 = cy + scale * ph / 2.0;
             }
             let mut c = ChartBuilder::on(area)
                 .margin(8)
@@ -333,9 +357,13 @@ pub fn panels(
                 .y_label_area_size(70)
                 .build_cartesian_2d(x0..x1, y0..y1)
                 .map_err(&err)?;
+            let (xs, ys) = (x1 - x0, y1 - y0);
             c.configure_mesh()
                 .x_desc(x_label)
                 .y_desc(*ylab)
+                .x_label_formatter(&|v| tick_label(*v, xs))
+                .y_label_formatter(&|v| tick_label(*v, ys))
+                .light_line_style(RGBColor(242, 242, 242))
                 .label_style(("sans-serif", 13))
                 .axis_desc_style(("sans-serif", 14))
                 .draw()
@@ -347,7 +375,7 @@ pub fn panels(
             for s in series {
                 let col = color(s.color);
                 let style = if s.light {
-                    col.mix(0.6).stroke_width(1)
+                    col.mix(0.7).stroke_width(1)
                 } else {
                     col.stroke_width(2)
                 };
@@ -490,6 +518,9 @@ pub struct RefSet {
 /// Grouped bars: one labelled group per `labels` entry, one bar per series,
 /// 95 % CI whiskers where the series has them, reference marks, and the
 /// legend in a strip below the chart (SVG text; `path` names it in errors).
+/// Group labels that would run into each other alternate between two rows;
+/// where the values (bars and marks) span more than a factor of 30, the y
+/// axis is logarithmic so that small reference values stay readable.
 pub fn bars(
     path: &Path,
     title: &str,
@@ -499,17 +530,11 @@ pub fn bars(
     refs: &[RefSet],
 ) -> Result<String, CliError> {
     let n = labels.len().max(1);
-    let k = series.len().max(1) as f64;
-    // Room for every group label side by side, else turn them upright.
-    let longest = labels.iter().map(|l| l.chars().count()).max().unwrap_or(1);
     let width = 900u32;
+    let longest = labels.iter().map(|l| l.chars().count()).max().unwrap_or(1);
     let group_px = (width as f64 - 110.0) / n as f64;
-    let upright = longest as f64 * 8.5 + 8.0 > group_px;
-    let x_area = if upright {
-        (longest as f64 * 8.5) as u32 + 20
-    } else {
-        40
-    };
+    let staggered = longest as f64 * 8.5 + 8.0 > group_px;
+    let x_area = if staggered { 60 } else { 40 };
     let mut legend: Vec<(Key, String)> = series
         .iter()
         .enumerate()
@@ -522,128 +547,202 @@ pub fn bars(
         legend.push((Key::Mark(r.marker), r.name.clone()));
     }
     let lh = legend_height(&legend, width);
+    // The y range: bar tops with their whiskers, and the marks.
+    let finite_pos = |v: &f64| v.is_finite() && *v > 0.0;
+    let tops: Vec<f64> = series
+        .iter()
+        .flat_map(|s| {
+            s.values.iter().enumerate().map(|(i, v)| {
+                v + s
+                    .ci95
+                    .as_ref()
+                    .and_then(|c| c.get(i))
+                    .copied()
+                    .unwrap_or(0.0)
+            })
+        })
+        .chain(refs.iter().flat_map(|r| r.marks.iter().map(|m| m.1)))
+        .filter(finite_pos)
+        .collect();
+    let lows: Vec<f64> = series
+        .iter()
+        .flat_map(|s| s.values.iter().copied())
+        .chain(refs.iter().flat_map(|r| r.marks.iter().map(|m| m.1)))
+        .filter(finite_pos)
+        .collect();
+    let ymax = tops.iter().copied().fold(0.0f64, f64::max);
+    let ymin = lows.iter().copied().fold(f64::INFINITY, f64::min);
+    let log = ymin.is_finite() && ymax > 30.0 * ymin;
+    let layout = BarLayout {
+        labels,
+        series,
+        refs,
+        legend: &legend,
+        legend_h: lh,
+        x_area,
+        staggered,
+    };
     render_svg(path, (width, 440 + x_area + lh), |root| {
-        let err = plot_err(path);
-        let finite = |v: &f64| v.is_finite();
-        let top_bar = series
-            .iter()
-            .flat_map(|s| {
-                s.values.iter().enumerate().map(|(i, v)| {
-                    v + s
-                        .ci95
-                        .as_ref()
-                        .and_then(|c| c.get(i))
-                        .copied()
-                        .unwrap_or(0.0)
-                })
-            })
-            .filter(finite);
-        let top_ref = refs.iter().flat_map(|r| r.marks.iter().map(|m| m.1));
-        let ymax = top_bar.chain(top_ref).filter(finite).fold(0.0f64, f64::max) * 1.08;
-        let root = root.titled(title, ("sans-serif", 20)).map_err(&err)?;
-        let (_, rh) = root.dim_in_pixel();
-        let (chart, legend_area) = root.split_vertically(rh - lh);
-        let mut c = ChartBuilder::on(&chart)
-            .margin(10)
-            .margin_right(20)
-            .x_label_area_size(x_area)
-            .y_label_area_size(70)
-            .build_cartesian_2d(Groups(n), 0f64..ymax.max(1e-9))
-            .map_err(&err)?;
-        let labels_owned: Vec<String> = labels.to_vec();
-        let label_style = if upright {
-            ("sans-serif", 14)
-                .into_font()
-                .transform(FontTransform::Rotate270)
-        } else {
-            ("sans-serif", 15).into_font()
-        };
-        c.configure_mesh()
-            .disable_x_mesh()
-            .x_label_style(label_style)
-            .y_label_style(("sans-serif", 13))
-            .axis_desc_style(("sans-serif", 14))
-            .x_label_formatter(&|x| {
-                let i = x.floor() as usize;
-                labels_owned.get(i).cloned().unwrap_or_default()
-            })
-            .y_desc(y_label)
-            .draw()
-            .map_err(&err)?;
-        let bar_x = |g: usize, s: usize| {
-            let x0 = g as f64 + 0.1 + 0.8 * s as f64 / k;
-            (x0, x0 + 0.8 / k)
-        };
-        for (si, s) in series.iter().enumerate() {
-            let col = color(si);
-            c.draw_series(
-                s.values
-                    .iter()
-                    .enumerate()
-                    .filter(|v| v.1.is_finite())
-                    .map(|(g, v)| {
-                        let (x0, x1) = bar_x(g, si);
-                        Rectangle::new([(x0 + 0.01, 0.0), (x1 - 0.01, *v)], col.filled())
-                    }),
+        let root = root
+            .titled(title, ("sans-serif", 20))
+            .map_err(plot_err(path))?;
+        if log {
+            let lo = 10f64.powf((ymin / 1.5).log10().floor());
+            let hi = ymax * 1.5;
+            draw_bars(
+                path,
+                &root,
+                (lo..hi).log_scale(),
+                lo,
+                &format!("{y_label}, log scale"),
+                &layout,
             )
-            .map_err(&err)?;
+        } else {
+            draw_bars(
+                path,
+                &root,
+                0f64..(ymax * 1.08).max(1e-9),
+                0.0,
+                y_label,
+                &layout,
+            )
         }
-        // Whiskers on top of the bars.
-        for (si, s) in series.iter().enumerate() {
-            let Some(ci) = &s.ci95 else { continue };
-            for (g, (v, h)) in s.values.iter().zip(ci).enumerate() {
-                if !(v.is_finite() && h.is_finite()) {
-                    continue;
+    })
+}
+
+/// What `bars` draws, whatever the y axis.
+struct BarLayout<'a> {
+    labels: &'a [String],
+    series: &'a [BarSeries],
+    refs: &'a [RefSet],
+    legend: &'a [(Key, String)],
+    legend_h: u32,
+    x_area: u32,
+    staggered: bool,
+}
+
+fn draw_bars<Y>(
+    path: &Path,
+    root: &Area<'_>,
+    y: Y,
+    floor: f64,
+    y_label: &str,
+    l: &BarLayout<'_>,
+) -> Result<(), CliError>
+where
+    Y: AsRangedCoord<Value = f64>,
+    Y::CoordDescType: ValueFormatter<f64>,
+{
+    let err = plot_err(path);
+    let n = l.labels.len().max(1);
+    let k = l.series.len().max(1) as f64;
+    let (_, rh) = root.dim_in_pixel();
+    let (chart, legend_area) = root.split_vertically(rh - l.legend_h);
+    let mut c = ChartBuilder::on(&chart)
+        .margin(10)
+        .margin_right(20)
+        .x_label_area_size(l.x_area)
+        .y_label_area_size(70)
+        .build_cartesian_2d(Groups(n), y)
+        .map_err(&err)?;
+    c.configure_mesh()
+        .disable_x_mesh()
+        .light_line_style(RGBColor(242, 242, 242))
+        .x_label_formatter(&|_| String::new())
+        .y_label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .y_desc(y_label)
+        .draw()
+        .map_err(&err)?;
+    // Group labels, centred under each group; alternate rows where they
+    // would touch.
+    let font =
+        ("sans-serif", 15)
+            .into_font()
+            .color(&BLACK)
+            .pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Center,
+                plotters::style::text_anchor::VPos::Top,
+            ));
+    for (g, label) in l.labels.iter().enumerate() {
+        let dy = if l.staggered && g % 2 == 1 { 28 } else { 8 };
+        let t = EmptyElement::at((g as f64 + 0.5, floor))
+            + Text::new(label.clone(), (0, dy), font.clone());
+        c.draw_series(std::iter::once(t)).map_err(&err)?;
+    }
+    let bar_x = |g: usize, s: usize| {
+        let x0 = g as f64 + 0.1 + 0.8 * s as f64 / k;
+        (x0, x0 + 0.8 / k)
+    };
+    for (si, s) in l.series.iter().enumerate() {
+        let col = color(si);
+        c.draw_series(
+            s.values
+                .iter()
+                .enumerate()
+                .filter(|v| v.1.is_finite() && *v.1 > floor)
+                .map(|(g, v)| {
+                    let (x0, x1) = bar_x(g, si);
+                    Rectangle::new([(x0 + 0.01, floor), (x1 - 0.01, *v)], col.filled())
+                }),
+        )
+        .map_err(&err)?;
+    }
+    // Whiskers on top of the bars.
+    for (si, s) in l.series.iter().enumerate() {
+        let Some(ci) = &s.ci95 else { continue };
+        for (g, (v, h)) in s.values.iter().zip(ci).enumerate() {
+            if !(v.is_finite() && h.is_finite()) {
+                continue;
+            }
+            let (x0, x1) = bar_x(g, si);
+            let xm = (x0 + x1) / 2.0;
+            let cap = (x1 - x0) * 0.2;
+            let (lo, hi) = ((v - h).max(floor), v + h);
+            let st = RGBColor(60, 60, 60).stroke_width(1);
+            for seg in [
+                vec![(xm, lo), (xm, hi)],
+                vec![(xm - cap, lo), (xm + cap, lo)],
+                vec![(xm - cap, hi), (xm + cap, hi)],
+            ] {
+                c.draw_series(std::iter::once(PathElement::new(seg, st)))
+                    .map_err(&err)?;
+            }
+        }
+    }
+    // Reference marks over everything.
+    for r in l.refs {
+        let ink = marker_ink(r.marker);
+        for &(at, v) in &r.marks {
+            if !(v.is_finite() && v > floor) {
+                continue;
+            }
+            let (x0, x1) = match at {
+                RefAt::Bar(g, s) => {
+                    let (a, b) = bar_x(g, s);
+                    (a - 0.02, b + 0.02)
                 }
-                let (x0, x1) = bar_x(g, si);
-                let xm = (x0 + x1) / 2.0;
-                let cap = (x1 - x0) * 0.2;
-                let (lo, hi) = ((v - h).max(0.0), v + h);
-                let st = BLACK.stroke_width(1);
-                for seg in [
-                    vec![(xm, lo), (xm, hi)],
-                    vec![(xm - cap, lo), (xm + cap, lo)],
-                    vec![(xm - cap, hi), (xm + cap, hi)],
-                ] {
-                    c.draw_series(std::iter::once(PathElement::new(seg, st)))
+                RefAt::Group(g) => (g as f64 + 0.06, g as f64 + 0.94),
+                RefAt::All => (0.0, n as f64),
+            };
+            let line = vec![(x0, v), (x1, v)];
+            match r.marker {
+                Marker::Paper => {
+                    c.draw_series(std::iter::once(PathElement::new(line, ink.stroke_width(3))))
+                        .map_err(&err)?;
+                }
+                Marker::Peer => {
+                    c.draw_series(DashedLineSeries::new(line, 8, 5, ink.stroke_width(3)))
                         .map_err(&err)?;
                 }
             }
+            let m = EmptyElement::at(((x0 + x1) / 2.0, v))
+                + Polygon::new(marker_shape(r.marker, (0, 0)), ink.filled());
+            c.draw_series(std::iter::once(m)).map_err(&err)?;
         }
-        // Reference marks over everything.
-        for r in refs {
-            let ink = marker_ink(r.marker);
-            for &(at, v) in &r.marks {
-                if !v.is_finite() {
-                    continue;
-                }
-                let (x0, x1) = match at {
-                    RefAt::Bar(g, s) => {
-                        let (a, b) = bar_x(g, s);
-                        (a - 0.02, b + 0.02)
-                    }
-                    RefAt::Group(g) => (g as f64 + 0.06, g as f64 + 0.94),
-                    RefAt::All => (0.0, n as f64),
-                };
-                let line = vec![(x0, v), (x1, v)];
-                match r.marker {
-                    Marker::Paper => {
-                        c.draw_series(std::iter::once(PathElement::new(line, ink.stroke_width(3))))
-                            .map_err(&err)?;
-                    }
-                    Marker::Peer => {
-                        c.draw_series(DashedLineSeries::new(line, 8, 5, ink.stroke_width(3)))
-                            .map_err(&err)?;
-                    }
-                }
-                let m = EmptyElement::at(((x0 + x1) / 2.0, v))
-                    + Polygon::new(marker_shape(r.marker, (0, 0)), ink.filled());
-                c.draw_series(std::iter::once(m)).map_err(&err)?;
-            }
-        }
-        draw_legend(&legend_area, &legend).map_err(plot_err(path))?;
-        Ok(())
-    })
+    }
+    draw_legend(&legend_area, l.legend).map_err(plot_err(path))?;
+    Ok(())
 }
 
 /// The E/N/U axis labels of per-axis bar charts.
