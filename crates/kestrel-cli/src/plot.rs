@@ -593,7 +593,7 @@ pub fn bars(
                 path,
                 &root,
                 (lo..hi).log_scale(),
-                lo,
+                (lo, hi, true),
                 &format!("{y_label}, log scale"),
                 &layout,
             )
@@ -602,7 +602,7 @@ pub fn bars(
                 path,
                 &root,
                 0f64..(ymax * 1.08).max(1e-9),
-                0.0,
+                (0.0, (ymax * 1.08).max(1e-9), false),
                 y_label,
                 &layout,
             )
@@ -625,7 +625,7 @@ fn draw_bars<Y>(
     path: &Path,
     root: &Area<'_>,
     y: Y,
-    floor: f64,
+    (floor, span, log): (f64, f64, bool),
     y_label: &str,
     l: &BarLayout<'_>,
 ) -> Result<(), CliError>
@@ -645,10 +645,20 @@ where
         .y_label_area_size(70)
         .build_cartesian_2d(Groups(n), y)
         .map_err(&err)?;
+    let y_fmt = |v: &f64| {
+        if log {
+            // 0.1, 1, 10, 100, ...: as many decimals as the value needs.
+            let d = (-v.log10().floor()).clamp(0.0, 9.0) as usize;
+            format!("{v:.d$}")
+        } else {
+            tick_label(*v, span)
+        }
+    };
     c.configure_mesh()
         .disable_x_mesh()
         .light_line_style(RGBColor(242, 242, 242))
         .x_label_formatter(&|_| String::new())
+        .y_label_formatter(&y_fmt)
         .y_label_style(("sans-serif", 13))
         .axis_desc_style(("sans-serif", 14))
         .y_desc(y_label)
@@ -822,4 +832,84 @@ pub fn horizontal_trace(mc: &kestrel_sim::monte_carlo::MonteCarlo, step: usize) 
         .step_by(step)
         .map(|(t, e)| (*t, (e[0] * e[0] + e[1] * e[1]).sqrt()))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The y of every `<text>` element whose content is exactly `s`.
+    fn text_ys(svg: &str, s: &str) -> Vec<f64> {
+        svg.split("<text")
+            .skip(1)
+            .filter(|t| {
+                t.split_once('>')
+                    .and_then(|(_, r)| r.split_once("</text>"))
+                    .is_some_and(|(c, _)| c.trim() == s)
+            })
+            .filter_map(|t| {
+                let y = t.split("y=\"").nth(1)?.split('"').next()?;
+                y.parse().ok()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_bar_group_is_labelled_and_the_legend_sits_below_the_bars() {
+        let svg = bars(
+            Path::new("t.svg"),
+            "t",
+            "RMS [m]",
+            &axis_labels(),
+            &[
+                BarSeries {
+                    name: "none".into(),
+                    values: vec![2.0, 1.7, 1.2],
+                    ci95: Some(vec![0.2, 0.2, 0.1]),
+                },
+                BarSeries {
+                    name: "butter:2:10".into(),
+                    values: vec![1.9, 1.7, 1.2],
+                    ci95: Some(vec![0.2, 0.2, 0.1]),
+                },
+            ],
+            &[],
+        )
+        .expect("renders");
+        let ys: Vec<f64> = ["E", "N", "U"]
+            .iter()
+            .map(|l| {
+                let y = text_ys(&svg, l);
+                assert_eq!(y.len(), 1, "group {l} labelled once: {y:?}");
+                y[0]
+            })
+            .collect();
+        // One row (three short labels fit side by side).
+        assert!(ys.iter().all(|y| (y - ys[0]).abs() < 1e-9), "{ys:?}");
+        let legend = text_ys(&svg, "none");
+        assert_eq!(legend.len(), 1);
+        assert!(legend[0] > ys[0] + 10.0, "legend below the axis labels");
+        assert!(text_ys(&svg, "95 % confidence interval").len() == 1);
+    }
+
+    #[test]
+    fn difference_interpolates_and_overlap_is_detected() {
+        let a = vec![(0.0, 1.0), (1.0, 2.0), (2.0, 3.0)];
+        let b = vec![(0.5, 1.6), (1.5, 2.4)];
+        let d = difference(&b, &a);
+        assert_eq!(d.len(), 2);
+        assert!((d[0].1 - 0.1).abs() < 1e-12 && (d[1].1 + 0.1).abs() < 1e-12);
+        let near: Vec<(f64, f64)> = a.iter().map(|p| (p.0, p.1 + 0.01)).collect();
+        assert!(curves_overlap(&a, &near));
+        let far: Vec<(f64, f64)> = a.iter().map(|p| (p.0, p.1 + 1.0)).collect();
+        assert!(!curves_overlap(&a, &far));
+    }
+
+    #[test]
+    fn tick_labels_have_the_decimals_their_spacing_needs() {
+        assert_eq!(tick_label(-0.000_01, 0.3), "0");
+        assert_eq!(tick_label(0.05, 0.3), "0.05");
+        assert_eq!(tick_label(250.0, 1600.0), "250");
+        assert_eq!(tick_label(2.5, 3.0), "2.5");
+    }
 }
