@@ -3,7 +3,8 @@
 //!
 //! For a person to look at them: `KESTREL_PNG_DIR=/tmp/kestrel-png cargo test
 //! -p kestrel-cli --test plots` keeps the PNGs (and the SVGs) there, named
-//! `<command>_<file>.png`.
+//! `<command>_<file>.png`. `KESTREL_SVG_IN=DIR` (with `KESTREL_PNG_DIR`) also
+//! renders and checks every SVG under DIR, e.g. `docs/figures`.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -285,4 +286,15 @@ fn run_and_response_plots_render_with_text() {
     assert_eq!(check_svgs("response", &r), ["bode"]);
     std::fs::remove_dir_all(&d).ok();
     std::fs::remove_dir_all(&r).ok();
+}
+
+/// Any directory of SVGs a person wants to look at (`KESTREL_SVG_IN`);
+/// nothing to do without it.
+#[test]
+fn given_svg_directory_renders_with_text() {
+    let Some(d) = std::env::var_os("KESTREL_SVG_IN").map(PathBuf::from) else {
+        return;
+    };
+    let seen = check_svgs("given", &d);
+    assert!(!seen.is_empty(), "no SVG under {}", d.display());
 }
