@@ -170,11 +170,13 @@ fn noise_json(
             .map(|(i, db)| json!({"vibration_index": i, "attenuation_db": db})).collect::<Vec<_>>()),
         "suggested_group_delay_ms": suggestion.as_ref().map(|s| s.group_delay_ms),
         "suggested_max_group_delay_ms": suggestion.as_ref().map(|s| s.max_group_delay_ms),
+        "warnings": noise_warnings(r),
     })
 }
 
-/// A named line `(label, points, thin)`.
-type LogSeries = (String, Vec<(f64, f64)>, bool);
+/// A named line `(label, points, thin, colour index)`: a channel and its
+/// derived line (prefiltered spectrum, fitted slope) share the colour.
+type LogSeries = (String, Vec<(f64, f64)>, bool, usize);
 
 /// Log-log panels as SVG text; `path` names the plot in errors.
 fn loglog(
@@ -216,6 +218,7 @@ fn loglog(
             }
             let mut c = ChartBuilder::on(area)
                 .margin(8)
+                .margin_right(300)
                 .x_label_area_size(35)
                 .y_label_area_size(70)
                 .build_cartesian_2d((x0..x1).log_scale(), (y0 * 0.5..y1 * 2.0).log_scale())
@@ -226,8 +229,8 @@ fn loglog(
                 .y_label_formatter(&|v| format!("{v:.0e}"))
                 .draw()
                 .map_err(|e| err(&e))?;
-            for (i, (name, p, dashed)) in series.iter().enumerate() {
-                let col = colors[i % colors.len()];
+            for (name, p, dashed, ci) in series.iter() {
+                let col = colors[ci % colors.len()];
                 let style = if *dashed {
                     col.mix(0.6).stroke_width(1)
                 } else {
@@ -238,16 +241,28 @@ fn loglog(
                     style,
                 ))
                 .map_err(|e| err(&e))?
-                .label(name.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2))
-                });
+                .label(name.clone());
             }
-            c.configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
+            // The legend right of the chart, where there is no data.
+            let (w, _) = area.dim_in_pixel();
+            let x = w as i32 - 290;
+            for (k, (name, _, dashed, ci)) in series.iter().enumerate() {
+                let col = colors[ci % colors.len()];
+                let y = 20 + 18 * k as i32;
+                let style = if *dashed {
+                    col.mix(0.6).stroke_width(1)
+                } else {
+                    col.stroke_width(2)
+                };
+                area.draw(&PathElement::new(vec![(x, y), (x + 22, y)], style))
+                    .map_err(|e| err(&e))?;
+                area.draw(&Text::new(
+                    name.clone(),
+                    (x + 28, y - 7),
+                    ("sans-serif", 12),
+                ))
                 .map_err(|e| err(&e))?;
+            }
         }
         root.present().map_err(|e| err(&e))?;
     }
@@ -316,9 +331,10 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
                     ),
                     filtered,
                     true,
+                    i % 3,
                 ));
             }
-            series.push((c.name.to_string(), pts, false));
+            series.push((c.name.to_string(), pts, false, i % 3));
         }
         spec_panels.push((title, series));
     }
@@ -380,6 +396,7 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
                     .zip(c.allan.adev.iter().copied())
                     .collect(),
                 false,
+                i % 3,
             ));
             if let Some(f) = c.fit {
                 let line: Vec<(f64, f64)> = c
@@ -392,6 +409,7 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
                     format!("{} N/sqrt(tau), N = {:.2e}", c.name, f.random_walk),
                     line,
                     true,
+                    i % 3,
                 ));
             }
         }
@@ -414,6 +432,9 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
         return Ok(());
     }
     if !a.quiet {
+        for w in noise_warnings(&r) {
+            eprintln!("warning: {w}");
+        }
         println!(
             "{} samples at {:.1} Hz ({:.1} s)",
             r.samples,
@@ -504,6 +525,27 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
         );
     }
     Ok(())
+}
+
+/// What the report must not be taken for: noise parameters (white density,
+/// Allan fits, `ins_noise`) assume a record at rest, and a record mostly in
+/// motion measures the motion.
+fn noise_warnings(r: &NoiseReport) -> Vec<String> {
+    let n = r.window_segments.len().max(1);
+    let still = r
+        .window_segments
+        .iter()
+        .filter(|w| **w == Some(kestrel_nav::sensor_noise::Segment::Standstill))
+        .count();
+    let moving = r.window_segments.len() - still;
+    if moving * 5 > n {
+        vec![format!(
+            "{:.0} % of the record is not at rest: the white density, the Allan fits and the noise parameters measure the motion too; take them from a standstill (--from/--to) before using noise.json with run --noise",
+            100.0 * moving as f64 / n as f64
+        )]
+    } else {
+        Vec::new()
+    }
 }
 
 /// The lowest frequency where `|H|` falls below `1/sqrt(2)` (Hz), on a grid

@@ -219,6 +219,8 @@ pub fn spectrogram_svg(path: &Path, p: &SpectrogramPlot) -> Result<String, CliEr
             ))
         }))
         .map_err(|e| err(&e))?;
+        // Labels in pixels, each moved up until it overlaps none placed before.
+        let mut placed: Vec<(i32, i32, i32, i32)> = Vec::new();
         for b in &p.bands {
             let band = &b.band;
             let col = match b.segment {
@@ -246,17 +248,28 @@ pub fn spectrogram_svg(path: &Path, p: &SpectrogramPlot) -> Result<String, CliEr
                     b.segment.as_str()
                 ),
             };
-            let at = (
-                (band.span_s.0 - s.window_s / 2.0).max(x0),
-                band.f_high_hz + (y1 - y0) * 0.045,
-            );
+            let at = ((band.span_s.0 - s.window_s / 2.0).max(x0), band.f_high_hz);
+            let (px, py) = c.as_coord_spec().translate(&at);
+            let w = 7 * label.len() as i32 + 6;
+            let mut dy = -19;
+            while placed
+                .iter()
+                .any(|r| px < r.2 && px + w > r.0 && py + dy < r.3 && py + dy + 17 > r.1)
+            {
+                dy -= 19;
+            }
+            placed.push((px, py + dy, px + w, py + dy + 17));
             c.draw_series(std::iter::once(
                 EmptyElement::at(at)
                     + Rectangle::new(
-                        [(0, 0), (7 * label.len() as i32 + 6, 17)],
+                        [(0, dy), (w, dy + 17)],
                         RGBColor(0, 0, 0).mix(0.55).filled(),
                     )
-                    + Text::new(label, (3, 2), ("sans-serif", 13).into_font().color(&col)),
+                    + Text::new(
+                        label,
+                        (3, dy + 2),
+                        ("sans-serif", 13).into_font().color(&col),
+                    ),
             ))
             .map_err(|e| err(&e))?;
         }

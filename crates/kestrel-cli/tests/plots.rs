@@ -291,6 +291,46 @@ fn run_and_response_plots_render_with_text() {
 /// Any directory of SVGs a person wants to look at (`KESTREL_SVG_IN`);
 /// nothing to do without it.
 #[test]
+fn analyze_plots_render_with_text_and_the_spectrogram_image() {
+    let d = dir("analyze");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/drive_0708");
+    ok(&kestrel(&[
+        "analyze",
+        "--format",
+        "drive0708",
+        "--imu",
+        data.join("imu_1934.csv").to_str().expect("utf-8"),
+        "--out",
+        d.to_str().expect("utf-8"),
+        "--quiet",
+    ]));
+    assert_eq!(
+        check_svgs("analyze", &d),
+        [
+            "allan",
+            "spectrogram_accel_x",
+            "spectrogram_accel_y",
+            "spectrogram_accel_z",
+            "spectrogram_gyro_x",
+            "spectrogram_gyro_y",
+            "spectrogram_gyro_z",
+            "spectrum",
+        ]
+    );
+    // The colour field is an embedded PNG: decoded, it covers most of the
+    // plot (a PNG that failed to decode would leave it white).
+    let svg = std::fs::read_to_string(d.join("spectrogram_gyro_x.svg")).expect("svg");
+    let px = render(&svg);
+    let total = (px.width() * px.height()) as usize;
+    assert!(
+        inked(&px) * 2 > total,
+        "the spectrogram image covers {} of {total} pixels",
+        inked(&px)
+    );
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
 fn given_svg_directory_renders_with_text() {
     let Some(d) = std::env::var_os("KESTREL_SVG_IN").map(PathBuf::from) else {
         return;
