@@ -4,7 +4,9 @@
 //! and faer (feature `faer`).
 //!
 //! At N = 18 the update and predict + update also run with
-//! `CovarianceForm::JosephFactored` (`update_factored/...`).
+//! `CovarianceForm::JosephFactored` (`update_factored/...`), and the `Simd`
+//! kernels run once per tier the CPU has (`simd_tiers/...`: portable,
+//! AVX2 + FMA, AVX-512), side by side.
 //!
 //! Run: `cargo bench --bench estimate --features faer`.
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
@@ -257,7 +259,45 @@ fn bench_update_parts(c: &mut Criterion) {
     grp.finish();
 }
 
+/// The `Simd` tiers side by side in one run (N = 18, M = 6): the filter's
+/// predict and predict + update (Joseph product, the default form) with the
+/// kernels capped at each tier the CPU has (`Simd::limit_tier`); the results
+/// of the FMA tiers are identical, only the time differs. Names:
+/// `simd_tiers/{predict,predict_update}/<tier>`.
+fn bench_tiers(c: &mut Criterion) {
+    use kestrel::estimate::SimdTier;
+    let inp = inputs::<18>();
+    let kf0 = Box::new(
+        KalmanFilter::with_backend(SVector::<f64, 18>::zeros(), inp.p0, Simd).expect("valid"),
+    );
+    let mut g = c.benchmark_group("simd_tiers");
+    for tier in [SimdTier::Portable, SimdTier::Avx2Fma, SimdTier::Avx512] {
+        if Simd::limit_tier(Some(tier)) != tier {
+            continue;
+        }
+        g.bench_function(format!("predict/{}", tier.as_str()), |b| {
+            let mut kf = kf0.clone();
+            b.iter(|| {
+                kf.predict(black_box(&inp.process), black_box(0.01))
+                    .expect("finite")
+            })
+        });
+        g.bench_function(format!("predict_update/{}", tier.as_str()), |b| {
+            let mut kf = kf0.clone();
+            b.iter(|| {
+                kf.predict(black_box(&inp.process), black_box(0.01))
+                    .expect("finite");
+                kf.update(black_box(&inp.meas), black_box(&inp.z))
+                    .expect("pd")
+            })
+        });
+    }
+    Simd::limit_tier(None);
+    g.finish();
+}
+
 fn benches(c: &mut Criterion) {
+    bench_tiers(c);
     bench_update_parts(c);
     bench_ins(c);
     bench_size::<6>(c);
