@@ -300,16 +300,53 @@ impl TriadErrors {
         white: &Vector3<f64>,
         gm_drive: &Vector3<f64>,
     ) -> Vector3<f64> {
-        if self.gm_tau > 0.0 && dt > 0.0 {
-            let phi = (-dt / self.gm_tau).exp();
-            let q = self.gm_sigma * (1.0 - phi * phi).sqrt();
+        let k = self.step_constants(dt);
+        self.apply_step(truth, &k, white, gm_drive)
+    }
+
+    /// The constants [`TriadErrors::apply`] derives from `dt` (the
+    /// Gauss-Markov decay and drive gain, the white-noise sigma), computed
+    /// once for a fixed-rate record and given to
+    /// [`TriadErrors::apply_step`]: the same result as `apply` with that `dt`.
+    pub fn step_constants(&self, dt: f64) -> TriadStep {
+        TriadStep {
+            dt,
+            gm: (self.gm_tau > 0.0 && dt > 0.0).then(|| {
+                let phi = (-dt / self.gm_tau).exp();
+                (phi, self.gm_sigma * (1.0 - phi * phi).sqrt())
+            }),
+            noise: (dt > 0.0).then(|| self.noise_density / dt.sqrt()),
+        }
+    }
+
+    /// [`TriadErrors::apply`] with the constants of its interval precomputed
+    /// by [`TriadErrors::step_constants`].
+    pub fn apply_step(
+        &mut self,
+        truth: &Vector3<f64>,
+        k: &TriadStep,
+        white: &Vector3<f64>,
+        gm_drive: &Vector3<f64>,
+    ) -> Vector3<f64> {
+        if let Some((phi, q)) = k.gm {
             self.gm = self.gm * phi + gm_drive * q;
         }
-        let noise = if dt > 0.0 {
-            white * (self.noise_density / dt.sqrt())
-        } else {
-            Vector3::zeros()
+        let noise = match k.noise {
+            Some(sigma) => white * sigma,
+            None => Vector3::zeros(),
         };
         self.gain * truth + self.bias + self.gm + noise
     }
+}
+
+/// The per-interval constants of [`TriadErrors::apply`] for one `dt`
+/// ([`TriadErrors::step_constants`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TriadStep {
+    /// The interval (s).
+    pub dt: f64,
+    /// Gauss-Markov decay `exp(-dt / tau)` and drive gain, when it drifts.
+    pub gm: Option<(f64, f64)>,
+    /// White-noise sigma `density / sqrt(dt)` (None for `dt <= 0`).
+    pub noise: Option<f64>,
 }

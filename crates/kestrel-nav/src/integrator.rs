@@ -432,6 +432,24 @@ pub fn run(
     gnss: &[GnssFix],
     cfg: &IntegratorConfig,
 ) -> Result<Solution, NavError> {
+    let mut records = Vec::with_capacity(imu.len());
+    let mut sol = run_with(imu, gnss, cfg, |r| records.extend_from_slice(r))?;
+    sol.records = records;
+    Ok(sol)
+}
+
+/// [`run`] without storing the records: each batch of new solution records
+/// (in time order, one per IMU sample from the start on) goes to `sink` as
+/// it is produced, and the returned solution's `records` is empty. The same
+/// computation as [`run`], for callers that reduce the records as they come
+/// (a Monte Carlo run scored against its truth) instead of keeping 200 bytes
+/// per IMU epoch.
+pub fn run_with(
+    imu: &[ImuSample],
+    gnss: &[GnssFix],
+    cfg: &IntegratorConfig,
+    mut sink: impl FnMut(&[SolutionRecord]),
+) -> Result<Solution, NavError> {
     check_inputs(imu, gnss)?;
     if let (Some(i0), Some(i1), Some(g0), Some(g1)) =
         (imu.first(), imu.last(), gnss.first(), gnss.last())
@@ -455,27 +473,32 @@ pub fn run(
         .unwrap_or(1.0);
     cfg.prefilter.build::<f64>(fs)?;
     let mut nav = Navigator::new(cfg)?;
-    let mut records = Vec::with_capacity(imu.len());
     let mut events = Vec::new();
     let mut j = 0;
     for s in imu {
         while j < gnss.len() && gnss[j].t <= s.t {
             let o = nav.push(Event::Gnss(gnss[j]))?;
-            records.extend_from_slice(o.records);
+            if !o.records.is_empty() {
+                sink(o.records);
+            }
             events.extend_from_slice(o.events);
             j += 1;
         }
         let o = nav.push(Event::Imu(*s))?;
-        records.extend_from_slice(o.records);
+        if !o.records.is_empty() {
+            sink(o.records);
+        }
         events.extend_from_slice(o.events);
     }
     let o = nav.flush()?;
-    records.extend_from_slice(o.records);
+    if !o.records.is_empty() {
+        sink(o.records);
+    }
     events.extend_from_slice(o.events);
     let mut f = nav.finish()?;
     events.append(&mut f.events);
     Ok(Solution {
-        records,
+        records: Vec::new(),
         imu_samples: f.imu_samples,
         gnss_updates: f.gnss_updates,
         gnss_rejected: f.gnss_rejected,

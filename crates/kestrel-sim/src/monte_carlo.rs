@@ -11,9 +11,10 @@
 use kestrel_estimate::diagnostics::average_chi2_bounds;
 use kestrel_nav::attitude::quat_from_rotvec;
 use kestrel_nav::earth::{enu_difference, radii};
-use kestrel_nav::imu::units;
+use kestrel_nav::imu::{ImuSample, units};
 use kestrel_nav::integrator::{
-    HeadingConfig, InitialSigma, Initialization, IntegratorConfig, ModelKind, Solution, run,
+    HeadingConfig, InitialSigma, Initialization, IntegratorConfig, ModelKind, Solution,
+    SolutionRecord, run_with,
 };
 use kestrel_nav::mechanization::NavState;
 use kestrel_nav::model::InsNoise;
@@ -205,63 +206,121 @@ pub fn score(data: &SimData, sol: &Solution) -> RunResult {
 /// truth sample on; records and covariance epochs are matched to the truth by
 /// time, so the solution may start at any sample.
 pub fn score_from(data: &SimData, sol: &Solution, from_s: f64) -> RunResult {
-    let t_from = data.truth.first().map_or(0.0, |s| s.t) + from_s;
-    let mut sq = Vector3::zeros();
-    let mut mx: Vector3<f64> = Vector3::zeros();
-    let mut trace = Vec::new();
-    let mut n = 0usize;
-    for r in sol.records.iter().filter(|r| r.t >= t_from) {
-        let Some(t) = truth_for(&data.truth, r.t) else {
-            continue;
-        };
-        let e = enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h));
-        sq += e.component_mul(&e);
-        mx = mx.zip_map(&e.abs(), f64::max);
-        if n.is_multiple_of(10) {
-            trace.push((r.t, e));
+    let mut sc = Scorer::new(&data.truth, from_s);
+    sc.push(&sol.records);
+    sc.finish(data.seed, &sol.pv_covariance)
+}
+
+/// The scoring of [`score_from`] as the records come: position errors
+/// reduced to sums and maxima (and every tenth to the trace), nothing kept
+/// per epoch.
+struct Scorer<'a> {
+    truth: &'a [NavState],
+    t_from: f64,
+    sq: Vector3<f64>,
+    mx: Vector3<f64>,
+    trace: Vec<(f64, Vector3<f64>)>,
+    n: usize,
+}
+
+impl<'a> Scorer<'a> {
+    fn new(truth: &'a [NavState], from_s: f64) -> Self {
+        Self {
+            truth,
+            t_from: truth.first().map_or(0.0, |s| s.t) + from_s,
+            sq: Vector3::zeros(),
+            mx: Vector3::zeros(),
+            trace: Vec::new(),
+            n: 0,
         }
-        n += 1;
     }
-    let rms = if n == 0 {
-        Vector3::repeat(f64::NAN)
-    } else {
-        (sq / n as f64).map(f64::sqrt)
-    };
-    let nees = sol
-        .pv_covariance
-        .iter()
-        .filter(|(t, _, _)| *t >= t_from)
-        .filter_map(|(t, nav, p)| {
-            // Interpolated first (an update may fall inside an IMU interval).
-            let truth =
-                crate::sensors::truth_at(&data.truth, *t).or_else(|| truth_for(&data.truth, *t))?;
-            let ep = enu_difference((nav.lat, nav.lon, nav.h), (truth.lat, truth.lon, truth.h));
-            let ev = nav.vel - truth.vel;
-            let e = SVector::<f64, 6>::from_iterator(ep.iter().chain(ev.iter()).copied());
-            let chol = nalgebra::Cholesky::new(*p as SMatrix<f64, 6, 6>)?;
-            Some((*t, chol.l().solve_lower_triangular(&e)?.norm_squared()))
-        })
-        .collect();
-    RunResult {
-        seed: data.seed,
-        rms,
-        max: mx,
-        nees,
-        error_trace: trace,
+
+    fn push(&mut self, records: &[SolutionRecord]) {
+        for r in records.iter().filter(|r| r.t >= self.t_from) {
+            let Some(t) = truth_for(self.truth, r.t) else {
+                continue;
+            };
+            let e = enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h));
+            self.sq += e.component_mul(&e);
+            self.mx = self.mx.zip_map(&e.abs(), f64::max);
+            if self.n.is_multiple_of(10) {
+                self.trace.push((r.t, e));
+            }
+            self.n += 1;
+        }
+    }
+
+    fn finish(self, seed: u64, pv_covariance: &[(f64, NavState, SMatrix<f64, 6, 6>)]) -> RunResult {
+        let (truth, t_from) = (self.truth, self.t_from);
+        let rms = if self.n == 0 {
+            Vector3::repeat(f64::NAN)
+        } else {
+            (self.sq / self.n as f64).map(f64::sqrt)
+        };
+        let nees = pv_covariance
+            .iter()
+            .filter(|(t, _, _)| *t >= t_from)
+            .filter_map(|(t, nav, p)| {
+                // Interpolated first (an update may fall inside an IMU interval).
+                let truth = crate::sensors::truth_at(truth, *t).or_else(|| truth_for(truth, *t))?;
+                let ep = enu_difference((nav.lat, nav.lon, nav.h), (truth.lat, truth.lon, truth.h));
+                let ev = nav.vel - truth.vel;
+                let e = SVector::<f64, 6>::from_iterator(ep.iter().chain(ev.iter()).copied());
+                let chol = nalgebra::Cholesky::new(*p as SMatrix<f64, 6, 6>)?;
+                Some((*t, chol.l().solve_lower_triangular(&e)?.norm_squared()))
+            })
+            .collect();
+        RunResult {
+            seed,
+            rms,
+            max: self.mx,
+            nees,
+            error_trace: self.trace,
+        }
     }
 }
 
-/// One run: realise, integrate, score.
+thread_local! {
+    /// The corrupted IMU samples of the current run, one buffer per worker
+    /// thread, reused from run to run.
+    static IMU_BUFFER: std::cell::RefCell<Vec<ImuSample>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// One run: realise, integrate, score. The same result as realising with
+/// [`Scenario::realise`], integrating with [`kestrel_nav::integrator::run`] and scoring with
+/// [`score_from`], without the copies: the truth is the shared
+/// `clean.truth`, the IMU samples go into a per-thread buffer, and the
+/// solution records are scored as the integrator produces them.
 pub fn run_one(
     s: &Scenario,
     clean: &CleanData,
     prefilter: &PrefilterSpec,
     seed: u64,
 ) -> Result<RunResult, SimError> {
-    let data = s.realise(clean, seed)?;
-    let cfg = config_for(s, &data.truth[0], prefilter, seed);
-    let sol = run(&data.imu, &data.gnss, &cfg)?;
-    Ok(score_from(&data, &sol, s.score_from_s))
+    IMU_BUFFER.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut imu) => run_one_with(s, clean, prefilter, seed, &mut imu),
+        // Re-entered on this thread (a nested run): a buffer of its own.
+        Err(_) => run_one_with(s, clean, prefilter, seed, &mut Vec::new()),
+    })
+}
+
+fn run_one_with(
+    s: &Scenario,
+    clean: &CleanData,
+    prefilter: &PrefilterSpec,
+    seed: u64,
+    imu: &mut Vec<ImuSample>,
+) -> Result<RunResult, SimError> {
+    let gnss = s.realise_into(clean, seed, imu)?;
+    let Some(truth0) = clean.truth.first() else {
+        return Err(SimError::Scenario(
+            "the scenario has no truth samples".into(),
+        ));
+    };
+    let cfg = config_for(s, truth0, prefilter, seed);
+    let mut sc = Scorer::new(&clean.truth, s.score_from_s);
+    let sol = run_with(imu, &gnss, &cfg, |r| sc.push(r))?;
+    Ok(sc.finish(seed, &sol.pv_covariance))
 }
 
 /// `runs` seeded runs (seeds `base_seed..base_seed + runs`) in parallel on the

@@ -311,6 +311,26 @@ impl Scenario {
 
     /// A seeded realisation from precomputed clean data.
     pub fn realise(&self, clean: &CleanData, seed: u64) -> Result<SimData, SimError> {
+        let mut imu = Vec::new();
+        let gnss = self.realise_into(clean, seed, &mut imu)?;
+        Ok(SimData {
+            truth: clean.truth.clone(),
+            imu,
+            gnss,
+            seed,
+        })
+    }
+
+    /// The sensor part of [`Scenario::realise`] without copying the truth
+    /// (it is `clean.truth`): the corrupted IMU samples are written into
+    /// `imu` (cleared first, its allocation reused across runs) and the GNSS
+    /// fixes returned. The same numbers as `realise` for the same seed.
+    pub fn realise_into(
+        &self,
+        clean: &CleanData,
+        seed: u64,
+        imu: &mut Vec<ImuSample>,
+    ) -> Result<Vec<GnssFix>, SimError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut corr = ImuCorruptor::new(
             &self.imu.to_spec(),
@@ -319,30 +339,25 @@ impl Scenario {
             &mut rng,
         )?;
         let dt = 1.0 / self.rate_hz;
-        // Truth speed over each sample's interval (mean of its two ends).
-        let speed = |k: usize| {
-            let v = |j: usize| clean.truth.get(j).map_or(0.0, |s| s.vel.norm());
-            0.5 * (v(k.saturating_sub(1)) + v(k))
-        };
-        let imu = clean
-            .imu
-            .iter()
-            .enumerate()
-            .map(|(k, s)| corr.corrupt_at_speed(s, dt, speed(k), &mut rng))
-            .collect();
+        // Truth speed over each sample's interval (mean of its two ends; the
+        // first sample's interval is its own end twice).
+        let v = |j: usize| clean.truth.get(j).map_or(0.0, |s| s.vel.norm());
+        let mut v_prev = v(0);
+        imu.clear();
+        imu.reserve(clean.imu.len());
+        imu.extend(clean.imu.iter().enumerate().map(|(k, s)| {
+            let vk = v(k);
+            let speed = 0.5 * (v_prev + vk);
+            v_prev = vk;
+            corr.corrupt_at_speed(s, dt, speed, &mut rng)
+        }));
         let mut grng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e55_0000_0000_0001);
-        let gnss = simulate_gnss(
+        Ok(simulate_gnss(
             &clean.truth,
             &self.gnss,
             &nalgebra::Vector3::from(self.lever_arm),
             &mut grng,
-        );
-        Ok(SimData {
-            truth: clean.truth.clone(),
-            imu,
-            gnss,
-            seed,
-        })
+        ))
     }
 
     /// IMU samples (body frame) in the axes of the scenario's files.

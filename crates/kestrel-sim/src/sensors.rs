@@ -15,7 +15,7 @@
 //! seed gives the same data on any machine and thread count.
 
 use kestrel_nav::earth::radii;
-use kestrel_nav::imu::{ImuSample, ImuSpec, TriadErrors, TriadSpec};
+use kestrel_nav::imu::{ImuSample, ImuSpec, TriadErrors, TriadSpec, TriadStep};
 use kestrel_nav::integrator::GnssFix;
 use kestrel_nav::mechanization::NavState;
 use kestrel_signal::SignalFilter;
@@ -199,12 +199,17 @@ pub struct GnssSpec {
 
 struct Line {
     amp: f64,
-    f0: f64,
-    wander: f64,
+    /// `2 pi f0` (rad/s).
+    w0: f64,
+    /// The phase excursion of the wander, `wander / (wp / 2 pi)` (rad).
+    wander_amp: f64,
     phase: f64,
     wander_phase: f64,
     while_moving: bool,
 }
+
+/// Angular rate of the slow frequency wander of a line: a 20 s period.
+const WANDER_RATE: f64 = std::f64::consts::TAU / 20.0;
 
 /// Per-axis high-pass filters (gyro, accel) and their output scales.
 type BandNoise = ([Vec<kestrel_signal::Sos<f64>>; 2], [f64; 2]);
@@ -217,6 +222,8 @@ pub struct ImuCorruptor {
     hf: Option<BandNoise>,
     noise_while_moving: bool,
     moving_speed: f64,
+    /// The step constants of both triads for the last `dt` (gyro, accel).
+    steps: Option<(TriadStep, TriadStep)>,
 }
 
 impl ImuCorruptor {
@@ -236,8 +243,8 @@ impl ImuCorruptor {
                     v.push(Line {
                         amp: l.amplitude * scale * l.axes[axis],
                         while_moving: l.while_moving,
-                        f0: l.freq_hz,
-                        wander: l.wander_hz,
+                        w0: std::f64::consts::TAU * l.freq_hz,
+                        wander_amp: l.wander_hz / (WANDER_RATE / std::f64::consts::TAU),
                         phase: rng.random_range(0.0..std::f64::consts::TAU),
                         wander_phase: rng.random_range(0.0..std::f64::consts::TAU),
                     });
@@ -275,6 +282,7 @@ impl ImuCorruptor {
             hf: hf_filters,
             noise_while_moving: hf.noise_while_moving,
             moving_speed: hf.moving_speed,
+            steps: None,
         })
     }
 
@@ -290,16 +298,11 @@ impl ImuCorruptor {
 
     fn hf_term(&mut self, which: usize, t: f64, gain: f64, rng: &mut ChaCha8Rng) -> Vector3<f64> {
         let mut v = Vector3::zeros();
-        let n = self.lines[which].len() / 3;
-        for li in 0..n {
-            for axis in 0..3 {
-                let l = &self.lines[which][li * 3 + axis];
+        let wt = WANDER_RATE * t;
+        for line in self.lines[which].chunks_exact(3) {
+            for (axis, l) in line.iter().enumerate() {
                 // Phase of a line whose frequency wanders sinusoidally with a 20 s period.
-                let wp = std::f64::consts::TAU / 20.0;
-                let phase = std::f64::consts::TAU * l.f0 * t
-                    + l.wander / (wp / std::f64::consts::TAU)
-                        * (1.0 - (wp * t + l.wander_phase).cos())
-                    + l.phase;
+                let phase = l.w0 * t + l.wander_amp * (1.0 - (wt + l.wander_phase).cos()) + l.phase;
                 if l.while_moving {
                     v[axis] += gain * l.amp * phase.sin();
                 } else {
@@ -335,8 +338,17 @@ impl ImuCorruptor {
     ) -> ImuSample {
         let gain = (speed / self.moving_speed).clamp(0.0, 1.0);
         let (wg, dg, wa, da) = (normal3(rng), normal3(rng), normal3(rng), normal3(rng));
-        let mut gyro = self.gyro.apply(&s.gyro, dt, &wg, &dg);
-        let mut accel = self.accel.apply(&s.accel, dt, &wa, &da);
+        // The interval's constants once per rate, not per sample.
+        let (kg, ka) = match self.steps {
+            Some((kg, ka)) if kg.dt.to_bits() == dt.to_bits() => (kg, ka),
+            _ => {
+                let k = (self.gyro.step_constants(dt), self.accel.step_constants(dt));
+                self.steps = Some(k);
+                k
+            }
+        };
+        let mut gyro = self.gyro.apply_step(&s.gyro, &kg, &wg, &dg);
+        let mut accel = self.accel.apply_step(&s.accel, &ka, &wa, &da);
         let t_mid = s.t - dt / 2.0;
         gyro += self.hf_term(0, t_mid, gain, rng);
         accel += self.hf_term(1, t_mid, gain, rng);
