@@ -4,7 +4,7 @@ use kestrel_signal::PrefilterSpec;
 use nalgebra::Vector3;
 
 use crate::SimError;
-use crate::monte_carlo::{AxisStats, MonteCarlo, monte_carlo};
+use crate::monte_carlo::{AxisStats, MonteCarlo, monte_carlo_shared};
 use crate::scenario::Scenario;
 
 /// The paper's Table 1 (INS only, 80 s UAV flight). (6.280 m is the paper's
@@ -34,7 +34,8 @@ impl Comparison {
     }
 }
 
-/// Run a scenario without and with `prefilter` on the same `runs` seeds.
+/// Run a scenario without and with `prefilter` on the same `runs` seeds
+/// (each seed realised once, [`monte_carlo_shared`]).
 pub fn compare(
     scenario: &Scenario,
     prefilter: &PrefilterSpec,
@@ -43,8 +44,18 @@ pub fn compare(
     progress: Option<&(dyn Fn() + Sync)>,
 ) -> Result<Comparison, SimError> {
     let clean = scenario.clean(None)?;
-    let without = monte_carlo(scenario, &clean, &PrefilterSpec::None, runs, seed, progress)?;
-    let with = monte_carlo(scenario, &clean, prefilter, runs, seed, progress)?;
+    let mut studies = monte_carlo_shared(
+        scenario,
+        &clean,
+        &[PrefilterSpec::None, prefilter.clone()],
+        runs,
+        seed,
+        progress,
+    )?
+    .into_iter();
+    let (Some(without), Some(with)) = (studies.next(), studies.next()) else {
+        return Err(SimError::Scenario("a comparison needs two studies".into()));
+    };
     Ok(Comparison {
         scenario: scenario.name.clone(),
         prefilter: prefilter.to_string(),
@@ -87,7 +98,8 @@ pub fn default_sweep() -> Vec<String> {
     v
 }
 
-/// Score every spec on the same seeds.
+/// Score every spec on the same seeds (each seed realised once and
+/// integrated once per spec, [`monte_carlo_shared`]).
 pub fn prefilter_study(
     scenario: &Scenario,
     specs: &[String],
@@ -96,19 +108,33 @@ pub fn prefilter_study(
     progress: Option<&(dyn Fn() + Sync)>,
 ) -> Result<Vec<StudyRow>, SimError> {
     let clean = scenario.clean(None)?;
-    specs
+    // Every spec parsed and designed first, in order (the first bad one is
+    // the error, before any run).
+    let designed = specs
         .iter()
         .map(|s| {
             let spec = PrefilterSpec::parse(s)?;
             let f = spec.build::<f64>(scenario.rate_hz)?;
-            let mc = monte_carlo(scenario, &clean, &spec, runs, seed, progress)?;
-            Ok(StudyRow {
-                spec: s.clone(),
-                rms: mc.rms,
-                group_delay_ms: f.group_delay(1.0 / scenario.rate_hz) / scenario.rate_hz * 1000.0,
-            })
+            let delay_ms = f.group_delay(1.0 / scenario.rate_hz) / scenario.rate_hz * 1000.0;
+            Ok((spec, delay_ms))
         })
-        .collect()
+        .collect::<Result<Vec<_>, SimError>>()?;
+    let prefilters: Vec<PrefilterSpec> = designed.iter().map(|d| d.0.clone()).collect();
+    let studies = if specs.is_empty() {
+        Vec::new()
+    } else {
+        monte_carlo_shared(scenario, &clean, &prefilters, runs, seed, progress)?
+    };
+    Ok(specs
+        .iter()
+        .zip(designed)
+        .zip(studies)
+        .map(|((s, (_, group_delay_ms)), mc)| StudyRow {
+            spec: s.clone(),
+            rms: mc.rms,
+            group_delay_ms,
+        })
+        .collect())
 }
 
 /// The best row by mean horizontal RMS.
@@ -137,7 +163,8 @@ pub struct RecordingResult {
     pub smoothed_paper_rms: Option<Vector3<f64>>,
     /// With smoothing: the smoothed outage drift, RMS of the maxima (m).
     pub smoothed_outage_rms_h: Option<f64>,
-    /// Wall time of the runs (s).
+    /// Wall time of the runs (s; the specs run in parallel, so it includes
+    /// time shared with the others).
     pub elapsed_s: f64,
 }
 
@@ -159,8 +186,10 @@ pub fn recording_comparison(
     let paper = decimate_with_noise(reference, 12, 2.0, seed);
     let windows = outage_windows(first.t, last.t, 40.0, 15.0, 30.0);
     let visible = remove_windows(reference, &windows);
+    // The specs are independent: in parallel, results in spec order.
+    use rayon::prelude::*;
     specs
-        .iter()
+        .par_iter()
         .map(|s| {
             let t = std::time::Instant::now();
             let cfg = kestrel_nav::integrator::IntegratorConfig {

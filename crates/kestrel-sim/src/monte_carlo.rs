@@ -286,10 +286,19 @@ thread_local! {
     static IMU_BUFFER: std::cell::RefCell<Vec<ImuSample>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
+/// `f` with this thread's IMU buffer (a fresh one if it is in use: a nested
+/// run on the same thread).
+fn with_imu_buffer<R>(f: impl FnOnce(&mut Vec<ImuSample>) -> R) -> R {
+    IMU_BUFFER.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut imu) => f(&mut imu),
+        Err(_) => f(&mut Vec::new()),
+    })
+}
+
 /// One run: realise, integrate, score. The same result as realising with
-/// [`Scenario::realise`], integrating with [`kestrel_nav::integrator::run`] and scoring with
-/// [`score_from`], without the copies: the truth is the shared
-/// `clean.truth`, the IMU samples go into a per-thread buffer, and the
+/// [`Scenario::realise`], integrating with [`kestrel_nav::integrator::run`]
+/// and scoring with [`score_from`], without the copies: the truth is the
+/// shared `clean.truth`, the IMU samples go into a per-thread buffer, and the
 /// solution records are scored as the integrator produces them.
 pub fn run_one(
     s: &Scenario,
@@ -297,21 +306,21 @@ pub fn run_one(
     prefilter: &PrefilterSpec,
     seed: u64,
 ) -> Result<RunResult, SimError> {
-    IMU_BUFFER.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut imu) => run_one_with(s, clean, prefilter, seed, &mut imu),
-        // Re-entered on this thread (a nested run): a buffer of its own.
-        Err(_) => run_one_with(s, clean, prefilter, seed, &mut Vec::new()),
+    with_imu_buffer(|imu| {
+        let gnss = s.realise_into(clean, seed, imu)?;
+        integrate_and_score(s, clean, prefilter, seed, imu, &gnss)
     })
 }
 
-fn run_one_with(
+/// Integrate one realisation with `prefilter` and score it.
+fn integrate_and_score(
     s: &Scenario,
     clean: &CleanData,
     prefilter: &PrefilterSpec,
     seed: u64,
-    imu: &mut Vec<ImuSample>,
+    imu: &[ImuSample],
+    gnss: &[kestrel_nav::integrator::GnssFix],
 ) -> Result<RunResult, SimError> {
-    let gnss = s.realise_into(clean, seed, imu)?;
     let Some(truth0) = clean.truth.first() else {
         return Err(SimError::Scenario(
             "the scenario has no truth samples".into(),
@@ -319,7 +328,7 @@ fn run_one_with(
     };
     let cfg = config_for(s, truth0, prefilter, seed);
     let mut sc = Scorer::new(&clean.truth, s.score_from_s);
-    let sol = run_with(imu, &gnss, &cfg, |r| sc.push(r))?;
+    let sol = run_with(imu, gnss, &cfg, |r| sc.push(r))?;
     Ok(sc.finish(seed, &sol.pv_covariance))
 }
 
@@ -345,6 +354,52 @@ pub fn monte_carlo(
         })
         .collect::<Result<_, _>>()?;
     aggregate(results)
+}
+
+/// One [`monte_carlo`] per prefilter on the same seeds, each seed realised
+/// once: the realisation (sensor errors, vibration, GNSS) does not depend on
+/// the prefilter, so run `i` of every study integrates the same samples. In
+/// parallel over the seeds; progress is reported once per integration (as
+/// `monte_carlo` would, `runs * prefilters.len()` times). The same studies,
+/// to the last bit, as calling `monte_carlo` for each prefilter.
+pub fn monte_carlo_shared(
+    s: &Scenario,
+    clean: &CleanData,
+    prefilters: &[PrefilterSpec],
+    runs: usize,
+    base_seed: u64,
+    progress: Option<&(dyn Fn() + Sync)>,
+) -> Result<Vec<MonteCarlo>, SimError> {
+    check_runs(runs)?;
+    let per_seed: Vec<Vec<RunResult>> = (0..runs as u64)
+        .into_par_iter()
+        .map(|i| {
+            let seed = base_seed + i;
+            with_imu_buffer(|imu| {
+                let gnss = s.realise_into(clean, seed, imu)?;
+                prefilters
+                    .iter()
+                    .map(|p| {
+                        let r = integrate_and_score(s, clean, p, seed, imu, &gnss);
+                        if let Some(p) = progress {
+                            p();
+                        }
+                        r
+                    })
+                    .collect::<Result<Vec<_>, _>>()
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let mut by_prefilter: Vec<Vec<RunResult>> = prefilters
+        .iter()
+        .map(|_| Vec::with_capacity(runs))
+        .collect();
+    for results in per_seed {
+        for (study, r) in by_prefilter.iter_mut().zip(results) {
+            study.push(r);
+        }
+    }
+    by_prefilter.into_iter().map(aggregate).collect()
 }
 
 /// Most runs one study may ask for (checked before anything is allocated).

@@ -272,7 +272,10 @@ impl Motion {
         }
         let dt = 1.0 / rate_hz;
         let limit = max_duration.unwrap_or(f64::INFINITY);
-        let mut out = vec![k.nav(0.0)];
+        // The kinematic state at each sample time; the navigation states
+        // (with their attitude quaternions, the costly part) are formed from
+        // them afterwards, in parallel.
+        let mut out = vec![(0.0, k)];
         // `k` is the state at time `t_k`, a sample time or a segment boundary.
         let mut t_k = 0.0;
         let mut t_end = 0.0;
@@ -293,7 +296,7 @@ impl Motion {
                 }
                 k = step(&k, &r, t_s - t_k);
                 t_k = t_s;
-                out.push(k.nav(t_s));
+                out.push((t_s, k));
             }
             if t_end > t_k {
                 k = step(&k, &r, t_end - t_k);
@@ -308,7 +311,8 @@ impl Motion {
                 "the motion is shorter than one sample".into(),
             ));
         }
-        Ok(out)
+        use rayon::prelude::*;
+        Ok(out.par_iter().map(|(t, k)| k.nav(*t)).collect())
     }
 
     /// Total length of the motion (s), evaluating `reach_*` segments in order.
