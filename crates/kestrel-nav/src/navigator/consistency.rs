@@ -92,6 +92,9 @@ pub(crate) struct Monitor {
     nis_sum: f64,
     dof_sum: f64,
     win: (usize, f64, f64),
+    /// The window bound for the last degrees of freedom `(d, bound)`: the
+    /// windows of one run have the same `d`, and the quantile is iterative.
+    bound: Option<(f64, f64)>,
     run_over: usize,
     outside: usize,
     stats: Consistency,
@@ -104,9 +107,22 @@ impl Monitor {
             nis_sum: 0.0,
             dof_sum: 0.0,
             win: (0, 0.0, 0.0),
+            bound: None,
             run_over: 0,
             outside: 0,
             stats: Consistency::default(),
+        }
+    }
+
+    /// `chi2_quantile(window_probability, d)`, remembered for the last `d`.
+    fn window_bound(&mut self, d: f64) -> f64 {
+        match self.bound {
+            Some((d0, b)) if d0.to_bits() == d.to_bits() => b,
+            _ => {
+                let b = chi2_quantile(self.cfg.window_probability, d);
+                self.bound = Some((d, b));
+                b
+            }
         }
     }
 
@@ -132,9 +148,7 @@ impl Monitor {
         if self.stats.worst_window.is_none_or(|(w, _)| per_dof > w) {
             self.stats.worst_window = Some((per_dof, t));
         }
-        if s <= chi2_quantile(self.cfg.window_probability, d)
-            || per_dof <= self.cfg.min_window_factor
-        {
+        if per_dof <= self.cfg.min_window_factor || s <= self.window_bound(d) {
             self.run_over = 0;
             return None;
         }

@@ -12,7 +12,10 @@
 
 use std::collections::VecDeque;
 
-use kestrel_estimate::{ErrorInjection, ErrorStateFilter, Gate, ProcessModel};
+use kestrel_estimate::{
+    Backend, CovarianceForm, ErrorInjection, ErrorStateFilter, EstimateError, Gain, Gate, Nalgebra,
+    ProcessModel, Simd,
+};
 use kestrel_signal::SignalFilter;
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -101,6 +104,55 @@ impl<const N: usize> ErrorInjection<f64, N> for Nominal<'_, N> {
     }
 }
 
+/// The navigator's filter backend: the reference [`Nalgebra`] arithmetic for
+/// every product, with the commit of each propagated covariance (after the
+/// finiteness check, a copy of the lower triangle over the upper one) done
+/// by [`Simd`]'s kernel, in 4 x 4 AVX2 blocks where the CPU has them instead
+/// of element by element: the same bits, about a fifth of the predict's
+/// instructions fewer.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct NavBackend;
+
+impl Backend<f64> for NavBackend {
+    fn propagate<const N: usize>(
+        &mut self,
+        p: &mut SMatrix<f64, N, N>,
+        phi: &SMatrix<f64, N, N>,
+        q: &SMatrix<f64, N, N>,
+    ) {
+        Nalgebra.propagate(p, phi, q)
+    }
+
+    fn gain<const N: usize, const M: usize>(
+        &mut self,
+        p: &SMatrix<f64, N, N>,
+        h: &SMatrix<f64, M, N>,
+        r: &SMatrix<f64, M, M>,
+        out: &mut Gain<f64, N, M>,
+    ) -> Result<(), EstimateError> {
+        Nalgebra.gain(p, h, r, out)
+    }
+
+    fn posterior<const N: usize, const M: usize>(
+        &mut self,
+        p: &mut SMatrix<f64, N, N>,
+        h: &SMatrix<f64, M, N>,
+        r: &SMatrix<f64, M, M>,
+        g: &Gain<f64, N, M>,
+        form: CovarianceForm,
+    ) -> Result<(), EstimateError> {
+        Nalgebra.posterior(p, h, r, g, form)
+    }
+
+    fn commit_lower<const N: usize>(
+        &mut self,
+        dst: &mut SMatrix<f64, N, N>,
+        src: &SMatrix<f64, N, N>,
+    ) -> bool {
+        Simd.commit_lower(dst, src)
+    }
+}
+
 /// What initialisation hands to the filter loop.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Start {
@@ -119,7 +171,10 @@ pub(crate) struct Start {
 /// The running filter over `N` error states.
 pub(crate) struct Core<const N: usize> {
     cfg: IntegratorConfig,
-    kf: ErrorStateFilter<f64, N>,
+    /// `cfg.gate`'s thresholds for position (3) and position-velocity (6)
+    /// fixes, computed once (a probability gate's quantile is iterative).
+    gate_thresholds: [Option<f64>; 2],
+    kf: ErrorStateFilter<f64, N, NavBackend>,
     ins: Strapdown,
     pre: Vec<Box<dyn SignalFilter<f64> + Send>>,
     gyro_bias: Vector3<f64>,
@@ -231,7 +286,7 @@ impl<const N: usize> Core<N> {
             }
             d[lay.accel_gm + i] = s.accel_bias.powi(2);
         }
-        let kf = ErrorStateFilter::new(SMatrix::from_diagonal(&d))
+        let kf = ErrorStateFilter::with_backend(SMatrix::from_diagonal(&d), NavBackend)
             .map_err(|e| NavError::Filter {
                 t: st.nav.t,
                 source: e,
@@ -274,6 +329,7 @@ impl<const N: usize> Core<N> {
             consistency: Monitor::new(cfg.consistency),
             faults: FaultDetector::new(cfg.imu_faults),
             nis_level: 1.0,
+            gate_thresholds: [cfg.gate.threshold(3), cfg.gate.threshold(6)],
             r_scale: None,
             nhc: (0, 0, 0),
             nhc_due: 0.0,
@@ -946,12 +1002,12 @@ impl<const N: usize> Core<N> {
         if !self.heading_known {
             return Gate::Off;
         }
-        let dof = if self.cfg.use_gnss_velocity && fix.vel.is_some() {
-            6
+        let threshold = if self.cfg.use_gnss_velocity && fix.vel.is_some() {
+            self.gate_thresholds[1]
         } else {
-            3
+            self.gate_thresholds[0]
         };
-        match self.cfg.gate.threshold(dof) {
+        match threshold {
             Some(t) => Gate::Nis(t * self.nis_level.max(1.0)),
             None => Gate::Off,
         }
@@ -1132,7 +1188,7 @@ impl<const N: usize> Core<N> {
 /// gate accepted it, its NIS and the injected correction.
 #[allow(clippy::too_many_arguments)]
 fn gnss_update<const N: usize>(
-    kf: &mut ErrorStateFilter<f64, N>,
+    kf: &mut ErrorStateFilter<f64, N, NavBackend>,
     nav: &mut NavState,
     gyro_bias: &mut Vector3<f64>,
     accel_bias: &mut Vector3<f64>,
