@@ -106,6 +106,11 @@ pub(crate) struct FaultDetector {
     cfg: ImuFaultConfig,
     ch: [Channel; 6],
     tally: [[Tally; 3]; 2],
+    /// Saturation thresholds `0.999 range` (gyro, accel); infinite without
+    /// a range. Formed once: a per-sample `0.999 * range` on an absent
+    /// range multiplied whatever the `Option` held, a denormal-speed
+    /// assist on every channel of every sample.
+    saturation: [f64; 2],
 }
 
 impl FaultDetector {
@@ -114,6 +119,8 @@ impl FaultDetector {
             cfg,
             ch: [Channel::default(); 6],
             tally: [[Tally::default(); 3]; 2],
+            saturation: [cfg.gyro_range, cfg.accel_range]
+                .map(|r| r.map_or(f64::INFINITY, |r| 0.999 * r)),
         }
     }
 
@@ -139,16 +146,16 @@ impl FaultDetector {
         for c in 0..6 {
             let gyro = c < 3;
             let v = if gyro { raw.gyro[c] } else { raw.accel[c - 3] };
-            let (limit, range, u0) = if gyro {
+            let (limit, saturation, u0) = if gyro {
                 (
                     self.cfg.gyro_limit,
-                    self.cfg.gyro_range,
+                    self.saturation[0],
                     self.cfg.gyro_fault_rate,
                 )
             } else {
                 (
                     self.cfg.accel_limit,
-                    self.cfg.accel_range,
+                    self.saturation[1],
                     self.cfg.accel_fault,
                 )
             };
@@ -164,7 +171,8 @@ impl FaultDetector {
             ch.prev_raw = v;
             let kind = if !v.is_finite() || v.abs() > limit {
                 Some(Kind::Spike)
-            } else if range.is_some_and(|r| v.abs() >= 0.999 * r) {
+            } else if v.abs() >= saturation {
+                // (Finite `v` here: never at an infinite threshold.)
                 Some(Kind::Saturated)
             } else if ch.repeats + 1 >= stuck_samples
                 || (ch.repeats + 1 >= fast_samples
