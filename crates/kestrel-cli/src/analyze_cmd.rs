@@ -98,9 +98,11 @@ fn noise_json(
     let vibration: Vec<_> = r
         .vibration
         .iter()
-        .map(|v| {
+        .enumerate()
+        .map(|(i, v)| {
             let b = &v.band;
             json!({
+                "significant": r.is_significant(i),
                 "channel": v.channel,
                 "segment": v.segment.as_str(),
                 "kind": match b.kind { BandKind::Line => "line", BandKind::Band => "band" },
@@ -291,9 +293,24 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
             min_prominence_db: a.min_prominence,
             ..BandConfig::default()
         },
+        motion_band_hz: a.motion_band,
         ..AnalysisConfig::default()
     };
+    if !(a.motion_band > 0.0 && a.motion_band.is_finite()) {
+        return Err(CliError(format!(
+            "invalid --motion-band {}: expected a frequency > 0 Hz",
+            a.motion_band
+        )));
+    }
     let r = analyse_with(&imu, &cfg)?;
+    if a.motion_band >= 0.4 * r.fs {
+        return Err(CliError(format!(
+            "invalid --motion-band {} Hz: a prefilter's cutoff must stay below 0.4 x the {:.1} Hz sample rate ({:.1} Hz)",
+            a.motion_band,
+            r.fs,
+            0.4 * r.fs
+        )));
+    }
     pb.finish_and_clear();
     let overlay_filter = overlay.as_ref().map(|s| s.build::<f64>(r.fs)).transpose()?;
     let suggestion = r.suggest_prefilter(a.motion_band);
@@ -492,7 +509,7 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
                 a.motion_band
             );
             println!(
-                "  {:>5.1} dB at {:.1} Hz (the lowest edge)",
+                "  {:>5.1} dB at {:.1} Hz (the lowest edge; each row below at its own lowest edge)",
                 sg.attenuation_db, sg.lowest_hz
             );
             for row in rows.iter().filter(|r| r.class == 0) {
@@ -506,7 +523,7 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
                     println!(
                         "  {:>5.1} dB at {:.1} Hz ({} {}, {})",
                         att,
-                        row.peak,
+                        row.lo.max(a.motion_band),
                         row.kind,
                         row.segment,
                         row.channels.join(" ")
@@ -515,7 +532,7 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
             }
         } else {
             println!(
-                "no vibration line or band above {} Hz: a prefilter would only add group delay",
+                "no significant vibration line or band above {} Hz: a prefilter would only add group delay",
                 a.motion_band
             );
         }
@@ -567,6 +584,10 @@ struct VibrationRow {
     kind: &'static str,
     lo: f64,
     hi: f64,
+    /// The union of the members' ranges, for display (matching uses the
+    /// first member's edges, `lo` and `hi`).
+    shown: (f64, f64),
+    significant: bool,
     peak: f64,
     present: f64,
     prominence: f64,
@@ -608,7 +629,10 @@ fn vibration_rows(r: &NoiseReport, motion_band: f64) -> Vec<VibrationRow> {
         });
         match same {
             Some(row) => {
-                // The row keeps its first (most prominent) member's edges.
+                // The row keeps its first (most prominent) member's edges
+                // for matching, and shows the union.
+                row.shown = (row.shown.0.min(b.f_low_hz), row.shown.1.max(b.f_high_hz));
+                row.significant |= r.is_significant(i);
                 row.present = row.present.max(b.present_fraction);
                 row.prominence = row.prominence.max(b.prominence_db);
                 if kind == "band" {
@@ -625,6 +649,8 @@ fn vibration_rows(r: &NoiseReport, motion_band: f64) -> Vec<VibrationRow> {
                 kind,
                 lo: b.f_low_hz,
                 hi: b.f_high_hz,
+                shown: (b.f_low_hz, b.f_high_hz),
+                significant: r.is_significant(i),
                 peak: b.f_peak_hz,
                 present: b.present_fraction,
                 prominence: b.prominence_db,
@@ -677,12 +703,22 @@ fn print_vibration(r: &NoiseReport, rows: &[VibrationRow]) {
             "  {:<10} {:<5} {:>11} {:>9.1} {:>6.0}% {:>7.1} dB  {:<28} {}",
             row.segment,
             row.kind,
-            format!("{:.1}-{:.1}", row.lo, row.hi),
+            format!("{:.1}-{:.1}", row.shown.0, row.shown.1),
             row.peak,
             100.0 * row.present,
             row.prominence,
             row.channels.join(" "),
-            row.note
+            if row.significant || row.class != 0 {
+                row.note.clone()
+            } else {
+                format!(
+                    "weak: {:.0} % of the {}, {:.1} dB over the {:.0} dB threshold",
+                    100.0 * row.present,
+                    row.segment,
+                    row.prominence - r.config.bands.min_prominence_db,
+                    r.config.bands.min_prominence_db
+                )
+            }
         );
     }
     if rows.len() > 20 {

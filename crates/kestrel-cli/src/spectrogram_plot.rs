@@ -225,7 +225,7 @@ pub fn spectrogram_svg(path: &Path, p: &SpectrogramPlot) -> Result<String, CliEr
             let band = &b.band;
             let col = match b.segment {
                 Segment::Standstill => RGBColor(255, 255, 255),
-                Segment::Motion => RGBColor(255, 80, 80),
+                Segment::Motion => RGBColor(255, 140, 140),
             };
             c.draw_series(std::iter::once(Rectangle::new(
                 [
@@ -263,7 +263,7 @@ pub fn spectrogram_svg(path: &Path, p: &SpectrogramPlot) -> Result<String, CliEr
                 EmptyElement::at(at)
                     + Rectangle::new(
                         [(0, dy), (w, dy + 17)],
-                        RGBColor(0, 0, 0).mix(0.55).filled(),
+                        RGBColor(0, 0, 0).mix(0.75).filled(),
                     )
                     + Text::new(
                         label,

@@ -509,6 +509,18 @@ fn analyze_walk_finds_the_step_cadence_and_no_engine_band() {
         })
         .unwrap_or_else(|| panic!("no cadence band: {v:#?}"));
     assert!(f(cadence, "present_fraction") >= 0.9, "{cadence}");
+    // Its harmonics are motion, and nothing else above 5 Hz is significant:
+    // no prefilter is suggested for a hand-held walk.
+    assert!(
+        n["suggested_prefilter"].is_null(),
+        "{}",
+        n["suggested_prefilter"]
+    );
+    assert!(
+        v.iter()
+            .any(|b| b["harmonic"].as_u64() == Some(5) && (9.0..11.0).contains(&f(b, "f_peak_hz"))),
+        "the fifth harmonic of the step is marked: {v:#?}"
+    );
     // No engine band: nothing above 15 Hz present in more than half of
     // the motion (drive_0708's engine band is present in all of it).
     for b in &v {
@@ -516,6 +528,38 @@ fn analyze_walk_finds_the_step_cadence_and_no_engine_band() {
             !(f(b, "f_peak_hz") > 15.0 && f(b, "present_fraction") > 0.5),
             "engine-like band on a walk: {b}"
         );
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn analyze_refuses_bad_settings_in_one_line() {
+    let d = dir("analyze_bad");
+    let imu = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/drive_0708/imu_1934.csv");
+    for (args, want) in [
+        (&["--step", "1e-9"][..], "step_s"),
+        (&["--window", "0"][..], "window_s"),
+        (&["--motion-band", "0"][..], "--motion-band"),
+        (&["--motion-band", "60"][..], "0.4 x"),
+        (&["--min-prominence=-5"][..], "min_prominence_db"),
+    ] {
+        let mut a = vec![
+            "analyze",
+            "--format",
+            "drive0708",
+            "--imu",
+            imu.to_str().expect("utf-8"),
+            "--out",
+            d.to_str().expect("utf-8"),
+            "--quiet",
+        ];
+        a.extend_from_slice(args);
+        let out = kestrel(&a);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} accepted");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
     std::fs::remove_dir_all(&d).ok();
 }

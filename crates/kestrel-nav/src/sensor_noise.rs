@@ -95,7 +95,7 @@ pub struct VibrationBand {
 }
 
 /// Settings of [`analyse_with`].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AnalysisConfig {
     /// Spectrogram windows.
     pub spectrogram: SpectrogramConfig,
@@ -103,7 +103,28 @@ pub struct AnalysisConfig {
     pub bands: BandConfig,
     /// Standstill detector that splits the windows into segments.
     pub standstill: StandstillConfig,
+    /// Upper edge of the motion band (Hz): the platform's own motion, which
+    /// a prefilter must pass. Harmonics (2 to 6) of a line inside it, in any
+    /// channel of the same segment, are marked as harmonics of motion.
+    /// Default 5 Hz.
+    pub motion_band_hz: f64,
 }
+
+impl Default for AnalysisConfig {
+    fn default() -> Self {
+        Self {
+            spectrogram: SpectrogramConfig::default(),
+            bands: BandConfig::default(),
+            standstill: StandstillConfig::default(),
+            motion_band_hz: 5.0,
+        }
+    }
+}
+
+/// A band counts as significant (a prefilter is suggested from it) when it
+/// is present in at least half of its segment or stands this much above the
+/// detection threshold (dB); weaker ones are reported, marked weak.
+pub const SIGNIFICANT_MARGIN_DB: f64 = 3.0;
 
 /// A suggested low-pass prefilter and what it does to the vibration found.
 #[derive(Debug, Clone, PartialEq)]
@@ -117,8 +138,10 @@ pub struct PrefilterSuggestion {
     pub limiting: VibrationBand,
     /// Attenuation at `lowest_hz` (dB, positive = down).
     pub attenuation_db: f64,
-    /// Attenuation at each band's peak, in the order of
-    /// [`NoiseReport::vibration`], for the bands above the motion band.
+    /// Attenuation at each band's lowest edge (its worst case for a
+    /// low-pass; the motion band's edge where the band reaches into it), by
+    /// index into [`NoiseReport::vibration`], for the bands above the motion
+    /// band.
     pub band_attenuation_db: Vec<(usize, f64)>,
     /// Group delay at 1 Hz (ms).
     pub group_delay_ms: f64,
@@ -143,6 +166,8 @@ pub struct NoiseReport {
     /// Lines and bands of every channel and segment, strongest (highest
     /// prominence) first.
     pub vibration: Vec<VibrationBand>,
+    /// The settings the report was made with.
+    pub config: AnalysisConfig,
 }
 
 /// How an analysis put the samples on a uniform grid.
@@ -228,7 +253,16 @@ pub fn analyse_with(imu: &[ImuSample], cfg: &AnalysisConfig) -> Result<NoiseRepo
         ));
     }
     cfg.standstill.validate()?;
-    cfg.bands.validate().map_err(NavError::from)?;
+    let setting = |what: &'static str| {
+        move |e: kestrel_signal::SignalError| NavError::Data(format!("{what}: {e}"))
+    };
+    cfg.bands.validate().map_err(setting("vibration bands"))?;
+    if !(cfg.motion_band_hz > 0.0 && cfg.motion_band_hz.is_finite()) {
+        return Err(NavError::Config {
+            name: "motion_band_hz",
+            message: format!("{}: expected a finite frequency > 0 Hz", cfg.motion_band_hz),
+        });
+    }
     let (data, fs, time_base) = uniform_channels(imu);
     let tau0 = 1.0 / fs;
     let len = data[0].len();
@@ -250,10 +284,19 @@ pub fn analyse_with(imu: &[ImuSample], cfg: &AnalysisConfig) -> Result<NoiseRepo
             .collect();
         floor.sort_by(f64::total_cmp);
         let white = density_from_psd(floor.get(floor.len() / 2).copied().unwrap_or(0.0));
-        let lines = find_lines(&psd, 1.0, 10.0, 5);
+        // A channel holding only round-off (constant, stuck) has no lines:
+        // its spectrum is the arithmetic's (as `Spectrogram::is_quiet`).
+        let mean = x.iter().sum::<f64>() / x.len() as f64;
+        let df = psd.freqs.get(1).copied().unwrap_or(0.0);
+        let power: f64 = psd.density.iter().map(|p| p * df).sum();
+        let lines = if power > 1e-18 * mean * mean && power > f64::MIN_POSITIVE {
+            find_lines(&psd, 1.0, 10.0, 5)
+        } else {
+            Vec::new()
+        };
         let a = allan(x, tau0)?;
         let fit = fit_allan(&a);
-        let spectrogram = spectrogram(x, fs, &cfg.spectrogram)?;
+        let spectrogram = spectrogram(x, fs, &cfg.spectrogram).map_err(setting("spectrogram"))?;
         channels.push(ChannelAnalysis {
             name,
             psd,
@@ -296,7 +339,9 @@ pub fn analyse_with(imu: &[ImuSample], cfg: &AnalysisConfig) -> Result<NoiseRepo
             continue;
         }
         for c in &channels {
-            for band in track_bands(&c.spectrogram, &rows, &cfg.bands).map_err(NavError::from)? {
+            for band in track_bands(&c.spectrogram, &rows, &cfg.bands)
+                .map_err(setting("vibration bands"))?
+            {
                 vibration.push(VibrationBand {
                     channel: c.name,
                     segment: seg,
@@ -305,6 +350,7 @@ pub fn analyse_with(imu: &[ImuSample], cfg: &AnalysisConfig) -> Result<NoiseRepo
             }
         }
     }
+    mark_harmonics_of_motion(&mut vibration, cfg, channels[0].spectrogram.df());
     vibration.sort_by(|a, b| b.band.prominence_db.total_cmp(&a.band.prominence_db));
     Ok(NoiseReport {
         fs,
@@ -313,7 +359,48 @@ pub fn analyse_with(imu: &[ImuSample], cfg: &AnalysisConfig) -> Result<NoiseRepo
         time_base,
         window_segments,
         vibration,
+        config: *cfg,
     })
+}
+
+/// Mark as harmonics the bands at `k` (2 to 6) times a line of the motion
+/// band (at least `min_freq_hz`, at most `motion_band_hz`) found in any
+/// channel of the same segment: a walker's step frequency shows on the
+/// accelerometers and its fifth harmonic on a gyro. Only lines: a broad
+/// band of vehicle dynamics is not periodic and has no harmonics. Tolerance:
+/// a bin, 4 %, or `k` half-bins (the fundamental's own uncertainty, times
+/// `k`), whichever is largest.
+fn mark_harmonics_of_motion(v: &mut [VibrationBand], cfg: &AnalysisConfig, df: f64) {
+    let lines: Vec<(Segment, f64)> = v
+        .iter()
+        .filter(|b| {
+            b.band.kind == BandKind::Line
+                && b.band.harmonic.is_none()
+                && b.band.f_peak_hz >= cfg.bands.min_freq_hz
+                && b.band.f_peak_hz <= cfg.motion_band_hz
+        })
+        .map(|b| (b.segment, b.band.f_peak_hz))
+        .collect();
+    for b in v.iter_mut() {
+        if b.band.harmonic.is_some() {
+            continue;
+        }
+        let f = b.band.f_peak_hz;
+        let best = lines
+            .iter()
+            .filter(|(seg, f0)| *seg == b.segment && f > 1.5 * f0)
+            .filter_map(|(_, f0)| {
+                let k = (f / f0).round();
+                let tol = df.max(0.04 * f).max(k * df / 2.0);
+                let err = (f - k * f0).abs();
+                ((2.0..=6.0).contains(&k) && err <= tol).then_some((err, k as u32, *f0))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some((_, k, f0)) = best {
+            b.band.harmonic = Some(k);
+            b.band.fundamental_hz = Some(f0);
+        }
+    }
 }
 
 impl NoiseReport {
@@ -407,19 +494,38 @@ impl NoiseReport {
             .collect()
     }
 
+    /// Whether band `i` of [`Self::vibration`] is significant: present in
+    /// at least half of its segment, or [`SIGNIFICANT_MARGIN_DB`] above the
+    /// detection threshold.
+    pub fn is_significant(&self, i: usize) -> bool {
+        self.vibration.get(i).is_some_and(|v| {
+            v.band.present_fraction >= 0.5
+                || v.band.prominence_db
+                    >= self.config.bands.min_prominence_db + SIGNIFICANT_MARGIN_DB
+        })
+    }
+
     /// A suggested low-pass: second-order Butterworth at a third of the
-    /// lowest frequency of any vibration band above the motion band (over
-    /// the whole record, standstill and motion), or of the strongest
-    /// whole-record line when the spectrogram found no band; cutoff at least
+    /// lowest frequency of any significant vibration band above the motion
+    /// band ([`Self::bands_above`], [`Self::is_significant`]; over the whole
+    /// record, standstill and motion), or of the strongest whole-record line
+    /// when the spectrogram found none; `None` for a motion band outside
+    /// `(0, 0.4 fs)` or nothing to filter. Cutoff at least
     /// `motion_band_hz`, at most 0.4 fs, rounded to 0.5 Hz. States its
     /// attenuation at that frequency and at every band, and its group delay
     /// at 1 Hz and at worst in the motion band.
     pub fn suggest_prefilter(&self, motion_band_hz: f64) -> Option<PrefilterSuggestion> {
+        if !(motion_band_hz > 0.0 && motion_band_hz < 0.4 * self.fs) {
+            return None;
+        }
         let above = self.bands_above(motion_band_hz);
-        let limiting = match above.iter().min_by(|a, b| {
-            let (x, y) = (&self.vibration[**a].band, &self.vibration[**b].band);
-            x.f_low_hz.total_cmp(&y.f_low_hz)
-        }) {
+        let limiting = match above
+            .iter()
+            .filter(|&&i| self.is_significant(i))
+            .min_by(|a, b| {
+                let (x, y) = (&self.vibration[**a].band, &self.vibration[**b].band);
+                x.f_low_hz.total_cmp(&y.f_low_hz)
+            }) {
             Some(&i) => self.vibration[i].clone(),
             None => {
                 let (ch, line) = self.strongest_line(motion_band_hz)?;
@@ -459,7 +565,7 @@ impl NoiseReport {
             attenuation_db: att(lowest),
             band_attenuation_db: above
                 .iter()
-                .map(|&i| (i, att(self.vibration[i].band.f_peak_hz)))
+                .map(|&i| (i, att(self.vibration[i].band.f_low_hz.max(motion_band_hz))))
                 .collect(),
             group_delay_ms: gd_ms(1.0),
             max_group_delay_ms: max_gd,

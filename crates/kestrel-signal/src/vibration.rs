@@ -24,7 +24,15 @@
 //! merged into one [`Band`]. A band is a [`BandKind::Line`] when its centre
 //! stays within `line_spread_hz` (or two bins), else a [`BandKind::Band`].
 //! Integer multiples (2 to [`MAX_HARMONIC`], within a bin or 4 %) of a lower
-//! band's peak are marked as its harmonics.
+//! band's peak are marked as its harmonics. Windows holding only round-off
+//! (a constant channel) have no peaks ([`Spectrogram::is_quiet`]).
+//!
+//! False alarms, measured on white noise (`tests/vibration.rs`, 40 records of
+//! 10 minutes at 100 Hz, one channel, default windows): no band at the
+//! default 8 dB (0 noise peaks per window; with 0 of 40, the rate per
+//! record is below 7.5 % at 95 % confidence), none at 5 or 6 dB, 0.2 bands
+//! per record at 4 dB and 1.0 at 3 dB. A coloured floor (a real sensor in
+//! motion) is less kind: expect weak bands a dB or two over the threshold.
 
 use alloc::vec::Vec;
 
@@ -57,6 +65,10 @@ impl Default for SpectrogramConfig {
     }
 }
 
+/// Most windows a spectrogram may have (a 10-hour record at the default
+/// 5 s step has 7200).
+pub const MAX_WINDOWS: usize = 20_000;
+
 /// Short-time Welch spectra.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Spectrogram {
@@ -74,9 +86,22 @@ pub struct Spectrogram {
     pub nperseg: usize,
     /// Sample rate (Hz).
     pub fs: f64,
+    /// Mean of each window's samples.
+    pub mean: Vec<f64>,
 }
 
 impl Spectrogram {
+    /// Whether window `k` holds nothing but round-off: its power is below
+    /// `1e-18` of its squared mean (a relative RMS of 1e-9), or zero. Such a
+    /// window (a constant or stuck channel) has no peaks: its "spectrum" is
+    /// the arithmetic's, not the sensor's.
+    pub fn is_quiet(&self, k: usize) -> bool {
+        let df = self.df();
+        let power: f64 = self.row(k).iter().map(|p| p * df).sum();
+        let m = self.mean.get(k).copied().unwrap_or(0.0);
+        !(power > 1e-18 * m * m && power > f64::MIN_POSITIVE)
+    }
+
     /// Number of windows (columns).
     pub fn windows(&self) -> usize {
         self.times.len()
@@ -122,10 +147,31 @@ pub fn spectrogram(
             alloc::format!("at most window_s = {}", cfg.window_s),
         ));
     }
-    // Sizes are bounded by the record, so no allocation follows from the
-    // configuration alone.
-    let w = ((cfg.window_s * fs).round() as usize).clamp(1, x.len().max(1));
-    let step = ((cfg.step_s * fs).round() as usize).max(1);
+    // Sizes are bounded by the record (the window) and by MAX_WINDOWS (the
+    // number of windows), so no allocation follows from the configuration
+    // alone.
+    let w = (cfg.window_s * fs)
+        .round()
+        .clamp(1.0, x.len().max(1) as f64) as usize;
+    let step_f = (cfg.step_s * fs).round();
+    if step_f < 1.0 {
+        return Err(invalid(
+            "step_s",
+            cfg.step_s,
+            alloc::format!("at least one sample period ({} s)", 1.0 / fs),
+        ));
+    }
+    let step = step_f.min(x.len().max(1) as f64) as usize;
+    let windows = x.len().saturating_sub(w) / step + 1;
+    if windows > MAX_WINDOWS {
+        return Err(invalid(
+            "step_s",
+            cfg.step_s,
+            alloc::format!(
+                "a step that gives at most {MAX_WINDOWS} windows ({windows} over this record)"
+            ),
+        ));
+    }
     let seg_target = (cfg.segment_s * fs).max(8.0);
     let mut nperseg = 8usize;
     while nperseg * 2 <= w && (nperseg * 2) as f64 <= seg_target * 1.414 {
@@ -139,17 +185,18 @@ pub fn spectrogram(
         ));
     }
     let nb = nperseg / 2 + 1;
-    let (mut times, mut density) = (Vec::new(), Vec::new());
+    let (mut times, mut density, mut mean) = (Vec::new(), Vec::new(), Vec::new());
     let mut freqs = Vec::new();
-    let mut start = 0usize;
-    while start + w <= x.len() {
-        let p = welch(&x[start..start + w], fs, nperseg)?;
+    for k in 0..windows {
+        let start = k * step;
+        let seg = &x[start..start + w];
+        let p = welch(seg, fs, nperseg)?;
         if freqs.is_empty() {
             freqs = p.freqs;
         }
         density.extend_from_slice(&p.density[..nb]);
         times.push((start as f64 + w as f64 / 2.0) / fs);
-        start += step;
+        mean.push(seg.iter().sum::<f64>() / w as f64);
     }
     Ok(Spectrogram {
         times,
@@ -159,6 +206,7 @@ pub fn spectrogram(
         step_s: step as f64 / fs,
         nperseg,
         fs,
+        mean,
     })
 }
 
@@ -405,12 +453,16 @@ pub fn track_bands(
             .partition(|t| pos - t.last_window <= cfg.max_gap + 1);
         done.extend(old);
         active = keep;
-        let peaks = find_peaks(
-            &spec.freqs,
-            spec.row(k),
-            cfg.min_freq_hz,
-            cfg.min_prominence_db,
-        );
+        let peaks = if spec.is_quiet(k) {
+            Vec::new()
+        } else {
+            find_peaks(
+                &spec.freqs,
+                spec.row(k),
+                cfg.min_freq_hz,
+                cfg.min_prominence_db,
+            )
+        };
         let mut taken = alloc::vec![false; active.len()];
         let mut born = Vec::new();
         for p in peaks {

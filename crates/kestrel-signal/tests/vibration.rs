@@ -81,6 +81,35 @@ fn spectrogram_rejects_bad_settings() {
     // A record shorter than a window: one window over the whole record.
     let s = spectrogram(&x[..1500], FS, &d).expect("short record");
     assert_eq!(s.windows(), 1);
+    // A step under one sample is refused; a huge one gives one window (no
+    // overflow); a step that would give more than MAX_WINDOWS is refused
+    // before anything is allocated.
+    assert!(bad(SpectrogramConfig { step_s: 1e-9, ..d }));
+    let s = spectrogram(&x, FS, &SpectrogramConfig { step_s: 1e300, ..d }).expect("huge step");
+    assert_eq!(s.windows(), 1);
+    let long = noise(kestrel_signal::vibration::MAX_WINDOWS * 2 + 4000, 1.0, 9);
+    let e = spectrogram(&long, FS, &SpectrogramConfig { step_s: 0.01, ..d }).expect_err("too many");
+    assert!(e.to_string().contains("windows"), "{e}");
+}
+
+#[test]
+fn a_constant_channel_has_no_lines() {
+    // Round-off only: a constant 9.81 m/s^2 with a 1e-13 wobble.
+    let x: Vec<f64> = (0..30_000)
+        .map(|i| 9.81 + 1e-13 * ((i * 7919 % 13) as f64 - 6.0))
+        .collect();
+    let s = spectrogram(&x, FS, &SpectrogramConfig::default()).expect("spectrogram");
+    assert!((0..s.windows()).all(|k| s.is_quiet(k)));
+    let bands = track_bands(&s, &all_rows(s.windows()), &BandConfig::default()).expect("bands");
+    assert!(bands.is_empty(), "{bands:#?}");
+    // The same wobble on a signal with real noise is not quiet.
+    let y: Vec<f64> = x
+        .iter()
+        .zip(noise(30_000, 0.01, 10))
+        .map(|(a, b)| a + b)
+        .collect();
+    let s = spectrogram(&y, FS, &SpectrogramConfig::default()).expect("spectrogram");
+    assert!((0..s.windows()).all(|k| !s.is_quiet(k)));
 }
 
 #[test]

@@ -227,10 +227,14 @@ pub fn parse(csv_path: &Path, text: &str, tags: &TimeTags) -> Result<LoggerImu, 
         });
     }
     if rows.len() < 2 {
-        return Err(NavError::Data(format!(
-            "{}: fewer than two IMU rows",
-            csv_path.display()
-        )));
+        return Err(NavError::Data(if dups > 0 {
+            format!(
+                "{}: fewer than two IMU rows once {dups} logger duplicates (rows repeating the previous row's six measurements) are dropped: is every channel stuck?",
+                csv_path.display()
+            )
+        } else {
+            format!("{}: fewer than two IMU rows", csv_path.display())
+        }));
     }
     // Pair each tag inside the file with the tick of the last complete row
     // ending at or before it: (row index, tag ms).
