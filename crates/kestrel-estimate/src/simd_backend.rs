@@ -83,7 +83,7 @@ impl Simd {
     /// Whether this process runs fused multiply-adds (an FMA tier, or a
     /// build target with FMA).
     pub fn uses_fma() -> bool {
-        BUILD_FMA || Self::tier() != SimdTier::Portable
+        BUILD_FMA != 0 || Self::tier() != SimdTier::Portable
     }
 
     /// The best tier this CPU (or the build target) supports.
@@ -150,15 +150,26 @@ fn current_tier() -> SimdTier {
     SimdTier::Portable
 }
 
-/// `acc + a b`, fused when `FMA`.
+/// `acc + a b`, fused when `FMA > 0`.
+///
+/// `FMA` is the kernels' level: 0 separate multiply and add, 1 fused with
+/// output columns in pairs (AVX2: sixteen registers), 2 fused with columns
+/// in fours where that keeps more chains in flight (AVX-512: thirty-two
+/// registers, and 18 rows are only three vectors per column). Every level
+/// evaluates each entry by the same sequence of operations as level 1; the
+/// grouping of columns changes only which run together.
 #[inline(always)]
-fn madd<T: RealField + Copy, const FMA: bool>(acc: T, a: T, b: T) -> T {
-    if FMA { a.mul_add(b, acc) } else { acc + a * b }
+fn madd<T: RealField + Copy, const FMA: u8>(acc: T, a: T, b: T) -> T {
+    if FMA > 0 {
+        a.mul_add(b, acc)
+    } else {
+        acc + a * b
+    }
 }
 
 /// `c <- c + alpha a b` (`a`: `R x K`, `b`: `K x C`, column-major arrays).
 #[inline(always)]
-fn gemm_nn<T: RealField + Copy, const R: usize, const K: usize, const C: usize, const FMA: bool>(
+fn gemm_nn<T: RealField + Copy, const R: usize, const K: usize, const C: usize, const FMA: u8>(
     c: &mut [[T; R]; C],
     alpha: T,
     a: &[[T; R]; K],
@@ -169,7 +180,7 @@ fn gemm_nn<T: RealField + Copy, const R: usize, const K: usize, const C: usize, 
 
 /// `c <- c + alpha a b^T` (`a`: `R x K`, `b`: `C x K`).
 #[inline(always)]
-fn gemm_nt<T: RealField + Copy, const R: usize, const K: usize, const C: usize, const FMA: bool>(
+fn gemm_nt<T: RealField + Copy, const R: usize, const K: usize, const C: usize, const FMA: u8>(
     c: &mut [[T; R]; C],
     alpha: T,
     a: &[[T; R]; K],
@@ -185,7 +196,7 @@ fn gemm_nn_set<
     const R: usize,
     const K: usize,
     const C: usize,
-    const FMA: bool,
+    const FMA: u8,
 >(
     c: &mut [[T; R]; C],
     alpha: T,
@@ -202,7 +213,7 @@ fn gemm_nt_set<
     const R: usize,
     const K: usize,
     const C: usize,
-    const FMA: bool,
+    const FMA: u8,
 >(
     c: &mut [[T; R]; C],
     alpha: T,
@@ -248,7 +259,7 @@ fn gemm_new<
     const R: usize,
     const K: usize,
     const C: usize,
-    const FMA: bool,
+    const FMA: u8,
 >(
     m: &'m mut MaybeUninit<[[T; R]; C]>,
     from: Option<&[[T; R]; C]>,
@@ -277,7 +288,7 @@ fn gemm_new<
 /// each column's rows aligned with `a`'s instead of fusing the two columns
 /// into one misaligned run.
 #[inline(always)]
-fn gemm<T: RealField + Copy, const R: usize, const K: usize, const C: usize, const FMA: bool>(
+fn gemm<T: RealField + Copy, const R: usize, const K: usize, const C: usize, const FMA: u8>(
     c: &mut [[T; R]; C],
     alpha: T,
     a: &[[T; R]; K],
@@ -288,13 +299,7 @@ fn gemm<T: RealField + Copy, const R: usize, const K: usize, const C: usize, con
 
 /// [`gemm`] with the accumulators started as `init` says.
 #[inline(always)]
-fn gemm_init<
-    T: RealField + Copy,
-    const R: usize,
-    const K: usize,
-    const C: usize,
-    const FMA: bool,
->(
+fn gemm_init<T: RealField + Copy, const R: usize, const K: usize, const C: usize, const FMA: u8>(
     c: &mut Out<'_, T, R, C>,
     init: Start<'_, T, R, C>,
     alpha: T,
@@ -318,9 +323,38 @@ fn gemm_init<
             }
         }
     };
-    let half = C / 2;
+    // The columns run as one plain chain each, all but the last of an odd
+    // `C` (below); at level 2 in fours `(j, j + q, j + 2q, j + 3q)`, the
+    // rest in pairs; else in pairs `(j, j + C/2)`.
+    let plain = C - C % 2;
+    let quads = if FMA >= 2 { plain / 4 } else { 0 };
+    for j in 0..quads {
+        let (j0, j1, j2, j3) = (j, j + quads, j + 2 * quads, j + 3 * quads);
+        let mut acc0 = start(c, j0);
+        let mut acc1 = start(c, j1);
+        let mut acc2 = start(c, j2);
+        let mut acc3 = start(c, j3);
+        for k in 0..K {
+            let s0 = alpha * b(k, j0);
+            let s1 = alpha * b(k, j1);
+            let s2 = alpha * b(k, j2);
+            let s3 = alpha * b(k, j3);
+            for i in 0..R {
+                acc0[i] = madd::<T, FMA>(acc0[i], a[k][i], s0);
+                acc1[i] = madd::<T, FMA>(acc1[i], a[k][i], s1);
+                acc2[i] = madd::<T, FMA>(acc2[i], a[k][i], s2);
+                acc3[i] = madd::<T, FMA>(acc3[i], a[k][i], s3);
+            }
+        }
+        put(c, j0, acc0);
+        put(c, j1, acc1);
+        put(c, j2, acc2);
+        put(c, j3, acc3);
+    }
+    let done = 4 * quads;
+    let half = (plain - done) / 2;
     for j in 0..half {
-        let (j0, j1) = (j, j + half);
+        let (j0, j1) = (done + j, done + j + half);
         let mut acc0 = start(c, j0);
         let mut acc1 = start(c, j1);
         for k in 0..K {
@@ -371,7 +405,7 @@ fn gemm_init<
 /// the sixteenth start at row 0), so that the row loop unrolls into whole
 /// vectors as in [`gemm_init`].
 #[inline(always)]
-fn gemm_lower<T: RealField + Copy, const R: usize, const K: usize, const FMA: bool>(
+fn gemm_lower<T: RealField + Copy, const R: usize, const K: usize, const FMA: u8>(
     c: &mut [[T; R]; R],
     init: Start<'_, T, R, R>,
     alpha: T,
@@ -380,16 +414,21 @@ fn gemm_lower<T: RealField + Copy, const R: usize, const K: usize, const FMA: bo
 ) {
     let mut j = 0;
     while j < R {
+        // Level 2: a whole 4-column block of more than 12 rows at once (same
+        // operations per entry as its two pairs).
+        let quad = FMA >= 2 && j % 4 == 0 && j + 4 <= R && R - j > 12;
         macro_rules! blocks {
             ($($blk:literal)*) => {
-                match j / 4 {
-                    $($blk => lower_pair::<T, R, K, { $blk * 4 }, FMA>(c, init, alpha, a, &b, j),)*
-                    _ => lower_pair::<T, R, K, 0, FMA>(c, init, alpha, a, &b, j),
+                match (j / 4, quad) {
+                    $(($blk, false) => lower_pair::<T, R, K, { $blk * 4 }, FMA>(c, init, alpha, a, &b, j),
+                      ($blk, true) => lower_quad::<T, R, K, { $blk * 4 }, FMA>(c, init, alpha, a, &b, j),)*
+                    (_, false) => lower_pair::<T, R, K, 0, FMA>(c, init, alpha, a, &b, j),
+                    (_, true) => lower_quad::<T, R, K, 0, FMA>(c, init, alpha, a, &b, j),
                 }
             };
         }
         blocks!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15);
-        j += 2;
+        j += if quad { 4 } else { 2 };
     }
 }
 
@@ -401,7 +440,7 @@ fn lower_pair<
     const R: usize,
     const K: usize,
     const R0: usize,
-    const FMA: bool,
+    const FMA: u8,
 >(
     c: &mut [[T; R]; R],
     init: Start<'_, T, R, R>,
@@ -461,10 +500,60 @@ fn lower_pair<
     c[j1][R0..].copy_from_slice(&acc1[R0..]);
 }
 
+/// Columns `j0..j0 + 4` of [`gemm_lower`], rows `R0..R`, for a block of more
+/// than 12 rows: the entries of [`lower_pair`] for the block's two pairs, by
+/// the same operations, with four accumulator chains sharing each load of
+/// `a`'s column. (Shorter blocks stay in pairs: four columns with split even
+/// and odd chains measured slower, 646 against 546 ns for the 18-state
+/// predict.)
+#[inline(always)]
+fn lower_quad<
+    T: RealField + Copy,
+    const R: usize,
+    const K: usize,
+    const R0: usize,
+    const FMA: u8,
+>(
+    c: &mut [[T; R]; R],
+    init: Start<'_, T, R, R>,
+    alpha: T,
+    a: &[[T; R]; K],
+    b: &impl Fn(usize, usize) -> T,
+    j0: usize,
+) {
+    let start = |c: &[[T; R]; R], j: usize| match init {
+        Start::Acc => c[j],
+        Start::Zero => [T::zero(); R],
+        Start::From(v) => v[j],
+    };
+    let js = [j0, j0 + 1, j0 + 2, j0 + 3];
+    let mut acc0 = start(c, js[0]);
+    let mut acc1 = start(c, js[1]);
+    let mut acc2 = start(c, js[2]);
+    let mut acc3 = start(c, js[3]);
+    // Only for blocks of more than 12 rows (see `gemm_lower`): one plain
+    // chain per entry, as `lower_pair` runs them there.
+    debug_assert!(R - R0.min(R) > 12);
+    for k in 0..K {
+        let (s0, s1) = (alpha * b(k, js[0]), alpha * b(k, js[1]));
+        let (s2, s3) = (alpha * b(k, js[2]), alpha * b(k, js[3]));
+        for i in R0..R {
+            acc0[i] = madd::<T, FMA>(acc0[i], a[k][i], s0);
+            acc1[i] = madd::<T, FMA>(acc1[i], a[k][i], s1);
+            acc2[i] = madd::<T, FMA>(acc2[i], a[k][i], s2);
+            acc3[i] = madd::<T, FMA>(acc3[i], a[k][i], s3);
+        }
+    }
+    c[js[0]][R0..].copy_from_slice(&acc0[R0..]);
+    c[js[1]][R0..].copy_from_slice(&acc1[R0..]);
+    c[js[2]][R0..].copy_from_slice(&acc2[R0..]);
+    c[js[3]][R0..].copy_from_slice(&acc3[R0..]);
+}
+
 /// `Phi P Phi^T + Q`, lower part ([`gemm_lower`]; mirrored by the filter,
 /// see [`Backend::propagate`]).
 #[inline(always)]
-fn propagate_kernel<T: RealField + Copy, const N: usize, const FMA: bool>(
+fn propagate_kernel<T: RealField + Copy, const N: usize, const FMA: u8>(
     p: &mut SMatrix<T, N, N>,
     phi: &SMatrix<T, N, N>,
     q: &SMatrix<T, N, N>,
@@ -488,7 +577,7 @@ fn propagate_kernel<T: RealField + Copy, const N: usize, const FMA: bool>(
 /// factors ([`ldl_kernel`]), `K` ([`gain_kernel`]) and the Cholesky factor
 /// ([`cholesky_from_ldl`]), each written in place.
 #[inline(always)]
-fn gain_step_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
+fn gain_step_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: u8>(
     p: &SMatrix<T, N, N>,
     h: &SMatrix<T, M, N>,
     r: &SMatrix<T, M, M>,
@@ -525,7 +614,7 @@ fn gain_step_kernel<T: RealField + Copy, const N: usize, const M: usize, const F
 /// chain). False when a pivot is not positive (`S` not positive definite,
 /// or NaN).
 #[inline(always)]
-fn ldl_kernel<T: RealField + Copy, const M: usize, const FMA: bool>(
+fn ldl_kernel<T: RealField + Copy, const M: usize, const FMA: u8>(
     s: &[[T; M]; M],
     lu: &mut [[T; M]; M],
     dd: &mut [T; M],
@@ -585,7 +674,7 @@ fn cholesky_from_ldl<T: RealField + Copy, const M: usize>(
 /// (Golub & Van Loan, *Matrix Computations*, 3.1, column-oriented triangular
 /// solves).
 #[inline(always)]
-fn gain_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
+fn gain_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: u8>(
     u: &[[T; N]; M],
     lu: &[[T; M]; M],
     inv: &[T; M],
@@ -622,7 +711,7 @@ fn gain_kernel<T: RealField + Copy, const N: usize, const M: usize, const FMA: b
 /// Posterior covariance from the gain, written into `out` and returned by
 /// reference (not symmetrised: that happens when it is committed).
 #[inline(always)]
-fn posterior_kernel<'o, T: RealField + Copy, const N: usize, const M: usize, const FMA: bool>(
+fn posterior_kernel<'o, T: RealField + Copy, const N: usize, const M: usize, const FMA: u8>(
     p: &SMatrix<T, N, N>,
     h: &SMatrix<T, M, N>,
     r: &SMatrix<T, M, M>,
@@ -928,7 +1017,7 @@ mod avx2 {
 /// The instantiations of one tier: module `$name`, compiled with
 /// `$features`.
 macro_rules! tier_module {
-    ($name:ident, $features:literal) => {
+    ($name:ident, $features:literal, $level:literal) => {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         mod $name {
 
@@ -950,7 +1039,7 @@ macro_rules! tier_module {
                 a: &[[T; R]; K],
                 b: &[[T; K]; C],
             ) {
-                super::gemm_nn::<T, R, K, C, true>(c, alpha, a, b)
+                super::gemm_nn::<T, R, K, C, { $level }>(c, alpha, a, b)
             }
 
             #[target_feature(enable = $features)]
@@ -965,7 +1054,7 @@ macro_rules! tier_module {
                 a: &[[T; R]; K],
                 b: &[[T; C]; K],
             ) {
-                super::gemm_nt::<T, R, K, C, true>(c, alpha, a, b)
+                super::gemm_nt::<T, R, K, C, { $level }>(c, alpha, a, b)
             }
 
             #[target_feature(enable = $features)]
@@ -980,7 +1069,7 @@ macro_rules! tier_module {
                 a: &[[T; R]; K],
                 b: &[[T; K]; C],
             ) {
-                super::gemm_nn_set::<T, R, K, C, true>(c, alpha, a, b)
+                super::gemm_nn_set::<T, R, K, C, { $level }>(c, alpha, a, b)
             }
 
             #[target_feature(enable = $features)]
@@ -995,7 +1084,7 @@ macro_rules! tier_module {
                 a: &[[T; R]; K],
                 b: &[[T; C]; K],
             ) {
-                super::gemm_nt_set::<T, R, K, C, true>(c, alpha, a, b)
+                super::gemm_nt_set::<T, R, K, C, { $level }>(c, alpha, a, b)
             }
 
             #[target_feature(enable = $features)]
@@ -1004,7 +1093,7 @@ macro_rules! tier_module {
                 phi: &SMatrix<T, N, N>,
                 q: &SMatrix<T, N, N>,
             ) {
-                propagate_kernel::<T, N, true>(p, phi, q)
+                propagate_kernel::<T, N, { $level }>(p, phi, q)
             }
 
             #[target_feature(enable = $features)]
@@ -1014,7 +1103,7 @@ macro_rules! tier_module {
                 r: &SMatrix<T, M, M>,
                 g: &mut Gain<T, N, M>,
             ) -> Result<(), EstimateError> {
-                gain_step_kernel::<T, N, M, true>(p, h, r, g)
+                gain_step_kernel::<T, N, M, { $level }>(p, h, r, g)
             }
 
             #[target_feature(enable = $features)]
@@ -1035,14 +1124,14 @@ macro_rules! tier_module {
                 form: CovarianceForm,
                 out: &'o mut MaybeUninit<[[T; N]; N]>,
             ) -> &'o [[T; N]; N] {
-                posterior_kernel::<T, N, M, true>(p, h, r, gain, pht, form, out)
+                posterior_kernel::<T, N, M, { $level }>(p, h, r, gain, pht, form, out)
             }
         }
     };
 }
 
-tier_module!(tier_avx2, "avx2,fma");
-tier_module!(tier_avx512, "avx512f,avx512vl,avx2,fma");
+tier_module!(tier_avx2, "avx2,fma", 1);
+tier_module!(tier_avx512, "avx512f,avx512vl,avx2,fma", 2);
 
 /// Run `$name(args)` from the tier [`current_tier`] picks: [`tier_avx512`],
 /// [`tier_avx2`], or `$portable`.
@@ -1069,7 +1158,7 @@ macro_rules! dispatch {
 }
 
 /// The portable instantiation: FMA only where the build target has it.
-const BUILD_FMA: bool = cfg!(all(target_arch = "x86_64", target_feature = "fma"));
+const BUILD_FMA: u8 = cfg!(all(target_arch = "x86_64", target_feature = "fma")) as u8;
 
 /// The portable instantiation uses the AVX2 symmetrisation only where the
 /// build target has AVX2.
@@ -1268,7 +1357,7 @@ mod tests {
     fn tier_matches_portable<const N: usize, const M: usize>(tier: SimdTier) {
         let (p0, phi, q, h, r) = inputs::<N, M>();
         let mut want = p0;
-        propagate_kernel::<f64, N, true>(&mut want, &phi, &q);
+        propagate_kernel::<f64, N, 1>(&mut want, &phi, &q);
         let mut got = p0;
         #[allow(unsafe_code)]
         // SAFETY: the caller runs this only for a tier the CPU has.
@@ -1281,7 +1370,7 @@ mod tests {
         assert_eq!(bits(&got), bits(&want), "propagate, N = {N}, {tier:?}");
         let mut gw = Gain::<f64, N, M>::zeros();
         let mut gg = Gain::<f64, N, M>::zeros();
-        gain_step_kernel::<f64, N, M, true>(&p0, &h, &r, &mut gw).expect("pd");
+        gain_step_kernel::<f64, N, M, 1>(&p0, &h, &r, &mut gw).expect("pd");
         #[allow(unsafe_code)]
         // SAFETY: as above.
         unsafe {
@@ -1300,7 +1389,7 @@ mod tests {
         ] {
             let (mut ow, mut og) = (MaybeUninit::uninit(), MaybeUninit::uninit());
             let w =
-                *posterior_kernel::<f64, N, M, true>(&p0, &h, &r, &gw.gain, &gw.pht, form, &mut ow);
+                *posterior_kernel::<f64, N, M, 1>(&p0, &h, &r, &gw.gain, &gw.pht, form, &mut ow);
             #[allow(unsafe_code)]
             // SAFETY: as above.
             let g = *unsafe {
