@@ -1,8 +1,8 @@
 //! The measured roofline: this core's fused multiply-add throughput in
 //! `f64`, for each vector width the CPU has (AVX2: 4 lanes, AVX-512: 8
-//! lanes). Sixteen independent accumulator chains `a <- a b + c`, enough to
-//! cover the FMA latency (4 cycles) on two ports; each iteration is 16 FMAs
-//! per lane, 2 flops each. Criterion's throughput line (`Gelem/s`) is
+//! lanes). Independent accumulator chains `a <- a b + c` (12 for AVX2, which
+//! has 16 registers; 16 for AVX-512), enough to cover the FMA latency (4
+//! cycles) on two ports; each FMA is 2 flops per lane. Criterion's throughput line (`Gelem/s`) is
 //! GFLOP/s. The CPU model is printed first.
 //!
 //! Run: `cargo bench --bench roofline`. Every GFLOP/s figure in
@@ -32,12 +32,13 @@ mod kernels {
     #![allow(unsafe_code)]
     use core::arch::x86_64::*;
 
-    /// 16 chains of 4-lane FMAs, `ITERS` times; returns a sum so that
-    /// nothing is optimised away.
+    /// 12 chains of 4-lane FMAs (with the two constants, 14 of the 16 ymm
+    /// registers; 8 chains cover 4 cycles of latency on two ports),
+    /// `ITERS` times; returns a sum so that nothing is optimised away.
     #[target_feature(enable = "avx2,fma")]
     pub fn fma256(iters: usize, b: f64, c: f64) -> f64 {
         let (vb, vc) = (_mm256_set1_pd(b), _mm256_set1_pd(c));
-        let mut a = [_mm256_set1_pd(1.0); 16];
+        let mut a = [_mm256_set1_pd(1.0); 12];
         for (k, x) in a.iter_mut().enumerate() {
             *x = _mm256_set1_pd(1.0 + k as f64 * 1e-3);
         }
@@ -56,7 +57,7 @@ mod kernels {
         out.iter().sum()
     }
 
-    /// [`fma256`] with 8-lane vectors.
+    /// 16 chains of 8-lane FMAs (of the 32 zmm registers).
     #[target_feature(enable = "avx512f,fma")]
     pub fn fma512(iters: usize, b: f64, c: f64) -> f64 {
         let (vb, vc) = (_mm512_set1_pd(b), _mm512_set1_pd(c));
@@ -85,7 +86,7 @@ fn roofline(c: &mut Criterion) {
         // b < 1 and c > 0 keep the chains finite: a -> c / (1 - b).
         let (b, cc) = (0.999_999, 1e-6);
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            g.throughput(Throughput::Elements((ITERS * 16 * 4 * 2) as u64));
+            g.throughput(Throughput::Elements((ITERS * 12 * 4 * 2) as u64));
             g.bench_function("fma_f64/avx2_4_lanes", |bn| {
                 // SAFETY: the CPU has AVX2 and FMA (checked above).
                 #[allow(unsafe_code)]
