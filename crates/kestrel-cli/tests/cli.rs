@@ -1,16 +1,13 @@
 //! The `kestrel design` and `kestrel response` commands, run as a user would.
 
+mod common;
+
+use common::kestrel;
+
 use std::process::{Command, Output};
 
 use kestrel_signal::design::{BandType, Window, butter, firwin};
 use serde_json::Value;
-
-fn kestrel(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_kestrel"))
-        .args(args)
-        .output()
-        .expect("the kestrel binary runs")
-}
 
 fn json_of(out: &Output) -> Value {
     assert!(

@@ -1,33 +1,18 @@
 //! demo, simulate, run and compare, run as a user would.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+
+use common::{kestrel, ok};
 
 use kestrel_signal::PrefilterSpec;
 use kestrel_sim::monte_carlo::run_one;
 use kestrel_sim::scenario::Scenario;
 use serde_json::Value;
 
-fn kestrel(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_kestrel"))
-        .args(args)
-        .output()
-        .expect("the kestrel binary runs")
-}
-
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("kestrel-cmd-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn ok(out: &Output) {
-    assert!(
-        out.status.success(),
-        "failed ({:?}): {}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::temp_dir("cmd", name)
 }
 
 fn json_file(p: &Path) -> Value {

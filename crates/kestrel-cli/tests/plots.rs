@@ -6,33 +6,18 @@
 //! `<command>_<file>.png`. `KESTREL_SVG_IN=DIR` (with `KESTREL_PNG_DIR`) also
 //! renders and checks every SVG under DIR, e.g. `docs/figures`.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::{Arc, OnceLock};
+
+use common::{kestrel, ok};
 
 use resvg::tiny_skia;
 use resvg::usvg;
 
-fn kestrel(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_kestrel"))
-        .args(args)
-        .output()
-        .expect("the kestrel binary runs")
-}
-
-fn ok(out: &Output) {
-    assert!(
-        out.status.success(),
-        "failed ({:?}): {}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("kestrel-plots-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    common::temp_dir("plots", name)
 }
 
 /// The system fonts, with the generic `sans-serif` (what plotters writes)

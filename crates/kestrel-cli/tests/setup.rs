@@ -1,18 +1,15 @@
 //! `kestrel setup --template`, `kestrel setup --check` and
 //! `kestrel run --setup`, run as a user would.
 
+mod common;
+
+use common::kestrel;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use kestrel_nav::io::drive0708;
 use kestrel_nav::setup::SensorSetup;
-
-fn kestrel(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_kestrel"))
-        .args(args)
-        .output()
-        .expect("the kestrel binary runs")
-}
 
 fn ok(out: &Output) -> String {
     assert!(
