@@ -6,9 +6,9 @@ use std::path::PathBuf;
 use clap::Args;
 use kestrel_nav::imu::ImuSample;
 use kestrel_nav::sensor_noise::{
-    AnalysisConfig, CHANNELS, NoiseReport, PrefilterSuggestion, analyse_with,
+    AnalysisConfig, CHANNELS, NoiseReport, PrefilterSuggestion, Segment, analyse_with,
 };
-use kestrel_signal::vibration::{BandConfig, BandKind, SpectrogramConfig};
+use kestrel_signal::vibration::{BandConfig, SpectrogramConfig};
 use kestrel_signal::{PrefilterSpec, SignalFilter};
 use plotters::prelude::*;
 use serde_json::json;
@@ -105,7 +105,7 @@ fn noise_json(
                 "significant": r.is_significant(i),
                 "channel": v.channel,
                 "segment": v.segment.as_str(),
-                "kind": match b.kind { BandKind::Line => "line", BandKind::Band => "band" },
+                "kind": b.kind.as_str(),
                 "f_low_hz": b.f_low_hz,
                 "f_high_hz": b.f_high_hz,
                 "f_peak_hz": b.f_peak_hz,
@@ -120,9 +120,6 @@ fn noise_json(
             })
         })
         .collect();
-    let count = |s: kestrel_nav::sensor_noise::Segment| {
-        r.window_segments.iter().filter(|w| **w == Some(s)).count()
-    };
     let n = r.ins_noise();
     let chans: Vec<_> = r
         .channels
@@ -145,8 +142,8 @@ fn noise_json(
         "spectrogram": {
             "window_s": sg.window_s, "step_s": sg.step_s, "bin_hz": sg.df(),
             "windows": sg.windows(),
-            "standstill_windows": count(kestrel_nav::sensor_noise::Segment::Standstill),
-            "motion_windows": count(kestrel_nav::sensor_noise::Segment::Motion),
+            "standstill_windows": r.segment_windows(Segment::Standstill),
+            "motion_windows": r.segment_windows(Segment::Motion),
         },
         "motion_band_hz": motion_band,
         "vibration": vibration,
@@ -494,11 +491,7 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
                 "lowest vibration above {} Hz: {:.1} Hz ({} {:.1}-{:.1} Hz on {}, {}); suggested prefilter {}: group delay {:.1} ms at 1 Hz, at most {:.1} ms up to {} Hz; attenuation:",
                 a.motion_band,
                 sg.lowest_hz,
-                if b.kind == BandKind::Line {
-                    "line"
-                } else {
-                    "band"
-                },
+                b.kind.as_str(),
                 b.f_low_hz,
                 b.f_high_hz,
                 sg.limiting.channel,
@@ -549,11 +542,7 @@ pub fn run(a: &AnalyzeArgs) -> Result<(), CliError> {
 /// motion measures the motion.
 fn noise_warnings(r: &NoiseReport) -> Vec<String> {
     let n = r.window_segments.len().max(1);
-    let still = r
-        .window_segments
-        .iter()
-        .filter(|w| **w == Some(kestrel_nav::sensor_noise::Segment::Standstill))
-        .count();
+    let still = r.segment_windows(Segment::Standstill);
     let moving = r.window_segments.len() - still;
     if moving * 5 > n {
         vec![format!(
@@ -613,11 +602,7 @@ fn vibration_rows(r: &NoiseReport, motion_band: f64) -> Vec<VibrationRow> {
         } else {
             2
         };
-        let kind = if b.kind == BandKind::Line {
-            "line"
-        } else {
-            "band"
-        };
+        let kind = b.kind.as_str();
         let seg = v.segment.as_str();
         let tol = (0.1 * b.f_peak_hz).max(1.0);
         let same = rows.iter_mut().find(|row| {

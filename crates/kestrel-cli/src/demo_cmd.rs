@@ -152,29 +152,12 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
         serde_json::to_string_pretty(&summary).unwrap_or_default(),
     )?;
     let labels = axis_labels();
-    for (name, c, paper, label) in [
-        (
-            "table1",
-            &t1,
-            &PAPER_TABLE1,
-            "paper's Table 1 (INS / LP-INS)",
-        ),
-        (
-            "table2",
-            &t2,
-            &PAPER_TABLE2,
-            "paper's Table 2 (GPS/INS / LP)",
-        ),
+    for (name, c, paper) in [
+        ("table1", &t1, PaperRef::table1()),
+        ("table2", &t2, PaperRef::table2()),
     ] {
         let name = format!("{name}.svg");
-        let svg = comparison_bars(
-            &st.target(&name),
-            c,
-            Some(PaperRef {
-                values: paper,
-                name: label.into(),
-            }),
-        )?;
+        let svg = comparison_bars(&st.target(&name), c, Some(paper))?;
         st.add(&name, svg)?;
     }
     let svg = bars(

@@ -776,6 +776,24 @@ pub struct PaperRef<'a> {
     pub name: String,
 }
 
+impl PaperRef<'static> {
+    /// The paper's Table 1 (INS, without and with its low-pass).
+    pub fn table1() -> Self {
+        Self {
+            values: &kestrel_sim::experiments::PAPER_TABLE1,
+            name: "paper's Table 1 (INS / LP-INS)".into(),
+        }
+    }
+
+    /// The paper's Table 2 (GPS/INS, without and with its low-pass).
+    pub fn table2() -> Self {
+        Self {
+            values: &kestrel_sim::experiments::PAPER_TABLE2,
+            name: "paper's Table 2 (GPS/INS / LP)".into(),
+        }
+    }
+}
+
 /// Per-axis RMS bars of a without/with comparison (mean over its runs, with
 /// 95 % CI whiskers), the paper's values marked on the matching bars.
 pub fn comparison_bars(

@@ -180,35 +180,13 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         .unwrap_or_else(|| "none".into());
 
     // Figures.
-    for (name, c, paper, label) in [
-        (
-            "table1",
-            &t1,
-            &PAPER_TABLE1,
-            "paper's Table 1 (INS / LP-INS)",
-        ),
-        (
-            "table1_calibrated",
-            &t1c,
-            &PAPER_TABLE1,
-            "paper's Table 1 (INS / LP-INS)",
-        ),
-        (
-            "table2",
-            &t2,
-            &PAPER_TABLE2,
-            "paper's Table 2 (GPS/INS / LP)",
-        ),
+    for (name, c, paper) in [
+        ("table1", &t1, PaperRef::table1()),
+        ("table1_calibrated", &t1c, PaperRef::table1()),
+        ("table2", &t2, PaperRef::table2()),
     ] {
         let name = format!("figures/{name}.svg");
-        let svg = comparison_bars(
-            &st.target(&name),
-            c,
-            Some(PaperRef {
-                values: paper,
-                name: label.into(),
-            }),
-        )?;
+        let svg = comparison_bars(&st.target(&name), c, Some(paper))?;
         st.add(&name, svg)?;
     }
     let svg = panels(

@@ -10,7 +10,7 @@
 use std::path::Path;
 
 use kestrel_nav::sensor_noise::{Segment, VibrationBand};
-use kestrel_signal::vibration::{BandKind, Spectrogram};
+use kestrel_signal::vibration::Spectrogram;
 use plotters::prelude::*;
 
 use crate::CliError;
@@ -127,6 +127,45 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
         .unwrap_or(0.0)
 }
 
+/// Width in pixels of a [`tag`] for `text` (13 px sans-serif, generously).
+fn tag_width(text: &str) -> i32 {
+    7 * text.chars().count() as i32 + 6
+}
+
+/// The chart of a spectrogram: time and frequency, linear.
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// Draw `text` on a dark box whose top-left corner is `offset` pixels from
+/// the data point `at`: readable over any colour of the spectrogram.
+fn draw_tag(
+    c: &mut Chart<'_, '_>,
+    at: (f64, f64),
+    offset: (i32, i32),
+    text: String,
+    col: RGBColor,
+) -> Result<(), String> {
+    let (dx, dy) = offset;
+    let w = tag_width(&text);
+    c.draw_series(std::iter::once(
+        EmptyElement::at(at)
+            + Rectangle::new(
+                [(dx, dy), (dx + w, dy + 17)],
+                RGBColor(0, 0, 0).mix(0.75).filled(),
+            )
+            + Text::new(
+                text,
+                (dx + 3, dy + 2),
+                ("sans-serif", 13).into_font().color(&col),
+            ),
+    ))
+    .map(|_| ())
+    .map_err(|e| e.to_string())
+}
+
 /// What to draw on one channel's spectrogram.
 pub struct SpectrogramPlot<'a> {
     /// Channel name, for the title.
@@ -235,10 +274,7 @@ pub fn spectrogram_svg(path: &Path, p: &SpectrogramPlot) -> Result<String, CliEr
                 col.stroke_width(1),
             )))
             .map_err(|e| err(&e))?;
-            let kind = match band.kind {
-                BandKind::Line => "line",
-                BandKind::Band => "band",
-            };
+            let kind = band.kind.as_str();
             let label = match band.harmonic {
                 Some(k) => format!("{kind} {:.1} Hz (x{k})", band.f_peak_hz),
                 None => format!(
@@ -250,7 +286,7 @@ pub fn spectrogram_svg(path: &Path, p: &SpectrogramPlot) -> Result<String, CliEr
             };
             let at = ((band.span_s.0 - s.window_s / 2.0).max(x0), band.f_high_hz);
             let (px, py) = c.as_coord_spec().translate(&at);
-            let w = 7 * label.len() as i32 + 6;
+            let w = tag_width(&label);
             let mut dy = -19;
             while placed
                 .iter()
@@ -259,19 +295,7 @@ pub fn spectrogram_svg(path: &Path, p: &SpectrogramPlot) -> Result<String, CliEr
                 dy -= 19;
             }
             placed.push((px, py + dy, px + w, py + dy + 17));
-            c.draw_series(std::iter::once(
-                EmptyElement::at(at)
-                    + Rectangle::new(
-                        [(0, dy), (w, dy + 17)],
-                        RGBColor(0, 0, 0).mix(0.75).filled(),
-                    )
-                    + Text::new(
-                        label,
-                        (3, dy + 2),
-                        ("sans-serif", 13).into_font().color(&col),
-                    ),
-            ))
-            .map_err(|e| err(&e))?;
+            draw_tag(&mut c, at, (0, dy), label, col).map_err(|e| err(&e))?;
         }
         if let Some((fc, label)) = &p.cutoff
             && *fc > y0
@@ -286,19 +310,9 @@ pub fn spectrogram_svg(path: &Path, p: &SpectrogramPlot) -> Result<String, CliEr
             }))
             .map_err(|e| err(&e))?;
             let at = (x1 - (x1 - x0) * 0.01, fc + (y1 - y0) * 0.05);
-            c.draw_series(std::iter::once(
-                EmptyElement::at(at)
-                    + Rectangle::new(
-                        [(-(7 * label.len() as i32) - 6, 0), (0, 17)],
-                        RGBColor(0, 0, 0).mix(0.55).filled(),
-                    )
-                    + Text::new(
-                        label.clone(),
-                        (-(7 * label.len() as i32) - 3, 2),
-                        ("sans-serif", 13).into_font().color(&col),
-                    ),
-            ))
-            .map_err(|e| err(&e))?;
+            // Right-aligned at `at`.
+            let dx = -tag_width(label);
+            draw_tag(&mut c, at, (dx, 0), label.clone(), col).map_err(|e| err(&e))?;
         }
         // Colour bar, its unit above it.
         bar.draw(&Text::new(

@@ -30,7 +30,8 @@ use kestrel_signal::analysis::{
     AllanCurve, AllanFit, Line, Psd, allan, density_from_psd, find_lines, fit_allan, welch,
 };
 use kestrel_signal::vibration::{
-    Band, BandConfig, BandKind, Spectrogram, SpectrogramConfig, spectrogram, track_bands,
+    Band, BandConfig, BandKind, Spectrogram, SpectrogramConfig, is_round_off, spectrogram,
+    track_bands,
 };
 use kestrel_signal::{PrefilterSpec, SignalFilter};
 
@@ -284,15 +285,14 @@ pub fn analyse_with(imu: &[ImuSample], cfg: &AnalysisConfig) -> Result<NoiseRepo
             .collect();
         floor.sort_by(f64::total_cmp);
         let white = density_from_psd(floor.get(floor.len() / 2).copied().unwrap_or(0.0));
-        // A channel holding only round-off (constant, stuck) has no lines:
-        // its spectrum is the arithmetic's (as `Spectrogram::is_quiet`).
+        // A channel holding only round-off (constant, stuck) has no lines.
         let mean = x.iter().sum::<f64>() / x.len() as f64;
         let df = psd.freqs.get(1).copied().unwrap_or(0.0);
         let power: f64 = psd.density.iter().map(|p| p * df).sum();
-        let lines = if power > 1e-18 * mean * mean && power > f64::MIN_POSITIVE {
-            find_lines(&psd, 1.0, 10.0, 5)
-        } else {
+        let lines = if is_round_off(power, mean) {
             Vec::new()
+        } else {
+            find_lines(&psd, 1.0, 10.0, 5)
         };
         let a = allan(x, tau0)?;
         let fit = fit_allan(&a);
@@ -492,6 +492,14 @@ impl NoiseReport {
                     && !b.fundamental_hz.is_some_and(|f0| f0 <= motion_band_hz)
             })
             .collect()
+    }
+
+    /// Number of spectrogram windows in segment `seg`.
+    pub fn segment_windows(&self, seg: Segment) -> usize {
+        self.window_segments
+            .iter()
+            .filter(|w| **w == Some(seg))
+            .count()
     }
 
     /// Whether band `i` of [`Self::vibration`] is significant: present in

@@ -65,6 +65,13 @@ impl Default for SpectrogramConfig {
     }
 }
 
+/// Whether a record of variance `power` about its `mean` holds nothing but
+/// round-off: `power` below `1e-18 mean^2` (a relative RMS of 1e-9), or
+/// zero. Its spectrum is the arithmetic's, not the sensor's.
+pub fn is_round_off(power: f64, mean: f64) -> bool {
+    !(power > 1e-18 * mean * mean && power > f64::MIN_POSITIVE)
+}
+
 /// Most windows a spectrogram may have (a 10-hour record at the default
 /// 5 s step has 7200).
 pub const MAX_WINDOWS: usize = 20_000;
@@ -91,15 +98,13 @@ pub struct Spectrogram {
 }
 
 impl Spectrogram {
-    /// Whether window `k` holds nothing but round-off: its power is below
-    /// `1e-18` of its squared mean (a relative RMS of 1e-9), or zero. Such a
-    /// window (a constant or stuck channel) has no peaks: its "spectrum" is
-    /// the arithmetic's, not the sensor's.
+    /// Whether window `k` holds nothing but round-off ([`is_round_off`] of
+    /// its power and mean). Such a window (a constant or stuck channel) has
+    /// no peaks.
     pub fn is_quiet(&self, k: usize) -> bool {
         let df = self.df();
         let power: f64 = self.row(k).iter().map(|p| p * df).sum();
-        let m = self.mean.get(k).copied().unwrap_or(0.0);
-        !(power > 1e-18 * m * m && power > f64::MIN_POSITIVE)
+        is_round_off(power, self.mean.get(k).copied().unwrap_or(0.0))
     }
 
     /// Number of windows (columns).
@@ -386,6 +391,16 @@ pub enum BandKind {
     Line,
     /// A frequency that moves over the record (or a broad hump).
     Band,
+}
+
+impl BandKind {
+    /// `"line"` or `"band"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            BandKind::Line => "line",
+            BandKind::Band => "band",
+        }
+    }
 }
 
 /// A vibration found across the windows of a spectrogram.
