@@ -54,6 +54,34 @@ fn inputs<const N: usize>() -> Box<Inputs<N>> {
     })
 }
 
+/// Time `predict` on a copy of `kf0`.
+fn predict_loop<const N: usize, B: Backend<f64> + Clone>(
+    b: &mut criterion::Bencher<'_>,
+    kf0: &KalmanFilter<f64, N, B>,
+    inp: &Inputs<N>,
+) {
+    let mut kf = Box::new(kf0.clone());
+    b.iter(|| {
+        kf.predict(black_box(&inp.process), black_box(0.01))
+            .expect("finite")
+    })
+}
+
+/// Time `predict` then `update` on a copy of `kf0`.
+fn predict_update_loop<const N: usize, B: Backend<f64> + Clone>(
+    b: &mut criterion::Bencher<'_>,
+    kf0: &KalmanFilter<f64, N, B>,
+    inp: &Inputs<N>,
+) {
+    let mut kf = Box::new(kf0.clone());
+    b.iter(|| {
+        kf.predict(black_box(&inp.process), black_box(0.01))
+            .expect("finite");
+        kf.update(black_box(&inp.meas), black_box(&inp.z))
+            .expect("pd")
+    })
+}
+
 /// predict, update and predict + update of a filter on `backend`; at N = 18
 /// also update and predict + update with the factored Joseph form.
 fn filter_benches<const N: usize, B: Backend<f64> + Clone>(
@@ -80,11 +108,7 @@ fn filter_benches<const N: usize, B: Backend<f64> + Clone>(
         );
     }
     g.bench_function(BenchmarkId::new(format!("predict/{name}"), N), |b| {
-        let mut kf = kf0.clone();
-        b.iter(|| {
-            kf.predict(black_box(&inp.process), black_box(0.01))
-                .expect("finite")
-        })
+        predict_loop(b, &kf0, inp)
     });
     g.bench_function(BenchmarkId::new(format!("update/{name}"), N), |b| {
         b.iter_batched_ref(
@@ -97,13 +121,7 @@ fn filter_benches<const N: usize, B: Backend<f64> + Clone>(
         )
     });
     g.bench_function(BenchmarkId::new(format!("predict_update/{name}"), N), |b| {
-        let mut kf = kf0.clone();
-        b.iter(|| {
-            kf.predict(black_box(&inp.process), black_box(0.01))
-                .expect("finite");
-            kf.update(black_box(&inp.meas), black_box(&inp.z))
-                .expect("pd")
-        })
+        predict_update_loop(b, &kf0, inp)
     });
 }
 
@@ -126,13 +144,7 @@ fn update_benches<const N: usize, B: Backend<f64> + Clone>(
         )
     });
     g.bench_function(BenchmarkId::new(predict_update, N), |b| {
-        let mut kf = Box::new(kf0.clone());
-        b.iter(|| {
-            kf.predict(black_box(&inp.process), black_box(0.01))
-                .expect("finite");
-            kf.update(black_box(&inp.meas), black_box(&inp.z))
-                .expect("pd")
-        })
+        predict_update_loop(b, kf0, inp)
     });
 }
 
@@ -276,20 +288,10 @@ fn bench_tiers(c: &mut Criterion) {
             continue;
         }
         g.bench_function(format!("predict/{}", tier.as_str()), |b| {
-            let mut kf = kf0.clone();
-            b.iter(|| {
-                kf.predict(black_box(&inp.process), black_box(0.01))
-                    .expect("finite")
-            })
+            predict_loop(b, &kf0, &inp)
         });
         g.bench_function(format!("predict_update/{}", tier.as_str()), |b| {
-            let mut kf = kf0.clone();
-            b.iter(|| {
-                kf.predict(black_box(&inp.process), black_box(0.01))
-                    .expect("finite");
-                kf.update(black_box(&inp.meas), black_box(&inp.z))
-                    .expect("pd")
-            })
+            predict_update_loop(b, &kf0, &inp)
         });
     }
     Simd::limit_tier(None);

@@ -237,6 +237,18 @@ enum Start<'a, T, const R: usize, const C: usize> {
     From(&'a [[T; R]; C]),
 }
 
+impl<T: RealField + Copy, const R: usize, const C: usize> Start<'_, T, R, C> {
+    /// The starting value of column `j` of `c` (initialised storage).
+    #[inline(always)]
+    fn column(self, c: &[[T; R]; C], j: usize) -> [T; R] {
+        match self {
+            Start::Acc => c[j],
+            Start::Zero => [T::zero(); R],
+            Start::From(v) => v[j],
+        }
+    }
+}
+
 /// Where [`gemm_init`] writes its columns: into initialised storage, or into
 /// new storage ([`gemm_new`]), which it fills column by column without the
 /// zeroing that would come first (a memset of the whole matrix per product,
@@ -450,11 +462,7 @@ fn lower_pair<
     j0: usize,
 ) {
     let j1 = if j0 + 1 < R { j0 + 1 } else { j0 };
-    let start = |c: &[[T; R]; R], j: usize| match init {
-        Start::Acc => c[j],
-        Start::Zero => [T::zero(); R],
-        Start::From(v) => v[j],
-    };
+    let start = |c: &[[T; R]; R], j: usize| init.column(c, j);
     let mut acc0 = start(c, j0);
     let mut acc1 = start(c, j1);
     if R - R0.min(R) > 12 {
@@ -521,11 +529,7 @@ fn lower_quad<
     b: &impl Fn(usize, usize) -> T,
     j0: usize,
 ) {
-    let start = |c: &[[T; R]; R], j: usize| match init {
-        Start::Acc => c[j],
-        Start::Zero => [T::zero(); R],
-        Start::From(v) => v[j],
-    };
+    let start = |c: &[[T; R]; R], j: usize| init.column(c, j);
     let js = [j0, j0 + 1, j0 + 2, j0 + 3];
     let mut acc0 = start(c, js[0]);
     let mut acc1 = start(c, js[1]);
