@@ -1,0 +1,613 @@
+//! `kestrel.estimate`: a run-time-sized linear Kalman filter with filterpy's
+//! attribute names and calls.
+//!
+//! The matrices live in Rust (`DMatrix`); the attributes are properties that
+//! return numpy copies and copy assigned values in, so `kf.P *= 1000` works
+//! as in filterpy (read, multiply, assign), while an in-place edit of an
+//! element (`kf.x[0] = 1`) changes only the copy: assign the whole array.
+//!
+//! The equations are filterpy's `KalmanFilter` (predict `x = F x + B u`,
+//! `P = F P F' + Q`; update `y = z - H x`, `S = H P H' + R`, `K = P H' S^-1`,
+//! `x = x + K y`, Joseph form `P = (I - K H) P (I - K H)' + K R K'`), with
+//! `S^-1` from a Cholesky factor (a non-positive-definite `S` is an error that
+//! leaves the filter unchanged), the NIS `y' S^-1 y` and an optional
+//! chi-square gate.
+//
+// This implementation is local to the bindings until kestrel-estimate's
+// run-time-sized filter is available; the Python API does not depend on it.
+
+use kestrel_estimate::diagnostics::chi2_quantile;
+use nalgebra::DMatrix;
+use numpy::prelude::*;
+use numpy::{PyArray2, PyArrayDyn, PyReadonlyArrayDyn};
+use pyo3::prelude::*;
+
+use crate::KestrelError;
+
+/// Values of a Python object (scalar, sequence or array) in C order, with the
+/// array's shape (empty for a scalar).
+fn values(obj: &Bound<'_, PyAny>) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    if let Ok(s) = obj.extract::<f64>() {
+        return Ok((vec![s], Vec::new()));
+    }
+    let arr = match obj.cast::<PyArrayDyn<f64>>() {
+        Ok(a) => a.clone(),
+        Err(_) => {
+            let np = obj.py().import("numpy")?;
+            let a = np.call_method1("ascontiguousarray", (obj, "float64"))?;
+            a.cast::<PyArrayDyn<f64>>()?.clone()
+        }
+    };
+    let ro: PyReadonlyArrayDyn<'_, f64> = arr.readonly();
+    let shape = ro.shape().to_vec();
+    let data = match ro.as_slice() {
+        Ok(s) => s.to_vec(),
+        Err(_) => ro.as_array().iter().copied().collect(),
+    };
+    Ok((data, shape))
+}
+
+/// A `rows x cols` matrix from a Python value: an array with that many
+/// entries (C order; vectors may be `(n,)`, `(n, 1)` or `(1, n)`), or for a
+/// square matrix a scalar `s` (meaning `s I`, as filterpy's `R=5` argument).
+fn matrix(obj: &Bound<'_, PyAny>, rows: usize, cols: usize, name: &str) -> PyResult<DMatrix<f64>> {
+    let (v, shape) = values(obj)?;
+    let m = if shape.is_empty() {
+        if rows == cols {
+            DMatrix::identity(rows, cols) * v[0]
+        } else if rows * cols == 1 {
+            DMatrix::from_element(1, 1, v[0])
+        } else {
+            return Err(KestrelError::new_err(format!(
+                "{name}: a scalar, expected a {rows} x {cols} array"
+            )));
+        }
+    } else {
+        if shape.len() > 2 || v.len() != rows * cols {
+            return Err(KestrelError::new_err(format!(
+                "{name} of shape {shape:?}: expected {rows} x {cols}"
+            )));
+        }
+        DMatrix::from_row_slice(rows, cols, &v)
+    };
+    if m.iter().any(|x| !x.is_finite()) {
+        return Err(KestrelError::new_err(format!(
+            "{name} is not finite (NaN or infinity)"
+        )));
+    }
+    Ok(m)
+}
+
+/// A numpy copy (C order) of a matrix; `column = false` gives a vector
+/// (`(n,)`) for a one-column matrix.
+fn to_numpy<'py>(py: Python<'py>, m: &DMatrix<f64>, column: bool) -> Bound<'py, PyAny> {
+    let (r, c) = m.shape();
+    let out = PyArray2::<f64>::zeros(py, [r, c], false);
+    {
+        let mut rw = out.readwrite();
+        if let Ok(s) = rw.as_slice_mut() {
+            for i in 0..r {
+                for j in 0..c {
+                    s[i * c + j] = m[(i, j)];
+                }
+            }
+        }
+    }
+    if !column && c == 1 {
+        if let Ok(v) = out.reshape([r]) {
+            return v.into_any();
+        }
+    }
+    out.into_any()
+}
+
+/// Which products the filter uses.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum BackendKind {
+    Nalgebra,
+}
+
+/// A linear Kalman filter of run-time size, a drop-in for
+/// `filterpy.kalman.KalmanFilter`: `KalmanFilter(dim_x, dim_z, dim_u=0,
+/// backend="nalgebra", gate=None)`; attributes `x`, `P`, `F`, `Q`, `H`, `R`,
+/// `B`, `y`, `S`, `SI`, `K`, `z`, `x_prior`, `P_prior`, `x_post`, `P_post`,
+/// `log_likelihood`, `likelihood`, `mahalanobis`; `predict(u=None, B=None,
+/// F=None, Q=None)`, `update(z, R=None, H=None)` (returns whether the
+/// measurement was accepted by the gate). Kestrel's additions: `nis`,
+/// `accepted`, `gate` (a chi-square probability such as 0.999, or None).
+#[pyclass(module = "kestrel._kestrel")]
+pub struct KalmanFilter {
+    dim_x: usize,
+    dim_z: usize,
+    dim_u: usize,
+    x: DMatrix<f64>,
+    x_is_vector: bool,
+    p: DMatrix<f64>,
+    f: DMatrix<f64>,
+    q: DMatrix<f64>,
+    h: DMatrix<f64>,
+    r: DMatrix<f64>,
+    b: Option<DMatrix<f64>>,
+    y: DMatrix<f64>,
+    s: DMatrix<f64>,
+    si: DMatrix<f64>,
+    k: DMatrix<f64>,
+    z: Option<DMatrix<f64>>,
+    x_prior: DMatrix<f64>,
+    p_prior: DMatrix<f64>,
+    x_post: DMatrix<f64>,
+    p_post: DMatrix<f64>,
+    nis: f64,
+    log_det_s: f64,
+    accepted: bool,
+    gate: Option<f64>,
+    gate_threshold: f64,
+    backend: BackendKind,
+    identity: DMatrix<f64>,
+}
+
+impl KalmanFilter {
+    fn set_gate(&mut self, gate: Option<f64>) -> PyResult<()> {
+        match gate {
+            None => {
+                self.gate = None;
+                self.gate_threshold = f64::INFINITY;
+            }
+            Some(p) if p > 0.0 && p < 1.0 => {
+                self.gate = Some(p);
+                self.gate_threshold = chi2_quantile(p, self.dim_z as f64);
+            }
+            Some(p) => {
+                return Err(KestrelError::new_err(format!(
+                    "invalid parameter gate = {p}: expected a probability in (0, 1), or None"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The update on a validated `z` (dim_z x 1) with `r`, `h`.
+    fn update_with(
+        &mut self,
+        z: DMatrix<f64>,
+        r: &DMatrix<f64>,
+        h: &DMatrix<f64>,
+    ) -> PyResult<bool> {
+        let y = &z - h * &self.x;
+        let pht = &self.p * h.transpose();
+        let s = h * &pht + r;
+        let chol = s.clone().cholesky().ok_or_else(|| {
+            KestrelError::new_err(
+                "innovation covariance S = H P H^T + R is not positive definite (Cholesky failed)",
+            )
+        })?;
+        let log_det = 2.0
+            * chol
+                .l_dirty()
+                .diagonal()
+                .iter()
+                .map(|d| d.ln())
+                .sum::<f64>();
+        let si = chol.inverse();
+        let nis = (y.transpose() * &si * &y)[(0, 0)];
+        self.y = y;
+        self.s = s;
+        self.nis = nis;
+        self.log_det_s = log_det;
+        self.z = Some(z);
+        let accepted = nis <= self.gate_threshold;
+        self.accepted = accepted;
+        if !accepted {
+            self.si = si;
+            self.x_post = self.x.clone();
+            self.p_post = self.p.clone();
+            return Ok(false);
+        }
+        let k = &pht * &si;
+        let x = &self.x + &k * &self.y;
+        let i_kh = &self.identity - &k * h;
+        let p = &i_kh * &self.p * i_kh.transpose() + &k * r * k.transpose();
+        if x.iter().chain(p.iter()).any(|v| !v.is_finite()) {
+            return Err(KestrelError::new_err(
+                "the updated state or covariance is not finite (NaN or infinity)",
+            ));
+        }
+        self.si = si;
+        self.k = k;
+        self.x = x;
+        self.p = p;
+        self.x_post = self.x.clone();
+        self.p_post = self.p.clone();
+        Ok(true)
+    }
+}
+
+#[pymethods]
+impl KalmanFilter {
+    /// `KalmanFilter(dim_x, dim_z, dim_u=0, backend="nalgebra", gate=None)`:
+    /// `x = 0`, `P = I`, `F = I`, `Q = I`, `H = 0`, `R = I` as in filterpy.
+    #[new]
+    #[pyo3(signature = (dim_x, dim_z, dim_u=0, backend="nalgebra", gate=None))]
+    fn new(
+        dim_x: usize,
+        dim_z: usize,
+        dim_u: usize,
+        backend: &str,
+        gate: Option<f64>,
+    ) -> PyResult<Self> {
+        if dim_x < 1 || dim_x > 2048 {
+            return Err(KestrelError::new_err(format!(
+                "invalid parameter dim_x = {dim_x}: expected 1 to 2048"
+            )));
+        }
+        if dim_z < 1 || dim_z > 2048 {
+            return Err(KestrelError::new_err(format!(
+                "invalid parameter dim_z = {dim_z}: expected 1 to 2048"
+            )));
+        }
+        let backend = match backend {
+            "nalgebra" => BackendKind::Nalgebra,
+            other => {
+                return Err(KestrelError::new_err(format!(
+                    "invalid parameter backend = {other}: expected nalgebra"
+                )));
+            }
+        };
+        let (n, m) = (dim_x, dim_z);
+        let mut kf = Self {
+            dim_x,
+            dim_z,
+            dim_u,
+            x: DMatrix::zeros(n, 1),
+            x_is_vector: false,
+            p: DMatrix::identity(n, n),
+            f: DMatrix::identity(n, n),
+            q: DMatrix::identity(n, n),
+            h: DMatrix::zeros(m, n),
+            r: DMatrix::identity(m, m),
+            b: None,
+            y: DMatrix::zeros(m, 1),
+            s: DMatrix::zeros(m, m),
+            si: DMatrix::zeros(m, m),
+            k: DMatrix::zeros(n, m),
+            z: None,
+            x_prior: DMatrix::zeros(n, 1),
+            p_prior: DMatrix::identity(n, n),
+            x_post: DMatrix::zeros(n, 1),
+            p_post: DMatrix::identity(n, n),
+            nis: 0.0,
+            log_det_s: 0.0,
+            accepted: false,
+            gate: None,
+            gate_threshold: f64::INFINITY,
+            backend,
+            identity: DMatrix::identity(n, n),
+        };
+        kf.set_gate(gate)?;
+        Ok(kf)
+    }
+
+    /// Predict: `x = F x + B u`, `P = F P F' + Q` (the arguments override
+    /// the attributes for this call only).
+    #[pyo3(signature = (u=None, B=None, F=None, Q=None))]
+    #[allow(non_snake_case)]
+    fn predict(
+        &mut self,
+        u: Option<&Bound<'_, PyAny>>,
+        B: Option<&Bound<'_, PyAny>>,
+        F: Option<&Bound<'_, PyAny>>,
+        Q: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let n = self.dim_x;
+        let f_arg = F.map(|v| matrix(v, n, n, "F")).transpose()?;
+        let q_arg = Q.map(|v| matrix(v, n, n, "Q")).transpose()?;
+        let f = f_arg.as_ref().unwrap_or(&self.f);
+        let q = q_arg.as_ref().unwrap_or(&self.q);
+        let mut x = f * &self.x;
+        if let Some(u) = u.filter(|u| !u.is_none()) {
+            let b = match B {
+                Some(b) => {
+                    let (_, shape) = values(b)?;
+                    let cols = shape.get(1).copied().unwrap_or(1);
+                    Some(matrix(b, n, cols, "B")?)
+                }
+                None => self.b.clone(),
+            };
+            if let Some(b) = b {
+                let uu = matrix(u, b.ncols(), 1, "u")?;
+                x += &b * uu;
+            }
+        }
+        let p = match self.backend {
+            BackendKind::Nalgebra => f * &self.p * f.transpose() + q,
+        };
+        if x.iter().chain(p.iter()).any(|v| !v.is_finite()) {
+            return Err(KestrelError::new_err(
+                "the predicted state or covariance is not finite (NaN or infinity)",
+            ));
+        }
+        self.x = x;
+        self.p = p;
+        self.x_prior.copy_from(&self.x);
+        self.p_prior.copy_from(&self.p);
+        Ok(())
+    }
+
+    /// Update with the measurement `z` (a scalar, `(dim_z,)` or `(dim_z, 1)`;
+    /// None skips the update). Returns True when the measurement was applied,
+    /// False when the gate rejected it (the state is then unchanged; `nis`,
+    /// `y` and `S` still describe it).
+    #[pyo3(signature = (z, R=None, H=None))]
+    #[allow(non_snake_case)]
+    fn update(
+        &mut self,
+        z: &Bound<'_, PyAny>,
+        R: Option<&Bound<'_, PyAny>>,
+        H: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<bool> {
+        let m = self.dim_z;
+        if z.is_none() {
+            self.z = None;
+            self.accepted = false;
+            self.x_post = self.x.clone();
+            self.p_post = self.p.clone();
+            self.y = DMatrix::zeros(m, 1);
+            return Ok(false);
+        }
+        // Fast paths: a float, or a float64 array (no conversion).
+        let zv = if let Ok(s) = z.extract::<f64>() {
+            if m != 1 {
+                return Err(KestrelError::new_err(format!(
+                    "z: a scalar, expected {m} values (dim_z)"
+                )));
+            }
+            DMatrix::from_element(1, 1, s)
+        } else if let Ok(a) = z.cast::<PyArrayDyn<f64>>() {
+            let ro = a.readonly();
+            let data = match ro.as_slice() {
+                Ok(s) => DMatrix::from_column_slice(s.len(), 1, s),
+                Err(_) => {
+                    let v: Vec<f64> = ro.as_array().iter().copied().collect();
+                    DMatrix::from_column_slice(v.len(), 1, &v)
+                }
+            };
+            if data.nrows() != m || ro.ndim() > 2 {
+                return Err(KestrelError::new_err(format!(
+                    "z of shape {:?}: expected {m} values (dim_z)",
+                    ro.shape()
+                )));
+            }
+            data
+        } else {
+            matrix(z, m, 1, "z")?
+        };
+        if zv.iter().any(|v| !v.is_finite()) {
+            return Err(KestrelError::new_err("z is not finite (NaN or infinity)"));
+        }
+        let r_arg = R.map(|v| matrix(v, m, m, "R")).transpose()?;
+        let h_arg = H.map(|v| matrix(v, m, self.dim_x, "H")).transpose()?;
+        let r = r_arg.unwrap_or_else(|| self.r.clone());
+        let h = h_arg.unwrap_or_else(|| self.h.clone());
+        self.update_with(zv, &r, &h)
+    }
+
+    /// State dimension.
+    #[getter]
+    fn dim_x(&self) -> usize {
+        self.dim_x
+    }
+    /// Measurement dimension.
+    #[getter]
+    fn dim_z(&self) -> usize {
+        self.dim_z
+    }
+    /// Control dimension.
+    #[getter]
+    fn dim_u(&self) -> usize {
+        self.dim_u
+    }
+    /// The backend (`"nalgebra"`).
+    #[getter]
+    fn backend(&self) -> &'static str {
+        match self.backend {
+            BackendKind::Nalgebra => "nalgebra",
+        }
+    }
+
+    /// State estimate, `(dim_x, 1)` (or `(dim_x,)` if assigned so).
+    #[getter]
+    fn get_x<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.x, !self.x_is_vector)
+    }
+    #[setter]
+    fn set_x(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        let (_, shape) = values(v)?;
+        self.x = matrix(v, self.dim_x, 1, "x")?;
+        self.x_is_vector = shape.len() == 1;
+        Ok(())
+    }
+    /// State covariance.
+    #[getter]
+    #[allow(non_snake_case)]
+    fn get_P<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.p, true)
+    }
+    #[setter]
+    #[allow(non_snake_case)]
+    fn set_P(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.p = matrix(v, self.dim_x, self.dim_x, "P")?;
+        Ok(())
+    }
+    /// State transition matrix.
+    #[getter]
+    #[allow(non_snake_case)]
+    fn get_F<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.f, true)
+    }
+    #[setter]
+    #[allow(non_snake_case)]
+    fn set_F(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.f = matrix(v, self.dim_x, self.dim_x, "F")?;
+        Ok(())
+    }
+    /// Process noise covariance.
+    #[getter]
+    #[allow(non_snake_case)]
+    fn get_Q<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.q, true)
+    }
+    #[setter]
+    #[allow(non_snake_case)]
+    fn set_Q(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.q = matrix(v, self.dim_x, self.dim_x, "Q")?;
+        Ok(())
+    }
+    /// Measurement matrix.
+    #[getter]
+    #[allow(non_snake_case)]
+    fn get_H<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.h, true)
+    }
+    #[setter]
+    #[allow(non_snake_case)]
+    fn set_H(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.h = matrix(v, self.dim_z, self.dim_x, "H")?;
+        Ok(())
+    }
+    /// Measurement noise covariance (a scalar `s` means `s I`).
+    #[getter]
+    #[allow(non_snake_case)]
+    fn get_R<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.r, true)
+    }
+    #[setter]
+    #[allow(non_snake_case)]
+    fn set_R(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.r = matrix(v, self.dim_z, self.dim_z, "R")?;
+        Ok(())
+    }
+    /// Control input matrix (None without control).
+    #[getter]
+    #[allow(non_snake_case)]
+    fn get_B<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyAny>> {
+        self.b.as_ref().map(|b| to_numpy(py, b, true))
+    }
+    #[setter]
+    #[allow(non_snake_case)]
+    fn set_B(&mut self, v: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        self.b = match v.filter(|v| !v.is_none()) {
+            None => None,
+            Some(v) => {
+                let (_, shape) = values(v)?;
+                let cols = shape.get(1).copied().unwrap_or(self.dim_u.max(1));
+                Some(matrix(v, self.dim_x, cols, "B")?)
+            }
+        };
+        Ok(())
+    }
+    /// Residual of the last update, `z - H x`.
+    #[getter]
+    fn y<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.y, true)
+    }
+    /// Innovation covariance of the last update.
+    #[getter]
+    #[allow(non_snake_case)]
+    fn S<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.s, true)
+    }
+    /// Inverse of `S`.
+    #[getter]
+    #[allow(non_snake_case)]
+    fn SI<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.si, true)
+    }
+    /// Kalman gain of the last accepted update.
+    #[getter]
+    #[allow(non_snake_case)]
+    fn K<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.k, true)
+    }
+    /// The last measurement (None before the first update or after `update(None)`).
+    #[getter]
+    fn z<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyAny>> {
+        self.z.as_ref().map(|z| to_numpy(py, z, true))
+    }
+    /// State after the last predict.
+    #[getter]
+    fn x_prior<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.x_prior, !self.x_is_vector)
+    }
+    /// Covariance after the last predict.
+    #[getter]
+    #[allow(non_snake_case)]
+    fn P_prior<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.p_prior, true)
+    }
+    /// State after the last update.
+    #[getter]
+    fn x_post<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.x_post, !self.x_is_vector)
+    }
+    /// Covariance after the last update.
+    #[getter]
+    #[allow(non_snake_case)]
+    fn P_post<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        to_numpy(py, &self.p_post, true)
+    }
+    /// Normalised innovation squared of the last update, `y' S^-1 y`.
+    #[getter]
+    fn nis(&self) -> f64 {
+        self.nis
+    }
+    /// `sqrt(nis)` (filterpy's `mahalanobis`).
+    #[getter]
+    fn mahalanobis(&self) -> f64 {
+        self.nis.sqrt()
+    }
+    /// Log-likelihood of the last residual, `log N(y; 0, S)`.
+    #[getter]
+    fn log_likelihood(&self) -> f64 {
+        -0.5 * (self.nis + self.dim_z as f64 * (2.0 * std::f64::consts::PI).ln() + self.log_det_s)
+    }
+    /// Likelihood of the last residual (`exp(log_likelihood)`, at least the
+    /// smallest positive float, as filterpy).
+    #[getter]
+    fn likelihood(&self) -> f64 {
+        self.log_likelihood().exp().max(f64::MIN_POSITIVE)
+    }
+    /// Whether the last update was applied (False: rejected by the gate or skipped).
+    #[getter]
+    fn accepted(&self) -> bool {
+        self.accepted
+    }
+    /// The NIS threshold the gate applies (infinity without a gate).
+    #[getter]
+    fn gate_threshold(&self) -> f64 {
+        self.gate_threshold
+    }
+    /// The gate: a chi-square probability (NIS above its `dim_z` quantile is
+    /// rejected), or None.
+    #[getter]
+    fn get_gate(&self) -> Option<f64> {
+        self.gate
+    }
+    #[setter(gate)]
+    fn set_gate_py(&mut self, gate: Option<f64>) -> PyResult<()> {
+        self.set_gate(gate)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "KalmanFilter(dim_x={}, dim_z={}, backend='{}')",
+            self.dim_x,
+            self.dim_z,
+            self.backend()
+        )
+    }
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<KalmanFilter>()?;
+    Ok(())
+}

@@ -1,0 +1,620 @@
+//! `kestrel.nav`: the batch GNSS/INS run over a sensor set-up, on files or
+//! arrays, and the readers into arrays.
+//!
+//! `run` follows `kestrel run`'s path for the options it takes (set-up,
+//! readers, unit check, the set-up's `time_offset_estimate = "apply"`,
+//! prefilter, GNSS interval and noise, gate, constraints with the NHC
+//! mounting calibration, smoothing), so that on the same files and options
+//! the solution equals the CLI's `solution.csv`.
+
+use std::path::PathBuf;
+
+use kestrel_nav::imu::ImuSample;
+use kestrel_nav::integrator::{GnssFix, IntegratorConfig, ModelKind, Solution, SolutionRecord};
+use kestrel_nav::navigator::NavEvent;
+use kestrel_nav::setup::{GateSetting, SensorSetup, TimeOffsetUse};
+use kestrel_signal::PrefilterSpec;
+use nalgebra::Vector3;
+use numpy::ndarray::Array2;
+use numpy::prelude::*;
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use crate::{KestrelError, err};
+
+/// The solution.csv columns, in order.
+pub(crate) const COLUMNS: [&str; 25] = [
+    "t_s",
+    "lat_deg",
+    "lon_deg",
+    "h_m",
+    "ve_mps",
+    "vn_mps",
+    "vu_mps",
+    "roll_deg",
+    "pitch_deg",
+    "yaw_deg",
+    "sd_e_m",
+    "sd_n_m",
+    "sd_u_m",
+    "sd_ve_mps",
+    "sd_vn_mps",
+    "sd_vu_mps",
+    "sd_phi_e_deg",
+    "sd_phi_n_deg",
+    "sd_phi_u_deg",
+    "gyro_bias_x_dph",
+    "gyro_bias_y_dph",
+    "gyro_bias_z_dph",
+    "accel_bias_x_mps2",
+    "accel_bias_y_mps2",
+    "accel_bias_z_mps2",
+];
+
+/// The 25 solution.csv values of a record, in its units (full precision).
+fn record_row(r: &SolutionRecord) -> [f64; 25] {
+    let dph = 180.0 / std::f64::consts::PI * 3600.0;
+    [
+        r.t,
+        r.lat.to_degrees(),
+        r.lon.to_degrees(),
+        r.h,
+        r.vel[0],
+        r.vel[1],
+        r.vel[2],
+        r.rpy[0].to_degrees(),
+        r.rpy[1].to_degrees(),
+        r.rpy[2].to_degrees(),
+        r.sd_pos[0],
+        r.sd_pos[1],
+        r.sd_pos[2],
+        r.sd_vel[0],
+        r.sd_vel[1],
+        r.sd_vel[2],
+        r.sd_att[0].to_degrees(),
+        r.sd_att[1].to_degrees(),
+        r.sd_att[2].to_degrees(),
+        r.gyro_bias[0] * dph,
+        r.gyro_bias[1] * dph,
+        r.gyro_bias[2] * dph,
+        r.accel_bias[0],
+        r.accel_bias[1],
+        r.accel_bias[2],
+    ]
+}
+
+/// A dict of the solution.csv columns (one numpy array each).
+fn columns<'py>(py: Python<'py>, records: &[SolutionRecord]) -> PyResult<Bound<'py, PyDict>> {
+    let rows: Vec<[f64; 25]> = records.iter().map(record_row).collect();
+    let d = PyDict::new(py);
+    for (k, name) in COLUMNS.iter().enumerate() {
+        let col: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+        d.set_item(*name, PyArray1::from_vec(py, col))?;
+    }
+    Ok(d)
+}
+
+fn vec3_array<'py>(
+    py: Python<'py>,
+    v: impl Iterator<Item = Vector3<f64>>,
+) -> Bound<'py, PyArray2<f64>> {
+    let flat: Vec<f64> = v.flat_map(|x| [x[0], x[1], x[2]]).collect();
+    let n = flat.len() / 3;
+    match Array2::from_shape_vec((n, 3), flat) {
+        Ok(a) => a.into_pyarray(py),
+        Err(_) => PyArray2::zeros(py, [0, 3], false),
+    }
+}
+
+/// IMU samples as a dict: `t` (s), `gyro` (n x 3, rad/s), `accel` (n x 3, m/s^2).
+pub(crate) fn imu_dict<'py>(py: Python<'py>, imu: &[ImuSample]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item(
+        "t",
+        PyArray1::from_vec(py, imu.iter().map(|s| s.t).collect()),
+    )?;
+    d.set_item("gyro", vec3_array(py, imu.iter().map(|s| s.gyro)))?;
+    d.set_item("accel", vec3_array(py, imu.iter().map(|s| s.accel)))?;
+    Ok(d)
+}
+
+/// GNSS fixes as a dict: `t`, `lat`, `lon` (rad), `h` (m), `sigma` (n x 3,
+/// ENU m), `vel` (n x 3, ENU m/s, NaN without a velocity), `sigma_vel`.
+pub(crate) fn gnss_dict<'py>(py: Python<'py>, gnss: &[GnssFix]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item(
+        "t",
+        PyArray1::from_vec(py, gnss.iter().map(|f| f.t).collect()),
+    )?;
+    d.set_item(
+        "lat",
+        PyArray1::from_vec(py, gnss.iter().map(|f| f.lat).collect()),
+    )?;
+    d.set_item(
+        "lon",
+        PyArray1::from_vec(py, gnss.iter().map(|f| f.lon).collect()),
+    )?;
+    d.set_item(
+        "h",
+        PyArray1::from_vec(py, gnss.iter().map(|f| f.h).collect()),
+    )?;
+    d.set_item("sigma", vec3_array(py, gnss.iter().map(|f| f.sigma)))?;
+    d.set_item(
+        "vel",
+        vec3_array(
+            py,
+            gnss.iter()
+                .map(|f| f.vel.unwrap_or(Vector3::repeat(f64::NAN))),
+        ),
+    )?;
+    d.set_item(
+        "sigma_vel",
+        vec3_array(py, gnss.iter().map(|f| f.sigma_vel)),
+    )?;
+    Ok(d)
+}
+
+fn get_1d(d: &Bound<'_, PyDict>, key: &str, what: &str) -> PyResult<Vec<f64>> {
+    let v = d
+        .get_item(key)?
+        .ok_or_else(|| KestrelError::new_err(format!("{what}: missing key '{key}'")))?;
+    let a: PyReadonlyArray1<'_, f64> = v.extract().map_err(|_| {
+        KestrelError::new_err(format!("{what}['{key}']: expected a 1-D float64 array"))
+    })?;
+    Ok(a.as_array().to_vec())
+}
+
+fn get_nx3(
+    d: &Bound<'_, PyDict>,
+    key: &str,
+    what: &str,
+    n: usize,
+) -> PyResult<Option<Vec<Vector3<f64>>>> {
+    let Some(v) = d.get_item(key)? else {
+        return Ok(None);
+    };
+    let a: PyReadonlyArray2<'_, f64> = v.extract().map_err(|_| {
+        KestrelError::new_err(format!("{what}['{key}']: expected an (n, 3) float64 array"))
+    })?;
+    let arr = a.as_array();
+    if arr.shape() != [n, 3] {
+        return Err(KestrelError::new_err(format!(
+            "{what}['{key}'] of shape {:?}: expected ({n}, 3)",
+            arr.shape()
+        )));
+    }
+    Ok(Some(
+        arr.rows()
+            .into_iter()
+            .map(|r| Vector3::new(r[0], r[1], r[2]))
+            .collect(),
+    ))
+}
+
+/// IMU samples from a dict of arrays (body right-forward-up, SI, GNSS time).
+fn imu_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Vec<ImuSample>> {
+    let t = get_1d(d, "t", "imu")?;
+    let n = t.len();
+    let need = |k: &str| {
+        get_nx3(d, k, "imu", n)?
+            .ok_or_else(|| KestrelError::new_err(format!("imu: missing key '{k}'")))
+    };
+    let (gyro, accel) = (need("gyro")?, need("accel")?);
+    Ok((0..n)
+        .map(|i| ImuSample {
+            t: t[i],
+            gyro: gyro[i],
+            accel: accel[i],
+        })
+        .collect())
+}
+
+/// GNSS fixes from a dict of arrays (`lat`/`lon` in rad).
+fn gnss_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Vec<GnssFix>> {
+    let t = get_1d(d, "t", "gnss")?;
+    let n = t.len();
+    let lat = get_1d(d, "lat", "gnss")?;
+    let lon = get_1d(d, "lon", "gnss")?;
+    let h = get_1d(d, "h", "gnss")?;
+    if lat.len() != n || lon.len() != n || h.len() != n {
+        return Err(KestrelError::new_err(
+            "gnss: t, lat, lon and h must have the same length",
+        ));
+    }
+    let sigma = get_nx3(d, "sigma", "gnss", n)?
+        .ok_or_else(|| KestrelError::new_err("gnss: missing key 'sigma'"))?;
+    let vel = get_nx3(d, "vel", "gnss", n)?;
+    let sigma_vel = get_nx3(d, "sigma_vel", "gnss", n)?;
+    Ok((0..n)
+        .map(|i| GnssFix {
+            t: t[i],
+            lat: lat[i],
+            lon: lon[i],
+            h: h[i],
+            sigma: sigma[i],
+            vel: vel
+                .as_ref()
+                .map(|v| v[i])
+                .filter(|v| v.iter().all(|x| x.is_finite())),
+            sigma_vel: sigma_vel.as_ref().map_or(Vector3::repeat(0.1), |v| v[i]),
+        })
+        .collect())
+}
+
+/// The set-up (file or defaults) and whether it configures the run.
+fn resolve_setup(setup: Option<PathBuf>) -> PyResult<(SensorSetup, bool, String)> {
+    Ok(match setup {
+        Some(p) => (
+            SensorSetup::from_file(&p).map_err(err)?,
+            true,
+            p.display().to_string(),
+        ),
+        None => {
+            let mut s = SensorSetup::default();
+            s.gnss.qualities = (1..=6).collect();
+            s.gnss.sigma_floor_m = 0.0;
+            (s, false, "none (readers only)".to_string())
+        }
+    })
+}
+
+/// Read an IMU file through a set-up (its format, axes, units, time offset):
+/// a dict `t`, `gyro`, `accel` (body right-forward-up, SI, GNSS time) plus
+/// `mean_rate_hz`, `median_step_s` and `warnings`.
+#[pyfunction]
+#[pyo3(signature = (path, setup=None))]
+fn read_imu<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    setup: Option<PathBuf>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (s, _, _) = resolve_setup(setup)?;
+    let r = py.detach(|| s.read_imu(&path)).map_err(err)?;
+    let d = imu_dict(py, &r.samples)?;
+    d.set_item("mean_rate_hz", r.mean_rate_hz)?;
+    d.set_item("median_step_s", r.median_step_s)?;
+    d.set_item("warnings", PyList::new(py, &r.warnings)?)?;
+    Ok(d)
+}
+
+/// Read a GNSS file (kestrel CSV, RTKLIB .pos, KF-GINS; recognised from the
+/// content) through a set-up: a dict `t`, `lat`, `lon` (rad), `h`, `sigma`,
+/// `vel` (NaN where absent), `sigma_vel`, plus `fixed` (the RTK-fixed epochs
+/// as the same kind of dict, or None) and `warnings`.
+#[pyfunction]
+#[pyo3(signature = (path, setup=None))]
+fn read_gnss<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    setup: Option<PathBuf>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (s, _, _) = resolve_setup(setup)?;
+    let r = py.detach(|| s.read_gnss_report(&path)).map_err(err)?;
+    let d = gnss_dict(py, &r.fixes)?;
+    match &r.fixed {
+        Some(f) => d.set_item("fixed", gnss_dict(py, f)?)?,
+        None => d.set_item("fixed", py.None())?,
+    }
+    d.set_item("warnings", PyList::new(py, &r.warnings)?)?;
+    Ok(d)
+}
+
+/// The options of [`run`] beyond the inputs.
+struct RunOptions {
+    prefilter: Option<String>,
+    gnss_interval: Option<f64>,
+    gnss_noise: Option<f64>,
+    seed: u64,
+    smooth: bool,
+    model: Option<u32>,
+    gate: Option<String>,
+    constraints: Option<String>,
+}
+
+/// The GNSS the filter sees: every n-th fix and seeded noise, as `kestrel
+/// run --gnss-interval --gnss-noise`.
+fn degrade(
+    gnss: &[GnssFix],
+    o: &RunOptions,
+    warnings: &mut Vec<String>,
+) -> Result<Vec<GnssFix>, String> {
+    if o.gnss_interval.is_none() && o.gnss_noise.is_none() {
+        return Ok(gnss.to_vec());
+    }
+    let every = match o.gnss_interval {
+        Some(s) if !(s > 0.0 && s.is_finite()) => {
+            return Err(format!("invalid gnss_interval {s}: expected > 0 s"));
+        }
+        Some(s) => {
+            let mut d: Vec<f64> = gnss.windows(2).map(|w| w[1].t - w[0].t).collect();
+            d.sort_by(f64::total_cmp);
+            let med = d.get(d.len() / 2).copied().unwrap_or(1.0);
+            if !(med > 0.0) {
+                return Err(format!("gnss_interval: the GNSS median step is {med} s"));
+            }
+            if s < 0.5 * med {
+                warnings.push(format!(
+                    "gnss_interval {s} s is shorter than the fixes' median step {med:.3} s: every fix is kept"
+                ));
+            }
+            ((s / med).round() as usize).max(1)
+        }
+        None => 1,
+    };
+    let sigma = o.gnss_noise.unwrap_or(0.0);
+    if !(sigma >= 0.0 && sigma.is_finite()) {
+        return Err(format!("invalid gnss_noise {sigma}: expected >= 0 m"));
+    }
+    Ok(if sigma > 0.0 {
+        kestrel_nav::protocol::decimate_with_noise(gnss, every, sigma, o.seed)
+    } else {
+        gnss.iter().step_by(every).copied().collect()
+    })
+}
+
+/// What a run produced besides the solution.
+struct Outcome {
+    solution: Solution,
+    warnings: Vec<String>,
+    prefilter: String,
+    setup: String,
+    reference: Option<Vec<GnssFix>>,
+    first_imu_t: f64,
+}
+
+enum Input {
+    Path(PathBuf),
+    Imu(Vec<ImuSample>),
+    Gnss(Vec<GnssFix>),
+}
+
+fn execute(
+    imu_in: Input,
+    gnss_in: Input,
+    setup: Option<PathBuf>,
+    o: &RunOptions,
+) -> Result<Outcome, String> {
+    let (setup, configures, setup_name) = resolve_setup(setup).map_err(|e| e.to_string())?;
+    let mut warnings = Vec::new();
+    let mut imu = match imu_in {
+        Input::Path(p) => {
+            let r = setup.read_imu(&p).map_err(|e| e.to_string())?;
+            warnings.extend(r.warnings.iter().cloned());
+            r.samples
+        }
+        Input::Imu(v) => v,
+        Input::Gnss(_) => return Err("imu: expected a path or a dict of arrays".into()),
+    };
+    let (gnss_all, floored, n_read, fixed) = match gnss_in {
+        Input::Path(p) => {
+            let r = setup.read_gnss_report(&p).map_err(|e| e.to_string())?;
+            warnings.extend(r.warnings.iter().cloned());
+            let n = r.fixes.len();
+            (r.fixes, r.reader_floored, n, r.fixed)
+        }
+        Input::Gnss(v) => {
+            let n = v.len();
+            (v, 0, n, None)
+        }
+        Input::Imu(_) => return Err("gnss: expected a path or a dict of arrays".into()),
+    };
+    kestrel_nav::imu::check_units(&imu).map_err(|e| e.to_string())?;
+    if setup.imu.time_offset_estimate == TimeOffsetUse::Apply {
+        use kestrel_nav::time_offset::{TimeOffsetConfig, estimate_imu_lag};
+        if let Ok(to) = estimate_imu_lag(&imu, &gnss_all, &TimeOffsetConfig::default()) {
+            for s in imu.iter_mut() {
+                s.t -= to.lag_s;
+            }
+        }
+    }
+    let prefilter = match (&o.prefilter, configures) {
+        (Some(p), _) => p.clone(),
+        (None, true) => setup.filter.prefilter.clone(),
+        (None, false) => "none".to_string(),
+    };
+    let spec = PrefilterSpec::parse(&prefilter).map_err(|e| e.to_string())?;
+    let gnss = degrade(&gnss_all, o, &mut warnings)?;
+    let mut cfg: IntegratorConfig = if configures {
+        setup.integrator_config().map_err(|e| e.to_string())?
+    } else {
+        IntegratorConfig::default()
+    };
+    cfg.prefilter = spec;
+    if let Some(m) = o.model {
+        cfg.model = match m {
+            18 => ModelKind::Ins18,
+            15 => ModelKind::Ins15,
+            _ => return Err(format!("invalid model {m}: expected 18 or 15")),
+        };
+    }
+    cfg.smooth = o.smooth;
+    if 10 * floored >= n_read && floored > 0 {
+        cfg.adaptive_gnss_sigma = true;
+    }
+    if let Some(list) = &o.constraints {
+        cfg.nhc.enabled = false;
+        cfg.zupt.enabled = false;
+        for c in list.split(',').map(str::trim).filter(|c| !c.is_empty()) {
+            match c {
+                "none" => {}
+                "nhc" => cfg.nhc.enabled = true,
+                "zupt" => cfg.zupt.enabled = true,
+                _ => {
+                    return Err(format!(
+                        "invalid constraints '{c}': expected a comma-separated list of {:?}, or none",
+                        kestrel_nav::setup::CONSTRAINTS
+                    ));
+                }
+            }
+        }
+    }
+    if let Some(g) = &o.gate {
+        let setting = match g.trim().parse::<f64>() {
+            Ok(p) => GateSetting::Probability(p),
+            Err(_) => GateSetting::Text(g.clone()),
+        };
+        cfg.gate = setting.gate().map_err(|m| format!("invalid gate {m}"))?;
+    }
+    if cfg.nhc.enabled {
+        match (configures, setup.filter.nhc_mounting_deg) {
+            (true, Some(_)) => {}
+            _ => {
+                let mut c = cfg.clone();
+                c.nhc.enabled = false;
+                c.smooth = false;
+                let cal =
+                    kestrel_nav::integrator::run(&imu, &gnss, &c).map_err(|e| e.to_string())?;
+                match kestrel_nav::constraints::estimate_mounting(&cal.records, 3.0) {
+                    Some((m, _)) => cfg.nhc.mounting = m,
+                    None => warnings.push(
+                        "nhc: too little driving above 3 m/s to estimate the mounting; 0 deg assumed (give filter.nhc_mounting_deg)".to_string(),
+                    ),
+                }
+            }
+        }
+    }
+    let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg).map_err(|e| e.to_string())?;
+    let first_imu_t = imu.first().map_or(0.0, |s| s.t);
+    for e in &solution.events {
+        if let NavEvent::Warning { t, message } = e {
+            warnings.push(format!(
+                "{message} (at {:.1} s into the IMU record)",
+                t - first_imu_t
+            ));
+        }
+    }
+    Ok(Outcome {
+        solution,
+        warnings,
+        prefilter,
+        setup: setup_name,
+        reference: if configures { fixed } else { None },
+        first_imu_t,
+    })
+}
+
+fn input(obj: &Bound<'_, PyAny>, imu: bool) -> PyResult<Input> {
+    if let Ok(d) = obj.cast::<PyDict>() {
+        return Ok(if imu {
+            Input::Imu(imu_from_dict(d)?)
+        } else {
+            Input::Gnss(gnss_from_dict(d)?)
+        });
+    }
+    match obj.extract::<PathBuf>() {
+        Ok(p) => Ok(Input::Path(p)),
+        Err(_) => Err(KestrelError::new_err(format!(
+            "{}: expected a file path or a dict of arrays",
+            if imu { "imu" } else { "gnss" }
+        ))),
+    }
+}
+
+fn axes<'py>(py: Python<'py>, rms: [f64; 4]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in ["east", "north", "up", "horizontal"].iter().zip(rms) {
+        d.set_item(*k, v)?;
+    }
+    Ok(d)
+}
+
+/// Run the GNSS/INS integrator as `kestrel run` does. `imu` and `gnss` are
+/// file paths (read through the set-up) or dicts of arrays (as `read_imu` /
+/// `read_gnss` return them: body right-forward-up, SI, GNSS time, radians);
+/// `setup` a set-up TOML path (None: defaults, as the CLI without
+/// `--setup`). Returns `{column: array}` for the solution.csv columns (full
+/// precision), `"smoothed"` (the same, with `smooth=True`) and `"summary"`.
+#[pyfunction]
+#[pyo3(signature = (imu, gnss, setup=None, *, prefilter=None, gnss_interval=None, gnss_noise=None, seed=1, smooth=false, model=None, gate=None, constraints=None))]
+#[allow(clippy::too_many_arguments)]
+fn run<'py>(
+    py: Python<'py>,
+    imu: &Bound<'py, PyAny>,
+    gnss: &Bound<'py, PyAny>,
+    setup: Option<PathBuf>,
+    prefilter: Option<String>,
+    gnss_interval: Option<f64>,
+    gnss_noise: Option<f64>,
+    seed: u64,
+    smooth: bool,
+    model: Option<u32>,
+    gate: Option<String>,
+    constraints: Option<String>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let imu_in = input(imu, true)?;
+    let gnss_in = input(gnss, false)?;
+    let o = RunOptions {
+        prefilter,
+        gnss_interval,
+        gnss_noise,
+        seed,
+        smooth,
+        model,
+        gate,
+        constraints,
+    };
+    let t = std::time::Instant::now();
+    let out = py
+        .detach(|| execute(imu_in, gnss_in, setup, &o))
+        .map_err(KestrelError::new_err)?;
+    let elapsed = t.elapsed().as_secs_f64();
+    let sol = &out.solution;
+    let d = columns(py, &sol.records)?;
+    if smooth {
+        d.set_item("smoothed", columns(py, &sol.smoothed)?)?;
+    }
+    let s = PyDict::new(py);
+    s.set_item("imu_samples", sol.imu_samples)?;
+    s.set_item("gnss_updates", sol.gnss_updates)?;
+    s.set_item("gnss_rejected", sol.gnss_rejected)?;
+    s.set_item("heading_set_at", sol.heading_set_at)?;
+    s.set_item("elapsed_s", elapsed)?;
+    s.set_item("prefilter", &out.prefilter)?;
+    s.set_item("setup", &out.setup)?;
+    s.set_item("first_imu_t", out.first_imu_t)?;
+    s.set_item("warnings", PyList::new(py, &out.warnings)?)?;
+    let c = PyDict::new(py);
+    c.set_item("updates", sol.consistency.updates)?;
+    c.set_item("nis_per_dof", sol.consistency.nis_per_dof)?;
+    c.set_item("windows", sol.consistency.windows)?;
+    c.set_item("windows_over_confident", sol.consistency.windows_over)?;
+    c.set_item("outside_3sigma_fraction", sol.consistency.outside_3sigma)?;
+    c.set_item("gnss_sigma_factor", sol.consistency.gnss_sigma_factor)?;
+    s.set_item("consistency", c)?;
+    if let Some(reference) = &out.reference {
+        let score = |records: &[SolutionRecord]| {
+            let st =
+                kestrel_nav::protocol::stats(&kestrel_nav::protocol::errors_at(records, reference));
+            (
+                [st.rms[0], st.rms[1], st.rms[2], st.rms_h],
+                [st.max[0], st.max[1], st.max[2], st.max_h],
+            )
+        };
+        let (rms, max) = score(&sol.records);
+        s.set_item("reference", "the RTK-fixed epochs (Q = 1) of the GNSS file")?;
+        s.set_item("rms_m", axes(py, rms)?)?;
+        s.set_item("max_m", axes(py, max)?)?;
+        if smooth {
+            let (rms, max) = score(&sol.smoothed);
+            s.set_item("smoothed_rms_m", axes(py, rms)?)?;
+            s.set_item("smoothed_max_m", axes(py, max)?)?;
+        }
+    }
+    d.set_item("summary", s)?;
+    Ok(d)
+}
+
+/// The solution.csv column names, in order.
+#[pyfunction]
+fn solution_columns() -> Vec<&'static str> {
+    COLUMNS.to_vec()
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(read_imu, m)?)?;
+    m.add_function(wrap_pyfunction!(read_gnss, m)?)?;
+    m.add_function(wrap_pyfunction!(solution_columns, m)?)?;
+    Ok(())
+}
