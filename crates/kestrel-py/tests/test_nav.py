@@ -1,0 +1,78 @@
+"""kestrel.nav.run on drive_0708 equals the CLI's solution.csv (same
+set-up and options), on files and on arrays from the readers."""
+
+import subprocess
+
+import numpy as np
+import pytest
+
+import kestrel
+from kestrel import nav
+
+# Decimals of each solution.csv column (kestrel_csv::format_solution).
+DECIMALS = [4, 10, 10, 4, 4, 4, 4, 5, 5, 5, 4, 4, 4, 4, 4, 4, 5, 5, 5, 3, 3, 3, 6, 6, 6]
+
+
+def cli_solution(kestrel_bin, root, tmp_path, args):
+    out = tmp_path / "cli"
+    subprocess.run([kestrel_bin, "run", *args, "--out", str(out), "--quiet"], cwd=root,
+                   check=True, capture_output=True)
+    text = (out / "solution.csv").read_text().splitlines()
+    header = text[0].split(",")
+    data = np.array([[float(v) for v in line.split(",")] for line in text[1:]])
+    return header, data
+
+
+def assert_equals_csv(sol, header, data):
+    assert list(header) == list(nav.COLUMNS)
+    assert len(sol["t_s"]) == data.shape[0]
+    for k, name in enumerate(header):
+        half = 0.5 * 10.0 ** -DECIMALS[k]
+        # The CSV rounds to its decimals: equal within half a unit of the last one.
+        diff = np.abs(sol[name] - data[:, k])
+        assert np.all(diff <= half * (1 + 1e-6) + 1e-12 * np.abs(data[:, k])), (name, diff.max())
+
+
+CASES = {
+    "paper protocol": ["--gnss-interval", "3", "--gnss-noise", "2", "--seed", "1"],
+    "all RTK, butter:2:10": ["--prefilter", "butter:2:10"],
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_run_equals_cli(kestrel_bin, root, tmp_path, case):
+    d = root / "data" / "drive_0708"
+    files = ["--setup", str(d / "setup.toml"), "--imu", str(d / "imu_1934.csv"),
+             "--gnss", str(d / "gnss_1934_sf.pos")]
+    header, data = cli_solution(kestrel_bin, root, tmp_path, files + CASES[case])
+    opts = CASES[case]
+    kw = {}
+    if "--gnss-interval" in opts:
+        kw = {"gnss_interval": 3.0, "gnss_noise": 2.0, "seed": 1}
+    if "--prefilter" in opts:
+        kw = {"prefilter": "butter:2:10"}
+    sol = nav.run(d / "imu_1934.csv", d / "gnss_1934_sf.pos", setup=d / "setup.toml", **kw)
+    assert_equals_csv(sol, header, data)
+    s = sol["summary"]
+    assert s["gnss_updates"] > 0 and s["imu_samples"] > 0
+    assert set(s["rms_m"]) == {"east", "north", "up", "horizontal"}
+
+
+def test_run_on_arrays_equals_run_on_files(root):
+    d = root / "data" / "drive_0708"
+    setup = d / "setup.toml"
+    imu = nav.read_imu(d / "imu_1934.csv", setup)
+    gnss = nav.read_gnss(d / "gnss_1934_sf.pos", setup)
+    assert imu["gyro"].shape == (imu["t"].size, 3)
+    a = nav.run(d / "imu_1934.csv", d / "gnss_1934_sf.pos", setup, gnss_interval=3, gnss_noise=2)
+    b = nav.run(imu, gnss, setup, gnss_interval=3, gnss_noise=2)
+    for c in nav.COLUMNS:
+        np.testing.assert_array_equal(a[c], b[c])
+
+
+def test_errors_are_kestrel_errors(root, tmp_path):
+    d = root / "data" / "drive_0708"
+    with pytest.raises(kestrel.KestrelError, match="cannot read"):
+        nav.run(tmp_path / "missing.csv", d / "gnss_1934_sf.pos", d / "setup.toml")
+    with pytest.raises(ValueError, match="bad prefilter spec"):
+        nav.run(d / "imu_1934.csv", d / "gnss_1934_sf.pos", d / "setup.toml", prefilter="nope")
