@@ -104,7 +104,155 @@ fn to_numpy<'py>(py: Python<'py>, m: &DMatrix<f64>, column: bool) -> Bound<'py, 
 /// Which products the filter uses.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum BackendKind {
+    /// nalgebra's `gemm` on strided views (matrixmultiply above 5 x 5).
     Nalgebra,
+    /// faer's `matmul`, sequential.
+    Faer,
+}
+
+/// A matrix operand: `d` holds a `rows x cols` column-major matrix; `t`
+/// uses its transpose.
+#[derive(Clone, Copy)]
+struct Op<'a> {
+    d: &'a [f64],
+    rows: usize,
+    cols: usize,
+    t: bool,
+}
+
+fn op(m: &DMatrix<f64>) -> Op<'_> {
+    Op {
+        d: m.as_slice(),
+        rows: m.nrows(),
+        cols: m.ncols(),
+        t: false,
+    }
+}
+
+fn op_t(m: &DMatrix<f64>) -> Op<'_> {
+    Op { t: true, ..op(m) }
+}
+
+impl Op<'_> {
+    /// The operand's shape (after the transpose).
+    fn shape(&self) -> (usize, usize) {
+        if self.t {
+            (self.cols, self.rows)
+        } else {
+            (self.rows, self.cols)
+        }
+    }
+}
+
+fn na_view(o: Op<'_>) -> nalgebra::DMatrixView<'_, f64, nalgebra::Dyn, nalgebra::Dyn> {
+    let (vr, vc) = o.shape();
+    if o.t {
+        nalgebra::DMatrixView::from_slice_with_strides(o.d, vr, vc, o.rows, 1)
+    } else {
+        nalgebra::DMatrixView::from_slice_with_strides(o.d, vr, vc, 1, o.rows)
+    }
+}
+
+fn faer_view(o: Op<'_>) -> faer::MatRef<'_, f64> {
+    let m = faer::MatRef::from_column_major_slice(o.d, o.rows, o.cols);
+    if o.t { m.transpose() } else { m }
+}
+
+/// `dst = alpha a b + beta dst` (`beta` 0 or 1), `dst` a column-major
+/// matrix of the product's shape. Shapes are the caller's invariant.
+fn gemm(kind: BackendKind, dst: &mut DMatrix<f64>, alpha: f64, a: Op<'_>, b: Op<'_>, beta: f64) {
+    let (r, inner) = a.shape();
+    let (_, c) = b.shape();
+    let dst = dst.as_mut_slice();
+    if c == 1 || r * inner * c <= 64 {
+        // Matrix-vector and tiny products: a plain loop beats a dispatch.
+        let at = |i: usize, k: usize| {
+            if a.t {
+                a.d[k + i * a.rows]
+            } else {
+                a.d[i + k * a.rows]
+            }
+        };
+        let bt = |k: usize, j: usize| {
+            if b.t {
+                b.d[j + k * b.rows]
+            } else {
+                b.d[k + j * b.rows]
+            }
+        };
+        for j in 0..c {
+            for i in 0..r {
+                let mut acc = 0.0;
+                for k in 0..inner {
+                    acc += at(i, k) * bt(k, j);
+                }
+                let d = &mut dst[i + j * r];
+                *d = if beta == 0.0 {
+                    alpha * acc
+                } else {
+                    *d + alpha * acc
+                };
+            }
+        }
+        return;
+    }
+    match kind {
+        BackendKind::Nalgebra => {
+            let mut y = nalgebra::DMatrixViewMut::from_slice_with_strides_mut(dst, r, c, 1, r);
+            y.gemm(alpha, &na_view(a), &na_view(b), beta);
+        }
+        BackendKind::Faer => {
+            use faer::{Accum, MatMut, Par};
+            let y = MatMut::from_column_major_slice_mut(dst, r, c);
+            let accum = if beta == 0.0 {
+                Accum::Replace
+            } else {
+                Accum::Add
+            };
+            faer::linalg::matmul::matmul(y, accum, faer_view(a), faer_view(b), alpha, Par::Seq);
+        }
+    }
+}
+
+/// Preallocated products of a step.
+struct Work {
+    /// n x 1.
+    x: DMatrix<f64>,
+    /// n x n.
+    t: DMatrix<f64>,
+    /// n x n.
+    p: DMatrix<f64>,
+    /// n x m.
+    pht: DMatrix<f64>,
+    /// n x m.
+    aph: DMatrix<f64>,
+    /// n x m.
+    kr: DMatrix<f64>,
+    /// m x 1.
+    y: DMatrix<f64>,
+    /// m x 1: the measurement of the call.
+    z: DMatrix<f64>,
+    /// m x m.
+    s: DMatrix<f64>,
+    /// m x 1: `S^-1 y`.
+    siy: DMatrix<f64>,
+}
+
+impl Work {
+    fn new(n: usize, m: usize) -> Self {
+        Self {
+            x: DMatrix::zeros(n, 1),
+            t: DMatrix::zeros(n, n),
+            p: DMatrix::zeros(n, n),
+            pht: DMatrix::zeros(n, m),
+            aph: DMatrix::zeros(n, m),
+            kr: DMatrix::zeros(n, m),
+            y: DMatrix::zeros(m, 1),
+            z: DMatrix::zeros(m, 1),
+            s: DMatrix::zeros(m, m),
+            siy: DMatrix::zeros(m, 1),
+        }
+    }
 }
 
 /// A linear Kalman filter of run-time size, a drop-in for
@@ -143,7 +291,7 @@ pub struct KalmanFilter {
     gate: Option<f64>,
     gate_threshold: f64,
     backend: BackendKind,
-    identity: DMatrix<f64>,
+    work: Work,
 }
 
 impl KalmanFilter {
@@ -166,17 +314,26 @@ impl KalmanFilter {
         Ok(())
     }
 
-    /// The update on a validated `z` (dim_z x 1) with `r`, `h`.
+    /// The update on a validated `z` (dim_z x 1) with `r`, `h`: filterpy's
+    /// equations, the Joseph product `(I - K H) P (I - K H)'` taken in its
+    /// rank-`dim_z` factors (`A P = P - K (P H')'`, then `A P - (A P H') K'`),
+    /// which is the same product in `O(n^2 m)` instead of `O(n^3)`.
     fn update_with(
         &mut self,
-        z: DMatrix<f64>,
+        z: &DMatrix<f64>,
         r: &DMatrix<f64>,
         h: &DMatrix<f64>,
     ) -> PyResult<bool> {
-        let y = &z - h * &self.x;
-        let pht = &self.p * h.transpose();
-        let s = h * &pht + r;
-        let chol = s.clone().cholesky().ok_or_else(|| {
+        let kind = self.backend;
+        let w = &mut self.work;
+        // y = z - H x
+        w.y.copy_from(z);
+        gemm(kind, &mut w.y, -1.0, op(h), op(&self.x), 1.0);
+        // P H', S = H P H' + R
+        gemm(kind, &mut w.pht, 1.0, op(&self.p), op_t(h), 0.0);
+        w.s.copy_from(r);
+        gemm(kind, &mut w.s, 1.0, op(h), op(&w.pht), 1.0);
+        let chol = w.s.clone().cholesky().ok_or_else(|| {
             KestrelError::new_err(
                 "innovation covariance S = H P H^T + R is not positive definite (Cholesky failed)",
             )
@@ -189,45 +346,60 @@ impl KalmanFilter {
                 .map(|d| d.ln())
                 .sum::<f64>();
         let si = chol.inverse();
-        let nis = (y.transpose() * &si * &y)[(0, 0)];
-        self.y = y;
-        self.s = s;
+        gemm(kind, &mut w.siy, 1.0, op(&si), op(&w.y), 0.0);
+        let nis = w.y.dot(&w.siy);
+        self.y.copy_from(&w.y);
+        self.s.copy_from(&w.s);
         self.nis = nis;
         self.log_det_s = log_det;
-        self.z = Some(z);
+        match &mut self.z {
+            Some(old) => old.copy_from(z),
+            None => self.z = Some(z.clone()),
+        }
+        self.si = si;
         let accepted = nis <= self.gate_threshold;
         self.accepted = accepted;
         if !accepted {
-            self.si = si;
-            self.x_post = self.x.clone();
-            self.p_post = self.p.clone();
+            self.x_post.copy_from(&self.x);
+            self.p_post.copy_from(&self.p);
             return Ok(false);
         }
-        let k = &pht * &si;
-        let x = &self.x + &k * &self.y;
-        let i_kh = &self.identity - &k * h;
-        let p = &i_kh * &self.p * i_kh.transpose() + &k * r * k.transpose();
-        if x.iter().chain(p.iter()).any(|v| !v.is_finite()) {
+        // K = P H' S^-1, x + K y
+        let mut k = std::mem::replace(&mut self.k, DMatrix::zeros(0, 0));
+        gemm(kind, &mut k, 1.0, op(&w.pht), op(&self.si), 0.0);
+        w.x.copy_from(&self.x);
+        gemm(kind, &mut w.x, 1.0, op(&k), op(&w.y), 1.0);
+        // A P = P - K (P H')'
+        w.t.copy_from(&self.p);
+        gemm(kind, &mut w.t, -1.0, op(&k), op_t(&w.pht), 1.0);
+        // (A P) A' = A P - (A P H') K', plus K R K'
+        // as A P + (K R - A P H') K' (one product instead of two).
+        gemm(kind, &mut w.aph, 1.0, op(&w.t), op_t(h), 0.0);
+        gemm(kind, &mut w.kr, 1.0, op(&k), op(r), 0.0);
+        w.kr -= &w.aph;
+        w.p.copy_from(&w.t);
+        gemm(kind, &mut w.p, 1.0, op(&w.kr), op_t(&k), 1.0);
+        self.k = k;
+        if w.x.iter().chain(w.p.iter()).any(|v| !v.is_finite()) {
             return Err(KestrelError::new_err(
                 "the updated state or covariance is not finite (NaN or infinity)",
             ));
         }
-        self.si = si;
-        self.k = k;
-        self.x = x;
-        self.p = p;
-        self.x_post = self.x.clone();
-        self.p_post = self.p.clone();
+        std::mem::swap(&mut self.x, &mut w.x);
+        std::mem::swap(&mut self.p, &mut w.p);
+        self.x_post.copy_from(&self.x);
+        self.p_post.copy_from(&self.p);
         Ok(true)
     }
 }
 
 #[pymethods]
 impl KalmanFilter {
-    /// `KalmanFilter(dim_x, dim_z, dim_u=0, backend="nalgebra", gate=None)`:
+    /// `KalmanFilter(dim_x, dim_z, dim_u=0, backend="faer", gate=None)`
+    /// (`backend="nalgebra"` for nalgebra's products):
     /// `x = 0`, `P = I`, `F = I`, `Q = I`, `H = 0`, `R = I` as in filterpy.
     #[new]
-    #[pyo3(signature = (dim_x, dim_z, dim_u=0, backend="nalgebra", gate=None))]
+    #[pyo3(signature = (dim_x, dim_z, dim_u=0, backend="faer", gate=None))]
     fn new(
         dim_x: usize,
         dim_z: usize,
@@ -247,9 +419,10 @@ impl KalmanFilter {
         }
         let backend = match backend {
             "nalgebra" => BackendKind::Nalgebra,
+            "faer" => BackendKind::Faer,
             other => {
                 return Err(KestrelError::new_err(format!(
-                    "invalid parameter backend = {other}: expected nalgebra"
+                    "invalid parameter backend = {other}: expected nalgebra or faer"
                 )));
             }
         };
@@ -281,7 +454,7 @@ impl KalmanFilter {
             gate: None,
             gate_threshold: f64::INFINITY,
             backend,
-            identity: DMatrix::identity(n, n),
+            work: Work::new(n, m),
         };
         kf.set_gate(gate)?;
         Ok(kf)
@@ -299,35 +472,48 @@ impl KalmanFilter {
         Q: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
         let n = self.dim_x;
+        let kind = self.backend;
         let f_arg = F.map(|v| matrix(v, n, n, "F")).transpose()?;
         let q_arg = Q.map(|v| matrix(v, n, n, "Q")).transpose()?;
+        let bu = match u.filter(|u| !u.is_none()) {
+            None => None,
+            Some(u) => {
+                let b = match B {
+                    Some(b) => {
+                        let (_, shape) = values(b)?;
+                        let cols = shape.get(1).copied().unwrap_or(1);
+                        Some(matrix(b, n, cols, "B")?)
+                    }
+                    None => self.b.clone(),
+                };
+                match b {
+                    Some(b) => {
+                        let uu = matrix(u, b.ncols(), 1, "u")?;
+                        Some(b * uu)
+                    }
+                    None => None,
+                }
+            }
+        };
         let f = f_arg.as_ref().unwrap_or(&self.f);
         let q = q_arg.as_ref().unwrap_or(&self.q);
-        let mut x = f * &self.x;
-        if let Some(u) = u.filter(|u| !u.is_none()) {
-            let b = match B {
-                Some(b) => {
-                    let (_, shape) = values(b)?;
-                    let cols = shape.get(1).copied().unwrap_or(1);
-                    Some(matrix(b, n, cols, "B")?)
-                }
-                None => self.b.clone(),
-            };
-            if let Some(b) = b {
-                let uu = matrix(u, b.ncols(), 1, "u")?;
-                x += &b * uu;
-            }
+        let w = &mut self.work;
+        // x = F x + B u
+        gemm(kind, &mut w.x, 1.0, op(f), op(&self.x), 0.0);
+        if let Some(bu) = bu {
+            w.x += bu;
         }
-        let p = match self.backend {
-            BackendKind::Nalgebra => f * &self.p * f.transpose() + q,
-        };
-        if x.iter().chain(p.iter()).any(|v| !v.is_finite()) {
+        // P = (F P) F' + Q
+        gemm(kind, &mut w.t, 1.0, op(f), op(&self.p), 0.0);
+        w.p.copy_from(q);
+        gemm(kind, &mut w.p, 1.0, op(&w.t), op_t(f), 1.0);
+        if w.x.iter().chain(w.p.iter()).any(|v| !v.is_finite()) {
             return Err(KestrelError::new_err(
                 "the predicted state or covariance is not finite (NaN or infinity)",
             ));
         }
-        self.x = x;
-        self.p = p;
+        std::mem::swap(&mut self.x, &mut w.x);
+        std::mem::swap(&mut self.p, &mut w.p);
         self.x_prior.copy_from(&self.x);
         self.p_prior.copy_from(&self.p);
         Ok(())
@@ -354,30 +540,35 @@ impl KalmanFilter {
             self.y = DMatrix::zeros(m, 1);
             return Ok(false);
         }
-        // Fast paths: a float, or a float64 array (no conversion).
-        let zv = if let Ok(s) = z.extract::<f64>() {
+        // Fast paths: a float64 array (no conversion), or a float. (The
+        // array is tried first: a failed extraction builds a Python error,
+        // which costs more than the whole update at small sizes.)
+        let zv = if let Ok(a) = z.cast::<PyArrayDyn<f64>>() {
+            let ro = a.readonly();
+            if ro.len() != m || ro.ndim() > 2 {
+                return Err(KestrelError::new_err(format!(
+                    "z of shape {:?}: expected {m} values (dim_z)",
+                    ro.shape()
+                )));
+            }
+            match ro.as_slice() {
+                Ok(s) => {
+                    self.work.z.as_mut_slice().copy_from_slice(s);
+                }
+                Err(_) => {
+                    for (d, v) in self.work.z.iter_mut().zip(ro.as_array().iter()) {
+                        *d = *v;
+                    }
+                }
+            }
+            std::mem::replace(&mut self.work.z, DMatrix::zeros(0, 0))
+        } else if let Ok(s) = z.cast::<pyo3::types::PyFloat>().map(|f| f.value()) {
             if m != 1 {
                 return Err(KestrelError::new_err(format!(
                     "z: a scalar, expected {m} values (dim_z)"
                 )));
             }
             DMatrix::from_element(1, 1, s)
-        } else if let Ok(a) = z.cast::<PyArrayDyn<f64>>() {
-            let ro = a.readonly();
-            let data = match ro.as_slice() {
-                Ok(s) => DMatrix::from_column_slice(s.len(), 1, s),
-                Err(_) => {
-                    let v: Vec<f64> = ro.as_array().iter().copied().collect();
-                    DMatrix::from_column_slice(v.len(), 1, &v)
-                }
-            };
-            if data.nrows() != m || ro.ndim() > 2 {
-                return Err(KestrelError::new_err(format!(
-                    "z of shape {:?}: expected {m} values (dim_z)",
-                    ro.shape()
-                )));
-            }
-            data
         } else {
             matrix(z, m, 1, "z")?
         };
@@ -386,9 +577,18 @@ impl KalmanFilter {
         }
         let r_arg = R.map(|v| matrix(v, m, m, "R")).transpose()?;
         let h_arg = H.map(|v| matrix(v, m, self.dim_x, "H")).transpose()?;
-        let r = r_arg.unwrap_or_else(|| self.r.clone());
-        let h = h_arg.unwrap_or_else(|| self.h.clone());
-        self.update_with(zv, &r, &h)
+        // The attributes are moved out for the call (no copies) and back.
+        let r = r_arg.unwrap_or_else(|| std::mem::replace(&mut self.r, DMatrix::zeros(0, 0)));
+        let h = h_arg.unwrap_or_else(|| std::mem::replace(&mut self.h, DMatrix::zeros(0, 0)));
+        let res = self.update_with(&zv, &r, &h);
+        self.work.z = zv;
+        if R.is_none() {
+            self.r = r;
+        }
+        if H.is_none() {
+            self.h = h;
+        }
+        res
     }
 
     /// State dimension.
@@ -406,11 +606,12 @@ impl KalmanFilter {
     fn dim_u(&self) -> usize {
         self.dim_u
     }
-    /// The backend (`"nalgebra"`).
+    /// The backend (`"faer"` or `"nalgebra"`).
     #[getter]
     fn backend(&self) -> &'static str {
         match self.backend {
             BackendKind::Nalgebra => "nalgebra",
+            BackendKind::Faer => "faer",
         }
     }
 

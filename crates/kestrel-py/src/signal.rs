@@ -167,6 +167,7 @@ fn spec_grammar() -> &'static str {
 }
 
 /// One IIR design over `C` channels in lockstep, for `C` = 1..=8.
+#[derive(Clone)]
 enum Bank {
     C1(SosBank<f64, 1>),
     C2(SosBank<f64, 2>),
@@ -291,6 +292,37 @@ impl Prefilter {
         }
     }
 
+    /// Filter `input` into `out` (same length); false (and the state as it
+    /// was) when the input holds a NaN or infinity. The bank copies, checks
+    /// and filters chunk by chunk, so that each chunk is filtered while it
+    /// is in cache.
+    fn run_checked(&mut self, input: &[f64], out: &mut [f64]) -> bool {
+        let c = self.channels;
+        if let Engine::Bank(bank) = &mut self.engine {
+            let before = bank.clone();
+            let chunk = 2048 * c;
+            for (src, dst) in input.chunks(chunk).zip(out.chunks_mut(chunk)) {
+                let mut finite = true;
+                for (d, s) in dst.iter_mut().zip(src) {
+                    *d = *s;
+                    finite &= s.is_finite();
+                }
+                if !finite {
+                    *bank = before;
+                    return false;
+                }
+                bank.process(dst);
+            }
+            return true;
+        }
+        if input.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        out.copy_from_slice(input);
+        self.run(out);
+        true
+    }
+
     fn run(&mut self, data: &mut [f64]) {
         let c = self.channels;
         match &mut self.engine {
@@ -369,19 +401,16 @@ impl Prefilter {
         let shape = block.shape().to_vec();
         self.check_block(&shape)?;
         let input = block.as_slice()?;
-        if input.iter().any(|v| !v.is_finite()) {
+        let out = PyArray1::<f64>::zeros(py, [input.len()], false);
+        let ok = {
+            let mut rw = out.readwrite();
+            let data = rw.as_slice_mut()?;
+            py.detach(|| self.run_checked(input, data))
+        };
+        if !ok {
             return Err(crate::KestrelError::new_err(
                 "invalid input: the block contains NaN or infinity",
             ));
-        }
-        let out = PyArray1::<f64>::zeros(py, [input.len()], false);
-        {
-            let mut rw = out.readwrite();
-            let data = rw.as_slice_mut()?;
-            py.detach(|| {
-                data.copy_from_slice(input);
-                self.run(data);
-            });
         }
         Ok(out.reshape(shape)?.into_any())
     }
