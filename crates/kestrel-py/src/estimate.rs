@@ -93,10 +93,11 @@ fn to_numpy<'py>(py: Python<'py>, m: &DMatrix<f64>, column: bool) -> Bound<'py, 
             }
         }
     }
-    if !column && c == 1 {
-        if let Ok(v) = out.reshape([r]) {
-            return v.into_any();
-        }
+    if !column
+        && c == 1
+        && let Ok(v) = out.reshape([r])
+    {
+        return v.into_any();
     }
     out.into_any()
 }
@@ -407,12 +408,12 @@ impl KalmanFilter {
         backend: &str,
         gate: Option<f64>,
     ) -> PyResult<Self> {
-        if dim_x < 1 || dim_x > 2048 {
+        if !(1..=2048).contains(&dim_x) {
             return Err(KestrelError::new_err(format!(
                 "invalid parameter dim_x = {dim_x}: expected 1 to 2048"
             )));
         }
-        if dim_z < 1 || dim_z > 2048 {
+        if !(1..=2048).contains(&dim_z) {
             return Err(KestrelError::new_err(format!(
                 "invalid parameter dim_z = {dim_z}: expected 1 to 2048"
             )));

@@ -600,6 +600,9 @@ fn filtfilt<'py>(
     Ok(PyArray1::from_vec(py, out).reshape(shape)?.into_any())
 }
 
+/// Two arrays (`(f, Pxx)`, `(tau, adev)`).
+type Pair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
 /// Welch PSD (periodic Hann window, 50 % overlap, mean removed per
 /// segment): `(f, Pxx)` as scipy's `welch(x, fs, nperseg=nperseg)`.
 #[pyfunction]
@@ -609,7 +612,7 @@ fn welch<'py>(
     x: PyReadonlyArray1<'py, f64>,
     fs: f64,
     nperseg: usize,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+) -> PyResult<Pair<'py>> {
     let data = x.as_slice()?;
     let p = py
         .detach(|| kestrel_signal::analysis::welch(data, fs, nperseg))
@@ -623,11 +626,7 @@ fn welch<'py>(
 /// Overlapping Allan deviation of rate samples at period `tau0` (s), for
 /// cluster sizes 1, 2, 4, ... up to N/4: `(tau, adev)`.
 #[pyfunction]
-fn allan<'py>(
-    py: Python<'py>,
-    rate: PyReadonlyArray1<'py, f64>,
-    tau0: f64,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+fn allan<'py>(py: Python<'py>, rate: PyReadonlyArray1<'py, f64>, tau0: f64) -> PyResult<Pair<'py>> {
     let data = rate.as_slice()?;
     let c = py
         .detach(|| kestrel_signal::analysis::allan(data, tau0))
