@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Kestrel's Python bindings against filterpy and scipy, side by side in one run.
 
-- KalmanFilter: ``kestrel.estimate.KalmanFilter`` vs ``filterpy.kalman.KalmanFilter``
-  at N = 6 / 18 / 100 states (3 / 6 / 10 measurements), one ``predict()`` +
+- KalmanFilter: ``kestrel.estimate.KalmanFilter`` (backends ``auto``, the
+  default, ``faer`` and ``nalgebra``) vs ``filterpy.kalman.KalmanFilter`` at
+  N = 6 / 18 / 100 states (3 / 6 / 10 measurements), one ``predict()`` +
   ``update(z)`` per step, called from Python.
 - Prefilter: ``kestrel.signal.Prefilter("butter:4:10", 100, 6).process`` vs
   ``scipy.signal.sosfilt`` (same sections, axis 0) on (100000, 6) blocks.
@@ -27,6 +28,10 @@ from scipy import signal as ss
 import kestrel
 from kestrel.estimate import KalmanFilter
 from kestrel.signal import Prefilter, design
+
+
+#: The KalmanFilter backends timed: the default first.
+BACKENDS = ("auto", "faer", "nalgebra")
 
 
 def machine():
@@ -93,17 +98,19 @@ def main():
            "kalman": [], "prefilter": {}}
     print(f"machine: {res['machine']}")
     print(f"{'KalmanFilter predict+update':<24} {'filterpy [us]':>14} "
-          f"{'kestrel faer [us]':>18} {'ratio':>6} {'kestrel nalgebra [us]':>22} {'ratio':>6}")
+          + "".join(f"{f'{b} [us]':>16} {'ratio':>6}" for b in BACKENDS))
     for n, m in ((6, 3), (18, 6), (100, 10)):
         steps = 200 if a.quick else (2000 if n < 100 else 300)
         fp = time_kf(FpKalmanFilter, n, m, steps, reps)
-        kf = time_kf(KalmanFilter, n, m, steps, reps, backend="faer")
-        kn = time_kf(KalmanFilter, n, m, steps, reps, backend="nalgebra")
-        res["kalman"].append({"n": n, "m": m, "filterpy_us": fp * 1e6,
-                              "kestrel_faer_us": kf * 1e6, "ratio_faer": fp / kf,
-                              "kestrel_nalgebra_us": kn * 1e6, "ratio_nalgebra": fp / kn})
-        print(f"{f'N = {n}, M = {m}':<24} {fp * 1e6:>14.2f} {kf * 1e6:>18.2f} {fp / kf:>6.1f} "
-              f"{kn * 1e6:>22.2f} {fp / kn:>6.1f}")
+        row = {"n": n, "m": m, "filterpy_us": fp * 1e6}
+        line = f"{f'N = {n}, M = {m}':<24} {fp * 1e6:>14.2f}"
+        for b in BACKENDS:
+            t = time_kf(KalmanFilter, n, m, steps, reps, backend=b)
+            row[f"{b}_us"] = t * 1e6
+            row[f"{b}_ratio"] = fp / t
+            line += f" {t * 1e6:>16.2f} {fp / t:>6.1f}"
+        res["kalman"].append(row)
+        print(line)
     x = np.random.default_rng(3).standard_normal((100_000, 6))
     sos = design("butter", order=4, cutoff=10.0, fs=100.0)
     pf = Prefilter("butter:4:10", fs=100.0, channels=6)
@@ -113,8 +120,11 @@ def main():
     t_k = time_block(lambda: pf.process(x), 3 * reps)
     res["prefilter"] = {"block": [100_000, 6], "spec": "butter:4:10", "sosfilt_ms": t_sp * 1e3,
                         "kestrel_ms": t_k * 1e3, "ratio": t_sp / t_k}
-    print(f"{'Prefilter butter:4:10':<24} {'sosfilt [ms]':>14} {'kestrel [ms]':>18} {'ratio':>6}")
-    print(f"{'(100000, 6) block':<24} {t_sp * 1e3:>14.3f} {t_k * 1e3:>18.3f} {t_sp / t_k:>6.1f}")
+    print(f"{'Prefilter butter:4:10':<24} {'sosfilt [ms]':>14} {'kestrel [ms]':>16} {'ratio':>6}")
+    print(f"{'(100000, 6) block':<24} {t_sp * 1e3:>14.3f} {t_k * 1e3:>16.3f} {t_sp / t_k:>6.1f}")
+    load = open("/proc/loadavg").read().split()[:3] if platform.system() == "Linux" else []
+    res["loadavg"] = load
+    print(f"load average during the run: {' '.join(load)}")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(res, fh, indent=2)

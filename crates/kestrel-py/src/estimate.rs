@@ -17,7 +17,7 @@
 // run-time-sized filter is available; the Python API does not depend on it.
 
 use kestrel_estimate::diagnostics::chi2_quantile;
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, SMatrix};
 use numpy::prelude::*;
 use numpy::{PyArray2, PyArrayDyn, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
@@ -102,9 +102,165 @@ fn to_numpy<'py>(py: Python<'py>, m: &DMatrix<f64>, column: bool) -> Bound<'py, 
     out.into_any()
 }
 
+/// `out = F P F' + Q` (n x n, column major) with kestrel-estimate's `Simd`
+/// fixed-size kernels (AVX2 + FMA chosen at run time) when `n` is one of the
+/// instantiated sizes; false (nothing written) otherwise.
+fn simd_covariance(n: usize, f: &[f64], p: &[f64], q: &[f64], out: &mut [f64]) -> bool {
+    fn run<const N: usize>(f: &[f64], p: &[f64], q: &[f64], out: &mut [f64]) {
+        use kestrel_estimate::simd_backend::{gemm_nn_set_into, gemm_nt_into};
+        let fm = SMatrix::<f64, N, N>::from_column_slice(f);
+        let pm = SMatrix::<f64, N, N>::from_column_slice(p);
+        let mut t = SMatrix::<f64, N, N>::zeros();
+        gemm_nn_set_into(&mut t, 1.0, &fm, &pm);
+        let mut o = SMatrix::<f64, N, N>::from_column_slice(q);
+        gemm_nt_into(&mut o, 1.0, &t, &fm);
+        out.copy_from_slice(o.as_slice());
+    }
+    macro_rules! sizes {
+        ($($k:literal),*) => {
+            match n {
+                $($k => run::<$k>(f, p, q, out),)*
+                _ => return false,
+            }
+        };
+    }
+    sizes!(2, 3, 4, 5, 6, 8, 9, 10, 12, 15, 16, 18, 21, 24);
+    true
+}
+
+/// Where a fixed-size update writes (column major, the filter's buffers).
+struct UpdateOut<'a> {
+    y: &'a mut [f64],
+    s: &'a mut [f64],
+    si: &'a mut [f64],
+    k: &'a mut [f64],
+    x: &'a mut [f64],
+    p: &'a mut [f64],
+}
+
+/// The operands of an update, column major.
+struct UpdateIn<'a> {
+    h: &'a [f64],
+    r: &'a [f64],
+    z: &'a [f64],
+    gate: f64,
+}
+
+/// What a fixed-size update found: NIS, `log det S`, accepted.
+type UpdateFound = (f64, f64, bool);
+
+/// [`KalmanFilter::update_with`]'s equations with kestrel-estimate's `Simd`
+/// fixed-size kernels and stack matrices, for an instantiated `(n, m)`.
+/// `None`: not instantiated; `Some(None)`: `S` is not positive definite.
+/// `x` and `P` are read from `o` and overwritten there only when the
+/// measurement is accepted and the result is finite.
+fn simd_update(
+    n: usize,
+    m: usize,
+    a: &UpdateIn<'_>,
+    o: &mut UpdateOut<'_>,
+) -> Option<Result<UpdateFound, &'static str>> {
+    fn run<const N: usize, const M: usize>(
+        a: &UpdateIn<'_>,
+        o: &mut UpdateOut<'_>,
+    ) -> Result<UpdateFound, &'static str> {
+        use kestrel_estimate::simd_backend::{
+            gemm_nn_into, gemm_nn_set_into, gemm_nt_into, gemm_nt_set_into,
+        };
+        let xm = SMatrix::<f64, N, 1>::from_column_slice(o.x);
+        let pm = SMatrix::<f64, N, N>::from_column_slice(o.p);
+        let hm = SMatrix::<f64, M, N>::from_column_slice(a.h);
+        let rm = SMatrix::<f64, M, M>::from_column_slice(a.r);
+        let y = SMatrix::<f64, M, 1>::from_column_slice(a.z) - hm * xm;
+        let mut pht = SMatrix::<f64, N, M>::zeros();
+        gemm_nt_set_into(&mut pht, 1.0, &pm, &hm);
+        let mut sm = rm;
+        gemm_nn_into(&mut sm, 1.0, &hm, &pht);
+        let chol = sm.cholesky().ok_or(NOT_PD)?;
+        let log_det = 2.0
+            * chol
+                .l_dirty()
+                .diagonal()
+                .iter()
+                .map(|d| d.ln())
+                .sum::<f64>();
+        let si = chol.inverse();
+        let nis = y.dot(&(si * y));
+        o.y.copy_from_slice(y.as_slice());
+        o.s.copy_from_slice(sm.as_slice());
+        o.si.copy_from_slice(si.as_slice());
+        if !(nis <= a.gate) {
+            return Ok((nis, log_det, false));
+        }
+        let mut k = SMatrix::<f64, N, M>::zeros();
+        gemm_nn_set_into(&mut k, 1.0, &pht, &si);
+        let xn = xm + k * y;
+        // A P = P - K (P H')', then (A P) A' + K R K' = A P + (K R - A P H') K'.
+        let mut ap = pm;
+        gemm_nt_into(&mut ap, -1.0, &k, &pht);
+        let mut aph = SMatrix::<f64, N, M>::zeros();
+        gemm_nt_set_into(&mut aph, 1.0, &ap, &hm);
+        let mut d = SMatrix::<f64, N, M>::zeros();
+        gemm_nn_set_into(&mut d, 1.0, &k, &rm);
+        d -= aph;
+        let mut pn = ap;
+        gemm_nt_into(&mut pn, 1.0, &d, &k);
+        if !(all_finite(xn.as_slice()) && all_finite(pn.as_slice())) {
+            return Err(NOT_FINITE);
+        }
+        o.k.copy_from_slice(k.as_slice());
+        o.x.copy_from_slice(xn.as_slice());
+        o.p.copy_from_slice(pn.as_slice());
+        Ok((nis, log_det, true))
+    }
+    macro_rules! pairs {
+        ($($n:literal => [$($m:literal),*]),*) => {
+            match (n, m) {
+                $($(($n, $m) => Some(run::<$n, $m>(a, o)),)*)*
+                _ => None,
+            }
+        };
+    }
+    pairs!(
+        4 => [1, 2],
+        6 => [1, 2, 3, 6],
+        9 => [1, 3, 6],
+        12 => [1, 3, 6],
+        15 => [1, 3, 6],
+        18 => [1, 3, 6],
+        24 => [3, 6]
+    )
+}
+
+const NOT_PD: &str =
+    "innovation covariance S = H P H^T + R is not positive definite (Cholesky failed)";
+const NOT_FINITE: &str = "the updated state or covariance is not finite (NaN or infinity)";
+
+/// Whether every value is finite, without a branch per value (a short-
+/// circuiting `any` took 0.6 us on an 18 x 18 covariance): `v * 0` is 0 for
+/// finite `v` and NaN otherwise, summed in eight independent lanes.
+fn all_finite(v: &[f64]) -> bool {
+    let mut acc = [0.0f64; 8];
+    let chunks = v.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for i in 0..8 {
+            acc[i] += c[i] * 0.0;
+        }
+    }
+    for (a, x) in acc.iter_mut().zip(rest) {
+        *a += x * 0.0;
+    }
+    acc.iter().sum::<f64>() == 0.0
+}
+
 /// Which products the filter uses.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum BackendKind {
+    /// The default: the `Simd` fixed-size kernels for the predict's
+    /// covariance where `dim_x` is one of their sizes (2-6, 8-10, 12, 15,
+    /// 16, 18, 21, 24), faer for everything else.
+    Auto,
     /// nalgebra's `gemm` on strided views (matrixmultiply above 5 x 5).
     Nalgebra,
     /// faer's `matmul`, sequential.
@@ -165,6 +321,20 @@ fn gemm(kind: BackendKind, dst: &mut DMatrix<f64>, alpha: f64, a: Op<'_>, b: Op<
     let (r, inner) = a.shape();
     let (_, c) = b.shape();
     let dst = dst.as_mut_slice();
+    if c == 1 && !a.t {
+        // Matrix-vector: axpy over the columns of `a` (contiguous).
+        if beta == 0.0 {
+            dst[..r].fill(0.0);
+        }
+        for k in 0..inner {
+            let bk = alpha * if b.t { b.d[k * b.rows] } else { b.d[k] };
+            let col = &a.d[k * a.rows..k * a.rows + r];
+            for (d, v) in dst[..r].iter_mut().zip(col) {
+                *d += v * bk;
+            }
+        }
+        return;
+    }
     if c == 1 || r * inner * c <= 64 {
         // Matrix-vector and tiny products: a plain loop beats a dispatch.
         let at = |i: usize, k: usize| {
@@ -202,7 +372,7 @@ fn gemm(kind: BackendKind, dst: &mut DMatrix<f64>, alpha: f64, a: Op<'_>, b: Op<
             let mut y = nalgebra::DMatrixViewMut::from_slice_with_strides_mut(dst, r, c, 1, r);
             y.gemm(alpha, &na_view(a), &na_view(b), beta);
         }
-        BackendKind::Faer => {
+        BackendKind::Faer | BackendKind::Auto => {
             use faer::{Accum, MatMut, Par};
             let y = MatMut::from_column_major_slice_mut(dst, r, c);
             let accum = if beta == 0.0 {
@@ -326,6 +496,35 @@ impl KalmanFilter {
         h: &DMatrix<f64>,
     ) -> PyResult<bool> {
         let kind = self.backend;
+        if kind == BackendKind::Auto {
+            let a = UpdateIn {
+                h: h.as_slice(),
+                r: r.as_slice(),
+                z: z.as_slice(),
+                gate: self.gate_threshold,
+            };
+            let mut o = UpdateOut {
+                y: self.y.as_mut_slice(),
+                s: self.s.as_mut_slice(),
+                si: self.si.as_mut_slice(),
+                k: self.k.as_mut_slice(),
+                x: self.x.as_mut_slice(),
+                p: self.p.as_mut_slice(),
+            };
+            if let Some(res) = simd_update(self.dim_x, self.dim_z, &a, &mut o) {
+                let (nis, log_det, accepted) = res.map_err(KestrelError::new_err)?;
+                self.nis = nis;
+                self.log_det_s = log_det;
+                self.accepted = accepted;
+                match &mut self.z {
+                    Some(old) => old.copy_from(z),
+                    None => self.z = Some(z.clone()),
+                }
+                self.x_post.copy_from(&self.x);
+                self.p_post.copy_from(&self.p);
+                return Ok(accepted);
+            }
+        }
         let w = &mut self.work;
         // y = z - H x
         w.y.copy_from(z);
@@ -381,7 +580,7 @@ impl KalmanFilter {
         w.p.copy_from(&w.t);
         gemm(kind, &mut w.p, 1.0, op(&w.kr), op_t(&k), 1.0);
         self.k = k;
-        if w.x.iter().chain(w.p.iter()).any(|v| !v.is_finite()) {
+        if !(all_finite(w.x.as_slice()) && all_finite(w.p.as_slice())) {
             return Err(KestrelError::new_err(
                 "the updated state or covariance is not finite (NaN or infinity)",
             ));
@@ -396,11 +595,12 @@ impl KalmanFilter {
 
 #[pymethods]
 impl KalmanFilter {
-    /// `KalmanFilter(dim_x, dim_z, dim_u=0, backend="faer", gate=None)`
-    /// (`backend="nalgebra"` for nalgebra's products):
+    /// `KalmanFilter(dim_x, dim_z, dim_u=0, backend="auto", gate=None)`
+    /// (`"auto"`: kestrel-estimate's `Simd` kernels for the predict at their
+    /// sizes, faer elsewhere; `"faer"`, `"nalgebra"`: those products only):
     /// `x = 0`, `P = I`, `F = I`, `Q = I`, `H = 0`, `R = I` as in filterpy.
     #[new]
-    #[pyo3(signature = (dim_x, dim_z, dim_u=0, backend="faer", gate=None))]
+    #[pyo3(signature = (dim_x, dim_z, dim_u=0, backend="auto", gate=None))]
     fn new(
         dim_x: usize,
         dim_z: usize,
@@ -419,11 +619,12 @@ impl KalmanFilter {
             )));
         }
         let backend = match backend {
+            "auto" => BackendKind::Auto,
             "nalgebra" => BackendKind::Nalgebra,
             "faer" => BackendKind::Faer,
             other => {
                 return Err(KestrelError::new_err(format!(
-                    "invalid parameter backend = {other}: expected nalgebra or faer"
+                    "invalid parameter backend = {other}: expected auto, faer or nalgebra"
                 )));
             }
         };
@@ -505,10 +706,20 @@ impl KalmanFilter {
             w.x += bu;
         }
         // P = (F P) F' + Q
-        gemm(kind, &mut w.t, 1.0, op(f), op(&self.p), 0.0);
-        w.p.copy_from(q);
-        gemm(kind, &mut w.p, 1.0, op(&w.t), op_t(f), 1.0);
-        if w.x.iter().chain(w.p.iter()).any(|v| !v.is_finite()) {
+        let simd = kind == BackendKind::Auto
+            && simd_covariance(
+                n,
+                f.as_slice(),
+                self.p.as_slice(),
+                q.as_slice(),
+                w.p.as_mut_slice(),
+            );
+        if !simd {
+            gemm(kind, &mut w.t, 1.0, op(f), op(&self.p), 0.0);
+            w.p.copy_from(q);
+            gemm(kind, &mut w.p, 1.0, op(&w.t), op_t(f), 1.0);
+        }
+        if !(all_finite(w.x.as_slice()) && all_finite(w.p.as_slice())) {
             return Err(KestrelError::new_err(
                 "the predicted state or covariance is not finite (NaN or infinity)",
             ));
@@ -545,18 +756,16 @@ impl KalmanFilter {
         // array is tried first: a failed extraction builds a Python error,
         // which costs more than the whole update at small sizes.)
         let zv = if let Ok(a) = z.cast::<PyArrayDyn<f64>>() {
-            let ro = a.readonly();
-            if ro.len() != m || ro.ndim() > 2 {
+            if a.len() != m || a.ndim() > 2 {
                 return Err(KestrelError::new_err(format!(
                     "z of shape {:?}: expected {m} values (dim_z)",
-                    ro.shape()
+                    a.shape()
                 )));
             }
-            match ro.as_slice() {
-                Ok(s) => {
-                    self.work.z.as_mut_slice().copy_from_slice(s);
-                }
+            match a.to_vec() {
+                Ok(v) => self.work.z.as_mut_slice().copy_from_slice(&v),
                 Err(_) => {
+                    let ro = a.readonly();
                     for (d, v) in self.work.z.iter_mut().zip(ro.as_array().iter()) {
                         *d = *v;
                     }
@@ -607,10 +816,11 @@ impl KalmanFilter {
     fn dim_u(&self) -> usize {
         self.dim_u
     }
-    /// The backend (`"faer"` or `"nalgebra"`).
+    /// The backend (`"auto"`, `"faer"` or `"nalgebra"`).
     #[getter]
     fn backend(&self) -> &'static str {
         match self.backend {
+            BackendKind::Auto => "auto",
             BackendKind::Nalgebra => "nalgebra",
             BackendKind::Faer => "faer",
         }

@@ -31,10 +31,13 @@ def setup(kf, f, q, h, r, n):
     kf.P *= 10.0
 
 
-@pytest.mark.parametrize("n,m", [(2, 1), (6, 3), (18, 6), (40, 10)])
-def test_equals_filterpy(n, m):
+@pytest.mark.parametrize("backend", ["auto", "faer", "nalgebra"])
+@pytest.mark.parametrize("n,m", [(2, 1), (6, 3), (18, 6), (18, 1), (40, 10)])
+def test_equals_filterpy(n, m, backend):
     f, q, h, r = model(n, m, seed=n)
-    a, b = KalmanFilter(dim_x=n, dim_z=m), FpKalmanFilter(dim_x=n, dim_z=m)
+    a = KalmanFilter(dim_x=n, dim_z=m, backend=backend)
+    b = FpKalmanFilter(dim_x=n, dim_z=m)
+    assert a.backend == backend
     setup(a, f, q, h, r, n)
     setup(b, f, q, h, r, n)
     rng = np.random.default_rng(100 + n)
@@ -100,8 +103,24 @@ def test_control_input_and_overrides():
     assert a.accepted is False and a.z is None
 
 
-def test_gate_rejects_outliers_and_keeps_state():
-    kf = KalmanFilter(2, 1, gate=0.999)
+@pytest.mark.parametrize("n", [2, 6])
+def test_gate_rejects_outliers_and_keeps_state(n):
+    kf = KalmanFilter(n, 1, gate=0.999)
+    if n == 6:  # the fixed-size path; a constant-velocity pair and four idle states
+        kf.F = np.eye(6)
+        f = np.eye(6)
+        f[0, 1] = 1.0
+        kf.F = f
+        kf.H = np.eye(1, 6)
+        kf.R = 1.0
+        kf.predict()
+        assert kf.update(0.5) is True
+        kf.predict()
+        x_prior, p_prior = kf.x, kf.P
+        assert kf.update(1e3) is False and not kf.accepted
+        np.testing.assert_array_equal(kf.x, x_prior)
+        np.testing.assert_array_equal(kf.P, p_prior)
+        return
     kf.F = np.array([[1., 1.], [0., 1.]])
     kf.H = np.array([[1., 0.]])
     kf.R = 1.0
@@ -119,14 +138,15 @@ def test_gate_rejects_outliers_and_keeps_state():
     assert not np.array_equal(x, x_prior) or not np.array_equal(p, p_prior)
 
 
-def test_errors():
-    kf = KalmanFilter(2, 1)
-    with pytest.raises(kestrel.KestrelError, match="expected 2 x 2"):
-        kf.F = np.eye(3)
+@pytest.mark.parametrize("n", [2, 6])
+def test_errors(n):
+    kf = KalmanFilter(n, 1)
+    with pytest.raises(kestrel.KestrelError, match=f"expected {n} x {n}"):
+        kf.F = np.eye(n + 1)
     with pytest.raises(ValueError, match="not finite"):
         kf.update(np.nan)
     kf.R = -10.0  # S = H P H' + R < 0
-    kf.H = np.array([[1.0, 0.0]])
+    kf.H = np.eye(1, n)
     before = kf.x
     with pytest.raises(kestrel.KestrelError, match="not positive definite"):
         kf.update(1.0)
