@@ -8,8 +8,11 @@
 - Prefilter: ``kestrel.signal.Prefilter("butter:4:10", 100, 6).process`` vs
   ``scipy.signal.sosfilt`` (same sections, axis 0) on (100000, 6) blocks.
 
-Medians over repeats; ratios are filterpy / kestrel and scipy / kestrel
-(higher: kestrel faster). Prints the machine (lscpu model name, cores).
+Medians over repeats; in every repeat the contenders run in turn, and the
+ratios (filterpy / kestrel, scipy / kestrel; higher: kestrel faster) are the
+medians of the per-repeat ratios, so that a change of machine load between
+repeats hits both sides. Prints the machine (lscpu model name, cores) and the
+load average.
 
     python benches/python/bench.py [--json out.json] [--quick]
 """
@@ -64,18 +67,34 @@ def make(cls, n, m, **kw):
     return kf
 
 
-def time_kf(cls, n, m, steps, repeats, **kw):
+def kf_step_time(kf, zs):
+    """Seconds per predict + update over the measurements zs."""
+    t = time.perf_counter()
+    for z in zs:
+        kf.predict()
+        kf.update(z)
+    return (time.perf_counter() - t) / len(zs)
+
+
+def time_kf_interleaved(n, m, steps, repeats):
+    """Per step times of filterpy and each backend, the contenders run in turn
+    within every repeat (so that a change of machine load hits all of them);
+    returns the medians and the median of the per-repeat ratios."""
     rng = np.random.default_rng(2)
     zs = [rng.standard_normal((m, 1)) for _ in range(steps)]
-    per_step = []
+    times = {"filterpy": []}
+    ratios = {b: [] for b in BACKENDS}
+    for b in BACKENDS:
+        times[b] = []
     for _ in range(repeats):
-        kf = make(cls, n, m, **kw)
-        t = time.perf_counter()
-        for z in zs:
-            kf.predict()
-            kf.update(z)
-        per_step.append((time.perf_counter() - t) / steps)
-    return statistics.median(per_step)
+        fp = kf_step_time(make(FpKalmanFilter, n, m), zs)
+        times["filterpy"].append(fp)
+        for b in BACKENDS:
+            t = kf_step_time(make(KalmanFilter, n, m, backend=b), zs)
+            times[b].append(t)
+            ratios[b].append(fp / t)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    return med, {b: statistics.median(v) for b, v in ratios.items()}
 
 
 def time_block(f, repeats):
@@ -100,15 +119,14 @@ def main():
     print(f"{'KalmanFilter predict+update':<24} {'filterpy [us]':>14} "
           + "".join(f"{f'{b} [us]':>16} {'ratio':>6}" for b in BACKENDS))
     for n, m in ((6, 3), (18, 6), (100, 10)):
-        steps = 200 if a.quick else (2000 if n < 100 else 300)
-        fp = time_kf(FpKalmanFilter, n, m, steps, reps)
-        row = {"n": n, "m": m, "filterpy_us": fp * 1e6}
-        line = f"{f'N = {n}, M = {m}':<24} {fp * 1e6:>14.2f}"
+        steps = 200 if a.quick else (1000 if n < 100 else 100)
+        med, ratio = time_kf_interleaved(n, m, steps, reps)
+        row = {"n": n, "m": m, "filterpy_us": med["filterpy"] * 1e6}
+        line = f"{f'N = {n}, M = {m}':<24} {med['filterpy'] * 1e6:>14.2f}"
         for b in BACKENDS:
-            t = time_kf(KalmanFilter, n, m, steps, reps, backend=b)
-            row[f"{b}_us"] = t * 1e6
-            row[f"{b}_ratio"] = fp / t
-            line += f" {t * 1e6:>16.2f} {fp / t:>6.1f}"
+            row[f"{b}_us"] = med[b] * 1e6
+            row[f"{b}_ratio"] = ratio[b]
+            line += f" {med[b] * 1e6:>16.2f} {ratio[b]:>6.1f}"
         res["kalman"].append(row)
         print(line)
     x = np.random.default_rng(3).standard_normal((100_000, 6))
@@ -116,12 +134,18 @@ def main():
     pf = Prefilter("butter:4:10", fs=100.0, channels=6)
     pf.process(x)
     ss.sosfilt(sos, x, axis=0)
-    t_sp = time_block(lambda: ss.sosfilt(sos, x, axis=0), 3 * reps)
-    t_k = time_block(lambda: pf.process(x), 3 * reps)
+    t_sp, t_k, r = [], [], []
+    for _ in range(3 * reps):
+        a_ = time_block(lambda: ss.sosfilt(sos, x, axis=0), 1)
+        b_ = time_block(lambda: pf.process(x), 1)
+        t_sp.append(a_)
+        t_k.append(b_)
+        r.append(a_ / b_)
+    t_sp, t_k, ratio_pf = statistics.median(t_sp), statistics.median(t_k), statistics.median(r)
     res["prefilter"] = {"block": [100_000, 6], "spec": "butter:4:10", "sosfilt_ms": t_sp * 1e3,
-                        "kestrel_ms": t_k * 1e3, "ratio": t_sp / t_k}
+                        "kestrel_ms": t_k * 1e3, "ratio": ratio_pf}
     print(f"{'Prefilter butter:4:10':<24} {'sosfilt [ms]':>14} {'kestrel [ms]':>16} {'ratio':>6}")
-    print(f"{'(100000, 6) block':<24} {t_sp * 1e3:>14.3f} {t_k * 1e3:>16.3f} {t_sp / t_k:>6.1f}")
+    print(f"{'(100000, 6) block':<24} {t_sp * 1e3:>14.3f} {t_k * 1e3:>16.3f} {ratio_pf:>6.1f}")
     load = open("/proc/loadavg").read().split()[:3] if platform.system() == "Linux" else []
     res["loadavg"] = load
     print(f"load average during the run: {' '.join(load)}")
