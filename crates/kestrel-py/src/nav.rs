@@ -605,6 +605,202 @@ fn run<'py>(
     Ok(d)
 }
 
+/// The streaming navigator: push IMU samples and GNSS fixes in time order,
+/// take the solution records as they come (`kestrel_nav::navigator`).
+/// `Navigator(setup=None, *, prefilter=None, model=None, gate=None)`: the
+/// set-up's configuration (None: defaults, as `run` without a set-up).
+#[pyclass(module = "kestrel._kestrel")]
+pub struct Navigator {
+    /// (In a mutex only to make the class `Sync`, as pyo3 requires; it is
+    /// reached through `get_mut`, never locked.)
+    nav: std::sync::Mutex<kestrel_nav::navigator::Navigator>,
+    records: Vec<SolutionRecord>,
+    events: Vec<String>,
+    pending: Vec<GnssFix>,
+}
+
+impl Navigator {
+    fn nav(&mut self) -> &mut kestrel_nav::navigator::Navigator {
+        self.nav.get_mut().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn push_event(&mut self, ev: kestrel_nav::navigator::Event) -> Result<usize, String> {
+        let o = self.nav().push(ev).map_err(|e| e.to_string())?;
+        let n = o.records.len();
+        let (recs, evs) = (o.records.to_vec(), o.events.to_vec());
+        self.records.extend(recs);
+        self.events.extend(evs.iter().map(|e| format!("{e:?}")));
+        Ok(n)
+    }
+
+    /// Push IMU samples, each after the GNSS fixes up to its time (the batch
+    /// run's order).
+    fn push_all(&mut self, imu: &[ImuSample], gnss: &[GnssFix]) -> Result<usize, String> {
+        use kestrel_nav::navigator::Event;
+        self.pending.extend_from_slice(gnss);
+        let mut n = 0;
+        let mut j = 0;
+        let pending = std::mem::take(&mut self.pending);
+        for s in imu {
+            while j < pending.len() && pending[j].t <= s.t {
+                n += self.push_event(Event::Gnss(pending[j]))?;
+                j += 1;
+            }
+            n += self.push_event(Event::Imu(*s))?;
+        }
+        self.pending = pending[j..].to_vec();
+        Ok(n)
+    }
+}
+
+#[pymethods]
+impl Navigator {
+    #[new]
+    #[pyo3(signature = (setup=None, *, prefilter=None, model=None, gate=None))]
+    fn new(
+        setup: Option<PathBuf>,
+        prefilter: Option<String>,
+        model: Option<u32>,
+        gate: Option<String>,
+    ) -> PyResult<Self> {
+        let (setup, configures, _) = resolve_setup(setup)?;
+        let mut cfg = if configures {
+            setup.integrator_config().map_err(err)?
+        } else {
+            IntegratorConfig::default()
+        };
+        let spec = match (&prefilter, configures) {
+            (Some(p), _) => p.clone(),
+            (None, true) => setup.filter.prefilter.clone(),
+            (None, false) => "none".to_string(),
+        };
+        cfg.prefilter = PrefilterSpec::parse(&spec).map_err(err)?;
+        if let Some(m) = model {
+            cfg.model = match m {
+                18 => ModelKind::Ins18,
+                15 => ModelKind::Ins15,
+                _ => {
+                    return Err(KestrelError::new_err(format!(
+                        "invalid model {m}: expected 18 or 15"
+                    )));
+                }
+            };
+        }
+        if let Some(g) = &gate {
+            let setting = match g.trim().parse::<f64>() {
+                Ok(p) => GateSetting::Probability(p),
+                Err(_) => GateSetting::Text(g.clone()),
+            };
+            cfg.gate = setting
+                .gate()
+                .map_err(|m| KestrelError::new_err(format!("invalid gate {m}")))?;
+        }
+        Ok(Self {
+            nav: std::sync::Mutex::new(kestrel_nav::navigator::Navigator::new(&cfg).map_err(err)?),
+            records: Vec::new(),
+            events: Vec::new(),
+            pending: Vec::new(),
+        })
+    }
+
+    /// Push one IMU sample: time (s), gyro (3, rad/s), accel (3, m/s^2), body
+    /// right-forward-up. Returns the number of new solution records.
+    fn push_imu(&mut self, t: f64, gyro: [f64; 3], accel: [f64; 3]) -> PyResult<usize> {
+        let s = ImuSample {
+            t,
+            gyro: Vector3::from(gyro),
+            accel: Vector3::from(accel),
+        };
+        self.push_all(&[s], &[]).map_err(KestrelError::new_err)
+    }
+
+    /// Push one GNSS fix (lat/lon in rad, sigma ENU m); it is applied when
+    /// the IMU sample whose interval holds its time arrives.
+    #[pyo3(signature = (t, lat, lon, h, sigma, vel=None, sigma_vel=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn push_gnss(
+        &mut self,
+        t: f64,
+        lat: f64,
+        lon: f64,
+        h: f64,
+        sigma: [f64; 3],
+        vel: Option<[f64; 3]>,
+        sigma_vel: Option<[f64; 3]>,
+    ) -> PyResult<usize> {
+        use kestrel_nav::navigator::Event;
+        let f = GnssFix {
+            t,
+            lat,
+            lon,
+            h,
+            sigma: Vector3::from(sigma),
+            vel: vel.map(Vector3::from),
+            sigma_vel: Vector3::from(sigma_vel.unwrap_or([0.1; 3])),
+        };
+        self.push_event(Event::Gnss(f))
+            .map_err(KestrelError::new_err)
+    }
+
+    /// Push blocks: `imu` and `gnss` dicts of arrays (as `read_imu` /
+    /// `read_gnss` give them; either may be None), in time order: each IMU
+    /// sample after the fixes up to its time (fixes later than the block's
+    /// last sample wait for the next block). Returns the number of new
+    /// records. The GIL is released.
+    #[pyo3(signature = (imu=None, gnss=None))]
+    fn push(
+        &mut self,
+        py: Python<'_>,
+        imu: Option<&Bound<'_, PyDict>>,
+        gnss: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<usize> {
+        let imu = imu.map(imu_from_dict).transpose()?.unwrap_or_default();
+        let gnss = gnss.map(gnss_from_dict).transpose()?.unwrap_or_default();
+        py.detach(|| self.push_all(&imu, &gnss))
+            .map_err(KestrelError::new_err)
+    }
+
+    /// End of data: push the waiting fixes' start-up, if any (see the Rust
+    /// `Navigator::flush`). Returns the number of new records.
+    fn flush(&mut self) -> PyResult<usize> {
+        let o = self.nav().flush().map_err(err)?;
+        let n = o.records.len();
+        let (recs, evs) = (o.records.to_vec(), o.events.to_vec());
+        self.records.extend(recs);
+        self.events.extend(evs.iter().map(|e| format!("{e:?}")));
+        Ok(n)
+    }
+
+    /// The records so far as solution.csv columns (dict of arrays); with
+    /// `clear=True` they are dropped from the navigator after.
+    #[pyo3(signature = (clear=false))]
+    fn records<'py>(&mut self, py: Python<'py>, clear: bool) -> PyResult<Bound<'py, PyDict>> {
+        let d = columns(py, &self.records)?;
+        if clear {
+            self.records.clear();
+        }
+        Ok(d)
+    }
+
+    /// The navigator's events so far (aligned, heading set, fix rejected,
+    /// warnings), one line each.
+    #[getter]
+    fn events(&self) -> Vec<String> {
+        self.events.clone()
+    }
+
+    /// `"initialising"`, `"heading unknown"` or `"navigating"`.
+    #[getter]
+    fn status(&mut self) -> &'static str {
+        use kestrel_nav::navigator::NavStatus;
+        match self.nav().status() {
+            NavStatus::Initialising => "initialising",
+            NavStatus::HeadingUnknown => "heading unknown",
+            _ => "navigating",
+        }
+    }
+}
+
 /// The solution.csv column names, in order.
 #[pyfunction]
 fn solution_columns() -> Vec<&'static str> {
@@ -612,6 +808,7 @@ fn solution_columns() -> Vec<&'static str> {
 }
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Navigator>()?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(read_imu, m)?)?;
     m.add_function(wrap_pyfunction!(read_gnss, m)?)?;

@@ -76,3 +76,27 @@ def test_errors_are_kestrel_errors(root, tmp_path):
         nav.run(tmp_path / "missing.csv", d / "gnss_1934_sf.pos", d / "setup.toml")
     with pytest.raises(ValueError, match="bad prefilter spec"):
         nav.run(d / "imu_1934.csv", d / "gnss_1934_sf.pos", d / "setup.toml", prefilter="nope")
+
+
+def test_streaming_navigator_equals_run(root):
+    d = root / "data" / "drive_0708"
+    setup = d / "setup.toml"
+    imu = nav.read_imu(d / "imu_1934.csv", setup)
+    gnss = nav.read_gnss(d / "gnss_1934_sf.pos", setup)
+    batch = nav.run(imu, gnss, setup)
+    n = nav.Navigator(setup)
+    assert n.status == "initialising"
+    # In four blocks: the fixes later than a block's last sample wait.
+    t = imu["t"]
+    edges = np.linspace(0, t.size, 5).astype(int)
+    for a, b in zip(edges[:-1], edges[1:]):
+        part = {k: imu[k][a:b] for k in ("t", "gyro", "accel")}
+        sel = (gnss["t"] > (t[a - 1] if a else -np.inf)) & (gnss["t"] <= t[b - 1])
+        n.push(imu=part, gnss={k: gnss[k][sel] for k in ("t", "lat", "lon", "h", "sigma",
+                                                         "vel", "sigma_vel")})
+    n.flush()
+    assert n.status == "navigating"
+    s = n.records()
+    for c in nav.COLUMNS:
+        np.testing.assert_array_equal(s[c], batch[c])
+    assert any("Aligned" in e for e in n.events)

@@ -11,7 +11,7 @@ import os as _os
 
 from . import _kestrel as _k
 
-__all__ = ["run", "read_imu", "read_gnss", "COLUMNS", "to_csv"]
+__all__ = ["run", "Navigator", "read_imu", "read_gnss", "COLUMNS", "to_csv"]
 
 #: The solution.csv columns, in order (the keys of :func:`run`'s result).
 COLUMNS = tuple(_k.solution_columns())
@@ -47,6 +47,54 @@ def run(imu, gnss, setup=None, *, prefilter=None, gnss_interval=None, gnss_noise
                   gnss_interval=gnss_interval, gnss_noise=gnss_noise, seed=int(seed),
                   smooth=bool(smooth), model=model, gate=None if gate is None else str(gate),
                   constraints=constraints)
+
+
+class Navigator:
+    """The streaming navigator: ``push_imu`` / ``push_gnss`` one at a time,
+    or ``push(imu=..., gnss=...)`` blocks of arrays, in time order; take the
+    solution with ``records()`` (the solution.csv columns). ``setup``: a
+    set-up TOML (None: defaults); ``prefilter``, ``model``, ``gate`` as in
+    :func:`run`. Pushing a whole recording and ``flush()`` gives the same
+    records as :func:`run` on it (same set-up, no GNSS degradation)."""
+
+    def __init__(self, setup=None, *, prefilter=None, model=None, gate=None):
+        self._n = _k.Navigator(_path(setup), prefilter=prefilter, model=model,
+                               gate=None if gate is None else str(gate))
+
+    def push_imu(self, t, gyro, accel):
+        """One IMU sample (s, rad/s, m/s^2, body right-forward-up); returns
+        the number of new records."""
+        return self._n.push_imu(float(t), [float(v) for v in gyro], [float(v) for v in accel])
+
+    def push_gnss(self, t, lat, lon, h, sigma, vel=None, sigma_vel=None):
+        """One GNSS fix (lat/lon in rad, sigma ENU in m)."""
+        return self._n.push_gnss(float(t), float(lat), float(lon), float(h),
+                                 [float(v) for v in sigma],
+                                 None if vel is None else [float(v) for v in vel],
+                                 None if sigma_vel is None else [float(v) for v in sigma_vel])
+
+    def push(self, imu=None, gnss=None):
+        """Blocks of arrays (dicts as :func:`read_imu` / :func:`read_gnss`
+        return them), merged in time order; returns the number of new records."""
+        return self._n.push(imu, gnss)
+
+    def flush(self):
+        """End of data."""
+        return self._n.flush()
+
+    def records(self, clear=False):
+        """The records so far as a dict of solution.csv columns."""
+        return self._n.records(clear)
+
+    @property
+    def events(self):
+        """The events so far, one line each."""
+        return self._n.events
+
+    @property
+    def status(self):
+        """``"initialising"``, ``"heading unknown"`` or ``"navigating"``."""
+        return self._n.status
 
 
 def read_imu(path, setup=None):
