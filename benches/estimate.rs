@@ -10,6 +10,7 @@
 //!
 //! Run: `cargo bench --bench estimate --features faer`.
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use kestrel::estimate::Estimator;
 use kestrel::estimate::nalgebra::{DMatrix, SMatrix, SVector};
 use kestrel::estimate::{
     Backend, CovarianceForm, KalmanFilter, LinearMeasurement, LinearProcess, Nalgebra, Simd,

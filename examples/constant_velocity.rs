@@ -2,6 +2,7 @@
 //! tracking with position fixes, the filter checked for consistency (NEES, NIS).
 //!
 //! Run: `cargo run --release --example constant_velocity`
+use kestrel::estimate::Estimator;
 use kestrel::estimate::nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 use kestrel::estimate::{
     EstimateError, Gate, KalmanFilter, LinearMeasurement, ProcessModel, average_chi2_bounds, nees,

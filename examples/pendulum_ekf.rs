@@ -2,6 +2,7 @@
 //! the horizontal position of its bob, with both Jacobians checked first.
 //!
 //! Run: `cargo run --release --example pendulum_ekf`
+use kestrel::estimate::Estimator;
 use kestrel::estimate::nalgebra::{Matrix1, Matrix1x2, Matrix2, Vector1, Vector2};
 use kestrel::estimate::{
     EstimateError, KalmanFilter, MeasurementModel, ProcessModel, check_measurement_jacobian,

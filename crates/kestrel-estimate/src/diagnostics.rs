@@ -51,6 +51,62 @@ impl Gate {
     }
 }
 
+/// Measurement sizes whose thresholds a [`GateCache`] keeps.
+const GATE_CACHE_SIZES: usize = 16;
+
+/// The NIS thresholds of one [`Gate`] for measurement sizes `1..16`,
+/// computed once: [`Gate::Probability`] needs a chi-square quantile (a
+/// bisection of about 1.8 us), which an update must not pay every call.
+/// Every estimator keeps one; a custom estimator can too.
+///
+/// ```
+/// use kestrel_estimate::{Gate, GateCache, chi2_quantile};
+/// let mut cache = GateCache::default();
+/// let gate = Gate::Probability(0.99);
+/// let t = cache.threshold(gate, 2).unwrap();
+/// assert!((t - chi2_quantile(0.99, 2.0)).abs() < 1e-12);
+/// assert_eq!(cache.threshold(gate, 2), Some(t)); // from the cache
+/// assert_eq!(cache.threshold(Gate::Off, 2), None);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GateCache {
+    gate: Gate,
+    thresholds: [f64; GATE_CACHE_SIZES],
+}
+
+impl Default for GateCache {
+    fn default() -> Self {
+        Self {
+            gate: Gate::Off,
+            thresholds: [f64::NAN; GATE_CACHE_SIZES],
+        }
+    }
+}
+
+impl GateCache {
+    /// `gate.threshold(m)`, from the cache when `gate` is the one cached
+    /// (a different gate replaces it).
+    #[inline]
+    pub fn threshold(&mut self, gate: Gate, m: usize) -> Option<f64> {
+        let Gate::Probability(_) = gate else {
+            return gate.threshold(m);
+        };
+        if gate != self.gate {
+            self.gate = gate;
+            self.thresholds = [f64::NAN; GATE_CACHE_SIZES];
+        }
+        match self.thresholds.get(m) {
+            Some(t) if !t.is_nan() => Some(*t),
+            Some(_) => {
+                let t = gate.threshold(m)?;
+                self.thresholds[m] = t;
+                Some(t)
+            }
+            None => gate.threshold(m),
+        }
+    }
+}
+
 /// `ln Gamma(a)` for `a > 0` (Lanczos approximation, g = 7, n = 9; about 1e-15 relative).
 pub fn ln_gamma(a: f64) -> f64 {
     const G: f64 = 7.0;

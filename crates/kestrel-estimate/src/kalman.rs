@@ -12,38 +12,11 @@
 use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::backend::{Backend, CovarianceForm, Gain, Nalgebra, all_finite, symmetrize};
-use crate::diagnostics::{Gate, UpdateReport};
+use crate::common::{check_dt, finite, gated_report, linearize, validate_covariance};
+use crate::diagnostics::{Gate, GateCache, UpdateReport};
 use crate::error::{EstimateError, Quantity};
+use crate::estimator::{CrossCovariance, Estimator};
 use crate::model::{MeasurementModel, ProcessModel};
-
-/// Check that `p` is finite, symmetric (to round-off) and has a non-negative
-/// diagonal; the cheap necessary conditions for a covariance.
-fn validate_covariance<T: RealField + Copy, const N: usize>(
-    p: &SMatrix<T, N, N>,
-) -> Result<(), EstimateError> {
-    if !all_finite(p) {
-        return Err(EstimateError::NonFinite {
-            what: Quantity::Covariance,
-        });
-    }
-    let scale = p.amax();
-    let tol = scale * nalgebra::convert::<f64, T>(1e-9);
-    for j in 0..N {
-        if p[(j, j)] < T::zero() {
-            return Err(EstimateError::NotPositiveDefinite {
-                what: Quantity::Covariance,
-            });
-        }
-        for i in (j + 1)..N {
-            if (p[(i, j)] - p[(j, i)]).abs() > tol {
-                return Err(EstimateError::NotPositiveDefinite {
-                    what: Quantity::Covariance,
-                });
-            }
-        }
-    }
-    Ok(())
-}
 
 /// A Kalman filter (linear models) or extended Kalman filter (nonlinear models)
 /// over `N` states, generic over the scalar and the linear-algebra backend.
@@ -56,6 +29,7 @@ pub struct KalmanFilter<T: RealField + Copy, const N: usize, B = Nalgebra> {
     p: SMatrix<T, N, N>,
     form: CovarianceForm,
     gate: Gate,
+    gate_cache: GateCache,
     backend: B,
 }
 
@@ -73,11 +47,7 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
         p0: SMatrix<T, N, N>,
         backend: B,
     ) -> Result<Self, EstimateError> {
-        if !all_finite(&x0) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::State,
-            });
-        }
+        finite(&x0, Quantity::State)?;
         validate_covariance(&p0)?;
         let mut p = p0;
         symmetrize(&mut p);
@@ -86,6 +56,7 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
             p,
             form: CovarianceForm::default(),
             gate: Gate::default(),
+            gate_cache: GateCache::default(),
             backend,
         })
     }
@@ -102,76 +73,59 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
         self
     }
 
-    /// The state estimate.
-    pub fn state(&self) -> &SVector<T, N> {
-        &self.x
-    }
-
-    /// The state covariance.
-    pub fn covariance(&self) -> &SMatrix<T, N, N> {
-        &self.p
-    }
-
     /// The covariance update form in use.
     pub fn covariance_form(&self) -> CovarianceForm {
         self.form
-    }
-
-    /// The default gate.
-    pub fn gate(&self) -> Gate {
-        self.gate
     }
 
     /// The backend.
     pub fn backend(&self) -> &B {
         &self.backend
     }
+}
 
-    /// Replace the state estimate (rejected if not finite).
-    pub fn set_state(&mut self, x: SVector<T, N>) -> Result<(), EstimateError> {
-        if !all_finite(&x) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::State,
-            });
-        }
+/// The Kalman / extended Kalman recursion. `Phi` and `Q` are evaluated at
+/// the prior state; everything an update computes is checked before
+/// anything is committed.
+impl<T: RealField + Copy, const N: usize, B: Backend<T>> Estimator<T, N> for KalmanFilter<T, N, B> {
+    fn state(&self) -> &SVector<T, N> {
+        &self.x
+    }
+
+    fn covariance(&self) -> &SMatrix<T, N, N> {
+        &self.p
+    }
+
+    fn set_state(&mut self, x: SVector<T, N>) -> Result<(), EstimateError> {
+        finite(&x, Quantity::State)?;
         self.x = x;
         Ok(())
     }
 
     /// Replace the covariance (validated, then symmetrised).
-    pub fn set_covariance(&mut self, p: SMatrix<T, N, N>) -> Result<(), EstimateError> {
+    fn set_covariance(&mut self, p: SMatrix<T, N, N>) -> Result<(), EstimateError> {
         validate_covariance(&p)?;
         self.p = p;
         symmetrize(&mut self.p);
         Ok(())
     }
 
-    /// Propagate the state and covariance over `dt` with `model`.
-    ///
-    /// `Phi` and `Q` are evaluated at the prior state. Fails, leaving the filter
-    /// unchanged, when `dt` is negative or not finite or anything computed is not
-    /// finite.
-    pub fn predict<P: ProcessModel<T, N> + ?Sized>(
+    fn gate(&self) -> Gate {
+        self.gate
+    }
+
+    fn set_gate(&mut self, gate: Gate) {
+        self.gate = gate;
+    }
+
+    fn predict<P: ProcessModel<T, N> + ?Sized>(
         &mut self,
         model: &P,
         dt: T,
     ) -> Result<(), EstimateError> {
-        if !dt.is_finite() {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::TimeStep,
-            });
-        }
-        if dt < T::zero() {
-            return Err(EstimateError::NegativeTimeStep {
-                dt: nalgebra::try_convert::<T, f64>(dt).unwrap_or(f64::NAN),
-            });
-        }
+        check_dt(dt)?;
         let x_new = model.propagate(&self.x, dt);
-        if !all_finite(&x_new) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::PropagatedState,
-            });
-        }
+        finite(&x_new, Quantity::PropagatedState)?;
         let mut p_new = self.p;
         model.propagate_covariance(&mut self.backend, &mut p_new, &self.x, dt);
         // The one symmetrisation after any model's propagation (the backends
@@ -186,80 +140,48 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
         Ok(())
     }
 
-    /// Measurement update with `model` and measurement `z`, using the filter's
-    /// default gate.
-    pub fn update<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
-        &mut self,
-        model: &Mm,
-        z: &SVector<T, M>,
-    ) -> Result<UpdateReport<T, M>, EstimateError> {
-        let gate = self.gate;
-        self.update_gated(model, z, gate)
-    }
-
-    /// Measurement update with an explicit gate for this call.
-    ///
-    /// On a gate rejection the filter is unchanged and the report says
-    /// `accepted: false`. On an error (non-finite input, `S` not positive
-    /// definite) the filter is unchanged and the error says why.
-    pub fn update_gated<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
+    fn update_gated<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
         &mut self,
         model: &Mm,
         z: &SVector<T, M>,
         gate: Gate,
     ) -> Result<UpdateReport<T, M>, EstimateError> {
-        // Everything is computed and checked before anything is committed.
-        if !all_finite(z) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::Measurement,
-            });
-        }
-        let zhat = model.predict(&self.x);
-        let y = model.residual(z, &zhat);
-        if !all_finite(&y) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::PredictedMeasurement,
-            });
-        }
-        let h = model.jacobian(&self.x);
-        if !all_finite(&h) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::MeasurementJacobian,
-            });
-        }
-        let r = model.noise(&self.x);
-        if !all_finite(&r) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::MeasurementNoise,
-            });
-        }
+        let lin = linearize(model, &self.x, z)?;
         let mut upd = Gain::<T, N, M>::zeros();
-        self.backend.gain(&self.p, &h, &r, &mut upd)?;
-        // NIS = |L^-1 y|^2 and ln det S = 2 sum ln L_ii from the Cholesky factor.
-        let (nis, log_likelihood) = crate::diagnostics::innovation_stats(&y, &upd.innovation_chol)?;
-        let threshold = gate.threshold(M).map(nalgebra::convert::<f64, T>);
-        let accepted = threshold.is_none_or(|t| nis <= t);
-        let x_new = crate::simd_backend::mat_vec_add(&self.x, &upd.gain, &y);
-        if !all_finite(&x_new) || !nis.is_finite() {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::UpdatedState,
-            });
-        }
-        if accepted {
+        self.backend.gain(&self.p, &lin.h, &lin.r, &mut upd)?;
+        let x_new = crate::simd_backend::mat_vec_add(&self.x, &upd.gain, &lin.y);
+        finite(&x_new, Quantity::UpdatedState)?;
+        let report = gated_report(
+            &mut self.gate_cache,
+            gate,
+            lin.y,
+            upd.innovation_cov,
+            &upd.innovation_chol,
+        )?;
+        if report.accepted {
             // The posterior is written into P only if it is finite; it is
             // not computed at all for a rejected measurement.
             self.backend
-                .posterior(&mut self.p, &h, &r, &upd, self.form)?;
+                .posterior(&mut self.p, &lin.h, &lin.r, &upd, self.form)?;
             self.x = x_new;
         }
-        Ok(UpdateReport {
-            innovation: y,
-            innovation_cov: upd.innovation_cov,
-            nis,
-            log_likelihood,
-            accepted,
-            gate_threshold: threshold,
-        })
+        Ok(report)
+    }
+}
+
+impl<T: RealField + Copy, const N: usize, B: Backend<T>> CrossCovariance<T, N>
+    for KalmanFilter<T, N, B>
+{
+    /// `C = P_k|k Phi^T` with `Phi` at the prior state.
+    fn predict_with_cross<P: ProcessModel<T, N> + ?Sized>(
+        &mut self,
+        model: &P,
+        dt: T,
+    ) -> Result<SMatrix<T, N, N>, EstimateError> {
+        check_dt(dt)?;
+        let cross = self.p * model.transition(&self.x, dt).transpose();
+        self.predict(model, dt)?;
+        Ok(cross)
     }
 }
 
@@ -325,47 +247,9 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> ErrorStateFilter<T, N, 
         self.inner.state()
     }
 
-    /// The error-state covariance.
-    pub fn covariance(&self) -> &SMatrix<T, N, N> {
-        self.inner.covariance()
-    }
-
-    /// Replace the covariance (validated).
-    pub fn set_covariance(&mut self, p: SMatrix<T, N, N>) -> Result<(), EstimateError> {
-        self.inner.set_covariance(p)
-    }
-
     /// The underlying Kalman filter over the error state.
     pub fn filter(&self) -> &KalmanFilter<T, N, B> {
         &self.inner
-    }
-
-    /// Propagate the error state and its covariance (see [`KalmanFilter::predict`]).
-    pub fn predict<P: ProcessModel<T, N> + ?Sized>(
-        &mut self,
-        model: &P,
-        dt: T,
-    ) -> Result<(), EstimateError> {
-        self.inner.predict(model, dt)
-    }
-
-    /// Update the error state (see [`KalmanFilter::update`]).
-    pub fn update<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
-        &mut self,
-        model: &Mm,
-        z: &SVector<T, M>,
-    ) -> Result<UpdateReport<T, M>, EstimateError> {
-        self.inner.update(model, z)
-    }
-
-    /// Update with an explicit gate (see [`KalmanFilter::update_gated`]).
-    pub fn update_gated<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
-        &mut self,
-        model: &Mm,
-        z: &SVector<T, M>,
-        gate: Gate,
-    ) -> Result<UpdateReport<T, M>, EstimateError> {
-        self.inner.update_gated(model, z, gate)
     }
 
     /// Inject `dx` into `nominal`, apply the reset Jacobian to `P`, set `dx = 0`.
@@ -375,7 +259,7 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> ErrorStateFilter<T, N, 
         &mut self,
         nominal: &mut S,
     ) -> Result<SVector<T, N>, EstimateError> {
-        let dx = *self.inner.state();
+        let dx = self.inner.x;
         let p_new = match nominal.reset_jacobian(&dx) {
             None => None,
             Some(g) => {
@@ -384,7 +268,7 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> ErrorStateFilter<T, N, 
                         what: Quantity::ResetJacobian,
                     });
                 }
-                let mut p = g * self.inner.covariance() * g.transpose();
+                let mut p = g * self.inner.p * g.transpose();
                 symmetrize(&mut p);
                 Some(p)
             }
@@ -395,5 +279,57 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> ErrorStateFilter<T, N, 
         }
         self.inner.x = SVector::zeros();
         Ok(dx)
+    }
+}
+
+/// The error-state filter is a [`KalmanFilter`] over the error state: its
+/// [`state`](Estimator::state) is `dx` (zero right after a reset).
+impl<T: RealField + Copy, const N: usize, B: Backend<T>> Estimator<T, N>
+    for ErrorStateFilter<T, N, B>
+{
+    fn state(&self) -> &SVector<T, N> {
+        self.inner.state()
+    }
+    fn covariance(&self) -> &SMatrix<T, N, N> {
+        self.inner.covariance()
+    }
+    fn set_state(&mut self, x: SVector<T, N>) -> Result<(), EstimateError> {
+        self.inner.set_state(x)
+    }
+    fn set_covariance(&mut self, p: SMatrix<T, N, N>) -> Result<(), EstimateError> {
+        self.inner.set_covariance(p)
+    }
+    fn gate(&self) -> Gate {
+        self.inner.gate()
+    }
+    fn set_gate(&mut self, gate: Gate) {
+        self.inner.set_gate(gate);
+    }
+    fn predict<P: ProcessModel<T, N> + ?Sized>(
+        &mut self,
+        model: &P,
+        dt: T,
+    ) -> Result<(), EstimateError> {
+        self.inner.predict(model, dt)
+    }
+    fn update_gated<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
+        &mut self,
+        model: &Mm,
+        z: &SVector<T, M>,
+        gate: Gate,
+    ) -> Result<UpdateReport<T, M>, EstimateError> {
+        self.inner.update_gated(model, z, gate)
+    }
+}
+
+impl<T: RealField + Copy, const N: usize, B: Backend<T>> CrossCovariance<T, N>
+    for ErrorStateFilter<T, N, B>
+{
+    fn predict_with_cross<P: ProcessModel<T, N> + ?Sized>(
+        &mut self,
+        model: &P,
+        dt: T,
+    ) -> Result<SMatrix<T, N, N>, EstimateError> {
+        self.inner.predict_with_cross(model, dt)
     }
 }

@@ -6,7 +6,7 @@
 //! log-likelihood. Dimensions are const generics, values are runtime fields.
 //!
 //! ```
-//! use kestrel_estimate::{ConstantVelocity, KalmanFilter, LinearMeasurement};
+//! use kestrel_estimate::{ConstantVelocity, Estimator, KalmanFilter, LinearMeasurement};
 //! use nalgebra::{Matrix1, Matrix1x2, Matrix2, Vector1, Vector2};
 //!
 //! // 1-D constant velocity, position measured with 0.5 m noise.
@@ -43,10 +43,15 @@
 extern crate alloc;
 
 pub mod backend;
+mod common;
+pub mod consistency;
 pub mod diagnostics;
+pub mod dynamic;
 pub mod error;
+pub mod estimator;
 #[cfg(feature = "faer")]
 pub mod faer_backend;
+pub mod imm;
 pub mod jacobian;
 pub mod kalman;
 pub mod model;
@@ -56,10 +61,14 @@ pub mod sqrt;
 pub mod ukf;
 
 pub use backend::{Backend, CovarianceForm, Gain, GainUpdate, Nalgebra};
-pub use diagnostics::{Gate, UpdateReport, average_chi2_bounds, chi2_cdf, chi2_quantile, nees};
+pub use diagnostics::{
+    Gate, GateCache, UpdateReport, average_chi2_bounds, chi2_cdf, chi2_quantile, nees,
+};
 pub use error::{EstimateError, Quantity};
+pub use estimator::{CrossCovariance, Estimator};
 #[cfg(feature = "faer")]
 pub use faer_backend::Faer;
+pub use imm::{Imm, ModeModels, SameModel};
 pub use jacobian::{
     JacobianReport, check_jacobian, check_measurement_jacobian, check_process_jacobian,
     numerical_jacobian,

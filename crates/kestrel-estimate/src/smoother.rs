@@ -1,13 +1,18 @@
 //! Rauch-Tung-Striebel fixed-interval smoothing of a recorded filter run.
 //!
 //! Rauch, Tung & Striebel (1965); Gelb (1974), table 5.2-2:
-//! `C_k = P_k|k Phi_k^T P_k+1|k^-1`,
+//! `C_k = D_k P_k+1|k^-1` with the cross-covariance `D_k = Cov(x_k, x_k+1 | k)`,
 //! `x_k|n = x_k|k + C_k (x_k+1|n - x_k+1|k)`,
 //! `P_k|n = P_k|k + C_k (P_k+1|n - P_k+1|k) C_k^T`.
 //!
+//! `D_k = P_k|k Phi_k^T` for the (extended) Kalman and square-root filters;
+//! for the unscented filter `D_k` is the sigma-point cross-covariance, which
+//! makes the same recursion the unscented RTS smoother (Sarkka 2008, IEEE
+//! TAC 53(3), eqs. 12-14). Any [`CrossCovariance`] estimator can be logged.
+//!
 //! The log stores, once per prediction, exactly what the backward pass needs:
-//! the filtered state and covariance before the prediction, the transition,
-//! and the predicted state and covariance. For error-state filters with
+//! the filtered state and covariance before the prediction, the
+//! cross-covariance, and the predicted state and covariance. For error-state filters with
 //! closed-loop resets, [`RtsLog::record_injection`] stores the correction each
 //! reset moved into the nominal state, so that the backward pass can refer all
 //! errors to the same reference (see [`RtsLog::smooth`]).
@@ -16,9 +21,9 @@ use alloc::vec::Vec;
 
 use nalgebra::{RealField, SMatrix, SVector};
 
-use crate::backend::{Backend, symmetrize};
+use crate::backend::symmetrize;
 use crate::error::{EstimateError, Quantity};
-use crate::kalman::KalmanFilter;
+use crate::estimator::CrossCovariance;
 use crate::model::ProcessModel;
 
 /// A smoothed epoch: state and covariance.
@@ -31,8 +36,9 @@ pub struct RtsStep<T: RealField + Copy, const N: usize> {
     pub x_filt: SVector<T, N>,
     /// Filtered covariance before the prediction (`P_k|k`).
     pub p_filt: SMatrix<T, N, N>,
-    /// Transition used (`Phi_k`).
-    pub phi: SMatrix<T, N, N>,
+    /// Cross-covariance `D_k = Cov(x_k, x_k+1 | k)` (`P_k|k Phi_k^T` for a
+    /// linearised prediction).
+    pub cross: SMatrix<T, N, N>,
     /// Predicted state (`x_k+1|k`).
     pub x_pred: SVector<T, N>,
     /// Predicted covariance (`P_k+1|k`).
@@ -73,20 +79,20 @@ impl<T: RealField + Copy, const N: usize> RtsLog<T, N> {
         &self.steps
     }
 
-    /// Predict `kf` with `model` over `dt` and record the step.
-    pub fn predict<B: Backend<T>, P: ProcessModel<T, N> + ?Sized>(
+    /// Predict `filter` with `model` over `dt` and record the step (any
+    /// [`CrossCovariance`] estimator: KF/EKF, error-state, square-root, UKF).
+    pub fn predict<E: CrossCovariance<T, N> + ?Sized, P: ProcessModel<T, N> + ?Sized>(
         &mut self,
-        kf: &mut KalmanFilter<T, N, B>,
+        kf: &mut E,
         model: &P,
         dt: T,
     ) -> Result<(), EstimateError> {
         let (x_filt, p_filt) = (*kf.state(), *kf.covariance());
-        let phi = model.transition(&x_filt, dt);
-        kf.predict(model, dt)?;
+        let cross = kf.predict_with_cross(model, dt)?;
         self.steps.push(RtsStep {
             x_filt,
             p_filt,
-            phi,
+            cross,
             x_pred: *kf.state(),
             p_pred: *kf.covariance(),
             injected: SVector::zeros(),
@@ -95,7 +101,7 @@ impl<T: RealField + Copy, const N: usize> RtsLog<T, N> {
     }
 
     /// Record a step computed elsewhere (e.g. a covariance propagated by a
-    /// structured model): filtered `x, P` before, `Phi`, predicted `x, P` after.
+    /// structured model): filtered `x, P` before, `D`, predicted `x, P` after.
     pub fn push(&mut self, step: RtsStep<T, N>) {
         self.steps.push(step);
     }
@@ -136,8 +142,8 @@ impl<T: RealField + Copy, const N: usize> RtsLog<T, N> {
                 nalgebra::Cholesky::new(s.p_pred).ok_or(EstimateError::NotPositiveDefinite {
                     what: Quantity::Covariance,
                 })?;
-            // C = P_f Phi^T P_pred^-1, via P_pred C^T = Phi P_f.
-            let c = chol.solve(&(s.phi * s.p_filt)).transpose();
+            // C = D P_pred^-1, via P_pred C^T = D^T.
+            let c = chol.solve(&s.cross.transpose()).transpose();
             let (xs_next, ps_next) = &out[k + 1];
             let x_next_rel_pred = xs_next + s.injected;
             let x = s.x_filt + c * (x_next_rel_pred - s.x_pred);

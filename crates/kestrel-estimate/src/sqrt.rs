@@ -15,9 +15,10 @@
 
 use nalgebra::{RealField, SMatrix, SVector};
 
-use crate::backend::all_finite;
-use crate::diagnostics::UpdateReport;
+use crate::common::{check_dt, finite, gated_report, linearize, psd_factor, validate_covariance};
+use crate::diagnostics::{Gate, GateCache, UpdateReport};
 use crate::error::{EstimateError, Quantity};
+use crate::estimator::{CrossCovariance, Estimator};
 use crate::model::{MeasurementModel, ProcessModel};
 
 /// Lower-triangular `L` with `L L^T = A A^T + B B^T` (Householder from the right
@@ -94,41 +95,38 @@ pub fn triangularize<T: RealField + Copy, const N: usize>(
 }
 
 /// A Kalman filter carrying a square root `S` of the covariance.
+///
+/// `P0` and `Q` may be singular (positive semi-definite: their factors have
+/// zero columns); `R` must be positive definite (it whitens the measurement).
+/// [`covariance`](Estimator::covariance) is `S S^T`, formed after each call.
 #[derive(Debug, Clone)]
 pub struct SqrtKalmanFilter<T: RealField + Copy, const N: usize> {
     x: SVector<T, N>,
     s: SMatrix<T, N, N>,
-}
-
-fn chol_or<T: RealField + Copy, const N: usize>(
-    m: &SMatrix<T, N, N>,
-    what: Quantity,
-) -> Result<SMatrix<T, N, N>, EstimateError> {
-    if m.iter().all(|v| *v == T::zero()) {
-        return Ok(SMatrix::zeros());
-    }
-    nalgebra::Cholesky::new(*m)
-        .map(|c| c.l())
-        .ok_or(EstimateError::NotPositiveDefinite { what })
+    p: SMatrix<T, N, N>,
+    gate: Gate,
+    gate_cache: GateCache,
 }
 
 impl<T: RealField + Copy, const N: usize> SqrtKalmanFilter<T, N> {
-    /// A filter with state `x0` and covariance `p0` (must be positive definite).
+    /// A filter with state `x0` and covariance `p0` (positive semi-definite).
     pub fn new(x0: SVector<T, N>, p0: SMatrix<T, N, N>) -> Result<Self, EstimateError> {
-        if !all_finite(&x0) || !all_finite(&p0) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::State,
-            });
-        }
+        finite(&x0, Quantity::State)?;
+        validate_covariance(&p0)?;
+        let s = psd_factor(&p0, Quantity::Covariance)?;
         Ok(Self {
             x: x0,
-            s: chol_or(&p0, Quantity::Covariance)?,
+            p: s * s.transpose(),
+            s,
+            gate: Gate::default(),
+            gate_cache: GateCache::default(),
         })
     }
 
-    /// State estimate.
-    pub fn state(&self) -> &SVector<T, N> {
-        &self.x
+    /// Choose the default innovation gate (builder style).
+    pub fn with_gate(mut self, gate: Gate) -> Self {
+        self.gate = gate;
+        self
     }
 
     /// The factor `S` (`P = S S^T`).
@@ -136,50 +134,63 @@ impl<T: RealField + Copy, const N: usize> SqrtKalmanFilter<T, N> {
         &self.s
     }
 
-    /// The covariance `S S^T`.
-    pub fn covariance(&self) -> SMatrix<T, N, N> {
-        self.s * self.s.transpose()
+    fn commit(&mut self, x: SVector<T, N>, s: SMatrix<T, N, N>) {
+        self.x = x;
+        self.s = s;
+        self.p = s * s.transpose();
+    }
+}
+
+impl<T: RealField + Copy, const N: usize> Estimator<T, N> for SqrtKalmanFilter<T, N> {
+    fn state(&self) -> &SVector<T, N> {
+        &self.x
     }
 
-    /// Predict with `model` over `dt` (`Q` must be positive definite or zero).
-    pub fn predict<P: ProcessModel<T, N> + ?Sized>(
+    fn covariance(&self) -> &SMatrix<T, N, N> {
+        &self.p
+    }
+
+    fn set_state(&mut self, x: SVector<T, N>) -> Result<(), EstimateError> {
+        finite(&x, Quantity::State)?;
+        self.x = x;
+        Ok(())
+    }
+
+    /// Replace the covariance (positive semi-definite, else rejected): the
+    /// factor is recomputed.
+    fn set_covariance(&mut self, p: SMatrix<T, N, N>) -> Result<(), EstimateError> {
+        validate_covariance(&p)?;
+        let s = psd_factor(&p, Quantity::Covariance)?;
+        self.commit(self.x, s);
+        Ok(())
+    }
+
+    fn gate(&self) -> Gate {
+        self.gate
+    }
+
+    fn set_gate(&mut self, gate: Gate) {
+        self.gate = gate;
+    }
+
+    /// Predict with `model` over `dt`: `S <- tria([Phi S, sqrt(Q)])`.
+    fn predict<P: ProcessModel<T, N> + ?Sized>(
         &mut self,
         model: &P,
         dt: T,
     ) -> Result<(), EstimateError> {
-        if !dt.is_finite() || dt < T::zero() {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::TimeStep,
-            });
-        }
-        let phi = model.transition(&self.x, dt);
-        let q = chol_or(&model.noise(&self.x, dt), Quantity::ProcessNoise)?;
-        let x = model.propagate(&self.x, dt);
-        let s = triangularize(&(phi * self.s), &q);
-        if !all_finite(&x) || !all_finite(&s) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::PropagatedState,
-            });
-        }
-        self.x = x;
-        self.s = s;
-        Ok(())
+        self.predict_with_cross(model, dt).map(|_| ())
     }
 
     /// Update with `model` and `z` (Potter's scalar updates on the whitened measurement).
-    pub fn update<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
+    fn update_gated<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
         &mut self,
         model: &Mm,
         z: &SVector<T, M>,
+        gate: Gate,
     ) -> Result<UpdateReport<T, M>, EstimateError> {
-        if !all_finite(z) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::Measurement,
-            });
-        }
-        let y = model.residual(z, &model.predict(&self.x));
-        let h = model.jacobian(&self.x);
-        let r = model.noise(&self.x);
+        let lin = linearize(model, &self.x, z)?;
+        let (y, h, r) = (lin.y, lin.h, lin.r);
         let lr = nalgebra::Cholesky::new(r)
             .ok_or(EstimateError::NotPositiveDefinite {
                 what: Quantity::MeasurementNoise,
@@ -196,7 +207,10 @@ impl<T: RealField + Copy, const N: usize> SqrtKalmanFilter<T, N> {
         let s_innov = hs * hs.transpose() + r;
         let chol =
             nalgebra::Cholesky::new(s_innov).ok_or(EstimateError::InnovationNotPositiveDefinite)?;
-        let (nis, log_likelihood) = crate::diagnostics::innovation_stats(&y, &chol.l())?;
+        let report = gated_report(&mut self.gate_cache, gate, y, s_innov, &chol.l())?;
+        if !report.accepted {
+            return Ok(report);
+        }
         let (mut x, mut s) = (self.x, self.s);
         let x0 = self.x;
         for i in 0..M {
@@ -209,20 +223,30 @@ impl<T: RealField + Copy, const N: usize> SqrtKalmanFilter<T, N> {
             let gamma = a / (T::one() + a.sqrt());
             s -= s * phi * phi.transpose() * gamma;
         }
-        if !all_finite(&x) || !all_finite(&s) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::UpdatedState,
-            });
-        }
-        self.x = x;
-        self.s = s;
-        Ok(UpdateReport {
-            innovation: y,
-            innovation_cov: s_innov,
-            nis,
-            log_likelihood,
-            accepted: true,
-            gate_threshold: None,
-        })
+        finite(&x, Quantity::UpdatedState)?;
+        finite(&s, Quantity::UpdatedState)?;
+        self.commit(x, s);
+        Ok(report)
+    }
+}
+
+impl<T: RealField + Copy, const N: usize> CrossCovariance<T, N> for SqrtKalmanFilter<T, N> {
+    /// `C = P_k|k Phi^T`.
+    fn predict_with_cross<P: ProcessModel<T, N> + ?Sized>(
+        &mut self,
+        model: &P,
+        dt: T,
+    ) -> Result<SMatrix<T, N, N>, EstimateError> {
+        check_dt(dt)?;
+        let phi = model.transition(&self.x, dt);
+        finite(&phi, Quantity::Transition)?;
+        let q = psd_factor(&model.noise(&self.x, dt), Quantity::ProcessNoise)?;
+        let x = model.propagate(&self.x, dt);
+        let s = triangularize(&(phi * self.s), &q);
+        finite(&x, Quantity::PropagatedState)?;
+        finite(&s, Quantity::PropagatedState)?;
+        let cross = self.p * phi.transpose();
+        self.commit(x, s);
+        Ok(cross)
     }
 }

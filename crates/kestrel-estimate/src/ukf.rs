@@ -15,9 +15,11 @@ use alloc::vec::Vec;
 
 use nalgebra::{RealField, SMatrix, SVector};
 
-use crate::backend::{all_finite, symmetrize};
-use crate::diagnostics::UpdateReport;
+use crate::backend::symmetrize;
+use crate::common::{check_dt, finite, gated_report, psd_factor, validate_covariance};
+use crate::diagnostics::{Gate, GateCache, UpdateReport};
 use crate::error::{EstimateError, Quantity};
+use crate::estimator::{CrossCovariance, Estimator};
 use crate::model::{MeasurementModel, ProcessModel};
 
 /// Sigma-point parameters.
@@ -42,46 +44,57 @@ impl Default for UkfParams {
 }
 
 /// An unscented Kalman filter over `N` states.
+///
+/// `P` may be singular (a sigma point then coincides with the mean along
+/// the degenerate direction) but not indefinite.
 #[derive(Debug, Clone)]
 pub struct UnscentedKalmanFilter<T: RealField + Copy, const N: usize> {
     x: SVector<T, N>,
     p: SMatrix<T, N, N>,
     params: UkfParams,
+    gate: Gate,
+    gate_cache: GateCache,
 }
 
 impl<T: RealField + Copy, const N: usize> UnscentedKalmanFilter<T, N> {
-    /// A filter with initial state, covariance and parameters.
+    /// A filter with initial state, covariance and parameters. `P0` must be
+    /// symmetric positive semi-definite; `alpha > 0` and `N + lambda > 0`.
     pub fn new(
         x0: SVector<T, N>,
         p0: SMatrix<T, N, N>,
         params: UkfParams,
     ) -> Result<Self, EstimateError> {
-        if !all_finite(&x0) || !all_finite(&p0) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::State,
-            });
-        }
+        finite(&x0, Quantity::State)?;
+        validate_covariance(&p0)?;
+        psd_factor(&p0, Quantity::Covariance)?;
         let lambda = params.alpha * params.alpha * (N as f64 + params.kappa) - N as f64;
-        if !(N as f64 + lambda > 0.0) || !(params.alpha > 0.0) {
+        if !(N as f64 + lambda > 0.0) || !(params.alpha > 0.0) || !params.beta.is_finite() {
             return Err(EstimateError::InvalidParameter {
                 name: "alpha/kappa",
                 value: lambda,
-                expected: "N + lambda > 0 and alpha > 0",
+                expected: "N + lambda > 0, alpha > 0 and a finite beta",
             });
         }
         let mut p = p0;
         symmetrize(&mut p);
-        Ok(Self { x: x0, p, params })
+        Ok(Self {
+            x: x0,
+            p,
+            params,
+            gate: Gate::default(),
+            gate_cache: GateCache::default(),
+        })
     }
 
-    /// State estimate.
-    pub fn state(&self) -> &SVector<T, N> {
-        &self.x
+    /// Choose the default innovation gate (builder style).
+    pub fn with_gate(mut self, gate: Gate) -> Self {
+        self.gate = gate;
+        self
     }
 
-    /// Covariance.
-    pub fn covariance(&self) -> &SMatrix<T, N, N> {
-        &self.p
+    /// The sigma-point parameters.
+    pub fn params(&self) -> UkfParams {
+        self.params
     }
 
     fn weights(&self) -> (T, T, T, T) {
@@ -102,12 +115,7 @@ impl<T: RealField + Copy, const N: usize> UnscentedKalmanFilter<T, N> {
 
     fn sigma_points(&self) -> Result<Vec<SVector<T, N>>, EstimateError> {
         let (_, _, _, scale) = self.weights();
-        let l = nalgebra::Cholesky::new(self.p)
-            .ok_or(EstimateError::NotPositiveDefinite {
-                what: Quantity::Covariance,
-            })?
-            .l()
-            * scale;
+        let l = psd_factor(&self.p, Quantity::Covariance)? * scale;
         let mut pts = Vec::with_capacity(2 * N + 1);
         pts.push(self.x);
         for i in 0..N {
@@ -119,65 +127,104 @@ impl<T: RealField + Copy, const N: usize> UnscentedKalmanFilter<T, N> {
         Ok(pts)
     }
 
-    /// Unscented prediction with additive process noise `Q`.
-    pub fn predict<P: ProcessModel<T, N> + ?Sized>(
+    /// The unscented prediction with additive `Q`, and the cross-covariance
+    /// `sum Wc_i (X_i - x)(f(X_i) - x_pred)^T` (committed only if finite).
+    fn predict_inner<P: ProcessModel<T, N> + ?Sized>(
         &mut self,
         model: &P,
         dt: T,
-    ) -> Result<(), EstimateError> {
-        if !dt.is_finite() || dt < T::zero() {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::TimeStep,
-            });
-        }
+        want_cross: bool,
+    ) -> Result<SMatrix<T, N, N>, EstimateError> {
+        check_dt(dt)?;
         let (wm0, wc0, wi, _) = self.weights();
-        let pts: Vec<SVector<T, N>> = self
-            .sigma_points()?
-            .iter()
-            .map(|s| model.propagate(s, dt))
-            .collect();
+        let prior = self.sigma_points()?;
+        let pts: Vec<SVector<T, N>> = prior.iter().map(|s| model.propagate(s, dt)).collect();
         let mut x = pts[0] * wm0;
         for s in &pts[1..] {
             x += s * wi;
         }
         let mut p = model.noise(&self.x, dt);
-        for (i, s) in pts.iter().enumerate() {
+        let mut cross = SMatrix::<T, N, N>::zeros();
+        for (i, (s, s0)) in pts.iter().zip(&prior).enumerate() {
+            let w = if i == 0 { wc0 } else { wi };
             let d = s - x;
-            p += d * d.transpose() * if i == 0 { wc0 } else { wi };
+            p += d * d.transpose() * w;
+            if want_cross {
+                cross += (s0 - self.x) * d.transpose() * w;
+            }
         }
         symmetrize(&mut p);
-        if !all_finite(&x) || !all_finite(&p) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::PropagatedState,
-            });
-        }
+        finite(&x, Quantity::PropagatedState)?;
+        finite(&p, Quantity::PropagatedState)?;
+        finite(&cross, Quantity::PropagatedState)?;
         self.x = x;
         self.p = p;
+        Ok(cross)
+    }
+}
+
+impl<T: RealField + Copy, const N: usize> Estimator<T, N> for UnscentedKalmanFilter<T, N> {
+    fn state(&self) -> &SVector<T, N> {
+        &self.x
+    }
+
+    fn covariance(&self) -> &SMatrix<T, N, N> {
+        &self.p
+    }
+
+    fn set_state(&mut self, x: SVector<T, N>) -> Result<(), EstimateError> {
+        finite(&x, Quantity::State)?;
+        self.x = x;
         Ok(())
     }
 
+    /// Replace the covariance (positive semi-definite, else rejected).
+    fn set_covariance(&mut self, p: SMatrix<T, N, N>) -> Result<(), EstimateError> {
+        validate_covariance(&p)?;
+        psd_factor(&p, Quantity::Covariance)?;
+        self.p = p;
+        symmetrize(&mut self.p);
+        Ok(())
+    }
+
+    fn gate(&self) -> Gate {
+        self.gate
+    }
+
+    fn set_gate(&mut self, gate: Gate) {
+        self.gate = gate;
+    }
+
+    /// Unscented prediction with additive process noise `Q`.
+    fn predict<P: ProcessModel<T, N> + ?Sized>(
+        &mut self,
+        model: &P,
+        dt: T,
+    ) -> Result<(), EstimateError> {
+        self.predict_inner(model, dt, false).map(|_| ())
+    }
+
     /// Unscented measurement update.
-    pub fn update<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
+    fn update_gated<Mm: MeasurementModel<T, N, M> + ?Sized, const M: usize>(
         &mut self,
         model: &Mm,
         z: &SVector<T, M>,
+        gate: Gate,
     ) -> Result<UpdateReport<T, M>, EstimateError> {
-        if !all_finite(z) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::Measurement,
-            });
-        }
-        let (wm0, wc0, wi, _) = self.weights();
+        finite(z, Quantity::Measurement)?;
+        let r = model.noise(&self.x);
+        finite(&r, Quantity::MeasurementNoise)?;
+        let (_, wc0, wi, _) = self.weights();
         let pts = self.sigma_points()?;
         let zs: Vec<SVector<T, M>> = pts.iter().map(|s| model.predict(s)).collect();
-        let mut zhat = zs[0];
+        // Mean as z_0 + sum W_i residual(z_i, z_0) (the weights sum to one).
         let mut acc = SVector::<T, M>::zeros();
         for zi in &zs[1..] {
             acc += model.residual(zi, &zs[0]) * wi;
         }
-        zhat += acc * T::one();
-        let _ = wm0;
-        let mut s = model.noise(&self.x);
+        let zhat = zs[0] + acc;
+        finite(&zhat, Quantity::PredictedMeasurement)?;
+        let mut s = r;
         let mut pxz = SMatrix::<T, N, M>::zeros();
         for (i, (zi, xi)) in zs.iter().zip(&pts).enumerate() {
             let w = if i == 0 { wc0 } else { wi };
@@ -186,28 +233,32 @@ impl<T: RealField + Copy, const N: usize> UnscentedKalmanFilter<T, N> {
             pxz += (xi - self.x) * dz.transpose() * w;
         }
         symmetrize(&mut s);
+        finite(&s, Quantity::UpdatedState)?;
         let chol =
             nalgebra::Cholesky::new(s).ok_or(EstimateError::InnovationNotPositiveDefinite)?;
         let k: SMatrix<T, N, M> = chol.solve(&pxz.transpose()).transpose();
         let y = model.residual(z, &zhat);
+        finite(&y, Quantity::PredictedMeasurement)?;
         let x = self.x + k * y;
         let mut p = self.p - k * s * k.transpose();
         symmetrize(&mut p);
-        if !all_finite(&x) || !all_finite(&p) {
-            return Err(EstimateError::NonFinite {
-                what: Quantity::UpdatedState,
-            });
+        finite(&x, Quantity::UpdatedState)?;
+        finite(&p, Quantity::UpdatedState)?;
+        let report = gated_report(&mut self.gate_cache, gate, y, s, &chol.l())?;
+        if report.accepted {
+            self.x = x;
+            self.p = p;
         }
-        let (nis, log_likelihood) = crate::diagnostics::innovation_stats(&y, &chol.l())?;
-        self.x = x;
-        self.p = p;
-        Ok(UpdateReport {
-            innovation: y,
-            innovation_cov: s,
-            nis,
-            log_likelihood,
-            accepted: true,
-            gate_threshold: None,
-        })
+        Ok(report)
+    }
+}
+
+impl<T: RealField + Copy, const N: usize> CrossCovariance<T, N> for UnscentedKalmanFilter<T, N> {
+    fn predict_with_cross<P: ProcessModel<T, N> + ?Sized>(
+        &mut self,
+        model: &P,
+        dt: T,
+    ) -> Result<SMatrix<T, N, N>, EstimateError> {
+        self.predict_inner(model, dt, true)
     }
 }

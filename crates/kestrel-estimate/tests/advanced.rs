@@ -4,6 +4,7 @@
 mod common;
 
 use common::{batch, gaussian, problem, rel_err};
+use kestrel_estimate::Estimator;
 use kestrel_estimate::{
     CovarianceForm, KalmanFilter, LinearMeasurement, LinearProcess, MeasurementModel, ProcessModel,
     RtsLog, SqrtKalmanFilter, UkfParams, UnscentedKalmanFilter, average_chi2_bounds, nees,

@@ -6,6 +6,7 @@
 mod common;
 
 use common::{problem, rel_err};
+use kestrel_estimate::Estimator;
 use kestrel_estimate::{
     Backend, ConstantVelocity, CovarianceForm, ErrorStateFilter, KalmanFilter, LinearMeasurement,
     LinearProcess, Simd,

@@ -1,5 +1,6 @@
 //! Behaviour of the filters, diagnostics and the Jacobian checker.
 
+use kestrel_estimate::Estimator;
 use kestrel_estimate::{
     ConstantVelocity, ErrorInjection, ErrorStateFilter, EstimateError, Gate, KalmanFilter,
     LinearMeasurement, MeasurementModel, ProcessModel, check_measurement_jacobian,

@@ -3,6 +3,7 @@
 //! Each property runs 256 proptest cases from a fixed seed; each case draws a size pair (N, M)
 //! from a fixed list and a seed for the random matrices, so sizes are random too.
 
+use kestrel_estimate::Estimator;
 use kestrel_estimate::{
     CovarianceForm, EstimateError, KalmanFilter, LinearMeasurement, LinearProcess,
 };

@@ -1,6 +1,7 @@
 //! The Kalman filter against independent references: the batch weighted
 //! least-squares (information form) solution, and Monte Carlo consistency.
 
+use kestrel_estimate::Estimator;
 use kestrel_estimate::{
     ConstantVelocity, KalmanFilter, LinearMeasurement, LinearProcess, ProcessModel,
     average_chi2_bounds, nees,

@@ -13,8 +13,8 @@
 use std::collections::VecDeque;
 
 use kestrel_estimate::{
-    Backend, CovarianceForm, ErrorInjection, ErrorStateFilter, EstimateError, Gain, Gate, Nalgebra,
-    ProcessModel, Simd,
+    Backend, CovarianceForm, ErrorInjection, ErrorStateFilter, EstimateError, Estimator, Gain,
+    Gate, Nalgebra, ProcessModel, Simd,
 };
 use kestrel_signal::SignalFilter;
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};

@@ -98,7 +98,7 @@ impl<const N: usize> Smoother<N> {
         s.log.push(RtsStep {
             x_filt: SVector::zeros(),
             p_filt: s.p_start,
-            phi: s.phi,
+            cross: s.p_start * s.phi.transpose(),
             x_pred: SVector::zeros(),
             p_pred: *p_pred,
             injected: SVector::zeros(),
