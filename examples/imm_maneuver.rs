@@ -181,7 +181,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     // Each single model tuned as one would alone: CV with enough noise to
     // follow turns, a turn model at the right rate.
-    let q_cv = 0.5;
+    let q_cv = 5.0;
     let cv = ConstantVelocity::<f64, 4>::new(q_cv);
     let cv_quiet = ConstantVelocity::<f64, 4>::new(Q_TRUTH);
     let left = CoordinatedTurn::new(TURN, Q_TRUTH);
@@ -192,7 +192,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let names = [
         "IMM (CV + CT left + CT right)",
-        "CV alone (q 0.5)",
+        "CV alone (q 5)",
         "CV alone (q 0.01)",
         "CT left alone",
     ];

@@ -2,7 +2,7 @@
 //! a time), run-time sized on the heap, with nalgebra's dynamic `gemm` and
 //! with faer's `matmul` (`--features faer`): the same answers, the time per
 //! predict + update of each, on an ordinary thread. A `KalmanFilter<f64,
-//! 400>` would need about 15 MiB of stack.
+//! 400>` would need about 18 MiB of stack (`15 N^2 * 8` bytes).
 //!
 //! ```text
 //! cargo run --release --example large_state_faer --features faer

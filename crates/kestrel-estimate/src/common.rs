@@ -172,3 +172,57 @@ pub(crate) fn psd_factor<T: RealField + Copy, const N: usize>(
     }
     Ok(l)
 }
+
+/// `p` validated ([`validate_covariance`]; with `factorable`, also
+/// positive semi-definite by [`psd_factor`]) and symmetrised: what every
+/// estimator's `set_covariance` stores.
+pub(crate) fn checked_covariance<T: RealField + Copy, const N: usize>(
+    p: SMatrix<T, N, N>,
+    factorable: bool,
+) -> Result<SMatrix<T, N, N>, EstimateError> {
+    validate_covariance(&p)?;
+    if factorable {
+        psd_factor(&p, Quantity::Covariance)?;
+    }
+    let mut p = p;
+    crate::backend::symmetrize(&mut p);
+    Ok(p)
+}
+
+/// The [`Estimator`](crate::Estimator) accessors of an estimator whose
+/// fields are `x` (state), `p` (covariance) and `gate`: `state`,
+/// `covariance`, `set_state` (finite), `gate`, `set_gate`, and with
+/// `set_covariance(factorable: bool)` also `set_covariance` storing
+/// [`checked_covariance`] in `p`. Written once; each estimator adds its own
+/// `predict` and `update_gated`.
+macro_rules! estimator_accessors {
+    (set_covariance(factorable: $factorable:expr)) => {
+        $crate::common::estimator_accessors!();
+        /// Replace the covariance: validated (and, for a filter that
+        /// factors it, positive semi-definite), then symmetrised.
+        fn set_covariance(&mut self, p: nalgebra::SMatrix<T, N, N>) -> Result<(), EstimateError> {
+            self.p = crate::common::checked_covariance(p, $factorable)?;
+            Ok(())
+        }
+    };
+    () => {
+        fn state(&self) -> &nalgebra::SVector<T, N> {
+            &self.x
+        }
+        fn covariance(&self) -> &nalgebra::SMatrix<T, N, N> {
+            &self.p
+        }
+        fn set_state(&mut self, x: nalgebra::SVector<T, N>) -> Result<(), EstimateError> {
+            crate::common::finite(&x, crate::error::Quantity::State)?;
+            self.x = x;
+            Ok(())
+        }
+        fn gate(&self) -> crate::diagnostics::Gate {
+            self.gate
+        }
+        fn set_gate(&mut self, gate: crate::diagnostics::Gate) {
+            self.gate = gate;
+        }
+    };
+}
+pub(crate) use estimator_accessors;

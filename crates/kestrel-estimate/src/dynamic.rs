@@ -3,8 +3,8 @@
 //!
 //! [`KalmanFilter`](crate::KalmanFilter) keeps `x` and `P` in const-size
 //! stack arrays: the compiler unrolls and vectorises for the size, but every
-//! `N x N` temporary also lives on the stack. An update of a
-//! `KalmanFilter<f64, N>` needs roughly `12 N^2 * 8` bytes of stack in a
+//! `N x N` temporary also lives on the stack. A predict + update of a
+//! `KalmanFilter<f64, N>` needs about `15 N^2 * 8` bytes of stack in a
 //! release build (150 states already exceed a 2 MiB thread; see the
 //! "Stack" section of [`KalmanFilter`](crate::KalmanFilter)). [`DynKalmanFilter`] holds
 //! `DVector`/`DMatrix` values and a reused workspace instead, and runs the

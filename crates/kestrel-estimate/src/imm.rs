@@ -29,6 +29,7 @@
 use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::backend::symmetrize;
+use crate::common::estimator_accessors;
 use crate::common::{finite, validate_covariance};
 use crate::diagnostics::{Gate, GateCache, UpdateReport};
 use crate::error::{EstimateError, Quantity};
@@ -269,25 +270,10 @@ where
     T: RealField + Copy,
     E: Estimator<T, N> + Clone,
 {
-    /// The combined (mixture) state.
-    fn state(&self) -> &SVector<T, N> {
-        &self.x
-    }
-
-    /// The combined (mixture) covariance, spread of the modes included.
-    fn covariance(&self) -> &SMatrix<T, N, N> {
-        &self.p
-    }
-
-    /// Set every mode's state to `x`.
-    fn set_state(&mut self, x: SVector<T, N>) -> Result<(), EstimateError> {
-        let mut modes = self.modes.clone();
-        for m in modes.iter_mut() {
-            m.set_state(x)?;
-        }
-        self.modes = modes;
-        self.combine()
-    }
+    // The state and covariance are the combined (mixture) ones, the spread
+    // of the modes included; `set_state` sets the combined state only until
+    // the next call mixes (use `set_modes_state` to set every mode).
+    estimator_accessors!();
 
     /// Set every mode's covariance to `p`.
     fn set_covariance(&mut self, p: SMatrix<T, N, N>) -> Result<(), EstimateError> {
@@ -298,14 +284,6 @@ where
         }
         self.modes = modes;
         self.combine()
-    }
-
-    fn gate(&self) -> Gate {
-        self.gate
-    }
-
-    fn set_gate(&mut self, gate: Gate) {
-        self.gate = gate;
     }
 
     /// Mixing and prediction with `model` for every mode ([`SameModel`]).

@@ -12,7 +12,8 @@
 use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::backend::{Backend, CovarianceForm, Gain, Nalgebra, all_finite, symmetrize};
-use crate::common::{check_dt, finite, gated_report, linearize, validate_covariance};
+use crate::common::estimator_accessors;
+use crate::common::{check_dt, checked_covariance, finite, gated_report, linearize};
 use crate::diagnostics::{Gate, GateCache, UpdateReport};
 use crate::error::{EstimateError, Quantity};
 use crate::estimator::{CrossCovariance, Estimator};
@@ -23,6 +24,17 @@ use crate::model::{MeasurementModel, ProcessModel};
 ///
 /// Any number of measurement models of any sizes can update one filter, each at
 /// its own rate. Every fallible call leaves the filter unchanged on error.
+///
+/// # Stack
+/// `x`, `P` and every `N x N` temporary of a predict or update live on the
+/// stack. Measured (release build, nalgebra backend, M = 6, the smallest
+/// thread stack on which three predict + update cycles run, found by
+/// bisection): 47 KiB at N = 18, 151 KiB at 36, 639 KiB at 72, 1.1 MiB at
+/// 100, 2.5 MiB at 150, 4.4 MiB at 200: about `15 N^2 * 8` bytes. A default
+/// 2 MiB thread therefore holds up to N of about 130 (the main thread, 8 MiB
+/// on Linux, about 260). Beyond that, or for a size known only at run time,
+/// use [`DynKalmanFilter`](crate::dynamic::DynKalmanFilter) (heap storage)
+/// or spawn a thread with a larger `stack_size`.
 #[derive(Debug, Clone)]
 pub struct KalmanFilter<T: RealField + Copy, const N: usize, B = Nalgebra> {
     x: SVector<T, N>,
@@ -48,12 +60,9 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
         backend: B,
     ) -> Result<Self, EstimateError> {
         finite(&x0, Quantity::State)?;
-        validate_covariance(&p0)?;
-        let mut p = p0;
-        symmetrize(&mut p);
         Ok(Self {
             x: x0,
-            p,
+            p: checked_covariance(p0, false)?,
             form: CovarianceForm::default(),
             gate: Gate::default(),
             gate_cache: GateCache::default(),
@@ -88,35 +97,7 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> KalmanFilter<T, N, B> {
 /// the prior state; everything an update computes is checked before
 /// anything is committed.
 impl<T: RealField + Copy, const N: usize, B: Backend<T>> Estimator<T, N> for KalmanFilter<T, N, B> {
-    fn state(&self) -> &SVector<T, N> {
-        &self.x
-    }
-
-    fn covariance(&self) -> &SMatrix<T, N, N> {
-        &self.p
-    }
-
-    fn set_state(&mut self, x: SVector<T, N>) -> Result<(), EstimateError> {
-        finite(&x, Quantity::State)?;
-        self.x = x;
-        Ok(())
-    }
-
-    /// Replace the covariance (validated, then symmetrised).
-    fn set_covariance(&mut self, p: SMatrix<T, N, N>) -> Result<(), EstimateError> {
-        validate_covariance(&p)?;
-        self.p = p;
-        symmetrize(&mut self.p);
-        Ok(())
-    }
-
-    fn gate(&self) -> Gate {
-        self.gate
-    }
-
-    fn set_gate(&mut self, gate: Gate) {
-        self.gate = gate;
-    }
+    estimator_accessors!(set_covariance(factorable: false));
 
     fn predict<P: ProcessModel<T, N> + ?Sized>(
         &mut self,

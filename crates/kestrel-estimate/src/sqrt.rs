@@ -15,7 +15,10 @@
 
 use nalgebra::{RealField, SMatrix, SVector};
 
-use crate::common::{check_dt, finite, gated_report, linearize, psd_factor, validate_covariance};
+use crate::common::estimator_accessors;
+use crate::common::{
+    Linearized, check_dt, finite, gated_report, linearize, psd_factor, validate_covariance,
+};
 use crate::diagnostics::{Gate, GateCache, UpdateReport};
 use crate::error::{EstimateError, Quantity};
 use crate::estimator::{CrossCovariance, Estimator};
@@ -142,19 +145,7 @@ impl<T: RealField + Copy, const N: usize> SqrtKalmanFilter<T, N> {
 }
 
 impl<T: RealField + Copy, const N: usize> Estimator<T, N> for SqrtKalmanFilter<T, N> {
-    fn state(&self) -> &SVector<T, N> {
-        &self.x
-    }
-
-    fn covariance(&self) -> &SMatrix<T, N, N> {
-        &self.p
-    }
-
-    fn set_state(&mut self, x: SVector<T, N>) -> Result<(), EstimateError> {
-        finite(&x, Quantity::State)?;
-        self.x = x;
-        Ok(())
-    }
+    estimator_accessors!();
 
     /// Replace the covariance (positive semi-definite, else rejected): the
     /// factor is recomputed.
@@ -165,21 +156,15 @@ impl<T: RealField + Copy, const N: usize> Estimator<T, N> for SqrtKalmanFilter<T
         Ok(())
     }
 
-    fn gate(&self) -> Gate {
-        self.gate
-    }
-
-    fn set_gate(&mut self, gate: Gate) {
-        self.gate = gate;
-    }
-
     /// Predict with `model` over `dt`: `S <- tria([Phi S, sqrt(Q)])`.
     fn predict<P: ProcessModel<T, N> + ?Sized>(
         &mut self,
         model: &P,
         dt: T,
     ) -> Result<(), EstimateError> {
-        self.predict_with_cross(model, dt).map(|_| ())
+        // The cross-covariance costs one product; the factor update dominates.
+        let _cross = self.predict_with_cross(model, dt)?;
+        Ok(())
     }
 
     /// Update with `model` and `z` (Potter's scalar updates on the whitened measurement).
@@ -189,8 +174,7 @@ impl<T: RealField + Copy, const N: usize> Estimator<T, N> for SqrtKalmanFilter<T
         z: &SVector<T, M>,
         gate: Gate,
     ) -> Result<UpdateReport<T, M>, EstimateError> {
-        let lin = linearize(model, &self.x, z)?;
-        let (y, h, r) = (lin.y, lin.h, lin.r);
+        let Linearized { y, h, r } = linearize(model, &self.x, z)?;
         let lr = nalgebra::Cholesky::new(r)
             .ok_or(EstimateError::NotPositiveDefinite {
                 what: Quantity::MeasurementNoise,

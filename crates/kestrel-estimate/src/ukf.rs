@@ -16,7 +16,8 @@ use alloc::vec::Vec;
 use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::backend::symmetrize;
-use crate::common::{check_dt, finite, gated_report, psd_factor, validate_covariance};
+use crate::common::estimator_accessors;
+use crate::common::{check_dt, checked_covariance, finite, gated_report, psd_factor};
 use crate::diagnostics::{Gate, GateCache, UpdateReport};
 use crate::error::{EstimateError, Quantity};
 use crate::estimator::{CrossCovariance, Estimator};
@@ -65,8 +66,7 @@ impl<T: RealField + Copy, const N: usize> UnscentedKalmanFilter<T, N> {
         params: UkfParams,
     ) -> Result<Self, EstimateError> {
         finite(&x0, Quantity::State)?;
-        validate_covariance(&p0)?;
-        psd_factor(&p0, Quantity::Covariance)?;
+        let p = checked_covariance(p0, true)?;
         let lambda = params.alpha * params.alpha * (N as f64 + params.kappa) - N as f64;
         if !(N as f64 + lambda > 0.0) || !(params.alpha > 0.0) || !params.beta.is_finite() {
             return Err(EstimateError::InvalidParameter {
@@ -75,8 +75,6 @@ impl<T: RealField + Copy, const N: usize> UnscentedKalmanFilter<T, N> {
                 expected: "N + lambda > 0, alpha > 0 and a finite beta",
             });
         }
-        let mut p = p0;
-        symmetrize(&mut p);
         Ok(Self {
             x: x0,
             p,
@@ -164,36 +162,7 @@ impl<T: RealField + Copy, const N: usize> UnscentedKalmanFilter<T, N> {
 }
 
 impl<T: RealField + Copy, const N: usize> Estimator<T, N> for UnscentedKalmanFilter<T, N> {
-    fn state(&self) -> &SVector<T, N> {
-        &self.x
-    }
-
-    fn covariance(&self) -> &SMatrix<T, N, N> {
-        &self.p
-    }
-
-    fn set_state(&mut self, x: SVector<T, N>) -> Result<(), EstimateError> {
-        finite(&x, Quantity::State)?;
-        self.x = x;
-        Ok(())
-    }
-
-    /// Replace the covariance (positive semi-definite, else rejected).
-    fn set_covariance(&mut self, p: SMatrix<T, N, N>) -> Result<(), EstimateError> {
-        validate_covariance(&p)?;
-        psd_factor(&p, Quantity::Covariance)?;
-        self.p = p;
-        symmetrize(&mut self.p);
-        Ok(())
-    }
-
-    fn gate(&self) -> Gate {
-        self.gate
-    }
-
-    fn set_gate(&mut self, gate: Gate) {
-        self.gate = gate;
-    }
+    estimator_accessors!(set_covariance(factorable: true));
 
     /// Unscented prediction with additive process noise `Q`.
     fn predict<P: ProcessModel<T, N> + ?Sized>(
