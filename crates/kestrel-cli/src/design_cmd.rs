@@ -91,7 +91,7 @@ pub fn run(a: &DesignArgs) -> Result<(), CliError> {
             let d = iir_design(family, a.order, &cutoff, band, a.fs)?;
             if a.json {
                 let obj = json!({"family": family_name, "fs": a.fs, "order": a.order,
-                    "band": band.name(), "cutoff_hz": cutoff, "sos": d.sos});
+                    "band": band.name(), "cutoff_hz": cutoff, "sos": d.sos()});
                 println!("{obj}");
             } else {
                 println!("{}", d.describe());
@@ -99,7 +99,7 @@ pub fn run(a: &DesignArgs) -> Result<(), CliError> {
                     "{:>3} {:>22} {:>22} {:>22} {:>4} {:>22} {:>22}",
                     "sec", "b0", "b1", "b2", "a0", "a1", "a2"
                 );
-                for (i, r) in d.sos.iter().enumerate() {
+                for (i, r) in d.sos().iter().enumerate() {
                     println!(
                         "{i:>3} {:>22.15e} {:>22.15e} {:>22.15e} {:>4} {:>22.15e} {:>22.15e}",
                         r[0], r[1], r[2], r[3], r[4], r[5]
@@ -116,17 +116,17 @@ pub fn run(a: &DesignArgs) -> Result<(), CliError> {
             };
             if a.json {
                 let obj = json!({"family": family_name, "fs": a.fs, "band": d.band.name(),
-                    "cutoff_hz": d.cutoff_hz, "window": d.window.name(), "taps": d.taps});
+                    "cutoff_hz": d.cutoff_hz(), "window": d.window().name(), "taps": d.taps()});
                 println!("{obj}");
             } else {
                 println!(
                     "{family_name} {} taps, window {}, fs {} Hz, group delay {} samples",
-                    d.taps.len(),
-                    d.window.name(),
+                    d.taps().len(),
+                    d.window().name(),
                     a.fs,
-                    (d.taps.len() as f64 - 1.0) / 2.0
+                    (d.taps().len() as f64 - 1.0) / 2.0
                 );
-                for (i, t) in d.taps.iter().enumerate() {
+                for (i, t) in d.taps().iter().enumerate() {
                     println!("h[{i:>3}] = {t:>22.15e}");
                 }
             }

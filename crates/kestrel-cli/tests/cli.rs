@@ -27,7 +27,8 @@ fn design_json_matches_the_library() {
     assert_eq!(v["fs"], 100.0);
     let want = butter(4, &[10.0], BandType::Lowpass, 100.0)
         .expect("design")
-        .sos;
+        .sos()
+        .to_vec();
     let got: Vec<Vec<f64>> = serde_json::from_value(v["sos"].clone()).expect("sos rows");
     assert_eq!(got.len(), want.len());
     for (g, w) in got.iter().zip(&want) {
@@ -46,7 +47,8 @@ fn design_json_matches_the_library() {
         100.0,
     )
     .expect("fir")
-    .taps;
+    .taps()
+    .to_vec();
     assert_eq!(taps, want);
     let v = json_of(&kestrel(&["design", "ma", "--len", "4", "--json"]));
     assert_eq!(v["taps"].as_array().map(|a| a.len()), Some(4));

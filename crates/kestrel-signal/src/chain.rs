@@ -77,6 +77,10 @@ impl<T: Real> SignalFilter<T> for Chain<T> {
         }
     }
     fn frequency_response(&self, f: T) -> Complex<T> {
+        if !crate::response::in_range(f.as_f64()) {
+            // Also for an empty chain: never an aliased value.
+            return Complex::new(T::nan(), T::nan());
+        }
         self.stages
             .iter()
             .fold(Complex::new(T::one(), T::zero()), |h, s| {
@@ -84,9 +88,19 @@ impl<T: Real> SignalFilter<T> for Chain<T> {
             })
     }
     fn group_delay(&self, f: T) -> T {
+        if !crate::response::in_range(f.as_f64()) {
+            return T::nan();
+        }
         self.stages
             .iter()
             .fold(T::zero(), |d, s| d + s.group_delay(f))
+    }
+    /// The sum of the stages' orders (the degree of the product of their
+    /// transfer functions); `None` if a stage does not say.
+    fn order(&self) -> Option<usize> {
+        self.stages
+            .iter()
+            .try_fold(0usize, |n, s| Some(n + s.order()?))
     }
 }
 
@@ -115,5 +129,9 @@ impl<T: Real, A: SignalFilter<T>, B: SignalFilter<T>> SignalFilter<T> for Cascad
     }
     fn group_delay(&self, f: T) -> T {
         self.0.group_delay(f) + self.1.group_delay(f)
+    }
+    /// The sum of both stages' orders.
+    fn order(&self) -> Option<usize> {
+        Some(self.0.order()? + self.1.order()?)
     }
 }

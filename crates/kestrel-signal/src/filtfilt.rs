@@ -5,6 +5,13 @@
 //! filtered forward from the settled state for the first sample, reversed,
 //! filtered again from the settled state for the last output, reversed back and
 //! trimmed. The result has zero phase and the squared magnitude response.
+//!
+//! [`filtfilt_default`] takes scipy's default pad from the filter itself
+//! ([`SignalFilter::order`]): `3 (order + 1)`, which is
+//! `3 max(len(a), len(b))` for `filtfilt(b, a, x)` and
+//! `3 (2 n_sections + 1 - min(#(b2 == 0), #(a2 == 0)))` for `sosfiltfilt`,
+//! so a filter built from a spec at run time needs no pad length from its
+//! caller.
 
 use alloc::format;
 use alloc::vec::Vec;
@@ -57,4 +64,41 @@ pub fn filtfilt<T: Real, F: SignalFilter<T> + ?Sized>(
     filter.process_block(&mut ext);
     ext.reverse();
     Ok(ext[padlen..padlen + n].to_vec())
+}
+
+/// scipy's default pad length for `filter`: `3 (order + 1)` with the order
+/// from [`SignalFilter::order`] (see the module docs); `None` if the filter
+/// does not report its order.
+pub fn default_padlen<T: Real, F: SignalFilter<T> + ?Sized>(filter: &F) -> Option<usize> {
+    filter.order()?.checked_add(1)?.checked_mul(3)
+}
+
+/// [`filtfilt`] with scipy's default pad length ([`default_padlen`]): equal to
+/// `scipy.signal.sosfiltfilt(sos, x)` for an [`Sos`](crate::Sos) and to
+/// `scipy.signal.filtfilt(b, a, x)` for the direct-form filters (FIR, moving
+/// average, EMA). Fails if the filter does not report its order, if `x` is not
+/// longer than the pad, or if `x` is not finite.
+///
+/// ```
+/// use kestrel_signal::{PrefilterSpec, filtfilt_default};
+///
+/// let mut lp = PrefilterSpec::parse("butter:4:10")?.build::<f64>(100.0)?;
+/// let x: Vec<f64> = (0..200).map(|n| (n as f64 * 0.05).sin()).collect();
+/// let y = filtfilt_default(&mut lp, &x)?; // pad 3 (4 + 1) = 15, as scipy
+/// assert!((y[100] - x[100]).abs() < 1e-3); // 0.8 Hz passes, with zero phase
+/// assert!(filtfilt_default(&mut lp, &x[..15]).is_err()); // not longer than the pad
+/// # Ok::<(), kestrel_signal::SignalError>(())
+/// ```
+pub fn filtfilt_default<T: Real, F: SignalFilter<T> + ?Sized>(
+    filter: &mut F,
+    x: &[T],
+) -> Result<Vec<T>, SignalError> {
+    let padlen = default_padlen(filter).ok_or_else(|| {
+        SignalError::InvalidInput(
+            "the filter does not report its order (SignalFilter::order), so it has no \
+             default pad length: pass one to filtfilt"
+                .into(),
+        )
+    })?;
+    filtfilt(filter, x, padlen)
 }

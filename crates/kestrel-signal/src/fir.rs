@@ -60,18 +60,23 @@ impl<T: Real> Fir<T> {
     /// A filter with the given taps `h[0..L]` (at least one, all finite).
     pub fn new(taps: &[f64]) -> Result<Self, SignalError> {
         validate_taps(taps)?;
-        let t: Vec<T> = taps.iter().map(|v| T::from_f64(*v)).collect();
-        Ok(Self {
-            taps64: taps_f64(&t),
-            ring: vec![T::zero(); t.len()],
-            taps: t,
-            head: 0,
-        })
+        Ok(Self::from_validated(taps))
     }
 
     /// The taps.
     pub fn taps(&self) -> &[T] {
         &self.taps
+    }
+
+    /// From taps a design has already checked (at least one, all finite).
+    pub(crate) fn from_validated(taps: &[f64]) -> Self {
+        let t: Vec<T> = taps.iter().map(|v| T::from_f64(*v)).collect();
+        Self {
+            taps64: taps_f64(&t),
+            ring: vec![T::zero(); t.len()],
+            taps: t,
+            head: 0,
+        }
     }
 }
 
@@ -91,6 +96,9 @@ impl<T: Real> SignalFilter<T> for Fir<T> {
     }
     fn group_delay(&self, f: T) -> T {
         T::from_f64(poly_group_delay(&self.taps64, f.as_f64()))
+    }
+    fn order(&self) -> Option<usize> {
+        Some(self.taps.len() - 1)
     }
 }
 
@@ -132,5 +140,8 @@ impl<T: Real, const L: usize> SignalFilter<T> for FirFixed<T, L> {
     fn group_delay(&self, f: T) -> T {
         let t = self.taps.map(|v| v.as_f64());
         T::from_f64(poly_group_delay(&t, f.as_f64()))
+    }
+    fn order(&self) -> Option<usize> {
+        Some(L.saturating_sub(1))
     }
 }

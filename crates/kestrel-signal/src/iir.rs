@@ -154,6 +154,14 @@ fn sos_group_delay<T: Real>(sections: &[Biquad<T>], f: T) -> T {
     T::from_f64(sections.iter().map(|c| c.group_delay_f64(f)).sum())
 }
 
+/// scipy's count of delay elements in `sosfiltfilt`'s default pad:
+/// `2 n_sections - min(#(b2 == 0), #(a2 == 0))`.
+fn sos_order<T: Real>(sections: &[Biquad<T>]) -> usize {
+    let zb = sections.iter().filter(|s| s.b2 == T::zero()).count();
+    let za = sections.iter().filter(|s| s.a2 == T::zero()).count();
+    2 * sections.len() - zb.min(za)
+}
+
 /// A cascade of biquads with a run-time number of sections.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sos<T> {
@@ -185,6 +193,23 @@ impl<T: Real> Sos<T> {
         &self.sections
     }
 
+    /// From rows a design has already checked: at least one, all finite,
+    /// `a0 = 1` (what `IirDesign` guarantees), so nothing can fail.
+    pub(crate) fn from_validated_rows(rows: &[[f64; 6]]) -> Self {
+        let sections: Vec<Biquad<T>> = rows
+            .iter()
+            .map(|r| Biquad {
+                b0: T::from_f64(r[0]),
+                b1: T::from_f64(r[1]),
+                b2: T::from_f64(r[2]),
+                a1: T::from_f64(r[4]),
+                a2: T::from_f64(r[5]),
+            })
+            .collect();
+        let state = vec![[T::zero(); 2]; sections.len()];
+        Self { sections, state }
+    }
+
     /// The sections as scipy `sos` rows.
     pub fn to_sos(&self) -> Vec<[f64; 6]> {
         self.sections.iter().map(Biquad::to_sos_row).collect()
@@ -209,6 +234,9 @@ impl<T: Real> SignalFilter<T> for Sos<T> {
     }
     fn group_delay(&self, f: T) -> T {
         sos_group_delay(&self.sections, f)
+    }
+    fn order(&self) -> Option<usize> {
+        Some(sos_order(&self.sections))
     }
 }
 
@@ -260,6 +288,9 @@ impl<T: Real, const S: usize> SignalFilter<T> for SosFixed<T, S> {
     }
     fn group_delay(&self, f: T) -> T {
         sos_group_delay(&self.sections, f)
+    }
+    fn order(&self) -> Option<usize> {
+        Some(sos_order(&self.sections))
     }
 }
 

@@ -103,6 +103,9 @@ impl<T: Real> SignalFilter<T> for MovingAverage<T> {
     fn group_delay(&self, f: T) -> T {
         T::from_f64(poly_group_delay(&ma_taps(self.ring.len()), f.as_f64()))
     }
+    fn order(&self) -> Option<usize> {
+        Some(self.ring.len() - 1)
+    }
 }
 
 /// A moving average over exactly `L` samples, allocation-free.
@@ -148,5 +151,8 @@ impl<T: Real, const L: usize> SignalFilter<T> for MovingAverageFixed<T, L> {
     }
     fn group_delay(&self, f: T) -> T {
         T::from_f64(poly_group_delay(&ma_taps(L), f.as_f64()))
+    }
+    fn order(&self) -> Option<usize> {
+        Some(L - 1)
     }
 }

@@ -5,12 +5,18 @@
 //! `tau_B = Re( sum_k k b_k e^{-jwk} / sum_k b_k e^{-jwk} )` samples (the
 //! derivative of the phase; scipy.signal.group_delay uses the same identity).
 //! A ratio `B/A` has delay `tau_B - tau_A`.
+//!
+//! Both return NaN for `f` outside `[0, 0.5]` (or NaN): the unchecked trait
+//! methods built on them never alias a frequency in Hz onto the unit circle.
 
 use num_complex::Complex;
 use num_traits::Float;
 
 /// `sum_k c_k e^{-j w k}` for taps `c`, in `f64`.
 pub(crate) fn poly_eval(c: &[f64], f: f64) -> Complex<f64> {
+    if !in_range(f) {
+        return Complex::new(f64::NAN, f64::NAN);
+    }
     let w = 2.0 * core::f64::consts::PI * f;
     let mut s = Complex::new(0.0, 0.0);
     for (k, &ck) in c.iter().enumerate() {
@@ -32,6 +38,9 @@ pub(crate) fn poly_eval(c: &[f64], f: f64) -> Complex<f64> {
 /// keeps the terms small and makes a linear-phase FIR exact to round-off even
 /// deep in its stop band.
 pub(crate) fn poly_group_delay(c: &[f64], f: f64) -> f64 {
+    if !in_range(f) {
+        return f64::NAN;
+    }
     let scale: f64 = c.iter().map(|v| v.abs()).sum();
     match centred_group_delay(c, f) {
         Some((d, mag2)) if mag2 > (1e-10 * scale) * (1e-10 * scale) => d,
@@ -59,4 +68,9 @@ fn centred_group_delay(c: &[f64], f: f64) -> Option<(f64, f64)> {
         return None;
     }
     Some((m + (ds * s.conj()).re / n, n))
+}
+
+/// `f` in `[0, 0.5]` cycles per sample.
+pub(crate) fn in_range(f: f64) -> bool {
+    (0.0..=0.5).contains(&f)
 }

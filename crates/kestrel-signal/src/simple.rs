@@ -3,7 +3,7 @@
 use num_complex::Complex;
 
 use crate::error::{SignalError, invalid};
-use crate::response::{poly_eval, poly_group_delay};
+use crate::response::{in_range, poly_eval, poly_group_delay};
 use crate::{Real, SignalFilter, cplx};
 
 /// Passes samples through unchanged (the `none` prefilter).
@@ -17,11 +17,22 @@ impl<T: Real> SignalFilter<T> for Identity {
     fn process_block(&mut self, _xs: &mut [T]) {}
     fn reset(&mut self) {}
     fn settle(&mut self, _x0: T) {}
-    fn frequency_response(&self, _f: T) -> Complex<T> {
-        Complex::new(T::one(), T::zero())
+    fn frequency_response(&self, f: T) -> Complex<T> {
+        if in_range(f.as_f64()) {
+            Complex::new(T::one(), T::zero())
+        } else {
+            Complex::new(T::nan(), T::nan())
+        }
     }
-    fn group_delay(&self, _f: T) -> T {
-        T::zero()
+    fn group_delay(&self, f: T) -> T {
+        if in_range(f.as_f64()) {
+            T::zero()
+        } else {
+            T::nan()
+        }
+    }
+    fn order(&self) -> Option<usize> {
+        Some(0)
     }
 }
 
@@ -99,5 +110,8 @@ impl<T: Real> SignalFilter<T> for Ema<T> {
         let (b, a) = self.polys();
         let f = f.as_f64();
         T::from_f64(poly_group_delay(&b, f) - poly_group_delay(&a, f))
+    }
+    fn order(&self) -> Option<usize> {
+        Some(1)
     }
 }

@@ -3,7 +3,9 @@
 //! header says exactly how it was made).
 
 use kestrel_signal::design::{BandType, IirFamily, Window, firwin, iir_design, kaiser_beta};
-use kestrel_signal::{PrefilterSpec, SignalFilter, Sos, filtfilt, filtfilt_padlen_sos};
+use kestrel_signal::{
+    PrefilterSpec, SignalFilter, Sos, default_padlen, filtfilt, filtfilt_default, filtfilt_padlen_sos,
+};
 use serde_json::Value;
 
 const TOL: f64 = 1e-10;
@@ -50,12 +52,12 @@ fn iir_sections_match_scipy() {
             .map(f64s)
             .collect();
         assert_eq!(
-            design.sos.len(),
+            design.sos().len(),
             want.len(),
             "{}: section count",
             design.describe()
         );
-        for (s, (got, exp)) in design.sos.iter().zip(&want).enumerate() {
+        for (s, (got, exp)) in design.sos().iter().zip(&want).enumerate() {
             for c in 0..6 {
                 assert!(
                     close(got[c], exp[c]),
@@ -82,8 +84,8 @@ fn firwin_matches_scipy() {
         let cutoff = f64s(&case["cutoff"]);
         let d = firwin(numtaps, &cutoff, band, window, fs).expect("valid FIR");
         let want = f64s(&case["taps"]);
-        assert_eq!(d.taps.len(), want.len());
-        for (i, (a, b)) in d.taps.iter().zip(&want).enumerate() {
+        assert_eq!(d.taps().len(), want.len());
+        for (i, (a, b)) in d.taps().iter().zip(&want).enumerate() {
             assert!(
                 close(*a, *b),
                 "{window:?} {numtaps} {band:?} tap {i}: {a} vs scipy {b}"
@@ -148,7 +150,7 @@ fn zero_phase_and_settled_filtering_match_scipy() {
     let want = f64s(&case["y"]);
     let design = kestrel_signal::design::butter(4, &[10.0], BandType::Lowpass, fs).expect("design");
     let mut f: Sos<f64> = design.into_filter();
-    let y = filtfilt(&mut f, &x, filtfilt_padlen_sos(&design.sos)).expect("long enough");
+    let y = filtfilt(&mut f, &x, filtfilt_padlen_sos(&design.sos())).expect("long enough");
     for (i, (a, b)) in y.iter().zip(&want).enumerate() {
         assert!(close(*a, *b), "sosfiltfilt sample {i}: {a} vs scipy {b}");
     }
@@ -158,4 +160,48 @@ fn zero_phase_and_settled_filtering_match_scipy() {
         let a = f.process(*xi);
         assert!(close(a, *b), "sosfilt with zi sample {i}: {a} vs scipy {b}");
     }
+}
+
+/// `filtfilt_default` on filters built from specs at run time (no pad length
+/// given) equals scipy's `sosfiltfilt(sos, x)` / `filtfilt(b, a, x)` with
+/// their default pads, and the pad is scipy's: `golden/generate_filtfilt.py`
+/// made the data (its header says how). The cases cover a section that is
+/// first order in both numerator and denominator (odd orders: scipy's
+/// `min(#(b2 == 0), #(a2 == 0))` term), FIR, moving average and EMA.
+#[test]
+fn filtfilt_default_matches_scipy() {
+    let g: Value = serde_json::from_str(include_str!("golden/filtfilt_golden.json"))
+        .expect("golden JSON parses");
+    let fs = g["fs"].as_f64().expect("fs");
+    let x = f64s(&g["x"]);
+    let mut worst = 0.0f64;
+    let cases = g["cases"].as_array().expect("cases");
+    for case in cases {
+        let spec = PrefilterSpec::parse(case["spec"].as_str().expect("spec")).expect("spec");
+        let mut f = spec.build::<f64>(fs).expect("design");
+        let padlen = case["padlen"].as_u64().expect("padlen") as usize;
+        assert_eq!(default_padlen(f.as_ref()), Some(padlen), "{spec}: pad length");
+        let want = f64s(&case["y"]);
+        let y = filtfilt_default(&mut f, &x).expect("long enough");
+        assert_eq!(y.len(), want.len());
+        for (i, (a, b)) in y.iter().zip(&want).enumerate() {
+            let err = (a - b).abs() / b.abs().max(1.0);
+            worst = worst.max(err);
+            assert!(err <= 1e-12, "{spec} sample {i}: {a} vs scipy {b} ({err:e})");
+        }
+        // For the recursive filters a different pad gives a different result
+        // near the ends (the pad really is scipy's, not just any pad); an FIR
+        // forgets a pad longer than its taps, so there it cannot show.
+        if matches!(
+            spec,
+            PrefilterSpec::Fir { .. } | PrefilterSpec::MovingAverage { .. }
+        ) {
+            continue;
+        }
+        let other = filtfilt(&mut f, &x, padlen + 3).expect("long enough");
+        let moved = other.iter().zip(&want).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(moved > 1e-9, "{spec}: pad {padlen} + 3 agrees with scipy ({moved:e})");
+    }
+    assert_eq!(cases.len(), 7);
+    println!("filtfilt_default vs scipy: worst relative difference {worst:e}");
 }

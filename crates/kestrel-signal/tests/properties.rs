@@ -38,11 +38,11 @@ proptest! {
     fn fir_lowpass_linear_phase(taps in 3usize..=128, frac in 0.01f64..0.45, w in 0usize..5) {
         let window = [Window::Rectangular, Window::Hann, Window::Hamming, Window::Blackman, Window::Kaiser { beta: 8.0 }][w];
         let d = firwin(taps, &[frac * FS], BandType::Lowpass, window, FS).expect("valid");
-        let n = d.taps.len();
+        let n = d.taps().len();
         for i in 0..n {
-            prop_assert!((d.taps[i] - d.taps[n - 1 - i]).abs() <= 1e-15 * d.taps.iter().fold(0.0f64, |a, t| a.max(t.abs())));
+            prop_assert!((d.taps()[i] - d.taps()[n - 1 - i]).abs() <= 1e-15 * d.taps().iter().fold(0.0f64, |a, t| a.max(t.abs())));
         }
-        let dc: f64 = d.taps.iter().sum();
+        let dc: f64 = d.taps().iter().sum();
         prop_assert!((dc - 1.0).abs() < 1e-12, "DC gain {dc}");
         let f = d.into_filter::<f64>();
         for fr in [0.0, 0.25 * frac, 0.5 * frac] {

@@ -139,29 +139,54 @@ pub fn kaiser_beta(atten_db: f64) -> f64 {
 }
 
 /// An FIR design: taps plus provenance.
+///
+/// Only [`firwin`] and [`moving_average`] make one, and the fields are read
+/// through getters, so a design always holds at least one finite tap and
+/// [`into_filter`](Self::into_filter) cannot fail.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FirDesign {
-    /// Family name (`fir` or `ma`).
-    pub family: &'static str,
-    /// Band type.
-    pub band: BandType,
-    /// Cutoff(s) in Hz (empty for a moving average).
-    pub cutoff_hz: Vec<f64>,
-    /// Window (rectangular for a moving average).
-    pub window: Window,
-    /// Sample rate in Hz.
-    pub fs: f64,
-    /// Taps `h[0..L]`.
-    pub taps: Vec<f64>,
+    family: &'static str,
+    band: BandType,
+    cutoff_hz: Vec<f64>,
+    window: Window,
+    fs: f64,
+    taps: Vec<f64>,
 }
 
 impl FirDesign {
     /// A streaming filter of this design.
     pub fn into_filter<T: Real>(&self) -> Fir<T> {
-        match Fir::new(&self.taps) {
-            Ok(f) => f,
-            Err(_) => panic!("internal error: a validated FIR design produced invalid taps"),
-        }
+        Fir::from_validated(&self.taps)
+    }
+
+    /// The family name (`fir` or `ma`).
+    pub fn family(&self) -> &'static str {
+        self.family
+    }
+
+    /// The band type.
+    pub fn band(&self) -> BandType {
+        self.band
+    }
+
+    /// The cutoff(s) in Hz (empty for a moving average).
+    pub fn cutoff_hz(&self) -> &[f64] {
+        &self.cutoff_hz
+    }
+
+    /// The window (rectangular for a moving average).
+    pub fn window(&self) -> Window {
+        self.window
+    }
+
+    /// The sample rate in Hz.
+    pub fn fs(&self) -> f64 {
+        self.fs
+    }
+
+    /// The taps `h[0..L]` (at least one, all finite).
+    pub fn taps(&self) -> &[f64] {
+        &self.taps
     }
 }
 
@@ -296,10 +321,14 @@ pub fn firwin(
     })
 }
 
-/// A moving average of `len` samples as FIR taps `1/len`.
+/// A moving average of `len` samples (1 to [`MAX_TAPS`]) as FIR taps `1/len`.
 pub fn moving_average(len: usize, fs: f64) -> Result<FirDesign, SignalError> {
-    if len == 0 {
-        return Err(invalid("len", 0, "a window length >= 1"));
+    if len == 0 || len > MAX_TAPS {
+        return Err(invalid(
+            "len",
+            len,
+            format_args!("a window length from 1 to {MAX_TAPS}"),
+        ));
     }
     if !(fs > 0.0 && fs.is_finite()) {
         return Err(invalid("fs", fs, "a finite sample rate > 0 Hz"));

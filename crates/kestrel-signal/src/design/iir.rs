@@ -91,27 +91,56 @@ impl IirFamily {
 }
 
 /// An IIR design: second-order sections in scipy's layout plus its provenance.
+///
+/// Only the design functions ([`iir_design`], [`butter`], [`cheby1`],
+/// [`bessel`]) make one, and the fields are read through getters, so a design
+/// always holds at least one finite section with `a0 = 1` and
+/// [`into_filter`](Self::into_filter) cannot fail.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IirDesign {
-    /// The family.
-    pub family: IirFamily,
-    /// Filter order.
-    pub order: usize,
-    /// Band type.
-    pub band: BandType,
-    /// Cutoff(s) in Hz.
-    pub cutoff_hz: Vec<f64>,
-    /// Sample rate in Hz.
-    pub fs: f64,
-    /// Sections `[b0, b1, b2, a0 = 1, a1, a2]`.
-    pub sos: Vec<[f64; 6]>,
+    family: IirFamily,
+    order: usize,
+    band: BandType,
+    cutoff_hz: Vec<f64>,
+    fs: f64,
+    sos: Vec<[f64; 6]>,
 }
 
 impl IirDesign {
     /// A streaming filter of this design.
     pub fn into_filter<T: Real>(&self) -> Sos<T> {
-        // Designs always produce at least one finite section with a0 = 1.
-        Sos::from_sos(&self.sos).unwrap_or_else(|_| unreachable_design())
+        Sos::from_validated_rows(&self.sos)
+    }
+
+    /// The family.
+    pub fn family(&self) -> IirFamily {
+        self.family
+    }
+
+    /// The filter order.
+    pub fn order(&self) -> usize {
+        self.order
+    }
+
+    /// The band type.
+    pub fn band(&self) -> BandType {
+        self.band
+    }
+
+    /// The cutoff(s) in Hz (one, or two for band-pass and band-stop).
+    pub fn cutoff_hz(&self) -> &[f64] {
+        &self.cutoff_hz
+    }
+
+    /// The sample rate in Hz.
+    pub fn fs(&self) -> f64 {
+        self.fs
+    }
+
+    /// The sections `[b0, b1, b2, a0 = 1, a1, a2]` (scipy's `sos` layout; at
+    /// least one, all finite).
+    pub fn sos(&self) -> &[[f64; 6]] {
+        &self.sos
     }
 
     /// A one-line description, e.g. `butter order 4 lowpass 10 Hz at fs 100 Hz`.
@@ -126,11 +155,6 @@ impl IirDesign {
             self.fs
         )
     }
-}
-
-#[cold]
-fn unreachable_design() -> ! {
-    panic!("internal error: a validated design produced invalid sections")
 }
 
 /// Butterworth analog prototype: poles `-exp(j pi m / (2N))`, `m = -N+1, -N+3, ..., N-1`.
@@ -362,19 +386,19 @@ pub fn iir_design(
         .map(|c| 4.0 * Float::tan(core::f64::consts::PI * (2.0 * c / fs) / 2.0))
         .collect();
     let analog = match band {
-        BandType::Lowpass => proto.lp2lp(warped[0]),
-        BandType::Highpass => proto.lp2hp(warped[0]),
+        BandType::Lowpass => proto.lp2lp(warped[0])?,
+        BandType::Highpass => proto.lp2hp(warped[0])?,
         BandType::Bandpass | BandType::Bandstop => {
             let bw = warped[1] - warped[0];
             let wo = Float::sqrt(warped[0] * warped[1]);
             if band == BandType::Bandpass {
-                proto.lp2bp(wo, bw)
+                proto.lp2bp(wo, bw)?
             } else {
-                proto.lp2bs(wo, bw)
+                proto.lp2bs(wo, bw)?
             }
         }
     };
-    let digital = analog.bilinear(2.0);
+    let digital = analog.bilinear(2.0)?;
     let finite = |c: &C64| c.re.is_finite() && c.im.is_finite();
     if !(digital.k.is_finite() && digital.p.iter().all(finite) && digital.z.iter().all(finite)) {
         return Err(invalid(
@@ -383,13 +407,22 @@ pub fn iir_design(
             "parameters whose poles and zeros are finite",
         ));
     }
+    let sos = zpk_to_sos(&digital)?;
+    // The invariant `into_filter` relies on, checked rather than assumed.
+    if sos.is_empty() || sos.iter().any(|r| r[3] != 1.0 || r.iter().any(|v| !v.is_finite())) {
+        return Err(invalid(
+            "design",
+            format!("{family:?} order {order}"),
+            "parameters whose sections are finite",
+        ));
+    }
     Ok(IirDesign {
         family,
         order,
         band,
         cutoff_hz: cutoff_hz.to_vec(),
         fs,
-        sos: zpk_to_sos(&digital),
+        sos,
     })
 }
 

@@ -5,6 +5,8 @@ use alloc::vec::Vec;
 use num_complex::Complex64 as C64;
 use num_traits::Float;
 
+use crate::error::{SignalError, invalid};
+
 /// A system as zeros, poles and gain: `k prod(s - z_i) / prod(s - p_i)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Zpk {
@@ -16,34 +18,47 @@ pub struct Zpk {
     pub k: f64,
 }
 
+/// `#poles - #zeros`, or scipy's error for an improper system (`_relative_degree`).
+fn relative_degree(zpk: &Zpk) -> Result<usize, SignalError> {
+    zpk.p.len().checked_sub(zpk.z.len()).ok_or_else(|| {
+        invalid(
+            "zpk",
+            alloc::format!("{} zeros, {} poles", zpk.z.len(), zpk.p.len()),
+            "a proper system: at least as many poles as zeros",
+        )
+    })
+}
+
 fn prod_neg(v: &[C64]) -> C64 {
     v.iter().fold(C64::new(1.0, 0.0), |a, x| a * (-*x))
 }
 
 impl Zpk {
     /// Low-pass to low-pass with cutoff `wo` rad/s (scipy `lp2lp_zpk`).
-    pub fn lp2lp(&self, wo: f64) -> Zpk {
-        let degree = self.p.len() as i32 - self.z.len() as i32;
-        Zpk {
+    /// Fails for an improper system (more zeros than poles), as scipy does.
+    pub fn lp2lp(&self, wo: f64) -> Result<Zpk, SignalError> {
+        let degree = relative_degree(self)?;
+        Ok(Zpk {
             z: self.z.iter().map(|z| z * wo).collect(),
             p: self.p.iter().map(|p| p * wo).collect(),
-            k: self.k * Float::powi(wo, degree),
-        }
+            k: self.k * Float::powi(wo, degree as i32),
+        })
     }
 
-    /// Low-pass to high-pass (scipy `lp2hp_zpk`).
-    pub fn lp2hp(&self, wo: f64) -> Zpk {
-        let degree = self.p.len() - self.z.len();
+    /// Low-pass to high-pass (scipy `lp2hp_zpk`); fails for an improper system.
+    pub fn lp2hp(&self, wo: f64) -> Result<Zpk, SignalError> {
+        let degree = relative_degree(self)?;
         let mut z: Vec<C64> = self.z.iter().map(|z| C64::new(wo, 0.0) / z).collect();
         let p = self.p.iter().map(|p| C64::new(wo, 0.0) / p).collect();
         z.extend(core::iter::repeat_n(C64::new(0.0, 0.0), degree));
         let k = self.k * (prod_neg(&self.z) / prod_neg(&self.p)).re;
-        Zpk { z, p, k }
+        Ok(Zpk { z, p, k })
     }
 
-    /// Low-pass to band-pass with centre `wo` and width `bw` (scipy `lp2bp_zpk`).
-    pub fn lp2bp(&self, wo: f64, bw: f64) -> Zpk {
-        let degree = self.p.len() - self.z.len();
+    /// Low-pass to band-pass with centre `wo` and width `bw` (scipy
+    /// `lp2bp_zpk`); fails for an improper system.
+    pub fn lp2bp(&self, wo: f64, bw: f64) -> Result<Zpk, SignalError> {
+        let degree = relative_degree(self)?;
         let split = |v: &[C64]| -> Vec<C64> {
             let lp: Vec<C64> = v.iter().map(|x| x * (bw / 2.0)).collect();
             let root: Vec<C64> = lp.iter().map(|x| (x * x - wo * wo).sqrt()).collect();
@@ -54,16 +69,17 @@ impl Zpk {
         let mut z = split(&self.z);
         let p = split(&self.p);
         z.extend(core::iter::repeat_n(C64::new(0.0, 0.0), degree));
-        Zpk {
+        Ok(Zpk {
             z,
             p,
             k: self.k * Float::powi(bw, degree as i32),
-        }
+        })
     }
 
-    /// Low-pass to band-stop with centre `wo` and width `bw` (scipy `lp2bs_zpk`).
-    pub fn lp2bs(&self, wo: f64, bw: f64) -> Zpk {
-        let degree = self.p.len() - self.z.len();
+    /// Low-pass to band-stop with centre `wo` and width `bw` (scipy
+    /// `lp2bs_zpk`); fails for an improper system.
+    pub fn lp2bs(&self, wo: f64, bw: f64) -> Result<Zpk, SignalError> {
+        let degree = relative_degree(self)?;
         let split = |v: &[C64]| -> Vec<C64> {
             let hp: Vec<C64> = v.iter().map(|x| C64::new(bw / 2.0, 0.0) / x).collect();
             let root: Vec<C64> = hp.iter().map(|x| (x * x - wo * wo).sqrt()).collect();
@@ -76,12 +92,13 @@ impl Zpk {
         z.extend(core::iter::repeat_n(C64::new(0.0, wo), degree));
         z.extend(core::iter::repeat_n(C64::new(0.0, -wo), degree));
         let k = self.k * (prod_neg(&self.z) / prod_neg(&self.p)).re;
-        Zpk { z, p, k }
+        Ok(Zpk { z, p, k })
     }
 
-    /// Bilinear transform `s = 2 fs (z - 1) / (z + 1)` (scipy `bilinear_zpk`).
-    pub fn bilinear(&self, fs: f64) -> Zpk {
-        let degree = self.p.len() - self.z.len();
+    /// Bilinear transform `s = 2 fs (z - 1) / (z + 1)` (scipy `bilinear_zpk`);
+    /// fails for an improper system.
+    pub fn bilinear(&self, fs: f64) -> Result<Zpk, SignalError> {
+        let degree = relative_degree(self)?;
         let fs2 = 2.0 * fs;
         let map = |x: &C64| (fs2 + x) / (fs2 - x);
         let mut z: Vec<C64> = self.z.iter().map(map).collect();
@@ -89,17 +106,18 @@ impl Zpk {
         z.extend(core::iter::repeat_n(C64::new(-1.0, 0.0), degree));
         let num = self.z.iter().fold(C64::new(1.0, 0.0), |a, x| a * (fs2 - x));
         let den = self.p.iter().fold(C64::new(1.0, 0.0), |a, x| a * (fs2 - x));
-        Zpk {
+        Ok(Zpk {
             z,
             p,
             k: self.k * (num / den).re,
-        }
+        })
     }
 }
 
 /// Split into complex roots with positive imaginary part (conjugate pairs
 /// averaged) and real roots, each sorted by real part (scipy `_cplxreal`).
-fn cplxreal(v: &[C64]) -> (Vec<C64>, Vec<f64>) {
+/// Fails, as scipy does, if a complex root has no matching conjugate.
+fn cplxreal(v: &[C64]) -> Result<(Vec<C64>, Vec<f64>), SignalError> {
     let tol = 100.0 * f64::EPSILON;
     let mut z: Vec<C64> = v.to_vec();
     // lexsort((|imag|, real)): by real part, then |imag|; stable.
@@ -127,12 +145,24 @@ fn cplxreal(v: &[C64]) -> (Vec<C64>, Vec<f64>) {
         }
         start = stop;
     }
+    let unmatched = zp.len() != zn.len()
+        || zp
+            .iter()
+            .zip(&zn)
+            .any(|(a, b)| !((a - b.conj()).norm() <= tol * a.norm()));
+    if unmatched {
+        return Err(invalid(
+            "zpk",
+            "a complex zero or pole without its conjugate",
+            "complex roots in conjugate pairs (a real filter)",
+        ));
+    }
     let zc = zp
         .iter()
         .zip(&zn)
         .map(|(a, b)| (a + b.conj()) / 2.0)
         .collect();
-    (zc, zr)
+    Ok((zc, zr))
 }
 
 /// Index in `from` nearest to `to`, restricted to real, complex or any entries
@@ -192,10 +222,21 @@ fn single_section(z: &[C64], p: &[C64]) -> [f64; 6] {
 /// Digital zeros-poles-gain to second-order sections with scipy's `nearest`
 /// pairing: poles closest to the unit circle go into the last sections, each
 /// paired with its nearest zero; the gain goes into the first section.
-pub fn zpk_to_sos(zpk: &Zpk) -> Vec<[f64; 6]> {
+///
+/// Fails unless the system is that of a real filter: finite gain, zeros and
+/// poles, complex ones in conjugate pairs (scipy raises there too).
+pub fn zpk_to_sos(zpk: &Zpk) -> Result<Vec<[f64; 6]>, SignalError> {
+    let finite = |c: &C64| c.re.is_finite() && c.im.is_finite();
+    if !(zpk.k.is_finite() && zpk.z.iter().all(finite) && zpk.p.iter().all(finite)) {
+        return Err(invalid(
+            "zpk",
+            "a non-finite gain, zero or pole",
+            "finite gain, zeros and poles",
+        ));
+    }
     let (mut z, mut p) = (zpk.z.clone(), zpk.p.clone());
     if z.is_empty() && p.is_empty() {
-        return alloc::vec![[zpk.k, 0.0, 0.0, 1.0, 0.0, 0.0]];
+        return Ok(alloc::vec![[zpk.k, 0.0, 0.0, 1.0, 0.0, 0.0]]);
     }
     while p.len() < z.len() {
         p.push(C64::new(0.0, 0.0));
@@ -213,8 +254,8 @@ pub fn zpk_to_sos(zpk: &Zpk) -> Vec<[f64; 6]> {
             .chain(r.into_iter().map(|x| C64::new(x, 0.0)))
             .collect()
     };
-    let mut z = join(cplxreal(&z));
-    let mut p = join(cplxreal(&p));
+    let mut z = join(cplxreal(&z)?);
+    let mut p = join(cplxreal(&p)?);
     let is_real = |x: &C64| x.im == 0.0;
     let mut sos = alloc::vec![[0.0; 6]; n_sections];
     for si in (0..n_sections).rev() {
@@ -259,5 +300,5 @@ pub fn zpk_to_sos(zpk: &Zpk) -> Vec<[f64; 6]> {
     for c in &mut sos[0][..3] {
         *c *= zpk.k;
     }
-    sos
+    Ok(sos)
 }
