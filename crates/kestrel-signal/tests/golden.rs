@@ -4,7 +4,8 @@
 
 use kestrel_signal::design::{BandType, IirFamily, Window, firwin, iir_design, kaiser_beta};
 use kestrel_signal::{
-    PrefilterSpec, SignalFilter, Sos, default_padlen, filtfilt, filtfilt_default, filtfilt_padlen_sos,
+    PrefilterSpec, SignalFilter, Sos, default_padlen, filtfilt, filtfilt_default,
+    filtfilt_padlen_sos,
 };
 use serde_json::Value;
 
@@ -180,14 +181,21 @@ fn filtfilt_default_matches_scipy() {
         let spec = PrefilterSpec::parse(case["spec"].as_str().expect("spec")).expect("spec");
         let mut f = spec.build::<f64>(fs).expect("design");
         let padlen = case["padlen"].as_u64().expect("padlen") as usize;
-        assert_eq!(default_padlen(f.as_ref()), Some(padlen), "{spec}: pad length");
+        assert_eq!(
+            default_padlen(f.as_ref()),
+            Some(padlen),
+            "{spec}: pad length"
+        );
         let want = f64s(&case["y"]);
         let y = filtfilt_default(&mut f, &x).expect("long enough");
         assert_eq!(y.len(), want.len());
         for (i, (a, b)) in y.iter().zip(&want).enumerate() {
             let err = (a - b).abs() / b.abs().max(1.0);
             worst = worst.max(err);
-            assert!(err <= 1e-12, "{spec} sample {i}: {a} vs scipy {b} ({err:e})");
+            assert!(
+                err <= 1e-12,
+                "{spec} sample {i}: {a} vs scipy {b} ({err:e})"
+            );
         }
         // For the recursive filters a different pad gives a different result
         // near the ends (the pad really is scipy's, not just any pad); an FIR
@@ -199,8 +207,14 @@ fn filtfilt_default_matches_scipy() {
             continue;
         }
         let other = filtfilt(&mut f, &x, padlen + 3).expect("long enough");
-        let moved = other.iter().zip(&want).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-        assert!(moved > 1e-9, "{spec}: pad {padlen} + 3 agrees with scipy ({moved:e})");
+        let moved = other
+            .iter()
+            .zip(&want)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(
+            moved > 1e-9,
+            "{spec}: pad {padlen} + 3 agrees with scipy ({moved:e})"
+        );
     }
     assert_eq!(cases.len(), 7);
     println!("filtfilt_default vs scipy: worst relative difference {worst:e}");

@@ -142,7 +142,14 @@ pub fn kaiser_beta(atten_db: f64) -> f64 {
 ///
 /// Only [`firwin`] and [`moving_average`] make one, and the fields are read
 /// through getters, so a design always holds at least one finite tap and
-/// [`into_filter`](Self::into_filter) cannot fail.
+/// [`into_filter`](Self::into_filter) cannot fail. Emptying the taps, which
+/// used to make `into_filter` panic, no longer compiles:
+///
+/// ```compile_fail,E0616
+/// use kestrel_signal::design::{BandType, Window, firwin};
+/// let mut d = firwin(31, &[10.0], BandType::Lowpass, Window::Hamming, 100.0).expect("valid");
+/// d.taps.clear(); // error[E0616]: field `taps` is private
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct FirDesign {
     family: &'static str,

@@ -94,8 +94,15 @@ impl IirFamily {
 ///
 /// Only the design functions ([`iir_design`], [`butter`], [`cheby1`],
 /// [`bessel`]) make one, and the fields are read through getters, so a design
-/// always holds at least one finite section with `a0 = 1` and
-/// [`into_filter`](Self::into_filter) cannot fail.
+/// always holds at least one finite, strictly stable section with `a0 = 1`
+/// and [`into_filter`](Self::into_filter) cannot fail. Emptying the sections,
+/// which used to make `into_filter` panic, no longer compiles:
+///
+/// ```compile_fail,E0616
+/// use kestrel_signal::design::{BandType, butter};
+/// let mut d = butter(4, &[10.0], BandType::Lowpass, 100.0).expect("valid");
+/// d.sos.clear(); // error[E0616]: field `sos` is private
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct IirDesign {
     family: IirFamily,
@@ -408,8 +415,30 @@ pub fn iir_design(
         ));
     }
     let sos = zpk_to_sos(&digital)?;
+    // A cutoff too close to 0 (or fs/2) for f64 puts a section's poles on
+    // the unit circle once rounded: a marginally stable filter whose gain at
+    // DC is 0/0. Each section must lie strictly inside the stability
+    // triangle `|a2| < 1`, `|a1| < 1 + a2`.
+    if sos
+        .iter()
+        .any(|r| !(r[5].abs() < 1.0 && r[4].abs() < 1.0 + r[5]))
+    {
+        return Err(invalid(
+            "cutoff",
+            format!("{cutoff_hz:?} Hz"),
+            format!(
+                "a cutoff far enough from 0 and fs/2 = {} Hz that the sections' poles \
+                 stay strictly inside the unit circle in f64",
+                fs / 2.0
+            ),
+        ));
+    }
     // The invariant `into_filter` relies on, checked rather than assumed.
-    if sos.is_empty() || sos.iter().any(|r| r[3] != 1.0 || r.iter().any(|v| !v.is_finite())) {
+    if sos.is_empty()
+        || sos
+            .iter()
+            .any(|r| r[3] != 1.0 || r.iter().any(|v| !v.is_finite()))
+    {
         return Err(invalid(
             "design",
             format!("{family:?} order {order}"),
