@@ -91,7 +91,7 @@ pub fn delay_ms(spec: &str, fs: f64) -> Result<f64, CliError> {
     let p = PrefilterSpec::parse(spec)?;
     let f = p.build::<f64>(fs)?;
     let fc = p.cutoff_hz().unwrap_or(1.0);
-    Ok(f.group_delay(fc / fs) / fs * 1000.0)
+    Ok(f.group_delay_hz(fs, &[fc])?[0] * 1000.0)
 }
 
 /// `kestrel compare`: print the table; with `--out`, commit compare.json

@@ -115,7 +115,7 @@ pub fn run(a: &DesignArgs) -> Result<(), CliError> {
                 moving_average(a.len, a.fs)?
             };
             if a.json {
-                let obj = json!({"family": family_name, "fs": a.fs, "band": d.band.name(),
+                let obj = json!({"family": family_name, "fs": a.fs, "band": d.band().name(),
                     "cutoff_hz": d.cutoff_hz(), "window": d.window().name(), "taps": d.taps()});
                 println!("{obj}");
             } else {

@@ -37,18 +37,19 @@ pub struct Point {
     pub group_delay_samples: f64,
 }
 
-/// Evaluate `filter` at `f` Hz for sample rate `fs`.
-pub fn evaluate(filter: &dyn SignalFilter<f64>, f: f64, fs: f64) -> Point {
-    let h = filter.frequency_response(f / fs);
+/// Evaluate `filter` at `f` Hz for sample rate `fs` (checked: `f` in
+/// `[0, fs/2]`).
+pub fn evaluate(filter: &dyn SignalFilter<f64>, f: f64, fs: f64) -> Result<Point, CliError> {
+    let h = filter.response_hz(fs, &[f])?[0];
     let mag = h.norm();
-    Point {
+    Ok(Point {
         f,
         mag,
         // Floor at -300 dB: exact zeros (e.g. at Nyquist) have no finite dB value.
         mag_db: 20.0 * mag.max(1e-15).log10(),
         phase_rad: h.arg(),
-        group_delay_samples: filter.group_delay(f / fs),
-    }
+        group_delay_samples: filter.group_delay_cycles(f / fs)?,
+    })
 }
 
 /// `kestrel response`: print the table or JSON; with `--plot FILE`, the Bode
@@ -75,7 +76,7 @@ pub fn run(a: &ResponseArgs) -> Result<(), CliError> {
     let points: Vec<Point> = freqs
         .iter()
         .map(|f| evaluate(filter.as_ref(), *f, a.fs))
-        .collect();
+        .collect::<Result<_, _>>()?;
     if a.json {
         let pts: Vec<_> = points
             .iter()
@@ -109,7 +110,7 @@ pub fn run(a: &ResponseArgs) -> Result<(), CliError> {
     if let Some(path) = &a.plot {
         let grid: Vec<Point> = (0..=512)
             .map(|i| evaluate(filter.as_ref(), a.fs / 2.0 * i as f64 / 512.0, a.fs))
-            .collect();
+            .collect::<Result<_, _>>()?;
         let svg = plot::bode(path, &spec.to_string(), a.fs, &grid)?;
         stage_plot(path, &svg)?;
         if !a.json {

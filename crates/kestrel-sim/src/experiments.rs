@@ -115,7 +115,9 @@ pub fn prefilter_study(
         .map(|s| {
             let spec = PrefilterSpec::parse(s)?;
             let f = spec.build::<f64>(scenario.rate_hz)?;
-            let delay_ms = f.group_delay(1.0 / scenario.rate_hz) / scenario.rate_hz * 1000.0;
+            // At 1 Hz (at Nyquist for a rate under 2 Hz), in Hz as the design.
+            let at = (scenario.rate_hz / 2.0).min(1.0);
+            let delay_ms = f.group_delay_hz(scenario.rate_hz, &[at])?[0] * 1000.0;
             Ok((spec, delay_ms))
         })
         .collect::<Result<Vec<_>, SimError>>()?;
