@@ -25,7 +25,9 @@ const F_MOTION: f64 = 1.5;
 const F_LINE: f64 = 23.0;
 const A_MOTION: f64 = 0.5;
 const A_LINE: f64 = 2.0;
-/// 10 s of start-up, then 60 s: 90 periods of the motion, 1380 of the line.
+/// 10 s of start-up, then 60 s demodulated (90 periods of the motion, 1380
+/// of the line), then 10 s more, so that the window is also clear of the
+/// backward pass's start in zero-phase filtering.
 const SKIP: usize = 1000;
 const N: usize = 6000;
 
@@ -44,7 +46,7 @@ fn simulated_axis() -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(18);
     let mut imu = ImuCorruptor::new(&ImuSpec::paper_uav(), &hf, FS, &mut rng).expect("valid IMU");
     let dt = 1.0 / FS;
-    (1..=SKIP + N)
+    (1..=SKIP + N + SKIP)
         .map(|n| {
             let t = n as f64 * dt;
             let tm = t - dt / 2.0; // the interval's middle, where the line is sampled
@@ -106,7 +108,7 @@ fn streamed_and_zero_phase_prefilters_match_their_analytic_response() {
     let designs: [(&[&str], f64); 3] = [
         (&["butter:4:10"], 25.0),
         (&["bessel:4:12", "ma:3"], 20.0),
-        (&["cheby1:3:0.5:8", "fir:31:15"], 45.0),
+        (&["cheby1:3:0.5:12", "fir:9:20"], 28.0),
     ];
     for (specs, min_att_db) in designs {
         let name = specs.join(" + ");
@@ -135,7 +137,7 @@ fn streamed_and_zero_phase_prefilters_match_their_analytic_response() {
             h[0]
         );
         assert!(
-            el < 2e-2,
+            el < 1e-3,
             "{name}: at the line {gl} streamed vs {} analytic",
             h[1]
         );
@@ -144,14 +146,10 @@ fn streamed_and_zero_phase_prefilters_match_their_analytic_response() {
         let z = filtfilt_default(&mut f, &x).expect("long enough");
         let (zm, zl) = (lock_in(&z, F_MOTION) / xm, lock_in(&z, F_LINE) / xl);
         let (hm2, hl2) = (h[0].norm_sqr(), h[1].norm_sqr());
-        assert!(
-            (zm - hm2).norm() < 1e-3 * hm2,
-            "{name}: zero-phase {zm} vs |H|^2 {hm2}"
-        );
-        assert!(
-            (zl - hl2).norm() < 5e-2 * hl2,
-            "{name}: zero-phase {zl} vs |H|^2 {hl2}"
-        );
+        let (ezm, ezl) = ((zm - hm2).norm() / hm2, (zl - hl2).norm() / hl2);
+        println!("{name}: zero phase vs |H|^2, relative complex error {ezm:.1e} / {ezl:.1e}");
+        assert!(ezm < 1e-3, "{name}: zero-phase {zm} vs |H|^2 {hm2}");
+        assert!(ezl < 5e-3, "{name}: zero-phase {zl} vs |H|^2 {hl2}");
 
         // The design intents, from the analytic response.
         let att_db = -20.0 * h[1].norm().log10();
