@@ -151,7 +151,7 @@ fn zero_phase_and_settled_filtering_match_scipy() {
     let want = f64s(&case["y"]);
     let design = kestrel_signal::design::butter(4, &[10.0], BandType::Lowpass, fs).expect("design");
     let mut f: Sos<f64> = design.into_filter();
-    let y = filtfilt(&mut f, &x, filtfilt_padlen_sos(&design.sos())).expect("long enough");
+    let y = filtfilt(&mut f, &x, filtfilt_padlen_sos(design.sos())).expect("long enough");
     for (i, (a, b)) in y.iter().zip(&want).enumerate() {
         assert!(close(*a, *b), "sosfiltfilt sample {i}: {a} vs scipy {b}");
     }
