@@ -31,22 +31,28 @@ pub(crate) fn coefficients(spec: &PrefilterSpec, fs: f64) -> Result<Coefficients
     let lp = BandType::Lowpass;
     Ok(match *spec {
         PrefilterSpec::Butter { order, cutoff_hz } => {
-            Coefficients::Sos(butter(order, &[cutoff_hz], lp, fs)?.sos)
+            Coefficients::Sos(butter(order, &[cutoff_hz], lp, fs)?.sos().to_vec())
         }
         PrefilterSpec::Cheby1 {
             order,
             ripple_db,
             cutoff_hz,
-        } => Coefficients::Sos(cheby1(order, ripple_db, &[cutoff_hz], lp, fs)?.sos),
+        } => Coefficients::Sos(
+            cheby1(order, ripple_db, &[cutoff_hz], lp, fs)?
+                .sos()
+                .to_vec(),
+        ),
         PrefilterSpec::Bessel { order, cutoff_hz } => {
-            Coefficients::Sos(bessel(order, &[cutoff_hz], lp, fs)?.sos)
+            Coefficients::Sos(bessel(order, &[cutoff_hz], lp, fs)?.sos().to_vec())
         }
         PrefilterSpec::Fir {
             taps,
             cutoff_hz,
             window,
-        } => Coefficients::Taps(firwin(taps, &[cutoff_hz], lp, window, fs)?.taps),
-        PrefilterSpec::MovingAverage { len } => Coefficients::Taps(moving_average(len, fs)?.taps),
+        } => Coefficients::Taps(firwin(taps, &[cutoff_hz], lp, window, fs)?.taps().to_vec()),
+        PrefilterSpec::MovingAverage { len } => {
+            Coefficients::Taps(moving_average(len, fs)?.taps().to_vec())
+        }
         _ => {
             // Validate the parameters (e.g. an ema cutoff) against fs.
             spec.build::<f64>(fs)?;
@@ -98,11 +104,15 @@ fn design<'py>(
     let out = match fam.as_str() {
         "butter" => sos_array(
             py,
-            &butter(need_order()?, &cut()?, band_t, fs).map_err(err)?.sos,
+            butter(need_order()?, &cut()?, band_t, fs)
+                .map_err(err)?
+                .sos(),
         ),
         "bessel" => sos_array(
             py,
-            &bessel(need_order()?, &cut()?, band_t, fs).map_err(err)?.sos,
+            bessel(need_order()?, &cut()?, band_t, fs)
+                .map_err(err)?
+                .sos(),
         ),
         "cheby1" => {
             let rp = ripple.ok_or_else(|| {
@@ -110,9 +120,9 @@ fn design<'py>(
             })?;
             sos_array(
                 py,
-                &cheby1(need_order()?, rp, &cut()?, band_t, fs)
+                cheby1(need_order()?, rp, &cut()?, band_t, fs)
                     .map_err(err)?
-                    .sos,
+                    .sos(),
             )
         }
         "fir" => {
@@ -121,14 +131,14 @@ fn design<'py>(
             })?;
             let w = Window::parse(window).map_err(err)?;
             let d = firwin(n, &cut()?, band_t, w, fs).map_err(err)?;
-            return Ok(PyArray1::from_vec(py, d.taps).into_any());
+            return Ok(PyArray1::from_slice(py, d.taps()).into_any());
         }
         "ma" => {
             let n = taps.or(order).ok_or_else(|| {
                 crate::KestrelError::new_err("design 'ma' needs taps= (the window length)")
             })?;
             let d = moving_average(n, fs).map_err(err)?;
-            return Ok(PyArray1::from_vec(py, d.taps).into_any());
+            return Ok(PyArray1::from_slice(py, d.taps()).into_any());
         }
         other => {
             return Err(crate::KestrelError::new_err(format!(
