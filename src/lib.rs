@@ -11,7 +11,7 @@
 //!   Carlo studies.
 //!
 //! ```
-//! use kestrel::estimate::{ConstantVelocity, KalmanFilter};
+//! use kestrel::estimate::{ConstantVelocity, Estimator, KalmanFilter};
 //! use kestrel::estimate::nalgebra::{Matrix4, Vector4};
 //! let mut kf = KalmanFilter::new(Vector4::zeros(), Matrix4::identity())?;
 //! kf.predict(&ConstantVelocity::<f64, 4>::new(0.01), 0.1)?;

@@ -82,6 +82,46 @@ pub struct GainUpdate<T: RealField + Copy, const N: usize, const M: usize> {
 /// positive definite or a result is not finite, and must leave `P` unchanged
 /// when they fail. The reference implementation is [`Nalgebra`]; others are
 /// tested against it.
+///
+/// A backend that counts the work it is given, delegating the arithmetic:
+///
+/// ```
+/// use kestrel_estimate::nalgebra::{Matrix2, SMatrix, Vector2};
+/// use kestrel_estimate::{
+///     Backend, ConstantVelocity, CovarianceForm, EstimateError, Estimator, Gain,
+///     KalmanFilter, Nalgebra,
+/// };
+///
+/// #[derive(Default)]
+/// struct Counting { propagations: usize, posteriors: usize }
+///
+/// impl Backend<f64> for Counting {
+///     fn propagate<const N: usize>(
+///         &mut self, p: &mut SMatrix<f64, N, N>, phi: &SMatrix<f64, N, N>, q: &SMatrix<f64, N, N>,
+///     ) {
+///         self.propagations += 1;
+///         Nalgebra.propagate(p, phi, q);
+///     }
+///     fn gain<const N: usize, const M: usize>(
+///         &mut self, p: &SMatrix<f64, N, N>, h: &SMatrix<f64, M, N>, r: &SMatrix<f64, M, M>,
+///         out: &mut Gain<f64, N, M>,
+///     ) -> Result<(), EstimateError> {
+///         Nalgebra.gain(p, h, r, out)
+///     }
+///     fn posterior<const N: usize, const M: usize>(
+///         &mut self, p: &mut SMatrix<f64, N, N>, h: &SMatrix<f64, M, N>, r: &SMatrix<f64, M, M>,
+///         gain: &Gain<f64, N, M>, form: CovarianceForm,
+///     ) -> Result<(), EstimateError> {
+///         self.posteriors += 1;
+///         Nalgebra.posterior(p, h, r, gain, form)
+///     }
+/// }
+///
+/// let mut kf = KalmanFilter::with_backend(Vector2::zeros(), Matrix2::identity(), Counting::default())?;
+/// kf.predict(&ConstantVelocity::<f64, 2>::new(0.1), 1.0)?;
+/// assert_eq!(kf.backend().propagations, 1);
+/// # Ok::<(), EstimateError>(())
+/// ```
 pub trait Backend<T: RealField + Copy> {
     /// `P <- Phi P Phi^T + Q`. `P` is only written on return. Only the
     /// lower triangle (diagonal included) of the result is used: the filters

@@ -51,7 +51,48 @@ use crate::diagnostics::{Gate, GateCache};
 use crate::error::{EstimateError, Quantity};
 
 /// A process model for [`DynKalmanFilter`]: the run-time-sized counterpart of
-/// [`ProcessModel`](crate::ProcessModel).
+/// [`ProcessModel`](crate::ProcessModel). With [`DynMeasurementModel`], a
+/// nonlinear system whose size is a value:
+///
+/// ```
+/// use std::borrow::Cow;
+/// use kestrel_estimate::dynamic::{DynKalmanFilter, DynMeasurementModel, DynProcessModel};
+/// use kestrel_estimate::nalgebra::{DMatrix, DVector};
+///
+/// /// `n` decaying states, x <- a x.
+/// struct Decay { n: usize, a: f64 }
+///
+/// impl DynProcessModel<f64> for Decay {
+///     fn transition(&self, _x: &DVector<f64>, _dt: f64) -> Cow<'_, DMatrix<f64>> {
+///         Cow::Owned(DMatrix::identity(self.n, self.n) * self.a)
+///     }
+///     fn noise(&self, _x: &DVector<f64>, _dt: f64) -> Cow<'_, DMatrix<f64>> {
+///         Cow::Owned(DMatrix::identity(self.n, self.n) * 1e-3)
+///     }
+/// }
+///
+/// /// The sum of squares of the states.
+/// struct Energy;
+///
+/// impl DynMeasurementModel<f64> for Energy {
+///     fn predict(&self, x: &DVector<f64>) -> DVector<f64> {
+///         DVector::from_element(1, x.norm_squared())
+///     }
+///     fn jacobian(&self, x: &DVector<f64>) -> Cow<'_, DMatrix<f64>> {
+///         Cow::Owned(DMatrix::from_row_slice(1, x.len(), (x * 2.0).as_slice()))
+///     }
+///     fn noise(&self, _x: &DVector<f64>) -> Cow<'_, DMatrix<f64>> {
+///         Cow::Owned(DMatrix::from_element(1, 1, 0.01))
+///     }
+/// }
+///
+/// let n = 5;
+/// let mut ekf = DynKalmanFilter::new(DVector::from_element(n, 1.0), DMatrix::identity(n, n))?;
+/// ekf.predict(&Decay { n, a: 0.9 }, 1.0)?;
+/// let report = ekf.update(&Energy, &DVector::from_element(1, 4.0))?;
+/// assert!(report.accepted && report.innovation.len() == 1);
+/// # Ok::<(), kestrel_estimate::EstimateError>(())
+/// ```
 pub trait DynProcessModel<T: RealField + Copy> {
     /// Transition matrix `Phi` (`n x n`) at `x` over `dt`.
     fn transition(&self, x: &DVector<T>, dt: T) -> Cow<'_, DMatrix<T>>;
@@ -166,6 +207,40 @@ impl<T: RealField + Copy> DynMeasurementModel<T> for DynLinearMeasurement<T> {
 /// small `m x m` Cholesky factor of `S`, the checks) is the filter's own, so
 /// that backends differ only in their matrix product and are tested against
 /// each other on it.
+///
+/// A textbook triple loop is a backend too (and a reference to test others
+/// against):
+///
+/// ```
+/// use kestrel_estimate::dynamic::{DynBackend, DynKalmanFilter, DynLinearProcess};
+/// use kestrel_estimate::nalgebra::{DMatrix, DVector};
+///
+/// struct Naive;
+///
+/// impl DynBackend<f64> for Naive {
+///     fn mul(&mut self, c: &mut DMatrix<f64>, accumulate: bool, alpha: f64,
+///            a: &DMatrix<f64>, b: &DMatrix<f64>, b_transposed: bool) {
+///         for i in 0..c.nrows() {
+///             for j in 0..c.ncols() {
+///                 let mut s = 0.0;
+///                 for k in 0..a.ncols() {
+///                     s += a[(i, k)] * if b_transposed { b[(j, k)] } else { b[(k, j)] };
+///                 }
+///                 c[(i, j)] = alpha * s + if accumulate { c[(i, j)] } else { 0.0 };
+///             }
+///         }
+///     }
+/// }
+///
+/// let phi = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 0.0, 1.0]);
+/// let model = DynLinearProcess::new(phi, DMatrix::identity(2, 2) * 0.1)?;
+/// let mut a = DynKalmanFilter::with_backend(DVector::zeros(2), DMatrix::identity(2, 2), Naive)?;
+/// let mut b = DynKalmanFilter::new(DVector::zeros(2), DMatrix::identity(2, 2))?;
+/// a.predict(&model, 1.0)?;
+/// b.predict(&model, 1.0)?;
+/// assert!((a.covariance() - b.covariance()).amax() < 1e-15);
+/// # Ok::<(), kestrel_estimate::EstimateError>(())
+/// ```
 pub trait DynBackend<T: RealField + Copy> {
     /// `c <- alpha a op(b)` (or `c += ...` when `accumulate`), with
     /// `op(b) = b^T` when `b_transposed`. Shapes are the caller's to get right

@@ -68,6 +68,18 @@
 //!     }
 //! }
 //!
+//! // What RTS smoothing needs: `x_k+1 = f(x_k)` with `P` fixed, so the
+//! // cross-covariance is `P Phi^T`.
+//! impl<const N: usize> kestrel_estimate::CrossCovariance<f64, N> for Echo<N> {
+//!     fn predict_with_cross<P: ProcessModel<f64, N> + ?Sized>(
+//!         &mut self, model: &P, dt: f64,
+//!     ) -> Result<SMatrix<f64, N, N>, EstimateError> {
+//!         let cross = self.p * model.transition(&self.x, dt).transpose();
+//!         self.predict(model, dt)?;
+//!         Ok(cross)
+//!     }
+//! }
+//!
 //! // Generic code now takes it like any filter.
 //! fn run<E: Estimator<f64, 2>>(e: &mut E) -> Result<f64, EstimateError> {
 //!     let cv = kestrel_estimate::ConstantVelocity::<f64, 2>::new(0.1);

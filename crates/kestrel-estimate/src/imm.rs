@@ -36,7 +36,41 @@ use crate::error::{EstimateError, Quantity};
 use crate::estimator::Estimator;
 use crate::model::{MeasurementModel, ProcessModel};
 
-/// The motion models of an IMM's `R` modes, one per mode.
+/// The motion models of an IMM's `R` modes, one per mode. Implemented for
+/// tuples of up to four [`ProcessModel`]s, arrays `[P; R]` and
+/// [`SameModel`]; a user type can choose models at run time:
+///
+/// ```
+/// use kestrel_estimate::nalgebra::{Matrix2, Vector1, Matrix1, Matrix1x2, Vector2};
+/// use kestrel_estimate::{
+///     ConstantVelocity, EstimateError, Estimator, Imm, KalmanFilter, LinearMeasurement,
+///     ModeModels,
+/// };
+///
+/// /// Quiet and agile constant-velocity models, noise densities in a list.
+/// struct Agility(Vec<ConstantVelocity<f64, 2>>);
+///
+/// impl ModeModels<f64, 2, 2> for Agility {
+///     fn predict_mode<E: Estimator<f64, 2>>(
+///         &self, mode: usize, filter: &mut E, dt: f64,
+///     ) -> Result<(), EstimateError> {
+///         filter.predict(&self.0[mode], dt)
+///     }
+/// }
+///
+/// let kf = KalmanFilter::new(Vector2::zeros(), Matrix2::identity())?;
+/// let mut imm = Imm::new([kf.clone(), kf], [0.9, 0.1], [[0.95, 0.05], [0.05, 0.95]])?;
+/// let models = Agility(vec![ConstantVelocity::new(0.01), ConstantVelocity::new(10.0)]);
+/// let gps = LinearMeasurement { h: Matrix1x2::new(1.0, 0.0), r: Matrix1::new(0.01) };
+/// for k in 1..=10 {
+///     imm.predict_modes(&models, 1.0)?;
+///     // A jump at k = 6: the agile mode explains it better.
+///     let z = if k < 6 { 0.0 } else { 20.0 };
+///     imm.update(&gps, &Vector1::new(z))?;
+/// }
+/// assert!(imm.mode_probabilities()[1] > 0.5);
+/// # Ok::<(), EstimateError>(())
+/// ```
 pub trait ModeModels<T: RealField + Copy, const N: usize, const R: usize> {
     /// Predict `filter`, which runs mode `mode` (`0..R`), over `dt`.
     fn predict_mode<E: Estimator<T, N>>(

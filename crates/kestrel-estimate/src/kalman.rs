@@ -170,6 +170,29 @@ impl<T: RealField + Copy, const N: usize, B: Backend<T>> CrossCovariance<T, N>
 ///
 /// The convention of the error (e.g. "computed minus true", corrections
 /// subtract) is the implementor's and must be documented by it.
+///
+/// ```
+/// use kestrel_estimate::nalgebra::{Matrix2, Vector2};
+/// use kestrel_estimate::{ErrorInjection, ErrorStateFilter, Estimator};
+///
+/// /// A nominal position; the error is "estimated minus true", so the
+/// /// correction subtracts it.
+/// struct Nominal(Vector2<f64>);
+///
+/// impl ErrorInjection<f64, 2> for Nominal {
+///     fn inject(&mut self, dx: &Vector2<f64>) {
+///         self.0 -= dx;
+///     }
+/// }
+///
+/// let mut filter = ErrorStateFilter::new(Matrix2::identity())?;
+/// filter.set_state(Vector2::new(0.5, -0.25))?; // as if after an update
+/// let mut nominal = Nominal(Vector2::new(10.0, 20.0));
+/// filter.inject(&mut nominal)?;
+/// assert_eq!(nominal.0, Vector2::new(9.5, 20.25));
+/// assert_eq!(*filter.state(), Vector2::zeros()); // reset
+/// # Ok::<(), kestrel_estimate::EstimateError>(())
+/// ```
 pub trait ErrorInjection<T: RealField + Copy, const N: usize> {
     /// Apply the error-state estimate `dx` to the nominal state.
     fn inject(&mut self, dx: &SVector<T, N>);

@@ -14,6 +14,44 @@
 //! A model that depends on an input (an IMU sample, a nominal trajectory, a
 //! control) holds it as data: build or refresh the model value before each call.
 //! That keeps the traits free of input type parameters.
+//!
+//! Implementing both traits for a user system (a falling body with a known
+//! drag coefficient, observed by its height squared):
+//!
+//! ```
+//! use kestrel_estimate::nalgebra::{Matrix1, Matrix1x2, Matrix2, Vector1, Vector2};
+//! use kestrel_estimate::{Estimator, KalmanFilter, MeasurementModel, ProcessModel};
+//!
+//! /// State [height (m), vertical speed (m/s)]; dv/dt = -g - c v, Euler step.
+//! struct Falling { c: f64 }
+//!
+//! impl ProcessModel<f64, 2> for Falling {
+//!     fn propagate(&self, x: &Vector2<f64>, dt: f64) -> Vector2<f64> {
+//!         Vector2::new(x[0] + x[1] * dt, x[1] + (-9.81 - self.c * x[1]) * dt)
+//!     }
+//!     fn transition(&self, _x: &Vector2<f64>, dt: f64) -> Matrix2<f64> {
+//!         Matrix2::new(1.0, dt, 0.0, 1.0 - self.c * dt)
+//!     }
+//!     fn noise(&self, _x: &Vector2<f64>, dt: f64) -> Matrix2<f64> {
+//!         Matrix2::new(0.0, 0.0, 0.0, 0.01 * dt)
+//!     }
+//! }
+//!
+//! /// z = h^2 with 1 m^2 noise.
+//! struct HeightSquared;
+//!
+//! impl MeasurementModel<f64, 2, 1> for HeightSquared {
+//!     fn predict(&self, x: &Vector2<f64>) -> Vector1<f64> { Vector1::new(x[0] * x[0]) }
+//!     fn jacobian(&self, x: &Vector2<f64>) -> Matrix1x2<f64> { Matrix1x2::new(2.0 * x[0], 0.0) }
+//!     fn noise(&self, _x: &Vector2<f64>) -> Matrix1<f64> { Matrix1::new(1.0) }
+//! }
+//!
+//! let mut ekf = KalmanFilter::new(Vector2::new(100.0, 0.0), Matrix2::identity())?;
+//! ekf.predict(&Falling { c: 0.1 }, 0.1)?;
+//! let report = ekf.update(&HeightSquared, &Vector1::new(99.9 * 99.9))?;
+//! assert!(report.accepted && (ekf.state()[0] - 99.9).abs() < 0.1);
+//! # Ok::<(), kestrel_estimate::EstimateError>(())
+//! ```
 
 use nalgebra::{RealField, SMatrix, SVector};
 
