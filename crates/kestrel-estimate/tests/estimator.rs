@@ -365,6 +365,13 @@ fn one_monte_carlo_function_finds_every_estimator_consistent() {
     // 50 runs x 60 steps; per-step average NEES against the 95 % bounds.
     let runs = simulate(50, 60, 2026);
     let check = |name: &str, s: kestrel_estimate::consistency::NeesSummary<4>| {
+        println!(
+            "{name}: mean NEES {:.3}, {:.0} % of steps inside {:.2?}, RMS x {:.3} m",
+            s.mean,
+            100.0 * s.fraction_inside,
+            s.bounds,
+            s.rms[0]
+        );
         assert!(
             s.fraction_inside >= 0.85,
             "{name}: only {:.0} % of the steps inside {:?}, mean NEES {:.2}",
