@@ -191,7 +191,8 @@ pub(crate) fn checked_covariance<T: RealField + Copy, const N: usize>(
 
 /// The [`Estimator`](crate::Estimator) accessors of an estimator whose
 /// fields are `x` (state), `p` (covariance) and `gate`: `state`,
-/// `covariance`, `set_state` (finite), `gate`, `set_gate`, and with
+/// `covariance`, `set_state` (finite), `gate`, `set_gate` (`read_only`:
+/// all but `set_state`), and with
 /// `set_covariance(factorable: bool)` also `set_covariance` storing
 /// [`checked_covariance`] in `p`. Written once; each estimator adds its own
 /// `predict` and `update_gated`.
@@ -206,16 +207,19 @@ macro_rules! estimator_accessors {
         }
     };
     () => {
+        $crate::common::estimator_accessors!(read_only);
+        fn set_state(&mut self, x: nalgebra::SVector<T, N>) -> Result<(), EstimateError> {
+            crate::common::finite(&x, crate::error::Quantity::State)?;
+            self.x = x;
+            Ok(())
+        }
+    };
+    (read_only) => {
         fn state(&self) -> &nalgebra::SVector<T, N> {
             &self.x
         }
         fn covariance(&self) -> &nalgebra::SMatrix<T, N, N> {
             &self.p
-        }
-        fn set_state(&mut self, x: nalgebra::SVector<T, N>) -> Result<(), EstimateError> {
-            crate::common::finite(&x, crate::error::Quantity::State)?;
-            self.x = x;
-            Ok(())
         }
         fn gate(&self) -> crate::diagnostics::Gate {
             self.gate

@@ -206,7 +206,8 @@ where
             gate: Gate::Off,
             gate_cache: GateCache::default(),
         };
-        imm.combine()?;
+        let (modes, mu) = (imm.modes.clone(), imm.mu);
+        imm.commit(modes, mu, Quantity::UpdatedState)?;
         Ok(imm)
     }
 
@@ -227,10 +228,15 @@ where
     }
 
     /// The moment-matched mixture of the modes' estimates.
-    fn combine(&mut self) -> Result<(), EstimateError> {
-        let (x, p) = mixture(&self.modes, &self.mu);
-        finite(&x, Quantity::UpdatedState)?;
-        finite(&p, Quantity::UpdatedState)?;
+    /// Take `modes` with probabilities `mu` and their mixture as the
+    /// estimate, if the mixture is finite (else `NonFinite { what }`,
+    /// nothing changed).
+    fn commit(&mut self, modes: [E; R], mu: [T; R], what: Quantity) -> Result<(), EstimateError> {
+        let (x, p) = mixture(&modes, &mu);
+        finite(&x, what)?;
+        finite(&p, what)?;
+        self.modes = modes;
+        self.mu = mu;
         self.x = x;
         self.p = p;
         Ok(())
@@ -263,14 +269,7 @@ where
             }
             models.predict_mode(j, mode, dt)?;
         }
-        let (x, p) = mixture(&modes, &c);
-        finite(&x, Quantity::PropagatedState)?;
-        finite(&p, Quantity::PropagatedState)?;
-        self.modes = modes;
-        self.mu = c;
-        self.x = x;
-        self.p = p;
-        Ok(())
+        self.commit(modes, c, Quantity::PropagatedState)
     }
 }
 
@@ -305,9 +304,17 @@ where
     E: Estimator<T, N> + Clone,
 {
     // The state and covariance are the combined (mixture) ones, the spread
-    // of the modes included; `set_state` sets the combined state only until
-    // the next call mixes (use `set_modes_state` to set every mode).
-    estimator_accessors!();
+    // of the modes included.
+    estimator_accessors!(read_only);
+
+    /// Set every mode's state to `x`.
+    fn set_state(&mut self, x: SVector<T, N>) -> Result<(), EstimateError> {
+        let mut modes = self.modes.clone();
+        for m in modes.iter_mut() {
+            m.set_state(x)?;
+        }
+        self.commit(modes, self.mu, Quantity::State)
+    }
 
     /// Set every mode's covariance to `p`.
     fn set_covariance(&mut self, p: SMatrix<T, N, N>) -> Result<(), EstimateError> {
@@ -316,8 +323,7 @@ where
         for m in modes.iter_mut() {
             m.set_covariance(p)?;
         }
-        self.modes = modes;
-        self.combine()
+        self.commit(modes, self.mu, Quantity::Covariance)
     }
 
     /// Mixing and prediction with `model` for every mode ([`SameModel`]).
@@ -382,13 +388,7 @@ where
         }
         report.log_likelihood = max_ll + total.ln();
         if report.accepted {
-            let (x, p) = mixture(&modes, &mu);
-            finite(&x, Quantity::UpdatedState)?;
-            finite(&p, Quantity::UpdatedState)?;
-            self.modes = modes;
-            self.mu = mu;
-            self.x = x;
-            self.p = p;
+            self.commit(modes, mu, Quantity::UpdatedState)?;
         }
         Ok(report)
     }

@@ -339,6 +339,13 @@ fn an_imm_of_identical_modes_is_its_mode() {
     assert!((kf.covariance() - imm.covariance()).amax() < 1e-9);
     let mu = imm.mode_probabilities();
     assert!((mu[0] - 0.5).abs() < 1e-12 && (mu[1] - 0.5).abs() < 1e-12);
+    // Setting the state sets every mode's, so the next mixing keeps it.
+    imm.set_state(x0()).expect("finite");
+    assert!(imm.modes().iter().all(|m| *m.state() == x0()));
+    imm.predict(&cv(), DT).expect("IMM");
+    kf.set_state(x0()).expect("finite");
+    kf.predict(&cv(), DT).expect("KF");
+    assert!((kf.state() - imm.state()).amax() < 1e-9);
 }
 
 #[test]
