@@ -162,3 +162,84 @@ fn spikes_saturation_and_a_frozen_gyro_are_named_and_bounded() {
         );
     }
 }
+
+/// Frozen channels and a rail with no range configured, on seeds 1-3
+/// (an independent review found the single-seed test above too kind: on
+/// seed 2 a frozen accelerometer gave 32 m, a frozen roll gyro 1.1 km on
+/// seeds 1-3, a 16 g rail with no range 42 m). A stuck channel now gets its
+/// running mean from before it froze, what the samples integrated before it
+/// was recognised is taken out of the state, and a stuck roll or pitch gyro
+/// no longer grows the attitude covariance without bound. Each case is
+/// named and within 3x the clean maximum; measured (seed 1 / 2 / 3, clean
+/// 8.45 / 7.37 / 7.58 m): roll gyro 200-260 s 15.9 / 13.4 / 7.6 m, yaw gyro
+/// 150-210 s 8.9 / 7.4 / 14.1 m, forward accelerometer 150-210 s 9.0 / 8.3
+/// / 16.7 m, vertical 8.6 / 7.4 / 7.6 m, rail 8.4 / 7.4 / 7.3 m.
+///
+/// Not bounded (`cargo run --release --example imu_fault_study`): the yaw
+/// gyro frozen through the 180 deg turn (200-260 s: 48-55 m; the heading is
+/// set from the GNSS course at each fix, 3 s apart, and the turn between
+/// fixes is missed) and the lateral accelerometer frozen through it (19-32
+/// m).
+#[test]
+fn frozen_channels_and_an_unranged_rail_are_bounded_on_three_seeds() {
+    let s = Scenario::built_in("paper-vehicle").expect("built-in");
+    for seed in 1..=3 {
+        let data = s.simulate(seed, None).expect("simulate");
+        let cfg = config_for(&s, &data.truth[0], &PrefilterSpec::None, seed);
+        let t0 = data.imu[0].t;
+        let clean = run(&data.imu, &data.gnss, &cfg).expect("clean run");
+        let clean_max = max_h_error(&clean, &data.truth, (f64::NAN, f64::NAN));
+        let idx = |t: f64| {
+            data.imu
+                .iter()
+                .position(|x| x.t >= t0 + t)
+                .expect("in range")
+        };
+        let freeze = |ch: usize, from: f64, to: f64| {
+            let mut imu = data.imu.clone();
+            let (a, b) = (idx(from), idx(to));
+            let v = if ch < 3 {
+                imu[a].gyro[ch]
+            } else {
+                imu[a].accel[ch - 3]
+            };
+            for x in &mut imu[a..b] {
+                if ch < 3 {
+                    x.gyro[ch] = v;
+                } else {
+                    x.accel[ch - 3] = v;
+                }
+            }
+            imu
+        };
+        let mut railed = data.imu.clone();
+        for x in &mut railed[idx(150.0)..idx(152.0)] {
+            x.accel[0] = 16.0 * 9.80665;
+        }
+        for (name, imu, key) in [
+            ("roll gyro frozen", freeze(0, 200.0, 260.0), "gyro x stuck"),
+            ("yaw gyro frozen", freeze(2, 150.0, 210.0), "gyro z stuck"),
+            (
+                "forward accelerometer frozen",
+                freeze(3, 150.0, 210.0),
+                "accelerometer x stuck",
+            ),
+            (
+                "vertical accelerometer frozen",
+                freeze(5, 200.0, 260.0),
+                "accelerometer z stuck",
+            ),
+            ("16 g rail, no range", railed, "accelerometer x stuck"),
+        ] {
+            let sol = run(&imu, &data.gnss, &cfg).expect("runs");
+            let w = warnings(&sol);
+            assert!(w.iter().any(|m| m.contains(key)), "{name}: {w:?}");
+            let m = max_h_error(&sol, &data.truth, (f64::NAN, f64::NAN));
+            println!("seed {seed}, {name}: max {m:.2} m (clean {clean_max:.2} m)");
+            assert!(
+                m < 3.0 * clean_max,
+                "seed {seed}, {name}: {m} m against clean {clean_max} m"
+            );
+        }
+    }
+}

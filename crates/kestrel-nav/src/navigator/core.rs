@@ -507,7 +507,7 @@ impl<const N: usize> Core<N> {
             events.push(NavEvent::Warning { t: raw.t, message });
         }
         let raw = &checked.sample;
-        if self.heading_known && self.faults.gyro_stuck() {
+        if self.heading_known && self.heading_gyro_stuck() {
             // The gyro no longer measures the turns: the heading comes from
             // the GNSS course at every fix that gives one, until it recovers.
             self.heading_known = false;
@@ -520,6 +520,9 @@ impl<const N: usize> Core<N> {
             if step > self.gaps.1 {
                 self.gaps = (self.gaps.0, step, raw.t);
             }
+        }
+        if checked.retro.iter().any(|d| d[0] != 0.0 || d[1] != 0.0) {
+            self.remove_stuck_content(&checked.retro, raw)?;
         }
         let cur = compensate(raw, &mut self.pre, &self.gyro_bias, &self.accel_bias);
         if checked.inflation.iter().any(|v| *v > 0.0) {
@@ -758,6 +761,93 @@ impl<const N: usize> Core<N> {
         self.kf
             .set_covariance(p)
             .map_err(|e| NavError::Filter { t, source: e })
+    }
+
+    /// Whether a stuck gyro channel's axis is within 60 deg of the vertical:
+    /// it no longer measures the turns (a stuck roll or pitch gyro of a level
+    /// platform leaves the heading to the others).
+    fn heading_gyro_stuck(&self) -> bool {
+        let stuck = self.faults.gyro_stuck();
+        if !stuck.iter().any(|s| *s) {
+            return false;
+        }
+        let c = self.ins.state().q_nb.to_rotation_matrix().into_inner();
+        (0..3).any(|i| stuck[i] && c[(2, i)].abs() > 0.5)
+    }
+
+    /// Take out of the nominal state what the samples of a stuck run found
+    /// only now put into it beyond their replacement (`retro`, see
+    /// [`super::faults`]), to first order, as a closed-loop correction the
+    /// smoothing log records like an update's: a gyro's extra rotation
+    /// `d1` about its body axis (and the velocity the tilt `d2` leaves,
+    /// `f^n x`), an accelerometer's velocity `d1` and position `d2` along
+    /// its axis, all rotated into ENU with the current attitude.
+    fn remove_stuck_content(
+        &mut self,
+        retro: &[[f64; 2]; 6],
+        raw: &ImuSample,
+    ) -> Result<(), NavError> {
+        let t = raw.t;
+        let nav0 = *self.ins.state();
+        let c = nav0.q_nb.to_rotation_matrix().into_inner();
+        let f_n = c * (raw.accel - self.accel_bias);
+        let mut dx = SVector::<f64, N>::zeros();
+        let (rm, rn) = crate::earth::radii(nav0.lat);
+        for (i, d) in retro.iter().enumerate() {
+            let axis = c.column(i % 3).into_owned();
+            if i < 3 {
+                // q_true = rotvec(phi) q_est with phi = -C e_i d1; the tilt
+                // leaves v_est - v_true = f^n x phi integrated: -(f^n x C e_i) d2.
+                let phi = -axis * d[0];
+                for k in 0..3 {
+                    dx[k] += phi[k];
+                }
+                let dv = -f_n.cross(&axis) * d[1];
+                for k in 0..3 {
+                    dx[3 + k] += dv[k];
+                }
+            } else {
+                let dv = axis * d[0];
+                let dp = axis * d[1];
+                for k in 0..3 {
+                    dx[3 + k] += dv[k];
+                }
+                dx[6] += dp[1] / (rm + nav0.h);
+                dx[7] += dp[0] / ((rn + nav0.h) * nav0.lat.cos());
+                dx[8] += dp[2];
+            }
+        }
+        if !dx.iter().all(|v| v.is_finite()) {
+            return Ok(());
+        }
+        if self.pending_dt > 0.0 {
+            // The rates of the propagation still pending are the previous
+            // sample's (its linearisation point).
+            let dt = self.pending_dt;
+            let inc = ImuIncrement {
+                t: self.prev.t,
+                dt,
+                dtheta: self.prev.gyro * dt,
+                dv: self.prev.accel * dt,
+            };
+            self.propagate(&inc, t)?;
+        }
+        if let Some(sm) = &mut self.sm {
+            sm.close(self.kf.covariance());
+        }
+        let mut nav = nav0;
+        let mut nominal = Nominal::<N> {
+            nav: &mut nav,
+            gyro_bias: &mut self.gyro_bias,
+            accel_bias: &mut self.accel_bias,
+        };
+        nominal.inject(&dx);
+        self.ins.set_state(nav);
+        if let Some(sm) = &mut self.sm {
+            sm.record_injection(&dx);
+        }
+        self.open_smoother_node();
+        Ok(())
     }
 
     /// A gap too long to mechanize: the nominal state is carried to the

@@ -10,9 +10,23 @@
 //!   become interval means), and the uncertainty the replacement
 //!   leaves is added to the filter covariance (below).
 //! - *Stuck* (exactly the same value for [`ImuFaultConfig::stuck_s`] or
-//!   longer): a channel frozen where it was is kept, one stuck after a jump
-//!   (at a rail, at zero) gets the value from before the jump; the same
-//!   uncertainty is added for as long as it stays stuck.
+//!   longer, or [`FAST_STUCK_S`] at a large value): the channel gets its
+//!   running mean from before the run of repeats began (a 0.5 s exponential
+//!   mean of its good samples: the frozen sample itself carries one instant
+//!   of vibration and noise, which integrated for a minute tilts the
+//!   attitude by tens of degrees), and the same uncertainty is added for as
+//!   long as it stays stuck.
+//!
+//! # Found late, corrected back
+//! A stuck run is recognised only after it has lasted its threshold; the
+//! samples before were integrated as they were. At the moment it is found
+//! the detector returns what they put into the nominal state beyond the
+//! replacement value, per channel: the first integral `d1 = (v - r)(n - 1)
+//! dt` (rad or m/s) and the second `d2 = (v - r) dt^2 n (n - 1) / 2` (rad s
+//! or m) for `n - 1` integrated samples of value `v` against the replacement
+//! `r`. The navigator removes them to first order (attitude, and the
+//! velocity error a tilt leaves; velocity and position): 0.1 s at a 16 g
+//! rail is 15.7 m/s integrated, which the GNSS alone takes seconds to undo.
 //!
 //! # Covariance inflation
 //! A channel that is bad for `n` consecutive samples of period `dt` leaves
@@ -72,7 +86,15 @@ struct Channel {
     announced: bool,
     /// Whether the channel is stuck now.
     stuck_now: bool,
+    /// Exponential running mean of the good samples ([`MEAN_TAU_S`]).
+    mean: f64,
+    /// `mean` just before the current run of repeats began: the
+    /// replacement of a stuck channel.
+    mean_before: f64,
 }
+
+/// Time constant of a channel's running mean (s).
+const MEAN_TAU_S: f64 = 0.5;
 
 /// Exact repeats for this long (s) at a large value are a rail or a stuck
 /// channel at once: no real sensor repeats a large reading exactly (the
@@ -84,11 +106,18 @@ const FAST_STUCK_ACCEL: f64 = 3.0 * 9.80665;
 const FAST_STUCK_GYRO: f64 = 5.0;
 
 /// Attitude standard deviation up to which a gyro fault episode grows the
-/// covariance as `u n dt` (rad, 20 deg); beyond it a random walk.
+/// covariance as `u n dt` (rad, 20 deg); beyond it it stops growing: the
+/// replacement (the channel's mean) is near the truth for a roll or pitch
+/// axis of most platforms, the GNSS keeps the tilt observable, and a
+/// random walk at the rate reached (0.35 rad^2/s) put the linearised filter
+/// past any meaning within seconds (a roll gyro frozen for 60 s on the
+/// simulated vehicle: 1 to 40 km). A stuck heading axis is handed to the
+/// GNSS course instead.
 const MAX_GYRO_SIGMA: f64 = 0.35;
 
 /// Velocity standard deviation up to which an accelerometer fault episode
-/// grows the covariance as `u n dt` (m/s); beyond it a random walk.
+/// grows the covariance as `u n dt` (m/s); beyond it a random walk at the
+/// rate reached (the velocity then comes from the fixes alone).
 const MAX_ACCEL_SIGMA: f64 = 20.0;
 
 /// A sample after the checks: the cleaned sample and, per channel, the
@@ -98,6 +127,10 @@ pub(crate) struct Checked {
     pub(crate) sample: ImuSample,
     /// Variance increments: gyro x, y, z (rad^2), accel x, y, z ((m/s)^2).
     pub(crate) inflation: [f64; 6],
+    /// What the samples of a stuck run found only now put into the
+    /// integration beyond the replacement, per channel (module docs):
+    /// `[d1, d2]`, zero where nothing was found now.
+    pub(crate) retro: [[f64; 2]; 6],
 }
 
 /// The fault detector of one IMU stream.
@@ -133,6 +166,12 @@ impl FaultDetector {
     ) -> Checked {
         let mut out = *raw;
         let mut inflation = [0.0; 6];
+        let mut retro = [[0.0; 2]; 6];
+        let alpha = if dt > 0.0 {
+            (dt / MEAN_TAU_S).min(1.0)
+        } else {
+            0.0
+        };
         let stuck_samples = if dt > 0.0 {
             ((self.cfg.stuck_s / dt).ceil() as usize).max(2)
         } else {
@@ -165,6 +204,7 @@ impl FaultDetector {
                 ch.repeats += 1;
             } else {
                 ch.before_run = if ch.has_good { ch.prev_raw } else { v };
+                ch.mean_before = if ch.has_good { ch.mean } else { v };
                 ch.repeats = 0;
                 ch.announced = false;
             }
@@ -189,6 +229,11 @@ impl FaultDetector {
             };
             let Some(kind) = kind else {
                 ch.prev_good = if ch.has_good { ch.last_good } else { v };
+                ch.mean = if ch.has_good {
+                    ch.mean + alpha * (v - ch.mean)
+                } else {
+                    v
+                };
                 ch.last_good = v;
                 ch.has_good = true;
                 ch.bad_run = 0;
@@ -196,13 +241,7 @@ impl FaultDetector {
                 continue;
             };
             let replaced = if kind == Kind::Stuck {
-                // Frozen where it was: kept; stuck after a jump (at a rail,
-                // at zero): the value from before the jump.
-                if (v - ch.before_run).abs() > u0 {
-                    ch.before_run
-                } else {
-                    v
-                }
+                ch.mean_before
             } else if ch.has_good {
                 ch.prev_good
             } else {
@@ -216,6 +255,10 @@ impl FaultDetector {
             // A stuck episode is found `stuck_samples` late: it counts from
             // its first repeated sample.
             let n_new = if kind == Kind::Stuck && ch.bad_run == 0 {
+                // The run's first `repeats` samples were integrated as `v`.
+                let n = ch.repeats as f64 + 1.0;
+                let e = v - replaced;
+                retro[c] = [e * (n - 1.0) * dt, e * dt * dt * n * (n - 1.0) / 2.0];
                 ch.repeats + 1
             } else {
                 1
@@ -230,8 +273,9 @@ impl FaultDetector {
             ch.stuck_now = kind == Kind::Stuck;
             let n1 = ch.bad_run;
             // sum over k in (n0, n1] of u^2 dt^2 (2k - 1) = u^2 dt^2 (n1^2 - n0^2),
-            // with k capped where u k dt reaches the cap (then a random walk
-            // at the rate reached: the linearised filter cannot carry more).
+            // with k capped where u k dt reaches the cap (then, for an
+            // accelerometer, a random walk at the rate reached; for a gyro
+            // no more growth: see MAX_GYRO_SIGMA).
             let cap = if gyro {
                 MAX_GYRO_SIGMA
             } else {
@@ -247,7 +291,12 @@ impl FaultDetector {
                 if k <= k_cap {
                     k * k
                 } else {
-                    k_cap * k_cap + (k - k_cap) * (2.0 * k_cap - 1.0)
+                    k_cap * k_cap
+                        + if gyro {
+                            0.0
+                        } else {
+                            (k - k_cap) * (2.0 * k_cap - 1.0)
+                        }
                 }
             };
             inflation[c] = (u * dt).powi(2) * (sq(n1) - sq(n0));
@@ -269,12 +318,13 @@ impl FaultDetector {
         Checked {
             sample: out,
             inflation,
+            retro,
         }
     }
 
-    /// Whether a gyro channel is stuck now.
-    pub(crate) fn gyro_stuck(&self) -> bool {
-        self.ch[..3].iter().any(|c| c.stuck_now)
+    /// Which gyro channels are stuck now.
+    pub(crate) fn gyro_stuck(&self) -> [bool; 3] {
+        [0, 1, 2].map(|i| self.ch[i].stuck_now)
     }
 
     /// One warning per sensor and kind seen, for the end of the run.
@@ -306,7 +356,11 @@ impl FaultDetector {
                     format!(
                         "IMU: {} {name} channel samples {kind}: {what}; {} (longest run {:.3} s), first here; covariance inflated",
                         t.samples,
-                        if k == 2 { "kept" } else { "replaced by the last good value" },
+                        if k == 2 {
+                            "replaced by the channel's running mean from before the run, what they had put into the solution removed"
+                        } else {
+                            "replaced by the last good value"
+                        },
                         t.longest as f64 * dt
                     ),
                 ));
@@ -366,16 +420,29 @@ mod tests {
         // A gyro frozen at 0.3 rad/s for 2 s: found after stuck_s, with a
         // warning, and inflated from its first repeated sample on.
         let mut total = 0.0;
+        let mut found = Vec::new();
         for k in 0..200 {
             let t = 2.0 + k as f64 * dt;
             let c = d.check(&sample(t, 0.3, 0.1 + 0.01 * t.sin()), dt, &mut w);
             total += c.inflation[0];
+            if c.retro[0] != [0.0; 2] {
+                found.push((k, c.retro[0], c.sample.gyro[0]));
+            }
         }
         assert!(w.iter().any(|m| m.contains("gyro x stuck")), "{w:?}");
-        // u n dt up to 0.35 rad (n = 70 here), then a random walk.
-        let u = cfg.gyro_fault_rate.max(0.3);
-        let k_cap = MAX_GYRO_SIGMA / (u * dt);
-        let want = u * dt * (k_cap * k_cap + (200.0 - k_cap) * (2.0 * k_cap - 1.0)).sqrt();
+        // Found once, after 1 s (sample 99 of the run: 99 integrated as
+        // 0.3 rad/s), against the channel's mean `g` before the run (about
+        // 0 rad/s: 0.5 s of zeros at the rail above after the sine):
+        // d1 = (0.3 - g) 99 dt, d2 = (0.3 - g) dt^2 100 * 99 / 2; the sample
+        // itself gets the mean.
+        assert_eq!(found.len(), 1, "{found:?}");
+        let (k, r, g) = found[0];
+        assert_eq!(k, 99);
+        assert!(g.abs() < 0.005, "{g}");
+        assert!((r[0] - (0.3 - g) * 99.0 * dt).abs() < 1e-12, "{r:?}");
+        assert!((r[1] - (0.3 - g) * dt * dt * 4950.0).abs() < 1e-12, "{r:?}");
+        // u n dt up to 0.35 rad (n = 70 here), then no more.
+        let want = MAX_GYRO_SIGMA;
         assert!(
             (total.sqrt() - want).abs() < 1e-9,
             "{} vs {want}",
@@ -383,6 +450,40 @@ mod tests {
         );
         let s = d.summary(dt);
         assert_eq!(s.len(), 3, "{s:?}");
+    }
+
+    #[test]
+    fn a_rail_without_a_range_is_found_in_a_tenth_of_a_second_and_taken_back() {
+        // No range configured: 16 g exactly repeated is stuck after 0.1 s
+        // (10 samples); the 9 integrated before are returned to be removed.
+        let mut d = FaultDetector::new(ImuFaultConfig::default());
+        let mut w = Vec::new();
+        let dt = 0.01;
+        for k in 0..200 {
+            let t = k as f64 * dt;
+            d.check(&sample(t, 0.0, 0.2), dt, &mut w);
+        }
+        let rail = 16.0 * 9.80665;
+        let mut found = Vec::new();
+        for k in 0..50 {
+            let c = d.check(&sample(2.0 + k as f64 * dt, 0.0, rail), dt, &mut w);
+            if c.retro[3] != [0.0; 2] {
+                found.push((k, c.retro[3]));
+            }
+            if k >= 9 {
+                assert!((c.sample.accel[0] - 0.2).abs() < 1e-9, "{k}");
+            }
+        }
+        assert_eq!(found.len(), 1, "{found:?}");
+        let (k, r) = found[0];
+        assert_eq!(k, 9);
+        let e = rail - 0.2;
+        assert!((r[0] - e * 9.0 * dt).abs() < 1e-9, "{r:?}");
+        assert!((r[1] - e * dt * dt * 45.0).abs() < 1e-9, "{r:?}");
+        assert!(
+            w.iter().any(|m| m.contains("accelerometer x stuck")),
+            "{w:?}"
+        );
     }
 
     #[test]
