@@ -308,19 +308,11 @@ fn time_offset(
         ..TimeOffsetConfig::default()
     };
     let coarse = estimate_imu_lag(imu, gnss, &coarse_cfg);
-    // The same chords within +-1 s: the correlation a consistent time base
-    // gives (0 when it cannot be estimated).
-    let near = estimate_imu_lag(
-        imu,
-        gnss,
-        &TimeOffsetConfig {
-            max_lag_s: 1.0,
-            step_s: 0.05,
-            min_correlation: -1.0,
-            ..coarse_cfg
-        },
-    )
-    .map_or(0.0, |n| n.correlation.max(0.0));
+    // The correlation a consistent time base gives: the coarse curve's
+    // highest within +-1 s, over the same course rates as its peak.
+    let near = coarse
+        .as_ref()
+        .map_or(0.0, |c| c.correlation_within(1.0).max(0.0));
     let time_base = match &coarse {
         Ok(c) => json!({
             "lag_s": c.lag_s,
@@ -379,7 +371,7 @@ fn time_offset(
                 for s in imu.iter_mut() {
                     s.t -= to.lag_s;
                 }
-            } else if to.lag_s.abs() > LAG_WARNING_S {
+            } else if mode == TimeOffsetUse::Check && to.lag_s.abs() > LAG_WARNING_S {
                 warnings.push(format!(
                     "time offset: the IMU time stamps lag GNSS by a further {:.3} s (correlation {:.2}, {} epochs) beyond imu.time_offset_s = {configured} s; if the platform heads where it moves (not hand-held or slipping), set imu.time_offset_s = {:.3} or imu.time_offset_estimate = \"apply\"",
                     to.lag_s,
@@ -401,6 +393,7 @@ fn time_offset(
                 "correlation": to.correlation,
                 "epochs_used": to.epochs_used,
                 "applied": apply,
+                "use": format!("{mode:?}").to_lowercase(),
                 "time_base_check": time_base,
             }))
         }

@@ -251,19 +251,23 @@ fn unit_mistakes_are_named() {
             "{key}: a refused run writes nothing"
         );
     }
-    // The correct set-up raises neither.
+    // The correct set-up raises neither, nor any other warning: the clean
+    // walk passes `--strict` (its hand-held noise keeps the filter
+    // consistent; before, the over-confidence and time-lag warnings made
+    // `--strict` exit 3 on every run), and the lag found is reported.
     let o = d.join("ok");
     ok(&run_with(
         &walk.join("setup.toml"),
         &imu,
         &gnss,
         &o,
-        &["--quiet"],
+        &["--quiet", "--strict"],
     ));
     let v = summary(&o);
-    assert!(
-        !v["warnings"].to_string().contains("plausibility"),
-        "{}",
-        v["warnings"]
-    );
+    assert_eq!(v["warnings"], serde_json::json!([]), "{}", v["warnings"]);
+    assert_eq!(v["time_offset"]["use"], "report", "{}", v["time_offset"]);
+    let lag = v["time_offset"]["estimated_lag_s"].as_f64().expect("lag");
+    assert!((0.3..0.7).contains(&lag), "{lag}");
+    let nis = v["consistency"]["nis_per_dof"].as_f64().expect("nis");
+    assert!(nis < 2.0, "{}", v["consistency"]);
 }

@@ -79,6 +79,12 @@ pub enum TimeOffsetUse {
     Check,
     /// Estimate, report and remove it from the IMU times.
     Apply,
+    /// Estimate and report it, without a warning: for platforms that do not
+    /// head where they move (hand-held, slipping), where the lag of the
+    /// gyro's heading rate behind the course rate is the device turning
+    /// ahead of the path as much as a clock (walk_0827: 0.48 s, and the
+    /// filter is inconsistent when it is applied).
+    Report,
     /// Do not estimate.
     Off,
 }
@@ -1510,7 +1516,9 @@ time_unit = "s"
 time_offset_s = 0.0
 # The lag left after time_offset_s, estimated from the data (gyro heading
 # rate against the GNSS course rate): "check" (report it, warn above 50 ms),
-# "apply" (also remove it from the IMU times) or "off".
+# "apply" (also remove it from the IMU times), "report" (report it, no
+# warning: a hand-held or slipping platform, whose heading is not its course)
+# or "off".
 time_offset_estimate = "check"
 # Measurement ranges per axis, in gyro_unit / accel_unit: samples at the
 # range are saturated, replaced by the last good value with the covariance

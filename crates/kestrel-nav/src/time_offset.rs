@@ -170,7 +170,7 @@ impl TimeOffsetConfig {
 }
 
 /// The estimated time offset.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct TimeOffset {
     /// Lag of the IMU time stamps behind GNSS time (s): subtract it from the
     /// IMU times to correct them.
@@ -188,6 +188,24 @@ pub struct TimeOffset {
     /// position noise), which it is: the plain gain `cov / var(c)` shrinks
     /// with the correlation (0.07 instead of 1 for 2 m fixes every 3 s).
     pub rate_ratio: f64,
+    /// The correlation at every lag of the search grid, `(lag_s,
+    /// correlation)` in increasing lag, over the same course rates as the
+    /// peak (`-inf` where it is undefined).
+    pub curve: Vec<(f64, f64)>,
+}
+
+impl TimeOffset {
+    /// The highest correlation of [`TimeOffset::curve`] at lags within
+    /// `+-max_abs_lag_s` (0 where none is defined): what a consistent time
+    /// base gives, from the same epochs as the peak, to compare a distant
+    /// peak with.
+    pub fn correlation_within(&self, max_abs_lag_s: f64) -> f64 {
+        self.curve
+            .iter()
+            .filter(|(lag, r)| lag.abs() <= max_abs_lag_s && r.is_finite())
+            .map(|(_, r)| *r)
+            .fold(0.0, f64::max)
+    }
 }
 
 /// The gyro heading `H` and its integral `G` at the IMU sample times.
@@ -439,5 +457,10 @@ pub fn estimate_imu_lag(
         correlation: peak,
         epochs_used: pairs.len(),
         rate_ratio: sii / sgi,
+        curve: rho
+            .iter()
+            .enumerate()
+            .map(|(j, r)| ((j as i64 - steps) as f64 * cfg.step_s, *r))
+            .collect(),
     })
 }

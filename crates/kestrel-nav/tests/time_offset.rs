@@ -118,6 +118,21 @@ fn synthetic_known_lags_within_10_ms() {
             est.lag_s
         );
         assert!(est.correlation > 0.9);
+        // The curve is the grid the peak was found on: its highest point is
+        // the grid point next to the peak, no higher than the interpolated
+        // peak; near zero lag it reaches the peak only when the lag is near 0.
+        let grid_max = est
+            .curve
+            .iter()
+            .map(|c| c.1)
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!(grid_max <= est.correlation + 1e-12 && grid_max > est.correlation - 0.05);
+        let near = est.correlation_within(0.1);
+        if lag.abs() > 0.5 {
+            assert!(near < est.correlation - 0.05, "lag {lag}: {near}");
+        } else if lag == 0.0 {
+            assert!((near - grid_max).abs() < 1e-12);
+        }
     }
 }
 

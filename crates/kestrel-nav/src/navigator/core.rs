@@ -402,6 +402,27 @@ impl<const N: usize> Core<N> {
         self.queue.push_back(fix);
     }
 
+    /// `fix` with the sigmas the filter uses: with `adaptive_gnss_sigma`,
+    /// the fix's scaled by the running factor estimated from the innovations
+    /// (started from a conservative prior, the fix's sigma as
+    /// [`UNKNOWN_GNSS_SIGMA`], then driven down by the innovations); else
+    /// the fix as it is.
+    fn with_estimated_sigma(&mut self, fix: &GnssFix) -> GnssFix {
+        if !self.cfg.adaptive_gnss_sigma {
+            return *fix;
+        }
+        if self.r_scale.is_none() {
+            let s = fix.sigma.max().max(1e-9);
+            self.r_scale = Some((UNKNOWN_GNSS_SIGMA / s).powi(2).max(1.0));
+        }
+        let k = self.r_scale.unwrap_or(1.0).sqrt();
+        GnssFix {
+            sigma: fix.sigma * k,
+            sigma_vel: fix.sigma_vel * k,
+            ..*fix
+        }
+    }
+
     /// Use the heading `yaw` (rad) with standard deviation `sigma` from now
     /// on: rotate the attitude and the horizontal velocity by the heading
     /// change and restart the heading rows of `P` (a reset that the smoother
@@ -417,7 +438,9 @@ impl<const N: usize> Core<N> {
         let t = fix.t;
         if self.sm.is_some() {
             // The smoother's segment ends on this fix's update at the old
-            // heading (computed on a copy): a consistent, filtered last node.
+            // heading (computed on a copy): a consistent, filtered last node,
+            // with the sigmas the real update uses.
+            let fix = &self.with_estimated_sigma(fix);
             let mut kf = self.kf.clone();
             let mut nav = *self.ins.state();
             let (mut gb, mut ab) = (self.gyro_bias, self.accel_bias);
@@ -1118,26 +1141,8 @@ impl<const N: usize> Core<N> {
         } else {
             self.gate(fix)
         };
-        // Sigmas estimated from the innovations: the fix's scaled by the
-        // running factor.
-        let scaled;
-        let fix = if self.cfg.adaptive_gnss_sigma {
-            // Start from a conservative prior: the fix's sigma as
-            // UNKNOWN_GNSS_SIGMA (then driven down by the innovations).
-            if self.r_scale.is_none() {
-                let s = fix.sigma.max().max(1e-9);
-                self.r_scale = Some((UNKNOWN_GNSS_SIGMA / s).powi(2).max(1.0));
-            }
-            let k = self.r_scale.unwrap_or(1.0).sqrt();
-            scaled = GnssFix {
-                sigma: fix.sigma * k,
-                sigma_vel: fix.sigma_vel * k,
-                ..*fix
-            };
-            &scaled
-        } else {
-            fix
-        };
+        let scaled = self.with_estimated_sigma(fix);
+        let fix = &scaled;
         let UpdateOutcome {
             accepted,
             nis,
