@@ -168,18 +168,21 @@ fn spikes_saturation_and_a_frozen_gyro_are_named_and_bounded() {
 /// seed 2 a frozen accelerometer gave 32 m, a frozen roll gyro 1.1 km on
 /// seeds 1-3, a 16 g rail with no range 42 m). A stuck channel now gets its
 /// running mean from before it froze, what the samples integrated before it
-/// was recognised is taken out of the state, and a stuck roll or pitch gyro
-/// no longer grows the attitude covariance without bound. Each case is
+/// was recognised is taken out of the state, a stuck roll or pitch gyro no
+/// longer grows the attitude covariance without bound, and a stuck heading
+/// gyro gets the rate of the GNSS courses it is re-set from. Each case is
 /// named and within 3x the clean maximum; measured (seed 1 / 2 / 3, clean
 /// 8.45 / 7.37 / 7.58 m): roll gyro 200-260 s 15.9 / 13.4 / 7.6 m, yaw gyro
-/// 150-210 s 8.9 / 7.4 / 14.1 m, forward accelerometer 150-210 s 9.0 / 8.3
-/// / 16.7 m, vertical 8.6 / 7.4 / 7.6 m, rail 8.4 / 7.4 / 7.3 m.
+/// 150-210 s (a stop and two speed changes) 12.6 / 14.1 / 18.6 m, forward
+/// accelerometer 150-210 s 9.0 / 8.3 / 16.7 m, vertical 8.6 / 7.4 / 7.6 m,
+/// rail 8.4 / 7.4 / 7.3 m.
 ///
-/// Not bounded (`cargo run --release --example imu_fault_study`): the yaw
-/// gyro frozen through the 180 deg turn (200-260 s: 48-55 m; the heading is
-/// set from the GNSS course at each fix, 3 s apart, and the turn between
-/// fixes is missed) and the lateral accelerometer frozen through it (19-32
-/// m).
+/// Not bounded (`cargo run --release --example imu_fault_study 5`, seeds
+/// 1-5): the yaw gyro frozen through the 180 deg turn (200-260 s: 26.7-38.1
+/// m, 3.2-6.0x; 48-55 m with the heading only re-set from each course: the
+/// rate of two courses 3 s apart lags the turn's start and end) and the
+/// lateral accelerometer frozen through it (17.8-31.7 m, 2.1-4.2x); the yaw
+/// gyro 150-210 s on seed 4 (20.6 m, 3.3x).
 #[test]
 fn frozen_channels_and_an_unranged_rail_are_bounded_on_three_seeds() {
     let s = Scenario::built_in("paper-vehicle").expect("built-in");

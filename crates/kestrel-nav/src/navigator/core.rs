@@ -182,6 +182,10 @@ pub(crate) struct Core<const N: usize> {
     pub(crate) heading_known: bool,
     /// Heading sigma reported while the heading is unknown (rad).
     pub(crate) unknown_heading_sigma: f64,
+    /// While a heading gyro is stuck: the last course taken, `(t, course)`
+    /// at its chord's middle, for the course rate that stands in for it.
+    /// (And the course's sigma.)
+    stuck_course: Option<(f64, f64, f64)>,
     prev: ImuSample,
     /// Nominal sample period (s).
     period: f64,
@@ -313,6 +317,7 @@ impl<const N: usize> Core<N> {
             accel_bias,
             heading_known: st.heading_known,
             unknown_heading_sigma: UNKNOWN_HEADING_SIGMA,
+            stuck_course: None,
             prev,
             period: 1.0 / fs,
             gaps: (0, 0.0, 0.0),
@@ -530,6 +535,9 @@ impl<const N: usize> Core<N> {
             events.push(NavEvent::Warning { t: raw.t, message });
         }
         let raw = &checked.sample;
+        if !self.heading_gyro_stuck() {
+            self.stuck_course = None;
+        }
         if self.heading_known && self.heading_gyro_stuck() {
             // The gyro no longer measures the turns: the heading comes from
             // the GNSS course at every fix that gives one, until it recovers.
@@ -955,7 +963,7 @@ impl<const N: usize> Core<N> {
     /// [`MAX_COURSE_CHORD_S`] back, older ones within the course window),
     /// when moving faster than the course speed. A chord across a GNSS
     /// outage is not a course: the platform may have turned.
-    fn course_chord(&self, fix: &GnssFix) -> Option<Vector3<f64>> {
+    fn course_chord(&self, fix: &GnssFix) -> Option<(Vector3<f64>, f64)> {
         let hc = &self.cfg.heading;
         let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt();
         let newest = self.recent.len().saturating_sub(1);
@@ -967,14 +975,14 @@ impl<const N: usize> Core<N> {
             }
             let dist = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
             (dt > 0.0 && dist / dt > hc.course_speed && dist > hc.course_distance_sigmas * noise)
-                .then_some(dp)
+                .then_some((dp, dt))
         })
     }
 
     /// Once the heading is known: record heading minus course where a course
     /// is measurable, for the mounting check at the end.
     fn monitor_course(&mut self, fix: &GnssFix) {
-        if let Some(dp) = self.course_chord(fix) {
+        if let Some((dp, _)) = self.course_chord(fix) {
             let course = dp[0].atan2(dp[1]);
             let (_, _, y) = euler_from_quat(&self.ins.state().q_nb);
             let d = (y - course + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
@@ -1053,8 +1061,13 @@ impl<const N: usize> Core<N> {
         events: &mut Vec<NavEvent>,
     ) -> Result<(), NavError> {
         let chord = self.course_chord(fix);
-        if let Some(dp) = chord {
-            let course = dp[0].atan2(dp[1]);
+        if let Some((dp, dt)) = chord {
+            let mut course = dp[0].atan2(dp[1]);
+            if self.heading_gyro_stuck() {
+                let noise = (2.0 * (fix.sigma[0].powi(2) + fix.sigma[1].powi(2))).sqrt();
+                let sigma_course = noise / dp[0].hypot(dp[1]);
+                course = self.course_for_stuck_gyro(course, sigma_course, fix.t, dt);
+            }
             let sigma = self.cfg.sigma.heading;
             self.set_heading(course, sigma, fix, ctx)?;
             events.push(NavEvent::HeadingSet {
@@ -1063,8 +1076,59 @@ impl<const N: usize> Core<N> {
                 heading: course,
                 sigma,
             });
+        } else if self.heading_gyro_stuck() {
+            // No course now (slow, stopped): the rate from the last ones is
+            // stale; a stuck heading gyro stands for no turning.
+            self.stuck_course = None;
+            self.set_stuck_heading_rate(0.0);
         }
         Ok(())
+    }
+
+    /// A heading gyro is stuck, and `course` is the direction of the chord of
+    /// length `dt` ending at `t`: the course of the chord's middle. With the
+    /// previous such course (within 10 s) their rate stands in for the stuck
+    /// channel until the next fix (projected on its axis, the bias added
+    /// back since it is removed downstream), and the heading returned is
+    /// carried from the chord's middle to `t` at that rate: in a 10 deg/s
+    /// turn with fixes 3 s apart the chord lags the heading by 15 deg, and a
+    /// stuck replacement that does not turn misses 30 deg between fixes.
+    ///
+    /// The rate is shrunk towards zero by its noise (`sigma_course`, rad,
+    /// of each course): `w^2 / (w^2 + s^2)`, so that the noise of short
+    /// chords does not spin the heading on a straight road.
+    fn course_for_stuck_gyro(&mut self, course: f64, sigma_course: f64, t: f64, dt: f64) -> f64 {
+        let t_mid = t - 0.5 * dt;
+        let wrap = |a: f64| {
+            (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+        };
+        let rate = self.stuck_course.and_then(|(t0, c0, s0)| {
+            let h = t_mid - t0;
+            (h > 0.0 && h <= 10.0).then(|| {
+                let w = wrap(course - c0) / h;
+                let s2 = (s0 * s0 + sigma_course * sigma_course) / (h * h);
+                w * w * w / (w * w + s2)
+            })
+        });
+        self.stuck_course = Some((t_mid, course, sigma_course));
+        let rate = rate.filter(|r| r.is_finite()).unwrap_or(0.0);
+        self.set_stuck_heading_rate(rate);
+        course + rate * (t - t_mid)
+    }
+
+    /// A stuck heading gyro stands for the clockwise heading rate `rate`
+    /// (rad/s) from now on: projected on each stuck axis within 60 deg of the
+    /// vertical (the rotation about up is the rate's negative), the bias
+    /// added back since it is removed downstream.
+    fn set_stuck_heading_rate(&mut self, rate: f64) {
+        let c = self.ins.state().q_nb.to_rotation_matrix().into_inner();
+        let stuck = self.faults.gyro_stuck();
+        for i in 0..3 {
+            if stuck[i] && c[(2, i)].abs() > 0.5 {
+                self.faults
+                    .set_stuck_replacement(i, -rate * c[(2, i)] + self.gyro_bias[i]);
+            }
+        }
     }
 
     /// Feed the yaw estimator a fix and hand its heading over once its sigma

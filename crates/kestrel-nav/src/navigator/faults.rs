@@ -327,6 +327,18 @@ impl FaultDetector {
         [0, 1, 2].map(|i| self.ch[i].stuck_now)
     }
 
+    /// While channel `c` is stuck, replace it by `v` from now on (a better
+    /// stand-in than its mean from before, such as a heading gyro's rate from
+    /// the GNSS course); nothing when it is not stuck.
+    pub(crate) fn set_stuck_replacement(&mut self, c: usize, v: f64) {
+        if let Some(ch) = self.ch.get_mut(c)
+            && ch.stuck_now
+            && v.is_finite()
+        {
+            ch.mean_before = v;
+        }
+    }
+
     /// One warning per sensor and kind seen, for the end of the run.
     pub(crate) fn summary(&self, dt: f64) -> Vec<(f64, String)> {
         let mut out = Vec::new();
