@@ -3,7 +3,10 @@
 //! no range in the configuration, a 60 s hole) the maximum horizontal error
 //! against the clean run's, and whether the fault was named.
 //!
-//! `cargo run --release --example imu_fault_study [SEEDS]` (default 5)
+//! `cargo run --release --example imu_fault_study [SEEDS]` (default 5);
+//! `DUMP=<fault name prefix>` also prints that case's time series to stderr
+//! every 0.5 s: seed, time from the start (s), horizontal error (m),
+//! reported heading sigma (deg), heading error (deg).
 
 use kestrel::nav::earth::enu_difference;
 use kestrel::nav::imu::ImuSample;
@@ -100,6 +103,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             f(&mut imu, t0);
             let sol = run(&imu, &data.gnss, &cfg)?;
             let m = max_h_error(&sol, &data.truth);
+            if std::env::var("DUMP").is_ok_and(|d| name.starts_with(&d)) {
+                for r in sol.records.iter().step_by(50) {
+                    if let Some(t) = kestrel::sim::sensors::truth_at(&data.truth, r.t) {
+                        let e = enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h));
+                        let (_, _, yt) = t.euler();
+                        eprintln!(
+                            "{seed} {:.2} {:.2} {:.2} {:.1}",
+                            r.t - t0,
+                            e[0].hypot(e[1]),
+                            r.sd_att[2].to_degrees(),
+                            ((r.rpy[2] - yt + 540f64.to_radians()) % std::f64::consts::TAU
+                                - std::f64::consts::PI)
+                                .to_degrees()
+                        );
+                    }
+                }
+            }
             let named = sol
                 .events
                 .iter()
