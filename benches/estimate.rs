@@ -187,6 +187,7 @@ fn bench_ins(c: &mut Criterion) {
         vel: SVector::<f64, 3>::new(10.0, 5.0, 0.1),
         c_bn: SMatrix::<f64, 3, 3>::identity(),
         f_n: SVector::<f64, 3>::new(0.2, 0.1, 9.8),
+        omega_b: SVector::<f64, 3>::new(0.01, 0.0, 0.05),
     };
     let m = Ins18::new(
         lin,

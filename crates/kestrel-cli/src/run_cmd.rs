@@ -61,7 +61,7 @@ pub struct RunArgs {
     /// Prefilter spec applied to every IMU channel [default: the set-up's, else none].
     #[arg(long)]
     pub prefilter: Option<String>,
-    /// Error model: 18 or 15 states.
+    /// Error model: 18, 15 or 21 states (21: with scale factors).
     #[arg(long)]
     pub model: Option<u32>,
     /// Keep one GNSS epoch every S seconds.
@@ -517,6 +517,14 @@ pub fn load_noise(path: &Path) -> Result<kestrel_nav::model::InsNoise, CliError>
         gyro_gm: (get("gyro_gm_sigma")?, get("gyro_gm_tau_s")?),
         accel_gm: (get("accel_gm_sigma")?, get("accel_gm_tau_s")?),
         gyro_bias_rw: 0.0,
+        gyro_scale_gm: (
+            kestrel_nav::model::DEFAULT_SCALE_SIGMA,
+            kestrel_nav::model::DEFAULT_SCALE_TAU_S,
+        ),
+        accel_scale_gm: (
+            kestrel_nav::model::DEFAULT_SCALE_SIGMA,
+            kestrel_nav::model::DEFAULT_SCALE_TAU_S,
+        ),
     })
 }
 
@@ -628,11 +636,12 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     };
     cfg.prefilter = spec;
     if let Some(m) = a.model {
-        cfg.model = match m {
-            18 => ModelKind::Ins18,
-            15 => ModelKind::Ins15,
-            _ => return Err(CliError(format!("invalid --model {m}: expected 18 or 15"))),
-        };
+        cfg.model = ModelKind::from_states(m).ok_or_else(|| {
+            CliError(format!(
+                "invalid --model {m}: expected {}",
+                ModelKind::CHOICES
+            ))
+        })?;
     }
     if a.ins_only {
         cfg.ins_only = true;

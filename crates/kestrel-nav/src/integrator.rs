@@ -46,6 +46,33 @@ pub enum ModelKind {
     Ins18,
     /// 15 states (no random-constant gyro states).
     Ins15,
+    /// 21 states: the 15 plus gyro and accelerometer scale factors (as
+    /// KF-GINS carries).
+    Ins21,
+}
+
+impl ModelKind {
+    /// The state counts there are models for, in words (for messages).
+    pub const CHOICES: &'static str = "18, 15 or 21";
+
+    /// The model with `n` states, if there is one.
+    pub fn from_states(n: u32) -> Option<Self> {
+        match n {
+            18 => Some(Self::Ins18),
+            15 => Some(Self::Ins15),
+            21 => Some(Self::Ins21),
+            _ => None,
+        }
+    }
+
+    /// Its number of states.
+    pub fn states(self) -> usize {
+        match self {
+            Self::Ins18 => 18,
+            Self::Ins15 => 15,
+            Self::Ins21 => 21,
+        }
+    }
 }
 
 /// How the navigation state is initialised.

@@ -21,7 +21,8 @@
 //! ```
 //!
 //! The 18-state error model of the source paper is [`model::Ins18`], one
-//! `ProcessModel<f64, 18>`; [`model::Ins15`] is a 15-state alternative. The
+//! `ProcessModel<f64, 18>`; [`model::Ins15`] is a 15-state alternative and
+//! [`model::Ins21`] the 15 with gyro and accelerometer scale factors. The
 //! GNSS measurement models are in [`gnss`], the integrator in [`integrator`],
 //! file readers in [`io`].
 

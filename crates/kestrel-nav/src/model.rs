@@ -1,5 +1,6 @@
-//! The INS error-state models: 18 states (the source paper's) and 15 states,
-//! both ordinary [`ProcessModel`]s of `kestrel-estimate`.
+//! The INS error-state models: 18 states (the source paper's), 15 states and
+//! 21 states (the 15 plus gyro and accelerometer scale factors, as KF-GINS
+//! carries), all ordinary [`ProcessModel`]s of `kestrel-estimate`.
 //!
 //! # Error convention
 //! Errors are "computed minus true"; corrections subtract. The attitude error
@@ -7,14 +8,23 @@
 //! Sensor errors are "measured minus true".
 //!
 //! # States
-//! | index | 18-state | 15-state |
-//! |---|---|---|
-//! | 0-2 | `phi_E, phi_N, phi_U` (rad) | same |
-//! | 3-5 | `dv_E, dv_N, dv_U` (m/s) | same |
-//! | 6-8 | `dL, dlambda` (rad), `dh` (m) | same |
-//! | 9-11 | gyro random-constant drift `eps_b` (rad/s) | gyro Gauss-Markov drift (rad/s) |
-//! | 12-14 | gyro Gauss-Markov drift `eps_r` (rad/s) | accel Gauss-Markov bias (m/s^2) |
-//! | 15-17 | accel Gauss-Markov bias `nabla` (m/s^2) | - |
+//! | index | 18-state | 15-state | 21-state |
+//! |---|---|---|---|
+//! | 0-2 | `phi_E, phi_N, phi_U` (rad) | same | same |
+//! | 3-5 | `dv_E, dv_N, dv_U` (m/s) | same | same |
+//! | 6-8 | `dL, dlambda` (rad), `dh` (m) | same | same |
+//! | 9-11 | gyro random-constant drift `eps_b` (rad/s) | gyro Gauss-Markov drift (rad/s) | as 15 |
+//! | 12-14 | gyro Gauss-Markov drift `eps_r` (rad/s) | accel Gauss-Markov bias (m/s^2) | as 15 |
+//! | 15-17 | accel Gauss-Markov bias `nabla` (m/s^2) | - | gyro scale factor `s_g` (1) |
+//! | 18-20 | - | - | accel scale factor `s_a` (1) |
+//!
+//! Scale factors (21 states): the sensors measure `(1 + s) x + b` per axis,
+//! so a scale-factor error adds `diag(omega_ib^b) s_g` to the gyro error and
+//! `diag(f^b) s_a` to the accelerometer error: the attitude rows get
+//! `-C_b^n diag(omega_ib^b)`, the velocity rows `C_b^n diag(f^b)` (Shin 2005,
+//! *Estimation techniques for low-cost inertial navigation*, eq. 4.46; the
+//! KF-GINS model). Each is a first-order Gauss-Markov process like the
+//! biases (a random constant when its correlation time is 0).
 //!
 //! # Equations (derived, not copied from the paper's eq. 8; see its defects)
 //! Titterton & Weston (2004), *Strapdown Inertial Navigation Technology*, 12.2:
@@ -30,6 +40,7 @@
 //! Gauss-Markov states: `x' = -x / T + w`, `E[w^2] = 2 sigma^2 / T`.
 //!
 //! Noise `w = [gyro white (3), accel white (3), gyro GM drive (3), accel GM drive (3)]`
+//! (and the scale factors' GM drives for 21 states)
 //! enters through `G`: `-C_b^n` on the attitude rows, `C_b^n` on the velocity
 //! rows, identity on the Markov rows. The paper's `G` has no accelerometer white
 //! noise; it is included here because every sensor spec has one.
@@ -70,7 +81,21 @@ pub struct InsNoise {
     /// Random walk on the gyro random-constant drift (rad/s/sqrt(s)); 0 for a
     /// true random constant (18-state only).
     pub gyro_bias_rw: f64,
+    /// Gyro scale-factor Gauss-Markov sigma (1, e.g. 1e-3 for 1000 ppm) and
+    /// correlation time (s; 0: a random constant). 21-state only.
+    pub gyro_scale_gm: (f64, f64),
+    /// Accelerometer scale-factor Gauss-Markov sigma (1) and correlation
+    /// time (s). 21-state only.
+    pub accel_scale_gm: (f64, f64),
 }
+
+/// Scale-factor sigma when a datasheet gives none (1000 ppm, KF-GINS's
+/// default for a MEMS unit).
+pub const DEFAULT_SCALE_SIGMA: f64 = 1e-3;
+
+/// Scale-factor correlation time when none is given (s; one hour, as
+/// KF-GINS).
+pub const DEFAULT_SCALE_TAU_S: f64 = 3600.0;
 
 impl InsNoise {
     /// From an IMU datasheet description.
@@ -81,6 +106,22 @@ impl InsNoise {
             gyro_gm: (spec.gyro.gm_sigma, spec.gyro.gm_tau),
             accel_gm: (spec.accel.gm_sigma, spec.accel.gm_tau),
             gyro_bias_rw: 0.0,
+            gyro_scale_gm: (
+                if spec.gyro.scale > 0.0 {
+                    spec.gyro.scale
+                } else {
+                    DEFAULT_SCALE_SIGMA
+                },
+                DEFAULT_SCALE_TAU_S,
+            ),
+            accel_scale_gm: (
+                if spec.accel.scale > 0.0 {
+                    spec.accel.scale
+                } else {
+                    DEFAULT_SCALE_SIGMA
+                },
+                DEFAULT_SCALE_TAU_S,
+            ),
         }
     }
 }
@@ -98,9 +139,12 @@ pub struct Linearization {
     pub c_bn: Matrix3<f64>,
     /// Specific force in ENU, `C_b^n f^b` (m/s^2).
     pub f_n: Vector3<f64>,
+    /// Body angular rate `omega_ib^b` (rad/s): the gyro scale-factor
+    /// coupling of the 21-state model (unused by the others).
+    pub omega_b: Vector3<f64>,
 }
 
-/// The INS error-state model with `N = 18` or `N = 15` states.
+/// The INS error-state model with `N = 18`, `N = 15` or `N = 21` states.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InsErrorModel<const N: usize> {
     /// Linearisation point (refresh every propagation).
@@ -115,6 +159,8 @@ pub struct InsErrorModel<const N: usize> {
 pub type Ins18 = InsErrorModel<18>;
 /// The 15-state variant (no random-constant gyro states).
 pub type Ins15 = InsErrorModel<15>;
+/// The 21-state variant: the 15 plus gyro and accelerometer scale factors.
+pub type Ins21 = InsErrorModel<21>;
 
 /// Indices of the sensor-error blocks in an `N`-state layout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -125,23 +171,42 @@ pub struct Layout {
     pub gyro_gm: usize,
     /// Accelerometer Gauss-Markov block start.
     pub accel_gm: usize,
+    /// Gyro scale-factor block start, if any.
+    pub gyro_scale: Option<usize>,
+    /// Accelerometer scale-factor block start, if any.
+    pub accel_scale: Option<usize>,
 }
 
 impl<const N: usize> InsErrorModel<N> {
     /// The state layout of this model size.
     pub const LAYOUT: Layout = {
-        assert!(N == 15 || N == 18, "INS error models have 15 or 18 states");
+        assert!(
+            N == 15 || N == 18 || N == 21,
+            "INS error models have 15, 18 or 21 states"
+        );
         if N == 18 {
             Layout {
                 gyro_const: Some(9),
                 gyro_gm: 12,
                 accel_gm: 15,
+                gyro_scale: None,
+                accel_scale: None,
+            }
+        } else if N == 21 {
+            Layout {
+                gyro_const: None,
+                gyro_gm: 9,
+                accel_gm: 12,
+                gyro_scale: Some(15),
+                accel_scale: Some(18),
             }
         } else {
             Layout {
                 gyro_const: None,
                 gyro_gm: 9,
                 accel_gm: 12,
+                gyro_scale: None,
+                accel_scale: None,
             }
         }
     };
@@ -263,6 +328,10 @@ impl<const N: usize> InsErrorModel<N> {
         let mut f12 = SMatrix::<f64, 9, N>::zeros();
         let mut f22 = SVector::<f64, N>::zeros();
         let (tg, ta) = (self.noise.gyro_gm.1, self.noise.accel_gm.1);
+        let (tsg, tsa) = (self.noise.gyro_scale_gm.1, self.noise.accel_scale_gm.1);
+        // Body specific force for the accelerometer scale factor.
+        let f_b = c.transpose() * self.at.f_n;
+        let w_b = self.at.omega_b;
         for i in 0..3 {
             if tg > 0.0 {
                 f22[lay.gyro_gm + i] = -1.0 / tg;
@@ -270,12 +339,24 @@ impl<const N: usize> InsErrorModel<N> {
             if ta > 0.0 {
                 f22[lay.accel_gm + i] = -1.0 / ta;
             }
+            if let (Some(gs), true) = (lay.gyro_scale, tsg > 0.0) {
+                f22[gs + i] = -1.0 / tsg;
+            }
+            if let (Some(as_), true) = (lay.accel_scale, tsa > 0.0) {
+                f22[as_ + i] = -1.0 / tsa;
+            }
             for j in 0..3 {
                 if let Some(g0) = lay.gyro_const {
                     f12[(i, g0 + j)] = -c[(i, j)];
                 }
                 f12[(i, lay.gyro_gm + j)] = -c[(i, j)];
                 f12[(3 + i, lay.accel_gm + j)] = c[(i, j)];
+                if let Some(gs) = lay.gyro_scale {
+                    f12[(i, gs + j)] = -c[(i, j)] * w_b[j];
+                }
+                if let Some(as_) = lay.accel_scale {
+                    f12[(3 + i, as_ + j)] = c[(i, j)] * f_b[j];
+                }
             }
         }
         (f12, f22)
@@ -326,12 +407,22 @@ impl<const N: usize> InsErrorModel<N> {
         let cc = c * c.transpose();
         let (sg, tg) = self.noise.gyro_gm;
         let (sa, ta) = self.noise.accel_gm;
-        let qg = if tg > 0.0 { 2.0 * sg * sg / tg } else { 0.0 };
-        let qa = if ta > 0.0 { 2.0 * sa * sa / ta } else { 0.0 };
+        let gm_q = |(s, t): (f64, f64)| if t > 0.0 { 2.0 * s * s / t } else { 0.0 };
+        let (qg, qa) = (gm_q((sg, tg)), gm_q((sa, ta)));
+        let (qsg, qsa) = (
+            gm_q(self.noise.gyro_scale_gm),
+            gm_q(self.noise.accel_scale_gm),
+        );
         let mut w = SVector::<f64, N>::zeros();
         for i in 0..3 {
             w[lay.gyro_gm + i] = qg;
             w[lay.accel_gm + i] = qa;
+            if let Some(gs) = lay.gyro_scale {
+                w[gs + i] = qsg;
+            }
+            if let Some(as_) = lay.accel_scale {
+                w[as_ + i] = qsa;
+            }
             if let Some(g0) = lay.gyro_const {
                 w[g0 + i] = self.noise.gyro_bias_rw.powi(2);
             }
@@ -424,7 +515,7 @@ pub fn structured_propagate<const N: usize>(
     phi: &SMatrix<f64, N, N>,
     q: &SMatrix<f64, N, N>,
 ) {
-    if N == 18 || N == 15 {
+    if N == 18 || N == 15 || N == 21 {
         // Column-major raw storage: `m.data.0[j][i]` is `m(i, j)`.
         let mut top = SMatrix::<f64, 9, N>::zeros();
         for (tc, pc) in top.data.0.iter_mut().zip(phi.data.0.iter()) {

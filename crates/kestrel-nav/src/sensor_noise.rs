@@ -477,6 +477,15 @@ impl NoiseReport {
             gyro_gm: (worst(0..3, &|f| f.bias_instability), tau(0..3)),
             accel_gm: (worst(3..6, &|f| f.bias_instability), tau(3..6)),
             gyro_bias_rw: 0.0,
+            // Not identifiable at rest: the defaults.
+            gyro_scale_gm: (
+                crate::model::DEFAULT_SCALE_SIGMA,
+                crate::model::DEFAULT_SCALE_TAU_S,
+            ),
+            accel_scale_gm: (
+                crate::model::DEFAULT_SCALE_SIGMA,
+                crate::model::DEFAULT_SCALE_TAU_S,
+            ),
         }
     }
 

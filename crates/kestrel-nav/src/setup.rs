@@ -316,6 +316,15 @@ pub struct NoiseSetup {
     /// Random walk of the 18-state model's random-constant gyro drift
     /// ((deg/h)/sqrt(h); default 0).
     pub gyro_bias_rw_deg_per_h_per_sqrt_h: f64,
+    /// Gyro scale-factor sigma of the 21-state model (ppm; default 1000,
+    /// also its initial sigma).
+    pub gyro_scale_ppm: f64,
+    /// Accelerometer scale-factor sigma of the 21-state model (ppm;
+    /// default 1000).
+    pub accel_scale_ppm: f64,
+    /// Correlation time of both scale factors (s; default 3600; 0 makes
+    /// them random constants).
+    pub scale_tau_s: f64,
 }
 
 impl Default for NoiseSetup {
@@ -328,6 +337,9 @@ impl Default for NoiseSetup {
             accel_gm_sigma_mg: 2.0,
             accel_gm_tau_s: 300.0,
             gyro_bias_rw_deg_per_h_per_sqrt_h: 0.0,
+            gyro_scale_ppm: 1000.0,
+            accel_scale_ppm: 1000.0,
+            scale_tau_s: crate::model::DEFAULT_SCALE_TAU_S,
         }
     }
 }
@@ -491,7 +503,7 @@ impl GateSetting {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FilterSetup {
-    /// Error model states: 18 (default) or 15.
+    /// Error model states: 18 (default), 15 or 21.
     pub model: u32,
     /// Prefilter spec for every IMU channel (default `none`; e.g. `butter:2:10`).
     pub prefilter: String,
@@ -987,6 +999,9 @@ impl SensorSetup {
                 "noise.gyro_bias_rw_deg_per_h_per_sqrt_h",
                 n.gyro_bias_rw_deg_per_h_per_sqrt_h,
             ),
+            ("noise.gyro_scale_ppm", n.gyro_scale_ppm),
+            ("noise.accel_scale_ppm", n.accel_scale_ppm),
+            ("noise.scale_tau_s", n.scale_tau_s),
         ] {
             non_negative(origin, k, v)?;
         }
@@ -1051,11 +1066,11 @@ impl SensorSetup {
             positive(origin, k, v)?;
         }
         let f = &self.filter;
-        if f.model != 18 && f.model != 15 {
+        if ModelKind::from_states(f.model).is_none() {
             return Err(err(
                 origin,
                 "filter.model",
-                format!("{}: expected 18 or 15", f.model),
+                format!("{}: expected {}", f.model, ModelKind::CHOICES),
             ));
         }
         kestrel_signal::PrefilterSpec::parse(&f.prefilter)
@@ -1105,6 +1120,8 @@ impl SensorSetup {
             accel_gm: (units::mg(n.accel_gm_sigma_mg), n.accel_gm_tau_s),
             // (deg/h)/sqrt(h) = (deg/h)/(60 sqrt(s)).
             gyro_bias_rw: units::deg_per_h(n.gyro_bias_rw_deg_per_h_per_sqrt_h) / 60.0,
+            gyro_scale_gm: (units::ppm(n.gyro_scale_ppm), n.scale_tau_s),
+            accel_scale_gm: (units::ppm(n.accel_scale_ppm), n.scale_tau_s),
         }
     }
 
@@ -1126,17 +1143,13 @@ impl SensorSetup {
         Ok(IntegratorConfig {
             prefilter: kestrel_signal::PrefilterSpec::parse(&self.filter.prefilter)
                 .map_err(|e| err(origin, "filter.prefilter", e))?,
-            model: match self.filter.model {
-                15 => ModelKind::Ins15,
-                18 => ModelKind::Ins18,
-                m => {
-                    return Err(err(
-                        origin,
-                        "filter.model",
-                        format!("{m}: expected 18 or 15"),
-                    ));
-                }
-            },
+            model: ModelKind::from_states(self.filter.model).ok_or_else(|| {
+                err(
+                    origin,
+                    "filter.model",
+                    format!("{}: expected {}", self.filter.model, ModelKind::CHOICES),
+                )
+            })?,
             noise: self.ins_noise(),
             propagate_every: self.filter.propagate_every,
             lever_arm: self.lever_arm_rfu(),
@@ -1561,6 +1574,11 @@ gyro_gm_tau_s = 300.0
 accel_gm_sigma_mg = 2.0
 accel_gm_tau_s = 300.0
 gyro_bias_rw_deg_per_h_per_sqrt_h = 0.0
+# Scale factors of the 21-state model (ppm; correlation time in s, 0 for a
+# random constant).
+gyro_scale_ppm = 1000.0
+accel_scale_ppm = 1000.0
+scale_tau_s = 3600.0
 
 [startup]
 # "auto" (standstill detector, any start) or "static" (first static_s seconds).
@@ -1599,7 +1617,8 @@ gyro_bias_deg_per_h = 200.0
 accel_bias_mg = 20.0
 
 [filter]
-# Error model: 18 or 15 states.
+# Error model: 18, 15 or 21 states (21: the 15 plus gyro and accelerometer
+# scale factors, as KF-GINS carries).
 model = 18
 # Prefilter spec for every IMU channel: none, ma:LEN, ema:HZ, fir:TAPS:HZ,
 # butter:ORDER:HZ, cheby1:ORDER:RIPPLE_DB:HZ, bessel:ORDER:HZ.

@@ -23,7 +23,9 @@ use kestrel_estimate::ProcessModel;
 use kestrel_nav::attitude::{quat_from_euler, quat_from_rotvec};
 use kestrel_nav::imu::ImuIncrement;
 use kestrel_nav::mechanization::{NavState, mechanize};
-use kestrel_nav::model::{Discretization, Ins15, Ins18, InsErrorModel, InsNoise, Linearization};
+use kestrel_nav::model::{
+    Discretization, Ins15, Ins18, Ins21, InsErrorModel, InsNoise, Linearization,
+};
 use nalgebra::{SMatrix, SVector, Vector3};
 use proptest::prelude::*;
 
@@ -98,6 +100,7 @@ fn linearization(n: &NavState, inc: &ImuIncrement) -> Linearization {
         vel: n.vel,
         c_bn: c,
         f_n: c * (dv / inc.dt),
+        omega_b: inc.dtheta / inc.dt,
     }
 }
 
@@ -235,6 +238,8 @@ fn sensor_error_columns_match_the_mechanization() {
         gyro_gm: (0.0, 0.0),
         accel_gm: (0.0, 0.0),
         gyro_bias_rw: 0.0,
+        gyro_scale_gm: (0.0, 0.0),
+        accel_scale_gm: (0.0, 0.0),
     };
     let model =
         InsErrorModel::<18>::new(linearization(&n, &inc), noise, Discretization::FirstOrder);
@@ -287,6 +292,103 @@ fn sensor_error_columns_match_the_mechanization() {
     assert_eq!(f15.fixed_view::<3, 3>(0, 9), f.fixed_view::<3, 3>(0, 12));
     assert_eq!(f15.fixed_view::<3, 3>(3, 12), f.fixed_view::<3, 3>(3, 15));
     let _ = Ins15::LAYOUT;
+    // The 21-state model: the 15's first 15 columns, then the scale factors.
+    let m21 = InsErrorModel::<21>::new(model.at, noise, Discretization::FirstOrder);
+    let (f21, _) = m21.continuous();
+    assert_eq!(
+        f21.fixed_view::<15, 15>(0, 0),
+        f15.fixed_view::<15, 15>(0, 0)
+    );
+}
+
+/// The 21-state model's scale-factor columns against the mechanization: a
+/// gyro measuring `(1 + s) omega` and an accelerometer measuring `(1 + s) f`
+/// move attitude by `-C_b^n diag(omega) s` and velocity by `C_b^n diag(f) s`
+/// per second, to finite-difference accuracy, for a rotating, accelerating
+/// nominal; and the harness sees a sign flip or a missing `diag` (the
+/// columns would then be the bias columns).
+#[test]
+fn scale_factor_columns_match_the_mechanization() {
+    let n = nominal(0.4, 15.0, (0.7, 0.02), (0.2, -0.1, 1.1), 80.0);
+    let c = n.q_nb.to_rotation_matrix().into_inner();
+    let f_b = c.transpose() * Vector3::new(0.0, 0.0, 9.8) + Vector3::new(1.5, -0.8, 0.4);
+    let w = Vector3::new(0.3, -0.2, 0.5);
+    let zero = Vector3::zeros();
+    let inc = ImuIncrement {
+        t: DT,
+        dt: DT,
+        dtheta: w * DT,
+        dv: f_b * DT,
+    };
+    let noise = InsNoise::from_spec(&kestrel_nav::imu::ImuSpec::paper_vehicle());
+    let model = Ins21::new(linearization(&n, &inc), noise, Discretization::FirstOrder);
+    let lay = Ins21::LAYOUT;
+    let (gs, as_) = (
+        lay.gyro_scale.expect("gyro scale"),
+        lay.accel_scale.expect("accel scale"),
+    );
+    assert_eq!((gs, as_), (15, 18));
+    let (f, _) = model.continuous();
+    let n1 = mechanize(&n, &inc, &zero, &zero);
+    let e = 1e-4;
+    for axis in 0..3 {
+        let mut s = Vector3::zeros();
+        s[axis] = e;
+        let pg = mechanize(
+            &n,
+            &ImuIncrement {
+                dtheta: (w + w.component_mul(&s)) * DT,
+                ..inc
+            },
+            &zero,
+            &zero,
+        );
+        let pa = mechanize(
+            &n,
+            &ImuIncrement {
+                dv: (f_b + f_b.component_mul(&s)) * DT,
+                ..inc
+            },
+            &zero,
+            &zero,
+        );
+        let jg = error_between(&pg, &n1) / (e * DT);
+        let ja = error_between(&pa, &n1) / (e * DT);
+        // Within 3 % of the column: the O(dt) part of a one-step map at
+        // 0.6 rad/s (the mechanization compensates the increment's rotation
+        // and sculling; the model takes the mid-interval force); a wrong
+        // sign, a bias column in its place or a missing diag factor is off
+        // by 50 % or more.
+        let col_g = f.fixed_view::<3, 1>(0, gs + axis).amax();
+        let col_a = f.fixed_view::<3, 1>(3, as_ + axis).amax();
+        for i in 0..3 {
+            let (want_g, want_a) = (f[(i, gs + axis)], f[(3 + i, as_ + axis)]);
+            assert!(
+                (jg[i] - want_g).abs() < 3e-2 * col_g,
+                "gyro scale col {axis} row {i}: {} vs {want_g}",
+                jg[i]
+            );
+            assert!(
+                (ja[3 + i] - want_a).abs() < 3e-2 * col_a,
+                "accel scale col {axis} row {i}: {} vs {want_a}",
+                ja[3 + i]
+            );
+            // Not the bias columns: the diag(omega), diag(f) factors matter.
+            assert!((f[(i, gs + axis)] - f[(i, 9 + axis)] * w[axis]).abs() < 1e-15);
+            // (The model's body force is the mid-interval one it was
+            // linearised with.)
+            let fb_lin = c.transpose() * model.at.f_n;
+            assert!((f[(3 + i, as_ + axis)] - f[(3 + i, 12 + axis)] * fb_lin[axis]).abs() < 1e-12);
+        }
+        // The error a scale factor makes is far from what a unit bias would
+        // (the harness can tell them apart).
+        assert!((jg.fixed_rows::<3>(0) - f.fixed_view::<3, 1>(0, 9 + axis)).norm() > 0.1);
+    }
+    // Gauss-Markov scale factors: -1/T on the diagonal, 2 sigma^2 / T drive.
+    let (sg, tg) = noise.gyro_scale_gm;
+    assert!((f[(gs, gs)] + 1.0 / tg).abs() < 1e-18);
+    let (_, gqg) = model.continuous();
+    assert!((gqg[(gs, gs)] - 2.0 * sg * sg / tg).abs() < 1e-24);
 }
 
 /// Discrete noise is symmetric PSD and the transition is I + F dt.
@@ -300,6 +402,7 @@ fn discretisation() {
         vel: n.vel,
         c_bn: c,
         f_n: Vector3::new(0.1, 0.2, 9.8),
+        omega_b: Vector3::new(0.01, -0.02, 0.1),
     };
     let noise = InsNoise::from_spec(&kestrel_nav::imu::ImuSpec::paper_vehicle());
     let m = Ins18::new(lin, noise, Discretization::FirstOrder);
@@ -331,6 +434,7 @@ fn structured_propagation_equals_dense() {
         vel: n.vel,
         c_bn: c,
         f_n: Vector3::new(0.3, -0.2, 9.8),
+        omega_b: Vector3::new(0.05, 0.02, -0.3),
     };
     let noise = InsNoise::from_spec(&kestrel_nav::imu::ImuSpec::paper_vehicle());
     fn check<const N: usize>(m: &InsErrorModel<N>) {
@@ -390,5 +494,6 @@ fn structured_propagation_equals_dense() {
     for d in [Discretization::FirstOrder, Discretization::SecondOrder] {
         check(&Ins18::new(lin, noise, d));
         check(&Ins15::new(lin, noise, d));
+        check(&Ins21::new(lin, noise, d));
     }
 }

@@ -170,6 +170,8 @@ fn drive_setup_reproduces_the_former_config() {
             gyro_gm: (units::deg_per_h(100.0), 300.0),
             accel_gm: (0.05, 300.0),
             gyro_bias_rw: 0.0,
+            gyro_scale_gm: (1e-3, 3600.0),
+            accel_scale_gm: (1e-3, 3600.0),
         },
         sigma: InitialSigma {
             gyro_bias: units::deg_per_h(100.0),

@@ -422,11 +422,8 @@ fn execute(
     };
     cfg.prefilter = spec;
     if let Some(m) = o.model {
-        cfg.model = match m {
-            18 => ModelKind::Ins18,
-            15 => ModelKind::Ins15,
-            _ => return Err(format!("invalid model {m}: expected 18 or 15")),
-        };
+        cfg.model = ModelKind::from_states(m)
+            .ok_or_else(|| format!("invalid model {m}: expected {}", ModelKind::CHOICES))?;
     }
     cfg.smooth = o.smooth;
     if 10 * floored >= n_read && floored > 0 {
@@ -676,12 +673,12 @@ impl Navigator {
         };
         cfg.prefilter = PrefilterSpec::parse(&spec).map_err(err)?;
         if let Some(m) = model {
-            cfg.model = match m {
-                18 => ModelKind::Ins18,
-                15 => ModelKind::Ins15,
-                _ => {
+            cfg.model = match ModelKind::from_states(m) {
+                Some(k) => k,
+                None => {
                     return Err(KestrelError::new_err(format!(
-                        "invalid model {m}: expected 18 or 15"
+                        "invalid model {m}: expected {}",
+                        ModelKind::CHOICES
                     )));
                 }
             };

@@ -143,11 +143,7 @@ pub fn config_for(
     };
     IntegratorConfig {
         prefilter: prefilter.clone(),
-        model: if s.filter.model == 15 {
-            ModelKind::Ins15
-        } else {
-            ModelKind::Ins18
-        },
+        model: ModelKind::from_states(s.filter.model).unwrap_or_default(),
         noise,
         propagate_every: s.filter.propagate_every,
         lever_arm: Vector3::from(s.lever_arm),

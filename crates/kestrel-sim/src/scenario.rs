@@ -237,10 +237,11 @@ impl Scenario {
                 self.rate_hz
             )));
         }
-        if self.filter.model != 18 && self.filter.model != 15 {
+        if kestrel_nav::integrator::ModelKind::from_states(self.filter.model).is_none() {
             return Err(SimError::Scenario(format!(
-                "filter.model {} must be 15 or 18",
-                self.filter.model
+                "filter.model {} must be {}",
+                self.filter.model,
+                kestrel_nav::integrator::ModelKind::CHOICES
             )));
         }
         if self.gnss.sigma_m.iter().any(|s| !(*s > 0.0)) {

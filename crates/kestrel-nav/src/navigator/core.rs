@@ -84,6 +84,9 @@ pub(crate) struct Nominal<'a, const N: usize> {
     pub(crate) nav: &'a mut NavState,
     pub(crate) gyro_bias: &'a mut Vector3<f64>,
     pub(crate) accel_bias: &'a mut Vector3<f64>,
+    /// Gyro and accelerometer scale factors (21 states; `None` where they
+    /// are not carried on, as in the smoother's nodes).
+    pub(crate) scale: Option<&'a mut [Vector3<f64>; 2]>,
 }
 
 impl<const N: usize> ErrorInjection<f64, N> for Nominal<'_, N> {
@@ -101,6 +104,14 @@ impl<const N: usize> ErrorInjection<f64, N> for Nominal<'_, N> {
         }
         *self.gyro_bias += g;
         *self.accel_bias += dx.fixed_rows::<3>(lay.accel_gm);
+        if let Some(s) = self.scale.as_deref_mut() {
+            if let Some(gs) = lay.gyro_scale {
+                s[0] += dx.fixed_rows::<3>(gs);
+            }
+            if let Some(a) = lay.accel_scale {
+                s[1] += dx.fixed_rows::<3>(a);
+            }
+        }
     }
 }
 
@@ -179,6 +190,9 @@ pub(crate) struct Core<const N: usize> {
     pre: Vec<Box<dyn SignalFilter<f64> + Send>>,
     gyro_bias: Vector3<f64>,
     accel_bias: Vector3<f64>,
+    /// Gyro and accelerometer scale-factor estimates (21 states; zero for
+    /// the others).
+    scale: [Vector3<f64>; 2],
     pub(crate) heading_known: bool,
     /// Heading sigma reported while the heading is unknown (rad).
     pub(crate) unknown_heading_sigma: f64,
@@ -289,6 +303,13 @@ impl<const N: usize> Core<N> {
                 d[g0 + i] = s.gyro_bias.powi(2);
             }
             d[lay.accel_gm + i] = s.accel_bias.powi(2);
+            // Scale factors start at their Gauss-Markov sigma.
+            if let Some(gs) = lay.gyro_scale {
+                d[gs + i] = cfg.noise.gyro_scale_gm.0.powi(2).max(1e-20);
+            }
+            if let Some(a) = lay.accel_scale {
+                d[a + i] = cfg.noise.accel_scale_gm.0.powi(2).max(1e-20);
+            }
         }
         let kf = ErrorStateFilter::with_backend(SMatrix::from_diagonal(&d), NavBackend)
             .map_err(|e| NavError::Filter {
@@ -306,7 +327,13 @@ impl<const N: usize> Core<N> {
         }
         let gyro_bias = st.gyro_bias;
         let accel_bias = Vector3::zeros();
-        let prev = compensate(raw0, &mut pre, &gyro_bias, &accel_bias);
+        let prev = compensate(
+            raw0,
+            &mut pre,
+            &gyro_bias,
+            &accel_bias,
+            &[Vector3::zeros(); 2],
+        );
         let ins = Strapdown::new(st.nav);
         let mut core = Self {
             cfg: cfg.clone(),
@@ -315,6 +342,7 @@ impl<const N: usize> Core<N> {
             pre,
             gyro_bias,
             accel_bias,
+            scale: [Vector3::zeros(); 2],
             heading_known: st.heading_known,
             unknown_heading_sigma: UNKNOWN_HEADING_SIGMA,
             stuck_course: None,
@@ -451,7 +479,7 @@ impl<const N: usize> Core<N> {
             let (mut gb, mut ab) = (self.gyro_bias, self.accel_bias);
             let gate = self.gate(fix);
             let dx = gnss_update(
-                &mut kf, &mut nav, &mut gb, &mut ab, &self.cfg, gate, fix, a, cur,
+                &mut kf, &mut nav, &mut gb, &mut ab, None, &self.cfg, gate, fix, a, cur,
             )?
             .dx;
             if let Some(sm) = &mut self.sm {
@@ -500,6 +528,11 @@ impl<const N: usize> Core<N> {
             vel: n.vel,
             c_bn: c,
             f_n: c * f_b,
+            omega_b: if inc.dt > 0.0 {
+                inc.dtheta / inc.dt
+            } else {
+                Vector3::zeros()
+            },
         }
     }
 
@@ -555,7 +588,13 @@ impl<const N: usize> Core<N> {
         if checked.retro.iter().any(|d| d[0] != 0.0 || d[1] != 0.0) {
             self.remove_stuck_content(&checked.retro, raw)?;
         }
-        let cur = compensate(raw, &mut self.pre, &self.gyro_bias, &self.accel_bias);
+        let cur = compensate(
+            raw,
+            &mut self.pre,
+            &self.gyro_bias,
+            &self.accel_bias,
+            &self.scale,
+        );
         if checked.inflation.iter().any(|v| *v > 0.0) {
             self.inflate(&checked.inflation, raw.t)?;
         }
@@ -707,6 +746,7 @@ impl<const N: usize> Core<N> {
                 nav: &mut nav,
                 gyro_bias: &mut self.gyro_bias,
                 accel_bias: &mut self.accel_bias,
+                scale: Some(&mut self.scale),
             };
             let dx = self.kf.inject(&mut nominal).map_err(err)?;
             self.ins.set_state(nav);
@@ -871,6 +911,7 @@ impl<const N: usize> Core<N> {
             nav: &mut nav,
             gyro_bias: &mut self.gyro_bias,
             accel_bias: &mut self.accel_bias,
+            scale: Some(&mut self.scale),
         };
         nominal.inject(&dx);
         self.ins.set_state(nav);
@@ -1218,6 +1259,7 @@ impl<const N: usize> Core<N> {
             &mut nav,
             &mut self.gyro_bias,
             &mut self.accel_bias,
+            Some(&mut self.scale),
             &self.cfg,
             gate,
             fix,
@@ -1351,6 +1393,7 @@ fn gnss_update<const N: usize>(
     nav: &mut NavState,
     gyro_bias: &mut Vector3<f64>,
     accel_bias: &mut Vector3<f64>,
+    scale: Option<&mut [Vector3<f64>; 2]>,
     cfg: &IntegratorConfig,
     gate: Gate,
     fix: &GnssFix,
@@ -1404,6 +1447,7 @@ fn gnss_update<const N: usize>(
         nav,
         gyro_bias,
         accel_bias,
+        scale,
     };
     outcome.dx = Some(kf.inject(&mut nominal).map_err(err)?);
     Ok(outcome)
@@ -1424,11 +1468,14 @@ struct UpdateOutcome<const N: usize> {
 }
 
 /// Prefilter a raw sample and remove the estimated sensor errors.
+/// The prefiltered sample with the sensor errors removed: `(x - b) / (1 +
+/// s)` per axis (the sensors measure `(1 + s) x + b`).
 fn compensate(
     raw: &ImuSample,
     pre: &mut [Box<dyn SignalFilter<f64> + Send>],
     gb: &Vector3<f64>,
     ab: &Vector3<f64>,
+    scale: &[Vector3<f64>; 2],
 ) -> ImuSample {
     let g = Vector3::new(
         pre[0].process(raw.gyro[0]),
@@ -1442,8 +1489,8 @@ fn compensate(
     );
     ImuSample {
         t: raw.t,
-        gyro: g - gb,
-        accel: a - ab,
+        gyro: (g - gb).component_div(&scale[0].add_scalar(1.0)),
+        accel: (a - ab).component_div(&scale[1].add_scalar(1.0)),
     }
 }
 

@@ -155,6 +155,7 @@ pub enum NavStatus {
 enum Running {
     Ins18(Box<Core<18>>),
     Ins15(Box<Core<15>>),
+    Ins21(Box<Core<21>>),
 }
 
 macro_rules! with_core {
@@ -162,6 +163,7 @@ macro_rules! with_core {
         match $r {
             Running::Ins18($c) => $e,
             Running::Ins15($c) => $e,
+            Running::Ins21($c) => $e,
         }
     };
 }
@@ -398,6 +400,9 @@ impl Navigator {
                 &self.cfg, &start, &raw0, fs, last_fix,
             )?)),
             ModelKind::Ins15 => Running::Ins15(Box::new(Core::<15>::new(
+                &self.cfg, &start, &raw0, fs, last_fix,
+            )?)),
+            ModelKind::Ins21 => Running::Ins21(Box::new(Core::<21>::new(
                 &self.cfg, &start, &raw0, fs, last_fix,
             )?)),
         };

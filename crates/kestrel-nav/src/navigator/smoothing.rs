@@ -190,6 +190,7 @@ impl<const N: usize> Smoother<N> {
                     nav: &mut nav,
                     gyro_bias: &mut gb,
                     accel_bias: &mut ab,
+                    scale: None,
                 };
                 nominal.inject(&dx);
                 let mut r = super::core::record_from::<N>(&nav, p, &gb, &ab, lever);
