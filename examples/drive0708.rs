@@ -37,10 +37,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // calibration pass on the same GNSS without it.
     let nhc = std::env::var("NHC").is_ok_and(|v| v == "1");
     for spec in specs {
-        let cfg = IntegratorConfig {
+        let mut cfg = IntegratorConfig {
             prefilter: PrefilterSpec::parse(&spec)?,
             ..drive0708::recommended_config()
         };
+        // MODEL=15|18|21: the error model; ZUPT=1: zero-velocity updates.
+        if let Some(m) = std::env::var("MODEL")
+            .ok()
+            .and_then(|m| m.parse().ok())
+            .and_then(kestrel::nav::integrator::ModelKind::from_states)
+        {
+            cfg.model = m;
+        }
+        if std::env::var("ZUPT").is_ok_and(|v| v == "1") {
+            cfg.zupt.enabled = true;
+        }
         let run =
             |imu: &[kestrel::nav::imu::ImuSample],
              gnss: &[kestrel::nav::integrator::GnssFix],

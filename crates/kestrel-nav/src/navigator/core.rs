@@ -1024,7 +1024,7 @@ impl<const N: usize> Core<N> {
     /// is measurable, for the mounting check at the end.
     fn monitor_course(&mut self, fix: &GnssFix) {
         if let Some((dp, _)) = self.course_chord(fix) {
-            let course = dp[0].atan2(dp[1]);
+            let course = dp[0].atan2(dp[1]) - self.cfg.nhc.mounting[1];
             let (_, _, y) = euler_from_quat(&self.ins.state().q_nb);
             let d = (y - course + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
                 - std::f64::consts::PI;
@@ -1103,7 +1103,10 @@ impl<const N: usize> Core<N> {
     ) -> Result<(), NavError> {
         let chord = self.course_chord(fix);
         if let Some((dp, dt)) = chord {
-            let mut course = dp[0].atan2(dp[1]);
+            // The body heading: the course less the direction of travel in
+            // the body frame (the mounting's yaw, to the right of the body
+            // forward axis), where the set-up or a calibration gives it.
+            let mut course = dp[0].atan2(dp[1]) - self.cfg.nhc.mounting[1];
             if self.heading_gyro_stuck() {
                 let noise = (2.0 * (fix.sigma[0].powi(2) + fix.sigma[1].powi(2))).sqrt();
                 let sigma_course = noise / dp[0].hypot(dp[1]);
