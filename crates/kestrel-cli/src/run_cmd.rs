@@ -10,7 +10,7 @@ use kestrel_nav::integrator::{GnssFix, IntegratorConfig, ModelKind, Solution, So
 use kestrel_nav::io::{drive0708, kestrel_csv, kfgins};
 use kestrel_nav::mechanization::NavState;
 use kestrel_nav::navigator::NavEvent;
-use kestrel_nav::protocol::{decimate_with_noise, outage_windows, remove_windows};
+use kestrel_nav::protocol::{outage_windows, remove_windows};
 use kestrel_nav::setup::{ImuFormat, SensorSetup};
 use kestrel_signal::PrefilterSpec;
 use kestrel_sim::scenario::Scenario;
@@ -560,41 +560,16 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     // What the filter sees.
     let mut gnss = gnss_all.clone();
     if a.gnss_interval.is_some() || a.gnss_noise.is_some() {
-        let every = match a.gnss_interval {
-            Some(s) if !(s > 0.0 && s.is_finite()) => {
-                return Err(CliError(format!(
-                    "invalid --gnss-interval {s}: expected > 0 s"
-                )));
-            }
-            Some(s) => {
-                let mut d: Vec<f64> = gnss.windows(2).map(|w| w[1].t - w[0].t).collect();
-                d.sort_by(f64::total_cmp);
-                let med = d.get(d.len() / 2).copied().unwrap_or(1.0);
-                if !(med > 0.0) {
-                    return Err(CliError(format!(
-                        "--gnss-interval: the GNSS file's median step is {med} s"
-                    )));
-                }
-                if s < 0.5 * med {
-                    warnings.push(format!(
-                        "--gnss-interval {s} s is shorter than the fixes' median step {med:.3} s: every fix is kept"
-                    ));
-                }
-                ((s / med).round() as usize).max(1)
-            }
-            None => 1,
-        };
-        let sigma = a.gnss_noise.unwrap_or(0.0);
-        if !(sigma >= 0.0 && sigma.is_finite()) {
-            return Err(CliError(format!(
-                "invalid --gnss-noise {sigma}: expected >= 0 m"
-            )));
-        }
-        gnss = if sigma > 0.0 {
-            decimate_with_noise(&gnss, every, sigma, a.seed)
-        } else {
-            gnss.iter().step_by(every).copied().collect()
-        };
+        let (degraded, warning) = kestrel_nav::protocol::degrade(
+            &gnss,
+            a.gnss_interval,
+            a.gnss_noise,
+            a.seed,
+            ["--gnss-interval", "--gnss-noise"],
+        )
+        .map_err(CliError)?;
+        warnings.extend(warning);
+        gnss = degraded;
     }
     if let Some(o) = &a.outage {
         let (off, period) = parse_outage(o)?;

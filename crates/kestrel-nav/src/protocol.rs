@@ -71,6 +71,62 @@ pub fn decimate_with_noise(fixes: &[GnssFix], every: usize, sigma: f64, seed: u6
         .collect()
 }
 
+/// A degraded GNSS protocol from a dense record, as `kestrel run
+/// --gnss-interval S --gnss-noise SIGMA --seed N`: one fix every `interval_s`
+/// (rounded to a whole number of the fixes' median step; `None` keeps every
+/// fix) with seeded Gaussian noise of `sigma_m` per ENU axis (`None` or 0:
+/// none, and the fixes' own sigmas). A non-positive interval, a negative
+/// noise or a record whose median step is not positive is an error naming
+/// `names` (the option names of the caller, interval then noise); an
+/// interval under half the median step keeps every fix and says so in the
+/// returned warning.
+pub fn degrade(
+    fixes: &[GnssFix],
+    interval_s: Option<f64>,
+    sigma_m: Option<f64>,
+    seed: u64,
+    names: [&str; 2],
+) -> Result<(Vec<GnssFix>, Option<String>), String> {
+    if interval_s.is_none() && sigma_m.is_none() {
+        return Ok((fixes.to_vec(), None));
+    }
+    let mut warning = None;
+    let every = match interval_s {
+        Some(s) if !(s > 0.0 && s.is_finite()) => {
+            return Err(format!("invalid {} {s}: expected > 0 s", names[0]));
+        }
+        Some(s) => {
+            let mut d: Vec<f64> = fixes.windows(2).map(|w| w[1].t - w[0].t).collect();
+            d.sort_by(f64::total_cmp);
+            let med = d.get(d.len() / 2).copied().unwrap_or(1.0);
+            if !(med > 0.0) {
+                return Err(format!(
+                    "{}: the GNSS file's median step is {med} s",
+                    names[0]
+                ));
+            }
+            if s < 0.5 * med {
+                warning = Some(format!(
+                    "{} {s} s is shorter than the fixes' median step {med:.3} s: every fix is kept",
+                    names[0]
+                ));
+            }
+            ((s / med).round() as usize).max(1)
+        }
+        None => 1,
+    };
+    let sigma = sigma_m.unwrap_or(0.0);
+    if !(sigma >= 0.0 && sigma.is_finite()) {
+        return Err(format!("invalid {} {sigma}: expected >= 0 m", names[1]));
+    }
+    let out = if sigma > 0.0 {
+        decimate_with_noise(fixes, every, sigma, seed)
+    } else {
+        fixes.iter().step_by(every).copied().collect()
+    };
+    Ok((out, warning))
+}
+
 /// Outage windows `[start, end)`: from `t0 + lead`, `off` seconds without GNSS
 /// then `on` seconds with it, repeated until `t_end`.
 pub fn outage_windows(t0: f64, t_end: f64, lead: f64, off: f64, on: f64) -> Vec<(f64, f64)> {

@@ -319,38 +319,15 @@ fn degrade(
     o: &RunOptions,
     warnings: &mut Vec<String>,
 ) -> Result<Vec<GnssFix>, String> {
-    if o.gnss_interval.is_none() && o.gnss_noise.is_none() {
-        return Ok(gnss.to_vec());
-    }
-    let every = match o.gnss_interval {
-        Some(s) if !(s > 0.0 && s.is_finite()) => {
-            return Err(format!("invalid gnss_interval {s}: expected > 0 s"));
-        }
-        Some(s) => {
-            let mut d: Vec<f64> = gnss.windows(2).map(|w| w[1].t - w[0].t).collect();
-            d.sort_by(f64::total_cmp);
-            let med = d.get(d.len() / 2).copied().unwrap_or(1.0);
-            if !(med > 0.0) {
-                return Err(format!("gnss_interval: the GNSS median step is {med} s"));
-            }
-            if s < 0.5 * med {
-                warnings.push(format!(
-                    "gnss_interval {s} s is shorter than the fixes' median step {med:.3} s: every fix is kept"
-                ));
-            }
-            ((s / med).round() as usize).max(1)
-        }
-        None => 1,
-    };
-    let sigma = o.gnss_noise.unwrap_or(0.0);
-    if !(sigma >= 0.0 && sigma.is_finite()) {
-        return Err(format!("invalid gnss_noise {sigma}: expected >= 0 m"));
-    }
-    Ok(if sigma > 0.0 {
-        kestrel_nav::protocol::decimate_with_noise(gnss, every, sigma, o.seed)
-    } else {
-        gnss.iter().step_by(every).copied().collect()
-    })
+    let (out, warning) = kestrel_nav::protocol::degrade(
+        gnss,
+        o.gnss_interval,
+        o.gnss_noise,
+        o.seed,
+        ["gnss_interval", "gnss_noise"],
+    )?;
+    warnings.extend(warning);
+    Ok(out)
 }
 
 /// What a run produced besides the solution.
