@@ -267,6 +267,33 @@ fn no_config(make: Make) -> Make {
     })
 }
 
+/// The .tag file the drive_0708 logger would have written for `edited` (the
+/// lines of `orig` with other lengths): each tag stays on its line, at its
+/// offset into it (positions count CRLF line ends).
+fn retag(orig: &str, edited: &str, tags: &[u8]) -> Vec<u8> {
+    let starts = |t: &str| -> Vec<(u64, u64)> {
+        let mut at = 0;
+        t.split_inclusive('\n')
+            .map(|l| {
+                let len = l.len() as u64 + u64::from(!l.ends_with("\r\n") && l.ends_with('\n'));
+                at += len;
+                (at - len, len)
+            })
+            .collect()
+    };
+    let (a, b) = (starts(orig), starts(edited));
+    assert_eq!(a.len(), b.len(), "an edit that keeps the lines");
+    let mut out = tags[..76].to_vec();
+    for c in tags[76..].chunks_exact(8) {
+        let pos = u64::from(u32::from_le_bytes([c[4], c[5], c[6], c[7]]));
+        let k = a.partition_point(|&(s, _)| s <= pos).saturating_sub(1);
+        let new = b[k].0 + (pos - a[k].0).min(b[k].1);
+        out.extend_from_slice(&c[..4]);
+        out.extend_from_slice(&u32::try_from(new).expect("fits").to_le_bytes());
+    }
+    out
+}
+
 fn cases() -> Vec<Case> {
     let mut v: Vec<Case> = Vec::new();
     let mut add = |name, make, extra, expect| {
@@ -833,6 +860,44 @@ fn cases() -> Vec<Case> {
         }),
         &[],
         Expect::Refused("tick"),
+    );
+    add(
+        "drive0708 frozen gyro",
+        Box::new(|b, d| {
+            // gyro_z frozen for 60 s (6000 rows from about 200 s in), ticks
+            // kept; the tags where the logger would have put them for this
+            // file (the frozen value has other lengths than the values it
+            // replaces: under the bundled tags the lines move against them,
+            // and the reader refuses the time base).
+            let text = std::fs::read_to_string(&b.drive.imu).expect("drive");
+            let mut v = String::new();
+            let frozen: String = text
+                .split_inclusive('\n')
+                .enumerate()
+                .map(|(i, l)| {
+                    if !(20_000..26_000).contains(&i) {
+                        return l.to_string();
+                    }
+                    let mut f: Vec<String> = l.trim_end().split(',').map(str::to_string).collect();
+                    if i == 20_000 {
+                        v = f[5].clone();
+                    }
+                    f[5] = v.clone();
+                    format!("{}\n", f.join(","))
+                })
+                .collect();
+            let tag = std::fs::read(b.drive.imu.with_extension("csv.tag")).expect("tag");
+            let p = d.join("imu_1934.csv");
+            std::fs::write(p.with_extension("csv.tag"), retag(&text, &frozen, &tag))
+                .expect("write");
+            std::fs::write(&p, frozen).expect("write");
+            Files {
+                imu: p,
+                ..b.drive.clone()
+            }
+        }),
+        &[],
+        Expect::Warned("gyro z stuck", false),
     );
     add(
         "drive0708 truncated mid-line",

@@ -405,3 +405,141 @@ fn fixed_point_formatter_matches_std() {
         check(grid, 4);
     }
 }
+
+/// The bundled drive_0708 IMU file and its tags.
+fn bundled_drive() -> (String, Vec<u8>) {
+    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/drive_0708");
+    (
+        std::fs::read_to_string(d.join("imu_1934.csv")).expect("bundled csv"),
+        std::fs::read(d.join("imu_1934.csv.tag")).expect("bundled tags"),
+    )
+}
+
+/// `text` with field `col` of lines `from..to` (0-based) set to its value at
+/// line `from`: a channel frozen, every tick kept.
+fn freeze(text: &str, col: usize, from: usize, to: usize) -> String {
+    let mut v = String::new();
+    text.split_inclusive('\n')
+        .enumerate()
+        .map(|(i, l)| {
+            if !(from..to).contains(&i) {
+                return l.to_string();
+            }
+            let body = l.trim_end_matches('\n');
+            let mut f: Vec<&str> = body.split(',').collect();
+            if i == from {
+                v = f[col].to_string();
+            }
+            f[col] = &v;
+            format!("{}\n", f.join(","))
+        })
+        .collect()
+}
+
+/// The tag file the logger would have written for `edited` (the same lines
+/// as `orig`, other lengths): every tag stays on its line, at its offset into
+/// it (the positions count CRLF line ends).
+fn retag(orig: &str, edited: &str, tags: &[u8]) -> Vec<u8> {
+    let starts = |t: &str| -> Vec<(u64, u64)> {
+        let mut at = 0;
+        t.split_inclusive('\n')
+            .map(|l| {
+                let len = l.len() as u64 + u64::from(!l.ends_with("\r\n") && l.ends_with('\n'));
+                at += len;
+                (at - len, len)
+            })
+            .collect()
+    };
+    let (a, b) = (starts(orig), starts(edited));
+    assert_eq!(a.len(), b.len(), "an edit that keeps the lines");
+    let mut out = tags[..76].to_vec();
+    for c in tags[76..].chunks_exact(8) {
+        let pos = u64::from(u32::from_le_bytes([c[4], c[5], c[6], c[7]]));
+        let k = a.partition_point(|&(s, _)| s <= pos).saturating_sub(1);
+        let new = b[k].0 + (pos - a[k].0).min(b[k].1);
+        out.extend_from_slice(&c[..4]);
+        out.extend_from_slice(&u32::try_from(new).expect("fits").to_le_bytes());
+    }
+    out
+}
+
+/// A gyro_z frozen for 60 s (6000 rows from about 200 s in; ticks kept) is
+/// read, every row of it: a frozen channel is not a logger duplicate, and
+/// the navigator's fault detector names it (tests/corpus.rs). Written as a
+/// logger would write it (tags at the edited file's byte positions) it reads
+/// to the bundled file's times exactly; written into the bundled file under
+/// the bundled tags, whose byte positions it moves, it is refused with an
+/// error that says so, not that the ticks and the tags disagree.
+#[test]
+fn drive0708_frozen_channel_is_read_not_dropped() {
+    let (text, tags) = bundled_drive();
+    let clean = logger::parse(
+        Path::new("imu_1934.csv"),
+        &text,
+        &logger::parse_tags(Path::new("imu_1934.csv.tag"), &tags).expect("tags"),
+    )
+    .expect("bundled file reads");
+    assert_eq!(clean.duplicates_dropped, 1138);
+    let frozen = freeze(&text, 5, 20_000, 26_000);
+    let tag = tmp("frozen.csv.tag", &retag(&text, &frozen, &tags));
+    let csv = tmp("frozen.csv", frozen.as_bytes());
+    let r = logger::read(&csv, &tag).expect("a frozen channel reads");
+    assert_eq!(r.samples.len(), clean.samples.len());
+    assert_eq!(r.duplicates_dropped, clean.duplicates_dropped);
+    assert_eq!((r.fit, r.tags_used), (clean.fit, clean.tags_used));
+    let stuck = r
+        .samples
+        .iter()
+        .zip(&clean.samples)
+        .filter(|(a, b)| a.gyro[2] != b.gyro[2])
+        .count();
+    assert!(stuck > 5000, "{stuck} samples changed");
+    assert!(
+        r.samples
+            .iter()
+            .zip(&clean.samples)
+            .all(|(a, b)| a.t == b.t && a.accel == b.accel && a.gyro.xy() == b.gyro.xy())
+    );
+    let bundled_tag = tmp("frozen-bundled.csv.tag", &tags);
+    match logger::read(&csv, &bundled_tag) {
+        Err(NavError::Data(m)) => {
+            assert!(m.contains("edited after logging"), "{m}");
+            assert!(!m.contains("the ticks and the tags disagree"), "{m}");
+        }
+        other => panic!(
+            "expected the fit to be refused, got {:?}",
+            other.map(|r| r.fit)
+        ),
+    }
+}
+
+/// Logger duplicates are dropped whether the repeated record comes under a
+/// new tick (as all 1,138 in the bundled recording do) or under its own.
+#[test]
+fn drive0708_logger_duplicates_are_dropped() {
+    let rows = [
+        "19,0.027,1.013,-0.671,3.082,0.198,1000",
+        "0.116,0.031,0.985,-0.359,0.946,0.168,1010",
+        "0.114,0.032,1.009,0.999,-3.815,0.191,1020",
+        "0.114,0.032,1.009,0.999,-3.815,0.191,1020",
+        "0.114,0.032,1.009,0.999,-3.815,0.191,1029",
+        "0.128,0.023,1.017,-0.526,1.640,0.031,1040",
+        "0.120,0.026,0.991,-0.458,2.144,0.198,1050",
+        "0.12",
+    ];
+    let text = rows.join("\n");
+    let end = |k: usize| rows[..k].iter().map(|r| r.len() + 2).sum::<usize>() as u32;
+    let tags = tag_file(1_752_003_261, 0.5, &[(10, end(2)), (50, end(7))]);
+    let csv = tmp("dups.csv", text.as_bytes());
+    let tag = tmp("dups.csv.tag", &tags);
+    let r = logger::read(&csv, &tag).expect("reads");
+    assert_eq!((r.duplicates_dropped, r.samples.len()), (2, 4));
+    // A row that repeats only five of the six measurements (one channel
+    // frozen) is a sample, and so is the next, which repeats an earlier row
+    // but not its predecessor.
+    let mut five = rows;
+    five[3] = "0.114,0.032,1.009,0.999,-3.815,0.192,1025";
+    let csv = tmp("dups-five.csv", five.join("\n").as_bytes());
+    let r = logger::read(&csv, &tag).expect("reads");
+    assert_eq!((r.duplicates_dropped, r.samples.len()), (0, 6));
+}

@@ -29,7 +29,18 @@
 //!   [`TICK_RATE_TOLERANCE`] of the interval; before the first and after the
 //!   last tag, where no tag can confirm a step, no step may exceed
 //!   [`MAX_UNTAGGED_TICK_STEP_MS`]. The fit's RMS residual must not exceed
-//!   [`MAX_TICK_FIT_RMS_MS`].
+//!   [`MAX_TICK_FIT_RMS_MS`]; where neighbouring tags' residuals differ by
+//!   little (a drift, not a scatter) the error says that the lines have moved
+//!   against the tags' byte positions, the mark of a csv edited after logging:
+//!   a value rewritten with another number of characters (a frozen channel
+//!   written in by hand, a re-formatted column) shifts every later line, and
+//!   the time base through the tags is lost from there on.
+//! - Duplicates are found on the six measurements, not on the tick: the
+//!   bundled recording's 1,138 logger duplicates all come under a new tick
+//!   (8 or 9 ms later), none under the same one (a record repeated under its
+//!   own tick is dropped all the same). A frozen channel makes a row a
+//!   duplicate only where the other five channels repeat too (never in the
+//!   bundled recording).
 //!
 //! Symbols: `tick` logger counter (ms), `tick_0` first kept row's tick,
 //! `s` fitted scale (about `1 + 13e-6` on drive_0708), `a` fitted offset (ms).
@@ -279,16 +290,32 @@ pub fn parse(csv_path: &Path, text: &str, tags: &TimeTags) -> Result<LoggerImu, 
             csv_path.display()
         )));
     }
-    let rms = (pairs
-        .iter()
-        .map(|&(x, y)| (y - off - scale * (x - x0)).powi(2))
-        .sum::<f64>()
-        / m)
-        .sqrt();
+    let residual = |&(x, y): &(f64, f64)| y - off - scale * (x - x0);
+    let rms = (pairs.iter().map(|p| residual(p).powi(2)).sum::<f64>() / m).sqrt();
     if !(rms <= MAX_TICK_FIT_RMS_MS) {
+        // Neighbouring tags' residuals: scattered where the tags and the
+        // ticks disagree, nearly equal where the lines have moved against
+        // the tags' byte positions (an edited csv).
+        let step_rms = (pairs
+            .windows(2)
+            .map(|w| (residual(&w[1]) - residual(&w[0])).powi(2))
+            .sum::<f64>()
+            / (2.0 * (m - 1.0)))
+            .sqrt();
+        let cause = if step_rms <= MAX_TICK_FIT_RMS_MS {
+            format!(
+                "the residual drifts from tag to tag ({step_rms:.1} ms RMS between neighbours): \
+                 the csv's lines have moved against the byte positions its .tag file records, \
+                 as when the csv is edited after logging (a line written with more or fewer \
+                 characters moves every later line; keep each line's length, or re-log), \
+                 or the logger clock's rate changed"
+            )
+        } else {
+            "the ticks and the tags disagree".to_string()
+        };
         return Err(NavError::Data(format!(
             "{}: the tick-to-time fit through {} time tags has an RMS residual of {rms:.1} ms \
-             (at most {MAX_TICK_FIT_RMS_MS} ms expected): the ticks and the tags disagree",
+             (at most {MAX_TICK_FIT_RMS_MS} ms expected): {cause}",
             csv_path.display(),
             pairs.len()
         )));
