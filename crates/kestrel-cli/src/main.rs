@@ -83,7 +83,7 @@ enum Command {
         after_help = "Examples:\n  kestrel response butter:4:10 --fs 100\n  kestrel response bessel:4:10 --fs 100 --freqs 1,5,10,31 --json\n  kestrel response fir:31:10 --fs 100 --plot bode.svg\n\nSpecs: none, ma:LEN, ema:CUTOFF_HZ, fir:TAPS:CUTOFF_HZ[:WINDOW], butter:ORDER:CUTOFF_HZ,\n       cheby1:ORDER:RIPPLE_DB:CUTOFF_HZ, bessel:ORDER:CUTOFF_HZ"
     )]
     Response(response_cmd::ResponseArgs),
-    /// Finish or delete what a killed command left in an output directory (any command writing there does it first).
+    /// Finish or delete what a killed command left in or beside an output directory (any command writing there does it first).
     #[command(after_help = "Examples:\n  kestrel recover --out run")]
     Recover(recover_cmd::RecoverArgs),
 }

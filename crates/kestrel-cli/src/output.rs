@@ -4,33 +4,80 @@
 //! # Crash-safe outputs
 //!
 //! Every file a command writes into its output directory `OUT` (CSV, JSON,
-//! plots, report pages, `figures/...`) is first written and synced into the
-//! staging directory `OUT/.kestrel-staging-<pid>/files/`, under the same
-//! relative name. Nothing in `OUT` itself changes while the command computes
-//! or writes. When every file is complete, [`Staging::commit`] writes the
-//! journal `OUT/.kestrel-staging-<pid>/COMMIT` (JSON: `put`, the files to
-//! move into place, and `remove`, stale files of the command's set that the
-//! new set does not have), syncs it, and only then renames the files into
-//! `OUT`, removes the stale ones and deletes the staging directory.
+//! plots, report pages, `figures/...`) is first written and synced into a
+//! staging place, under the same relative name; nothing in `OUT` itself
+//! changes while the command computes or writes. [`Staging::commit`] then
+//! puts the set in place in one of two ways.
 //!
-//! - Before the journal exists the old set is untouched: an error, SIGINT,
-//!   SIGTERM or SIGHUP removes the staging directory and leaves `OUT` as it
-//!   was (exit 2 for errors, 130 for signals); `kill -9` leaves the hidden
-//!   staging directory, which the next command writing to `OUT` deletes.
-//! - Once the journal exists the new set is decided. The renames are not one
-//!   atomic step: a `kill -9` (or a power loss) between two renames leaves a
-//!   mix in `OUT` *together with* the journal, and every command writing to
-//!   `OUT` first finishes such a journal (rolls it forward), as does
-//!   `kestrel recover --out OUT`. A signal that can be caught waits for the
-//!   renames to finish.
+//! **By exchange** (Linux, the normal case): the staging place is the
+//! complete new output directory, built as a hidden sibling
+//! `PARENT/.OUTNAME.kestrel-new-<pid>/` (`PARENT` and `OUTNAME` from `OUT`
+//! with symbolic links resolved). At the commit, every entry of `OUT` that
+//! the new set does not replace (the user's files, other commands' outputs,
+//! sub-directories) is hard-linked into it, sub-directories recreated with
+//! their permissions; the stale names of the command's set (see
+//! [`Staging::remove_stale`]) are left out. Then one
+//! `renameat2(RENAME_EXCHANGE)` swaps the two directories: at every instant
+//! `OUT` is either the complete old set or the complete new one, and no
+//! journal is needed to make it so. The old tree, now at the sibling's name,
+//! is deleted: each of its entries is an old file of the command's set or a
+//! link whose inode is in `OUT` too; an entry that is neither (a file
+//! created or replaced in `OUT` while the new tree was filled) is moved into
+//! `OUT` when its name is free there, otherwise the old tree is kept as
+//! `PARENT/.OUTNAME.kestrel-old-<pid>/` with a warning that names it. Where
+//! `OUT` does not exist yet, one rename (`RENAME_NOREPLACE`) creates it
+//! whole. The exchange replaces the directory `OUT` itself: its permissions
+//! are copied onto the new one (extended attributes and ACLs are not), and
+//! another process whose working directory is inside `OUT`, or that watches
+//! it, is left with the old directory, deleted; the files keep their inodes,
+//! so files held open stay the same files.
+//!
+//! **By journal** (the fallback): the staging place is
+//! `OUT/.kestrel-staging-<pid>/files/`. The commit writes the journal
+//! `OUT/.kestrel-staging-<pid>/COMMIT` (JSON: `put`, the files to move into
+//! place, and `remove`, the stale names to delete), syncs it, renames the
+//! files into `OUT` one by one, removes the stale ones and deletes the
+//! staging directory. These renames are not one atomic step: a `kill -9` (or
+//! a power loss) between two leaves a mix in `OUT` *together with* the
+//! journal, and every command writing to `OUT` first finishes such a journal
+//! (rolls it forward), as does `kestrel recover --out OUT`. The journal is
+//! used where an exchange would not leave `OUT` as it was or is not
+//! possible: not Linux; the working directory inside `OUT` (the shell would
+//! be left in the deleted old tree); `OUT` a mount point, or on a file
+//! system that refuses the exchange (any error of the `renameat2` call,
+//! which then changed nothing: `EINVAL`, `ENOSYS`, `EXDEV`, `EBUSY`...); no
+//! room for the sibling (permissions in `PARENT`); `OUT` or one of its
+//! sub-directories owned by another user or group; an entry of `OUT` that
+//! cannot be hard-linked; more than [`MAX_CARRIED_ENTRIES`] entries to carry
+//! over; a directory the set writes into that is a symbolic link in `OUT`;
+//! a running command's staging directory in `OUT`. The exchange then falls
+//! back at the commit, moving the staged files into the staging directory
+//! first.
+//!
+//! Either way:
+//!
+//! - Until the exchange, or the journal, the old set is untouched: an error,
+//!   SIGINT, SIGTERM or SIGHUP removes the staging place and leaves `OUT` as
+//!   it was (exit 2 for errors, 130 for signals); `kill -9` leaves the
+//!   hidden staging place, which the next command writing to `OUT` (or
+//!   `kestrel recover`) deletes. A signal that can be caught during the
+//!   commit waits for it.
+//! - A dead command's sibling is deleted whole whichever it holds: before
+//!   the exchange its uncommitted new tree, after it the old tree.
 //! - A command never exits non-zero once its outputs are committed: later
-//!   failures (removing the staging directory, printing) are warnings.
-//! - A staging directory is alive while its process holds an exclusive lock
+//!   failures (deleting the old tree or the staging directory, printing) are
+//!   warnings.
+//! - A staging place is alive while its process holds an exclusive lock
 //!   (`flock`) on it, so concurrent commands on one `OUT` leave each other's
-//!   staging alone; commits into one `OUT` are serialised by a lock on `OUT`.
-//!   Files in `OUT` that are not part of the command's set are never touched.
+//!   alone; commits into one `OUT` are serialised by a lock on `OUT` (taken
+//!   again where an exchange replaced the directory while a command waited),
+//!   the creation and the recovery of siblings by a lock on `PARENT`. Files
+//!   in `OUT` that are not part of the command's set keep their content and
+//!   their inode (hard links).
 
-use std::fs::{self, File, TryLockError};
+use std::collections::HashSet;
+use std::ffi::{OsStr, OsString};
+use std::fs::{self, File, Metadata, TryLockError};
 use std::io::{IsTerminal, Write};
 use std::path::{Component, Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -42,18 +89,30 @@ use serde::{Deserialize, Serialize};
 
 use crate::CliError;
 
-/// Name prefix of a staging directory inside an output directory; the
-/// process id of its owner follows.
+/// Name prefix of a staging directory (journal path) inside an output
+/// directory; the process id of its owner follows.
 pub const STAGING_PREFIX: &str = ".kestrel-staging-";
+/// Infix of a new output tree beside the output directory:
+/// `PARENT/.OUTNAME.kestrel-new-<pid>`.
+pub const NEW_TREE_INFIX: &str = ".kestrel-new-";
+/// Infix of an old output tree kept after an exchange because files in it
+/// changed during the commit: `PARENT/.OUTNAME.kestrel-old-<pid>`. Never
+/// deleted by kestrel.
+pub const KEPT_TREE_INFIX: &str = ".kestrel-old-";
 /// The journal inside a staging directory; once it exists the staged set is
 /// committed and is rolled forward, never discarded.
 pub const JOURNAL: &str = "COMMIT";
 /// The folder of the staged files inside a staging directory.
 pub const STAGED_FILES: &str = "files";
+/// Most entries (files and directories) of an output directory that a
+/// commit carries over into the new tree; with more, the journal path.
+pub const MAX_CARRIED_ENTRIES: usize = 10_000;
 
 /// Test hook: an environment variable naming milliseconds to sleep before
-/// each rename of a commit, so that the kill tests can stop a command between
-/// two renames. Unset (always, outside tests) it costs nothing.
+/// each step of a commit (each rename of the journal path; each hard link
+/// carried over, the exchange and the deletion of the old tree), so that the
+/// kill tests can stop a command inside the commit. Unset (always, outside
+/// tests) it costs nothing.
 pub const TEST_COMMIT_PAUSE_ENV: &str = "KESTREL_TEST_COMMIT_PAUSE_MS";
 
 /// The exit status of a command stopped by SIGINT, SIGTERM or SIGHUP before
@@ -73,7 +132,7 @@ struct Journal {
 
 /// Where this process stands with its output set (read by the signal handler).
 enum Phase {
-    /// No staging directory (yet, or any more after an error).
+    /// No staging place (yet, or any more after an error).
     Idle,
     /// Files are being staged; an interrupt removes `dir` (and `created_out`,
     /// the output directory, if this command created it and it is empty).
@@ -88,6 +147,8 @@ enum Phase {
 static PHASE: Mutex<Phase> = Mutex::new(Phase::Idle);
 static COMMITTED: AtomicBool = AtomicBool::new(false);
 static HANDLER: Once = Once::new();
+/// Why the last commit took the journal path instead of an exchange.
+static FALLBACK: Mutex<Option<String>> = Mutex::new(None);
 
 fn phase() -> MutexGuard<'static, Phase> {
     PHASE.lock().unwrap_or_else(PoisonError::into_inner)
@@ -99,7 +160,7 @@ pub fn committed() -> bool {
     COMMITTED.load(Ordering::SeqCst)
 }
 
-/// SIGINT, SIGTERM, SIGHUP: remove the staging directory and exit 130; during
+/// SIGINT, SIGTERM, SIGHUP: remove the staging place and exit 130; during
 /// a commit wait for it (the handler blocks on the phase lock, which the
 /// commit holds) and then let the command finish.
 fn on_signal() {
@@ -130,6 +191,21 @@ fn install_signal_handler() {
     });
 }
 
+/// Enter the staging phase with `dir` as what an interrupt removes.
+fn enter_staging(dir: &Path, created_out: Option<PathBuf>) -> Result<(), CliError> {
+    let mut g = phase();
+    if !matches!(*g, Phase::Idle) {
+        return Err(CliError(
+            "internal error: a second output set in one command".into(),
+        ));
+    }
+    *g = Phase::Staging {
+        dir: dir.to_path_buf(),
+        created_out,
+    };
+    Ok(())
+}
+
 /// A relative output name: normal components only, not a staging directory.
 fn check_name(name: &str) -> Result<(), CliError> {
     let p = Path::new(name);
@@ -150,6 +226,12 @@ fn io_err<'a>(what: &str, path: &'a Path) -> impl Fn(std::io::Error) -> CliError
     move |e| CliError(format!("{what} {}: {e}", path.display()))
 }
 
+fn warn_all(lines: Vec<String>) {
+    for w in lines {
+        eprintln!("warning: {w}");
+    }
+}
+
 /// Sync a directory's entries; best effort (some file systems refuse).
 fn sync_dir(dir: &Path) {
     if let Ok(f) = File::open(dir) {
@@ -157,12 +239,265 @@ fn sync_dir(dir: &Path) {
     }
 }
 
+/// Sync every directory of a tree (symbolic links not followed).
+fn sync_tree(dir: &Path) {
+    if let Ok(rd) = fs::read_dir(dir) {
+        for e in rd.flatten() {
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                sync_tree(&e.path());
+            }
+        }
+    }
+    sync_dir(dir);
+}
+
+/// The test hook's pause, if set.
+fn test_pause() -> Option<Duration> {
+    std::env::var(TEST_COMMIT_PAUSE_ENV)
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+        .map(Duration::from_millis)
+}
+
+fn sleep(pause: Option<Duration>) {
+    if let Some(p) = pause {
+        std::thread::sleep(p);
+    }
+}
+
+#[cfg(unix)]
+fn same_inode(a: &Metadata, b: &Metadata) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    a.dev() == b.dev() && a.ino() == b.ino()
+}
+
+#[cfg(not(unix))]
+fn same_inode(_: &Metadata, _: &Metadata) -> bool {
+    true
+}
+
+#[cfg(unix)]
+fn same_device(a: &Metadata, b: &Metadata) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    a.dev() == b.dev()
+}
+
+#[cfg(not(unix))]
+fn same_device(_: &Metadata, _: &Metadata) -> bool {
+    false
+}
+
+#[cfg(unix)]
+fn same_owner(a: &Metadata, b: &Metadata) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    a.uid() == b.uid() && a.gid() == b.gid()
+}
+
+#[cfg(not(unix))]
+fn same_owner(_: &Metadata, _: &Metadata) -> bool {
+    false
+}
+
+/// The directory exchange and the rename that never replaces.
+#[cfg(target_os = "linux")]
+mod os {
+    use std::path::Path;
+
+    use rustix::fs::{CWD, RenameFlags, renameat_with};
+
+    /// Whether this platform can exchange two directories.
+    pub const EXCHANGE: bool = true;
+
+    /// `renameat2(a, b, RENAME_EXCHANGE)`: one atomic step, or an error
+    /// and nothing changed.
+    pub fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+        Ok(renameat_with(CWD, a, CWD, b, RenameFlags::EXCHANGE)?)
+    }
+
+    /// `renameat2(a, b, RENAME_NOREPLACE)`: `AlreadyExists` where `b` exists.
+    pub fn rename_noreplace(a: &Path, b: &Path) -> std::io::Result<()> {
+        Ok(renameat_with(CWD, a, CWD, b, RenameFlags::NOREPLACE)?)
+    }
+}
+
+/// No exchange: every commit takes the journal path.
+#[cfg(not(target_os = "linux"))]
+mod os {
+    use std::path::Path;
+
+    /// Whether this platform can exchange two directories.
+    pub const EXCHANGE: bool = false;
+
+    fn unsupported() -> std::io::Error {
+        std::io::Error::new(
+            std::io::ErrorKind::Unsupported,
+            "no directory exchange on this platform",
+        )
+    }
+
+    pub fn exchange(_: &Path, _: &Path) -> std::io::Result<()> {
+        Err(unsupported())
+    }
+
+    pub fn rename_noreplace(_: &Path, _: &Path) -> std::io::Result<()> {
+        Err(unsupported())
+    }
+}
+
 /// An exclusive lock on `dir` itself, held until the file is dropped; `None`
 /// where the file system has no locks (then commits are not serialised).
+/// Where the directory was exchanged while this process waited, the lock is
+/// taken again on the directory now at that path.
 fn lock_dir(dir: &Path) -> Option<File> {
-    let f = File::open(dir).ok()?;
-    f.lock().ok()?;
-    Some(f)
+    for _ in 0..64 {
+        let f = File::open(dir).ok()?;
+        f.lock().ok()?;
+        match (f.metadata(), fs::metadata(dir)) {
+            (Ok(a), Ok(b)) if same_inode(&a, &b) => return Some(f),
+            (Ok(_), Ok(_)) => {}
+            _ => return None,
+        }
+    }
+    None
+}
+
+/// Whether `dir` is locked by a live process.
+fn locked(dir: &Path) -> bool {
+    File::open(dir).is_ok_and(|h| matches!(h.try_lock(), Err(TryLockError::WouldBlock)))
+}
+
+/// A working directory of kestrel's (a staging directory, a new tree of a
+/// nested output directory), never part of an output set.
+fn is_work_dir(name: &OsStr) -> bool {
+    let b = name.as_encoded_bytes();
+    b.starts_with(STAGING_PREFIX.as_bytes())
+        || b.windows(NEW_TREE_INFIX.len())
+            .any(|w| w == NEW_TREE_INFIX.as_bytes())
+}
+
+/// An output directory's place: its real parent and its name there.
+#[derive(Debug, Clone)]
+struct Site {
+    /// The parent directory, symbolic links resolved.
+    parent: PathBuf,
+    /// The output directory's name in `parent`.
+    name: OsString,
+    /// `parent/name`.
+    out: PathBuf,
+}
+
+impl Site {
+    /// `out`'s place, without creating anything; `None` where it has none
+    /// (`/`, a path ending in `..`, a missing parent, a dangling link).
+    fn locate(out: &Path) -> Option<Site> {
+        let (parent, name) = if fs::symlink_metadata(out).is_ok() {
+            let real = fs::canonicalize(out).ok()?;
+            (
+                real.parent()?.to_path_buf(),
+                real.file_name()?.to_os_string(),
+            )
+        } else {
+            let mut comps: Vec<Component> = out.components().collect();
+            let Some(Component::Normal(name)) = comps.pop() else {
+                return None;
+            };
+            let parent: PathBuf = comps.iter().collect();
+            let parent = if parent.as_os_str().is_empty() {
+                PathBuf::from(".")
+            } else {
+                parent
+            };
+            (fs::canonicalize(parent).ok()?, name.to_os_string())
+        };
+        Some(Site {
+            out: parent.join(&name),
+            parent,
+            name,
+        })
+    }
+
+    /// Whether a commit may exchange this output directory (see the module
+    /// documentation for why not).
+    fn exchangeable(&self) -> bool {
+        if !os::EXCHANGE {
+            return false;
+        }
+        if let Ok(cwd) = std::env::current_dir().and_then(fs::canonicalize)
+            && cwd.starts_with(&self.out)
+        {
+            return false;
+        }
+        match (fs::symlink_metadata(&self.out), fs::metadata(&self.parent)) {
+            (Ok(o), Ok(p)) => o.is_dir() && same_device(&o, &p),
+            (Err(e), Ok(_)) => e.kind() == std::io::ErrorKind::NotFound,
+            _ => false,
+        }
+    }
+
+    /// `PARENT/.OUTNAME<infix><pid>`.
+    fn sibling(&self, infix: &str, pid: u32) -> PathBuf {
+        let mut n = OsString::from(".");
+        n.push(&self.name);
+        n.push(infix);
+        n.push(pid.to_string());
+        self.parent.join(n)
+    }
+
+    /// Whether `entry` (a name in `parent`) is a new tree of this output
+    /// directory.
+    fn is_new_tree(&self, entry: &OsStr) -> bool {
+        let mut prefix = b".".to_vec();
+        prefix.extend_from_slice(self.name.as_encoded_bytes());
+        prefix.extend_from_slice(NEW_TREE_INFIX.as_bytes());
+        entry
+            .as_encoded_bytes()
+            .strip_prefix(prefix.as_slice())
+            .is_some_and(|pid| !pid.is_empty() && pid.iter().all(u8::is_ascii_digit))
+    }
+}
+
+/// Delete the new trees beside the output directory that no live command
+/// holds (except `own`); the caller holds the lock on the parent. Whatever
+/// such a tree holds goes: before its exchange the uncommitted new set,
+/// after it the old one. One line per tree.
+fn recover_trees(site: &Site, own: Option<&Path>) -> Vec<String> {
+    let Ok(entries) = fs::read_dir(&site.parent) else {
+        return Vec::new();
+    };
+    let mut done = Vec::new();
+    for e in entries.flatten() {
+        let dir = e.path();
+        if !site.is_new_tree(&e.file_name())
+            || !e.file_type().is_ok_and(|t| t.is_dir())
+            || own.is_some_and(|o| o == dir)
+        {
+            continue;
+        }
+        let Ok(handle) = File::open(&dir) else {
+            continue;
+        };
+        // Its command is running, or the file system cannot tell: leave it.
+        if handle.try_lock().is_err() {
+            continue;
+        }
+        match fs::remove_dir_all(&dir) {
+            Ok(()) => done.push(format!(
+                "removed {} (left by an interrupted command: its unfinished new outputs, or the old ones it had replaced)",
+                dir.display()
+            )),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => done.push(format!("cannot remove {}: {e}", dir.display())),
+        }
+    }
+    done
+}
+
+/// [`recover_trees`] beside `out`, under the lock on its parent.
+fn recover_beside(out: &Path, own: Option<&Path>) {
+    if let Some(site) = Site::locate(out) {
+        let _lock = lock_dir(&site.parent);
+        warn_all(recover_trees(&site, own));
+    }
 }
 
 /// Rename the journal's staged files into `out` and remove its stale files,
@@ -177,9 +512,7 @@ fn roll_forward(
     let mut dirs = vec![out.to_path_buf()];
     for name in &j.put {
         check_name(name)?;
-        if let Some(p) = pause {
-            std::thread::sleep(p);
-        }
+        sleep(pause);
         let src = staging.join(STAGED_FILES).join(name);
         let dst = out.join(name);
         match fs::symlink_metadata(&src) {
@@ -226,7 +559,7 @@ fn discard(staging: &Path) -> Result<(), std::io::Error> {
 
 /// Finish or delete the staging directories of dead commands in `out`; the
 /// caller holds the lock on `out`. Returns one line per directory handled.
-fn recover_locked(out: &Path) -> Result<Vec<String>, CliError> {
+fn recover_staging(out: &Path) -> Result<Vec<String>, CliError> {
     let entries = match fs::read_dir(out) {
         Ok(e) => e,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -281,57 +614,260 @@ fn recover_locked(out: &Path) -> Result<Vec<String>, CliError> {
     Ok(done)
 }
 
-/// Finish or delete the staging directories that killed commands left in
-/// `out` (see the module documentation). Returns one line per directory.
+/// Finish or delete what killed commands left in `out` (journals rolled
+/// forward, staging directories in it and new trees beside it deleted; see
+/// the module documentation). Returns one line per directory.
 pub fn recover(out: &Path) -> Result<Vec<String>, CliError> {
-    let _lock = lock_dir(out);
-    recover_locked(out)
+    let mut done = Vec::new();
+    if out.is_dir() {
+        let _lock = lock_dir(out);
+        done = recover_staging(out)?;
+    }
+    if let Some(site) = Site::locate(out) {
+        let _lock = lock_dir(&site.parent);
+        done.extend(recover_trees(&site, None));
+    }
+    Ok(done)
 }
 
-/// The output set of one command, staged in `OUT/.kestrel-staging-<pid>/`
-/// and moved into `OUT` by [`Staging::commit`]. Dropped without a commit
-/// (an error), it removes its staging directory, and `OUT` too if this
-/// command created it and it is still empty.
+/// The command's set, as relative paths.
+struct Names {
+    put: HashSet<PathBuf>,
+    remove: HashSet<PathBuf>,
+}
+
+impl Names {
+    fn new(put: &[String], remove: &[String]) -> Names {
+        Names {
+            put: put.iter().map(PathBuf::from).collect(),
+            remove: remove.iter().map(PathBuf::from).collect(),
+        }
+    }
+
+    fn contains(&self, r: &Path) -> bool {
+        self.put.contains(r) || self.remove.contains(r)
+    }
+}
+
+/// Hard-link into the new tree `new` every entry of `old/rel` (the output
+/// directory) that the command's set does not replace, recreating
+/// directories with their permissions. `Err` says why an exchange would not
+/// leave the output directory as it was (the commit then takes the journal
+/// path); nothing in `old` changes either way.
+fn carry_over(
+    old: &Path,
+    new: &Path,
+    rel: &Path,
+    names: &Names,
+    budget: &mut usize,
+    pause: Option<Duration>,
+) -> Result<(), String> {
+    let here = old.join(rel);
+    let rd = fs::read_dir(&here).map_err(|e| format!("cannot read {}: {e}", here.display()))?;
+    for e in rd {
+        let e = e.map_err(|e| format!("cannot read {}: {e}", here.display()))?;
+        let name = e.file_name();
+        let r = rel.join(&name);
+        let (src, dst) = (old.join(&r), new.join(&r));
+        let ft = e
+            .file_type()
+            .map_err(|e| format!("cannot read {}: {e}", src.display()))?;
+        if is_work_dir(&name) {
+            if ft.is_dir() && locked(&src) {
+                return Err(format!(
+                    "{} belongs to a running kestrel command",
+                    src.display()
+                ));
+            }
+            // A dead command's leftover: it goes with the old tree.
+            continue;
+        }
+        *budget = budget
+            .checked_sub(1)
+            .ok_or_else(|| format!("more than {MAX_CARRIED_ENTRIES} entries to carry over"))?;
+        if ft.is_dir() {
+            let m = fs::symlink_metadata(&src)
+                .map_err(|e| format!("cannot read {}: {e}", src.display()))?;
+            match fs::symlink_metadata(&dst) {
+                Ok(d) if d.is_dir() => {}
+                Ok(_) => return Err(format!("{} is a directory", src.display())),
+                Err(_) => fs::create_dir(&dst)
+                    .map_err(|e| format!("cannot create {}: {e}", dst.display()))?,
+            }
+            let d = fs::symlink_metadata(&dst)
+                .map_err(|e| format!("cannot read {}: {e}", dst.display()))?;
+            if !same_owner(&m, &d) {
+                return Err(format!(
+                    "{} has another owner or group than this command's files",
+                    src.display()
+                ));
+            }
+            carry_over(old, new, &r, names, budget, pause)?;
+            fs::set_permissions(&dst, m.permissions())
+                .map_err(|e| format!("cannot set the permissions of {}: {e}", dst.display()))?;
+            continue;
+        }
+        if names.contains(&r) {
+            continue;
+        }
+        if fs::symlink_metadata(&dst).is_ok() {
+            // A symbolic link (to a directory the set writes into).
+            return Err(format!(
+                "{} is not a directory, and the new set has files under it",
+                src.display()
+            ));
+        }
+        sleep(pause);
+        fs::hard_link(&src, &dst)
+            .map_err(|e| format!("cannot link {} into the new tree: {e}", src.display()))?;
+    }
+    Ok(())
+}
+
+/// After an exchange: empty the old tree `old/rel` of the command's old set
+/// and of the links whose inode is in `out` too; move into `out` what is in
+/// neither (created in the output directory while the new tree was filled)
+/// where its name is free there. What could not be settled (a file
+/// replaced meanwhile, an error) is pushed onto `left`.
+fn settle(old: &Path, out: &Path, rel: &Path, names: &Names, left: &mut Vec<PathBuf>) {
+    let Ok(rd) = fs::read_dir(old.join(rel)) else {
+        left.push(rel.to_path_buf());
+        return;
+    };
+    for e in rd.flatten() {
+        let name = e.file_name();
+        let r = rel.join(&name);
+        let (src, dst) = (old.join(&r), out.join(&r));
+        let Ok(m) = fs::symlink_metadata(&src) else {
+            continue;
+        };
+        let there = fs::symlink_metadata(&dst);
+        let ok = if m.is_dir() && is_work_dir(&name) {
+            fs::remove_dir_all(&src).is_ok()
+        } else if m.is_dir() {
+            match there {
+                Ok(d) if d.is_dir() => {
+                    settle(old, out, &r, names, left);
+                    // Not empty: what is left there is on `left` already.
+                    let _ = fs::remove_dir(&src);
+                    true
+                }
+                Ok(_) => false,
+                Err(_) => os::rename_noreplace(&src, &dst).is_ok(),
+            }
+        } else if names.contains(&r) {
+            fs::remove_file(&src).is_ok()
+        } else {
+            match there {
+                Ok(d) if same_inode(&m, &d) => fs::remove_file(&src).is_ok(),
+                Ok(_) => false,
+                Err(_) => os::rename_noreplace(&src, &dst).is_ok(),
+            }
+        };
+        if !ok {
+            left.push(r);
+        }
+    }
+}
+
+/// The output set of one command, staged beside or inside `OUT` and put in
+/// place by [`Staging::commit`] (see the module documentation). Dropped
+/// without a commit (an error), it removes its staging place, and `OUT` too
+/// if this command created it and it is still empty.
 pub struct Staging {
+    /// The output directory as given (messages, returned paths).
     out: PathBuf,
+    /// Where the exchange happens; `None` on the journal path.
+    site: Option<Site>,
+    /// What an error removes: the new tree, or the staging directory.
     dir: PathBuf,
+    /// Where the staged files are: the new tree itself, or `dir/files`.
+    files: PathBuf,
     created_out: bool,
-    /// The lock that marks the staging directory as alive.
+    /// The lock that marks the staging place as alive.
     _alive: Option<File>,
     put: Vec<String>,
     remove: Vec<String>,
-    /// The journal was written: the staging directory must survive an error.
+    /// The set is in place, or its journal was written: the staging place
+    /// must survive an error.
     decided: bool,
 }
 
 impl Staging {
-    /// Create `out` if needed, finish or delete what killed commands left in
-    /// it, and create this command's staging directory.
+    /// Finish or delete what killed commands left in and beside `out`, and
+    /// create this command's staging place: the new tree beside `out` where
+    /// the commit can exchange it, else a staging directory in `out` (which
+    /// is created if needed).
     pub fn begin(out: &Path) -> Result<Staging, CliError> {
+        Self::begin_with(out, true)
+    }
+
+    /// [`Staging::begin`]; `exchange: false` takes the journal path.
+    fn begin_with(out: &Path, exchange: bool) -> Result<Staging, CliError> {
+        // Before the staging place exists: a signal never kills the process
+        // by default while one does.
+        install_signal_handler();
+        if exchange && os::EXCHANGE {
+            if fs::symlink_metadata(out).is_err()
+                && let Some(p) = out.parent().filter(|p| !p.as_os_str().is_empty())
+            {
+                // The journal path reports a failure.
+                let _ = fs::create_dir_all(p);
+            }
+            if let Some(site) = Site::locate(out).filter(Site::exchangeable)
+                && let Some(st) = Self::begin_exchange(out, site)?
+            {
+                return Ok(st);
+            }
+        }
+        Self::begin_journal(out)
+    }
+
+    /// The new tree `PARENT/.OUTNAME.kestrel-new-<pid>/`; `None` where it
+    /// cannot be created (then the journal path).
+    fn begin_exchange(out: &Path, site: Site) -> Result<Option<Staging>, CliError> {
+        // Absent where the output directory does not exist yet.
+        let out_lock = lock_dir(&site.out);
+        if site.out.is_dir() {
+            warn_all(recover_staging(&site.out)?);
+        }
+        let parent_lock = lock_dir(&site.parent);
+        warn_all(recover_trees(&site, None));
+        let tree = site.sibling(NEW_TREE_INFIX, std::process::id());
+        enter_staging(&tree, None)?;
+        if fs::create_dir(&tree).is_err() {
+            *phase() = Phase::Idle;
+            return Ok(None);
+        }
+        let alive = File::open(&tree).ok().filter(|f| f.try_lock().is_ok());
+        drop(parent_lock);
+        drop(out_lock);
+        Ok(Some(Staging {
+            out: out.to_path_buf(),
+            site: Some(site),
+            files: tree.clone(),
+            dir: tree,
+            created_out: false,
+            _alive: alive,
+            put: Vec::new(),
+            remove: Vec::new(),
+            decided: false,
+        }))
+    }
+
+    /// The staging directory `OUT/.kestrel-staging-<pid>/`.
+    fn begin_journal(out: &Path) -> Result<Staging, CliError> {
         let created_out = !out.exists();
         fs::create_dir_all(out).map_err(io_err("cannot create", out))?;
         let out_lock = lock_dir(out);
-        for w in recover_locked(out)? {
-            eprintln!("warning: {w}");
-        }
+        warn_all(recover_staging(out)?);
+        recover_beside(out, None);
         let dir = out.join(format!("{STAGING_PREFIX}{}", std::process::id()));
-        // Before the staging directory exists: a signal never kills the
-        // process by default while one does.
-        install_signal_handler();
-        {
-            let mut g = phase();
-            if !matches!(*g, Phase::Idle) {
-                return Err(CliError(
-                    "internal error: a second output set in one command".into(),
-                ));
-            }
-            *g = Phase::Staging {
-                dir: dir.clone(),
-                created_out: created_out.then(|| out.to_path_buf()),
-            };
-        }
+        enter_staging(&dir, created_out.then(|| out.to_path_buf()))?;
         let mut st = Staging {
             out: out.to_path_buf(),
+            site: None,
+            files: dir.join(STAGED_FILES),
             dir: dir.clone(),
             created_out,
             _alive: None,
@@ -339,7 +875,7 @@ impl Staging {
             remove: Vec::new(),
             decided: false,
         };
-        fs::create_dir_all(dir.join(STAGED_FILES)).map_err(io_err("cannot create", &dir))?;
+        fs::create_dir_all(&st.files).map_err(io_err("cannot create", &dir))?;
         st._alive = File::open(&dir).ok().filter(|f| f.try_lock().is_ok());
         drop(out_lock);
         Ok(st)
@@ -351,7 +887,7 @@ impl Staging {
     }
 
     /// Write and sync the file `name` (relative to the output directory,
-    /// e.g. `figures/table1.svg`) into the staging directory.
+    /// e.g. `figures/table1.svg`) into the staging place.
     pub fn add(&mut self, name: &str, content: impl AsRef<[u8]>) -> Result<(), CliError> {
         check_name(name)?;
         if self.put.iter().any(|p| p == name) {
@@ -360,9 +896,9 @@ impl Staging {
             )));
         }
         let target = self.target(name);
-        let path = self.dir.join(STAGED_FILES).join(name);
+        let path = self.files.join(name);
         // Under the phase lock, so an interrupt cannot remove the staging
-        // directory while a file is created in it.
+        // place while a file is created in it.
         let g = phase();
         if !matches!(*g, Phase::Staging { .. }) {
             return Err(CliError("interrupted".into()));
@@ -433,7 +969,7 @@ impl Staging {
             let mut f = File::create(&part)?;
             f.write_all(text.as_bytes())?;
             f.sync_all()?;
-            sync_dir(&self.dir.join(STAGED_FILES));
+            sync_tree(&self.files);
             fs::rename(&part, self.dir.join(JOURNAL))?;
             sync_dir(&self.dir);
             Ok(())
@@ -441,18 +977,240 @@ impl Staging {
         write().map_err(io_err("cannot write the journal", &part))
     }
 
-    /// Move every staged file into place (see the module documentation) and
-    /// return their paths. An error before the journal is written leaves the
-    /// old set; after it, the staging directory stays for the next command
-    /// to finish, and the error says so.
-    pub fn commit(mut self) -> Result<Vec<PathBuf>, CliError> {
+    /// Put the staged set in place (see the module documentation) and
+    /// return the paths of its files. An error before the exchange, or
+    /// before the journal is written, leaves the old set; after the journal,
+    /// the staging directory stays for the next command to finish, and the
+    /// error says so.
+    pub fn commit(self) -> Result<Vec<PathBuf>, CliError> {
         self.check_targets()?;
-        let _out_lock = lock_dir(&self.out);
+        let pause = test_pause();
+        if let Some(site) = self.site.clone() {
+            return self.commit_exchange(&site, pause);
+        }
+        let out_lock = lock_dir(&self.out);
         // Commands killed since this one began: their sets go in first.
-        for w in recover_locked(&self.out)? {
-            eprintln!("warning: {w}");
+        warn_all(recover_staging(&self.out)?);
+        recover_beside(&self.out, None);
+        let g = phase();
+        self.commit_journal(g, out_lock, pause)
+    }
+
+    /// The exchange, or the journal path where it cannot be done.
+    fn commit_exchange(
+        mut self,
+        site: &Site,
+        pause: Option<Duration>,
+    ) -> Result<Vec<PathBuf>, CliError> {
+        let mut out_lock = lock_dir(&site.out);
+        if site.out.is_dir() {
+            warn_all(recover_staging(&site.out)?);
+        }
+        {
+            let _parent_lock = lock_dir(&site.parent);
+            warn_all(recover_trees(site, Some(&self.dir)));
         }
         let mut g = phase();
+        if !matches!(*g, Phase::Staging { .. }) {
+            return Err(CliError("interrupted".into()));
+        }
+        let names = Names::new(&self.put, &self.remove);
+        let why = match self.swap_in(site, &names, &mut out_lock, pause) {
+            Ok(replaced) => {
+                self.decided = true;
+                COMMITTED.store(true, Ordering::SeqCst);
+                *g = Phase::Committed;
+                drop(g);
+                // The new tree is the output directory now: its lock would
+                // hold off the next command's lock on the output directory.
+                self._alive = None;
+                if replaced {
+                    sleep(pause);
+                    self.delete_old_tree(site, &names);
+                }
+                drop(out_lock);
+                return Ok(self.put.iter().map(|n| self.out.join(n)).collect());
+            }
+            Err(why) => why,
+        };
+        // The journal path, with the staged files moved into a staging
+        // directory in the output directory.
+        *FALLBACK.lock().unwrap_or_else(PoisonError::into_inner) = Some(why);
+        self.move_to_journal(&mut g)?;
+        if out_lock.is_none() {
+            out_lock = lock_dir(&self.out);
+        }
+        self.commit_journal(g, out_lock, pause)
+    }
+
+    /// Fill the new tree and exchange it with the output directory (or
+    /// rename it there, where there is none): `Ok(true)` with the old tree
+    /// at the new tree's name, `Ok(false)` where there was no old tree,
+    /// `Err` (why not) with the output directory untouched.
+    fn swap_in(
+        &mut self,
+        site: &Site,
+        names: &Names,
+        out_lock: &mut Option<File>,
+        pause: Option<Duration>,
+    ) -> Result<bool, String> {
+        if fs::symlink_metadata(&site.out).is_err() {
+            sync_tree(&self.dir);
+            sleep(pause);
+            match os::rename_noreplace(&self.dir, &site.out) {
+                Ok(()) => {
+                    sync_dir(&site.parent);
+                    return Ok(false);
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    // Created meanwhile: exchange with it as below.
+                    *out_lock = lock_dir(&site.out);
+                    warn_all(recover_staging(&site.out).map_err(|e| e.0)?);
+                }
+                Err(e) => return Err(format!("cannot rename to {}: {e}", site.out.display())),
+            }
+        }
+        let old = fs::symlink_metadata(&site.out)
+            .map_err(|e| format!("cannot read {}: {e}", site.out.display()))?;
+        let new = fs::symlink_metadata(&self.dir)
+            .map_err(|e| format!("cannot read {}: {e}", self.dir.display()))?;
+        if !old.is_dir() {
+            return Err(format!("{} is not a directory", site.out.display()));
+        }
+        if !same_owner(&old, &new) {
+            return Err(format!(
+                "{} has another owner or group than this command's files",
+                site.out.display()
+            ));
+        }
+        let mut budget = MAX_CARRIED_ENTRIES;
+        carry_over(
+            &site.out,
+            &self.dir,
+            Path::new(""),
+            names,
+            &mut budget,
+            pause,
+        )?;
+        fs::set_permissions(&self.dir, old.permissions())
+            .map_err(|e| format!("cannot set the permissions of {}: {e}", self.dir.display()))?;
+        sync_tree(&self.dir);
+        sleep(pause);
+        os::exchange(&self.dir, &site.out).map_err(|e| {
+            format!(
+                "cannot exchange {} with {}: {e}",
+                self.dir.display(),
+                site.out.display()
+            )
+        })?;
+        sync_dir(&site.parent);
+        Ok(true)
+    }
+
+    /// Delete the old tree (at the new tree's name since the exchange), or
+    /// keep it with a warning where files in it changed during the commit.
+    fn delete_old_tree(&self, site: &Site, names: &Names) {
+        let mut left = Vec::new();
+        settle(&self.dir, &site.out, Path::new(""), names, &mut left);
+        if left.is_empty() {
+            if let Err(e) = fs::remove_dir_all(&self.dir)
+                && e.kind() != std::io::ErrorKind::NotFound
+            {
+                eprintln!(
+                    "warning: cannot remove the replaced outputs in {}: {e}",
+                    self.dir.display()
+                );
+            }
+            sync_dir(&site.parent);
+            return;
+        }
+        let kept = site.sibling(KEPT_TREE_INFIX, std::process::id());
+        let kept = if os::rename_noreplace(&self.dir, &kept).is_ok() {
+            kept
+        } else {
+            self.dir.clone()
+        };
+        let shown: Vec<String> = left
+            .iter()
+            .take(5)
+            .map(|p| p.display().to_string())
+            .collect();
+        eprintln!(
+            "warning: kept the replaced outputs' directory {}: {} of its entries changed in {} while the new outputs were put in place ({}{}); compare them with {} and delete it",
+            kept.display(),
+            left.len(),
+            self.out.display(),
+            shown.join(", "),
+            if left.len() > shown.len() {
+                ", ..."
+            } else {
+                ""
+            },
+            self.out.display()
+        );
+    }
+
+    /// Move the staged files from the new tree into a staging directory in
+    /// the output directory (created if needed) for the journal path, and
+    /// delete the new tree. The caller holds the phase lock.
+    fn move_to_journal(&mut self, g: &mut MutexGuard<'static, Phase>) -> Result<(), CliError> {
+        let created_out = !self.out.exists();
+        fs::create_dir_all(&self.out).map_err(io_err("cannot create", &self.out))?;
+        let dir = self
+            .out
+            .join(format!("{STAGING_PREFIX}{}", std::process::id()));
+        let files = dir.join(STAGED_FILES);
+        let mut alive = None;
+        let mut moved = || -> Result<(), CliError> {
+            fs::create_dir_all(&files).map_err(io_err("cannot create", &files))?;
+            alive = File::open(&dir).ok().filter(|f| f.try_lock().is_ok());
+            for name in &self.put {
+                let (src, dst) = (self.files.join(name), files.join(name));
+                if let Some(p) = dst.parent() {
+                    fs::create_dir_all(p).map_err(io_err("cannot create", p))?;
+                }
+                if fs::rename(&src, &dst).is_err() {
+                    // Another file system (a bind mount): copy and sync.
+                    fs::copy(&src, &dst)
+                        .and_then(|_| File::open(&dst)?.sync_all())
+                        .map_err(io_err("cannot write", &dst))?;
+                }
+            }
+            Ok(())
+        };
+        if let Err(e) = moved() {
+            let _ = fs::remove_dir_all(&dir);
+            if created_out {
+                let _ = fs::remove_dir(&self.out);
+            }
+            return Err(e);
+        }
+        let tree = std::mem::replace(&mut self.dir, dir.clone());
+        self.files = files;
+        self._alive = alive;
+        self.site = None;
+        self.created_out = created_out;
+        **g = Phase::Staging {
+            dir,
+            created_out: created_out.then(|| self.out.clone()),
+        };
+        if let Err(e) = fs::remove_dir_all(&tree)
+            && e.kind() != std::io::ErrorKind::NotFound
+        {
+            eprintln!("warning: cannot remove {}: {e}", tree.display());
+        }
+        Ok(())
+    }
+
+    /// The journal path: write the journal, then rename the files into
+    /// place. The caller holds the lock on the output directory (`_out_lock`)
+    /// and the phase lock `g`.
+    fn commit_journal(
+        mut self,
+        mut g: MutexGuard<'static, Phase>,
+        _out_lock: Option<File>,
+        pause: Option<Duration>,
+    ) -> Result<Vec<PathBuf>, CliError> {
         if !matches!(*g, Phase::Staging { .. }) {
             return Err(CliError("interrupted".into()));
         }
@@ -466,10 +1224,6 @@ impl Staging {
             put: std::mem::take(&mut self.put),
             remove: std::mem::take(&mut self.remove),
         };
-        let pause = std::env::var(TEST_COMMIT_PAUSE_ENV)
-            .ok()
-            .and_then(|v| v.parse::<u64>().ok())
-            .map(Duration::from_millis);
         if let Err(CliError(e)) = roll_forward(&self.out, &self.dir, &j, pause) {
             *g = Phase::Idle;
             drop(g);
@@ -493,7 +1247,7 @@ impl Staging {
 impl Drop for Staging {
     fn drop(&mut self) {
         // Under the phase lock: an interrupt now finds either the staging
-        // directory to remove or nothing left to do.
+        // place to remove or nothing left to do.
         let mut g = phase();
         if matches!(*g, Phase::Staging { .. }) {
             *g = Phase::Idle;
@@ -554,17 +1308,44 @@ mod tests {
         fs::read_to_string(p).unwrap_or_default()
     }
 
+    /// Reset the process-wide phase after a commit.
+    fn reset() {
+        *phase() = Phase::Idle;
+        COMMITTED.store(false, Ordering::SeqCst);
+    }
+
+    fn fallback() -> Option<String> {
+        FALLBACK
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take()
+    }
+
+    fn meta(p: &Path) -> Metadata {
+        fs::symlink_metadata(p).expect("metadata")
+    }
+
     // One test, so that the process-wide phase is never shared between
     // threads of the test harness.
     #[test]
     fn staging_commits_rolls_forward_and_cleans_up() {
-        // A commit replaces the set, removes stale names, keeps other files.
-        let d = tmp("commit");
+        // An exchange (on Linux) replaces the set, removes stale names and
+        // keeps other files, as the same inodes; nothing is left beside.
+        let base = tmp("commit");
+        let d = base.join("out");
         fs::create_dir_all(d.join("figures")).ok();
         fs::write(d.join("a.csv"), "old a").ok();
         fs::write(d.join("stale.svg"), "old stale").ok();
         fs::write(d.join("user.txt"), "mine").ok();
+        fs::write(d.join("figures/user.svg"), "my figure").ok();
+        let user = meta(&d.join("user.txt"));
+        let out_before = meta(&d);
         let mut st = Staging::begin(&d).expect("begin");
+        let tree = format!(".out{NEW_TREE_INFIX}{}", std::process::id());
+        if os::EXCHANGE {
+            assert!(st.site.is_some());
+            assert_eq!(entries(&base), [tree.as_str(), "out"]);
+        }
         st.add("a.csv", "new a").expect("add");
         st.add("figures/f.svg", "new f").expect("add");
         st.remove_stale("stale.svg");
@@ -580,9 +1361,19 @@ mod tests {
         assert_eq!(read(&d.join("user.txt")), "mine");
         assert!(!d.join("stale.svg").exists());
         assert_eq!(entries(&d), ["a.csv", "figures", "user.txt"]);
-        // Reset the process-wide phase for the next parts.
-        *phase() = Phase::Idle;
-        COMMITTED.store(false, Ordering::SeqCst);
+        assert_eq!(entries(&d.join("figures")), ["f.svg", "user.svg"]);
+        assert_eq!(entries(&base), ["out"]);
+        if os::EXCHANGE {
+            assert_eq!(fallback(), None);
+            assert!(same_inode(&user, &meta(&d.join("user.txt"))));
+            assert!(!same_inode(&out_before, &meta(&d)), "exchanged");
+            assert_eq!(
+                meta(&d).permissions(),
+                out_before.permissions(),
+                "the permissions carried over"
+            );
+        }
+        reset();
 
         // An error (drop without commit) leaves the old set and no staging;
         // an output directory this command created is removed again.
@@ -591,18 +1382,60 @@ mod tests {
         drop(st);
         assert_eq!(read(&d.join("a.csv")), "new a");
         assert_eq!(entries(&d), ["a.csv", "figures", "user.txt"]);
-        let fresh = tmp("fresh");
+        assert_eq!(entries(&base), ["out"]);
+        let fresh = base.join("fresh");
         drop(Staging::begin(&fresh).expect("begin"));
         assert!(!fresh.exists());
+        assert_eq!(entries(&base), ["out"]);
+
+        // A first commit into an absent directory creates it whole.
+        let first = base.join("first");
+        let mut st = Staging::begin(&first).expect("begin");
+        st.add("x.csv", "x").expect("add");
+        st.commit().expect("commit");
+        assert_eq!(read(&first.join("x.csv")), "x");
+        assert_eq!(entries(&base), ["first", "out"]);
+        reset();
 
         // A target that is a directory fails before anything is decided.
         let mut st = Staging::begin(&d).expect("begin");
         st.add("figures", "not a dir").expect("add");
         assert!(st.commit().is_err());
         assert_eq!(entries(&d), ["a.csv", "figures", "user.txt"]);
+        assert_eq!(entries(&base), ["first", "out"]);
+        reset();
 
-        // A kill between two renames: the journal is rolled forward by the
-        // next command; a staging directory without a journal is deleted.
+        // A running command's staging directory in the output directory:
+        // the exchange would take it away from under that command, so the
+        // commit takes the journal path.
+        let live = d.join(format!("{STAGING_PREFIX}999999997"));
+        fs::create_dir_all(&live).ok();
+        let lock = File::open(&live).expect("open");
+        lock.lock().expect("lock");
+        let mut st = Staging::begin(&d).expect("begin");
+        st.add("a.csv", "newer a").expect("add");
+        st.commit().expect("commit");
+        if os::EXCHANGE {
+            let why = fallback().unwrap_or_default();
+            assert!(why.contains("running kestrel command"), "{why}");
+        }
+        assert_eq!(read(&d.join("a.csv")), "newer a");
+        assert_eq!(
+            entries(&d),
+            [".kestrel-staging-999999997", "a.csv", "figures", "user.txt"]
+        );
+        assert!(same_inode(&user, &meta(&d.join("user.txt"))));
+        assert_eq!(entries(&base), ["first", "out"]);
+        reset();
+        // Left alone while it is locked, deleted once its command is dead.
+        assert!(recover(&d).expect("recover").is_empty());
+        drop(lock);
+        assert_eq!(recover(&d).expect("recover").len(), 1);
+        assert!(!live.exists());
+
+        // The journal path by choice: a kill between two renames leaves the
+        // journal, rolled forward by the next command; a staging directory
+        // without a journal is deleted, and so is a dead new tree beside.
         let dead = d.join(format!("{STAGING_PREFIX}999999999"));
         fs::create_dir_all(dead.join(STAGED_FILES).join("figures")).ok();
         fs::write(d.join("a.csv"), "killed a").ok(); // already moved
@@ -621,27 +1454,145 @@ mod tests {
         let unfinished = d.join(format!("{STAGING_PREFIX}999999998"));
         fs::create_dir_all(unfinished.join(STAGED_FILES)).ok();
         fs::write(unfinished.join(STAGED_FILES).join("a.csv"), "partial").ok();
+        let dead_tree = base.join(format!(".out{NEW_TREE_INFIX}999999996"));
+        fs::create_dir_all(dead_tree.join("figures")).ok();
+        fs::write(dead_tree.join("a.csv"), "uncommitted or replaced").ok();
+        let mut st = Staging::begin_with(&d, false).expect("begin");
+        assert!(st.site.is_none());
+        assert_eq!(read(&d.join("figures/f.svg")), "killed f", "rolled forward");
+        assert!(!dead_tree.exists());
+        assert_eq!(entries(&base), ["first", "out"]);
+        assert_eq!(
+            entries(&d),
+            [
+                format!("{STAGING_PREFIX}{}", std::process::id()).as_str(),
+                "a.csv",
+                "figures",
+                "user.txt"
+            ]
+        );
+        st.add("a.csv", "journal a").expect("add");
+        st.remove_stale("figures/f.svg");
+        st.commit().expect("commit");
+        assert_eq!(read(&d.join("a.csv")), "journal a");
+        assert_eq!(entries(&d), ["a.csv", "figures", "user.txt"]);
+        assert_eq!(entries(&d.join("figures")), ["user.svg"]);
+        reset();
+        // `recover` alone, on what a killed journal commit left.
+        fs::create_dir_all(dead.join(STAGED_FILES)).ok();
+        fs::write(dead.join(STAGED_FILES).join("a.csv"), "killed a").ok();
+        let j = Journal {
+            kestrel_commit: 1,
+            put: vec!["a.csv".into()],
+            remove: vec![],
+        };
+        fs::write(
+            dead.join(JOURNAL),
+            serde_json::to_string(&j).unwrap_or_default(),
+        )
+        .ok();
+        fs::create_dir_all(&dead_tree).ok();
         let done = recover(&d).expect("recover");
         assert_eq!(done.len(), 2, "{done:?}");
         assert_eq!(read(&d.join("a.csv")), "killed a");
-        assert_eq!(read(&d.join("figures/f.svg")), "killed f");
-        assert!(!d.join("stale.svg").exists());
         assert_eq!(entries(&d), ["a.csv", "figures", "user.txt"]);
-
-        // A live command's staging directory (locked) is left alone.
-        let live = d.join(format!("{STAGING_PREFIX}999999997"));
-        fs::create_dir_all(&live).ok();
-        let lock = File::open(&live).expect("open");
-        lock.lock().expect("lock");
-        assert!(recover(&d).expect("recover").is_empty());
-        assert!(live.exists());
-        drop(lock);
-        assert_eq!(recover(&d).expect("recover").len(), 1);
-        assert!(!live.exists());
+        assert_eq!(entries(&base), ["first", "out"]);
+        // Beside an absent output directory too.
+        fs::create_dir_all(base.join(format!(".gone{NEW_TREE_INFIX}1"))).ok();
+        assert_eq!(recover(&base.join("gone")).expect("recover").len(), 1);
+        assert_eq!(entries(&base), ["first", "out"]);
 
         for bad in ["", "../x", "/abs", "a/../b", ".kestrel-staging-1"] {
             assert!(check_name(bad).is_err(), "{bad}");
         }
-        fs::remove_dir_all(&d).ok();
+        fs::remove_dir_all(&base).ok();
+    }
+
+    /// Carrying over refuses what an exchange would change; the old tree's
+    /// deletion keeps what changed in the output directory meanwhile.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn carry_over_and_settle() {
+        let base = tmp("settle");
+        let (old, new) = (base.join("old"), base.join("new"));
+        fs::create_dir_all(old.join("sub")).ok();
+        fs::create_dir_all(new.join("figs")).ok();
+        fs::create_dir_all(base.join("elsewhere")).ok();
+        fs::write(old.join("a.csv"), "old a").ok();
+        fs::write(old.join("user.txt"), "mine").ok();
+        fs::write(old.join("sub/more.txt"), "more").ok();
+        fs::write(new.join("figs/f.svg"), "new f").ok();
+        fs::write(new.join("a.csv"), "new a").ok();
+        let names = Names::new(&["a.csv".into(), "figs/f.svg".into()], &[]);
+        // A symbolic link where the set has a directory.
+        std::os::unix::fs::symlink(base.join("elsewhere"), old.join("figs")).ok();
+        let undo = || {
+            let _ = fs::remove_dir_all(new.join("sub"));
+            let _ = fs::remove_file(new.join("user.txt"));
+        };
+        let mut budget = 100;
+        let e = carry_over(&old, &new, Path::new(""), &names, &mut budget, None);
+        assert!(e.is_err_and(|e| e.contains("not a directory")));
+        fs::remove_file(old.join("figs")).ok();
+        undo();
+        let mut budget = 2;
+        let e = carry_over(&old, &new, Path::new(""), &names, &mut budget, None);
+        assert!(e.is_err_and(|e| e.contains("more than")));
+        undo();
+        let mut budget = 100;
+        carry_over(&old, &new, Path::new(""), &names, &mut budget, None).expect("carried");
+        assert_eq!(entries(&new), ["a.csv", "figs", "sub", "user.txt"]);
+        assert_eq!(read(&new.join("a.csv")), "new a");
+        assert!(same_inode(
+            &meta(&old.join("sub/more.txt")),
+            &meta(&new.join("sub/more.txt"))
+        ));
+        // Changes in the old directory after the carry-over: a file created,
+        // a directory created, a file replaced.
+        fs::write(old.join("created.txt"), "created").ok();
+        fs::create_dir_all(old.join("made")).ok();
+        fs::remove_file(old.join("user.txt")).ok();
+        fs::write(old.join("user.txt"), "replaced").ok();
+        let mut left = Vec::new();
+        settle(&old, &new, Path::new(""), &names, &mut left);
+        assert_eq!(left, [PathBuf::from("user.txt")]);
+        assert_eq!(entries(&old), ["user.txt"]);
+        assert_eq!(read(&new.join("created.txt")), "created");
+        assert!(new.join("made").is_dir());
+        assert_eq!(read(&new.join("user.txt")), "mine");
+        assert_eq!(read(&new.join("a.csv")), "new a");
+        fs::remove_dir_all(&base).ok();
+    }
+
+    #[test]
+    fn sites_and_tree_names() {
+        let base = tmp("sites");
+        fs::create_dir_all(base.join("real")).ok();
+        let s = Site::locate(&base.join("real/../absent")).expect("a site");
+        assert_eq!(s.name, OsString::from("absent"));
+        assert!(Site::locate(&base.join("real/..")).is_some());
+        assert!(Site::locate(Path::new("/")).is_none());
+        assert!(Site::locate(&base.join("no/such/parent")).is_none());
+        #[cfg(unix)]
+        {
+            std::os::unix::fs::symlink(base.join("real"), base.join("link")).ok();
+            let s = Site::locate(&base.join("link")).expect("a site");
+            assert_eq!(s.name, OsString::from("real"), "links resolved");
+        }
+        let s = Site::locate(&base.join("real")).expect("a site");
+        assert!(s.is_new_tree(OsStr::new(".real.kestrel-new-12")));
+        for not in [
+            ".real.kestrel-new-",
+            ".real.kestrel-new-1x",
+            ".realx.kestrel-new-1",
+            ".real.kestrel-old-1",
+            "real",
+        ] {
+            assert!(!s.is_new_tree(OsStr::new(not)), "{not}");
+        }
+        assert!(is_work_dir(OsStr::new(".kestrel-staging-3")));
+        assert!(is_work_dir(OsStr::new(".sub.kestrel-new-3")));
+        assert!(!is_work_dir(OsStr::new("notes.txt")));
+        fs::remove_dir_all(&base).ok();
     }
 }

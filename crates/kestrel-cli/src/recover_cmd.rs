@@ -1,5 +1,6 @@
-//! `kestrel recover`: finish or delete what killed commands left in an
-//! output directory (every command writing there does this first anyway).
+//! `kestrel recover`: finish or delete what killed commands left in or
+//! beside an output directory (every command writing there does this first
+//! anyway).
 
 use std::path::PathBuf;
 
@@ -15,10 +16,16 @@ pub struct RecoverArgs {
     pub out: PathBuf,
 }
 
-/// Roll interrupted commits forward and delete unfinished staging
-/// directories; one line per directory handled.
+/// Roll interrupted commits forward, delete unfinished staging directories
+/// and the trees killed commands left beside the output directory (also
+/// where it does not exist: a killed first command leaves only that); one
+/// line per directory handled.
 pub fn run(a: &RecoverArgs) -> Result<(), CliError> {
-    if !a.out.is_dir() {
+    let parent = match a.out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => std::path::Path::new("."),
+    };
+    if !a.out.is_dir() && (a.out.exists() || !parent.is_dir()) {
         return Err(CliError(format!("no directory {}", a.out.display())));
     }
     let done = crate::output::recover(&a.out)?;

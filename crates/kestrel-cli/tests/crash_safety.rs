@@ -5,19 +5,31 @@
 //! What is asserted, per kill point, with the output directory `D` holding a
 //! complete old set (and a user file `notes.txt`) beforehand:
 //!
-//! - Immediately after `SIGKILL`: no `*.part` file outside the hidden staging
-//!   directory, and every visible file is byte-for-byte the old or the new
-//!   version (never partial). Without a commit journal in `D`, the visible
-//!   set *is* the old set or the new set exactly. With one (the kill came
-//!   between two renames; the commits are slowed by the test hook
-//!   `KESTREL_TEST_COMMIT_PAUSE_MS` so that such kills happen) the set may be
-//!   mixed: that is what the journal is for.
+//! - Immediately after `SIGKILL`, on the exchange path (the normal one on
+//!   Linux): no `*.part` file, no staging directory or journal in `D`, and
+//!   `D` *is* the old set or the new set exactly: the same file names, each
+//!   with the old or the new content throughout, whether the kill came
+//!   during the computation or inside the commit. The commits are slowed by
+//!   the test hook `KESTREL_TEST_COMMIT_PAUSE_MS` (a pause before each hard
+//!   link carried over, before the exchange and before the old tree's
+//!   deletion), and some kills are timed from the moment the user file
+//!   appears in the new tree beside `D` (`.D.kestrel-new-<pid>/notes.txt`:
+//!   the commit has begun): such a kill leaves that tree beside `D`,
+//!   holding either the complete new set (killed before the exchange; `D`
+//!   is the old set) or the old one (killed after it; `D` is the new set).
+//! - On the journal path (the fallback; taken here by running in `D` with
+//!   `--out .`, where an exchange would leave the shell in a deleted
+//!   directory): without a journal in `D` the set is the old one or the new
+//!   one exactly; with one (a kill between two renames) each visible file is
+//!   the old or the new version, and the journal completes the set.
 //! - After recovery (`kestrel recover --out D`, or the next command writing
-//!   to `D`): no staging directory and no `*.part` file, the set is the old
-//!   set or the new set exactly, and the new one wherever a journal existed.
-//! - After SIGINT (no recovery step): no staging directory; status 130 (or
-//!   death by the signal before the handler was installed) with the old set
-//!   exactly, or status 0 with the new set exactly.
+//!   to `D`): no staging directory, no tree beside `D` and no `*.part` file;
+//!   the set is the old set or the new set exactly, the new one wherever it
+//!   was before the recovery or a journal existed.
+//! - After SIGINT (no recovery step): no staging directory and no tree
+//!   beside `D`; status 130 (or death by the signal before the handler was
+//!   installed) with the old set exactly, or status 0 with the new set
+//!   exactly.
 //!
 //! "Exactly" compares bytes, except the wall times in summary.json
 //! (`elapsed_s`) and results.md (digits masked), which differ between runs.
@@ -29,6 +41,7 @@ use std::time::{Duration, Instant};
 
 const PAUSE_ENV: &str = "KESTREL_TEST_COMMIT_PAUSE_MS";
 const STAGING: &str = ".kestrel-staging-";
+const NEW_TREE: &str = ".kestrel-new-";
 
 /// File name (relative, `/`-separated) to content.
 type Set = BTreeMap<String, Vec<u8>>;
@@ -115,6 +128,23 @@ fn staging(d: &Path) -> (usize, bool) {
     (n, journal)
 }
 
+/// The new trees beside `d` (`.NAME.kestrel-new-<pid>`), and whether any
+/// holds the user file `notes.txt` (carried over: the commit had begun).
+fn trees(d: &Path) -> (usize, bool) {
+    let name = d.file_name().expect("a name").to_string_lossy();
+    let prefix = format!(".{name}{NEW_TREE}");
+    let mut n = 0;
+    let mut carried = false;
+    let parent = d.parent().expect("a parent");
+    for e in std::fs::read_dir(parent).into_iter().flatten().flatten() {
+        if e.file_name().to_string_lossy().starts_with(&prefix) {
+            n += 1;
+            carried |= e.path().join("notes.txt").exists();
+        }
+    }
+    (n, carried)
+}
+
 fn restore(d: &Path, set: &Set) {
     let _ = std::fs::remove_dir_all(d);
     for (name, content) in set {
@@ -161,18 +191,37 @@ fn is_set(got: &Set, want: &Set) -> bool {
 /// What a kill left.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Left {
+    /// The old set, before the commit.
     Old,
+    /// The new set, after the commit.
     New,
-    /// A journal, and visible files each old or new.
+    /// The old set, killed inside the commit before the exchange (the new
+    /// tree, with the user file carried over, left beside).
+    OldInCommit,
+    /// The new set, killed inside the commit after the exchange (the old
+    /// tree left beside).
+    NewInCommit,
+    /// Journal path: a journal, and visible files each old or new.
     MidCommit,
 }
 
+fn differ<'a>(got: &'a Set, want: &Set) -> Vec<&'a String> {
+    got.iter()
+        .filter(|(n, c)| !is_version(n, c, want))
+        .map(|(n, _)| n)
+        .collect()
+}
+
 /// The checks right after a kill (see the file documentation).
-fn after_kill(d: &Path, old: &Set, new: &Set, what: &str) -> Left {
+fn after_kill(d: &Path, old: &Set, new: &Set, journal_path: bool, what: &str) -> Left {
     let (got, parts) = visible(d);
     assert!(parts.is_empty(), "{what}: partial files {parts:?}");
-    let (_, journal) = staging(d);
+    let (staged, journal) = staging(d);
+    if !journal_path {
+        assert_eq!(staged, 0, "{what}: a staging directory in the output");
+    }
     if journal {
+        assert!(journal_path, "{what}: a journal on the exchange path");
         for (n, c) in &got {
             assert!(
                 is_version(n, c, old) || is_version(n, c, new),
@@ -181,19 +230,17 @@ fn after_kill(d: &Path, old: &Set, new: &Set, what: &str) -> Left {
         }
         return Left::MidCommit;
     }
+    let inside = trees(d).1;
     if is_set(&got, old) {
-        Left::Old
+        if inside { Left::OldInCommit } else { Left::Old }
     } else if is_set(&got, new) {
-        Left::New
+        if inside { Left::NewInCommit } else { Left::New }
     } else {
-        let differ: Vec<&String> = got
-            .iter()
-            .filter(|(n, c)| !is_version(n, c, old))
-            .map(|(n, _)| n)
-            .collect();
         panic!(
-            "{what}: a mixed directory without a journal: {:?}, not old: {differ:?}",
-            got.keys().collect::<Vec<_>>()
+            "{what}: a mixed directory: {:?}, not old: {:?}, not new: {:?}",
+            got.keys().collect::<Vec<_>>(),
+            differ(&got, old),
+            differ(&got, new)
         );
     }
 }
@@ -203,21 +250,18 @@ fn after_recovery(d: &Path, old: &Set, new: &Set, left: Left, what: &str) {
     let (got, parts) = visible(d);
     assert!(parts.is_empty(), "{what}: partial files {parts:?}");
     assert_eq!(staging(d).0, 0, "{what}: a staging directory survived");
+    assert_eq!(trees(d).0, 0, "{what}: a tree beside the output survived");
     match left {
-        Left::Old => assert!(is_set(&got, old), "{what}: not the old set after recovery"),
-        Left::New | Left::MidCommit => {
-            let differ: Vec<&String> = got
-                .iter()
-                .filter(|(n, c)| !is_version(n, c, new))
-                .map(|(n, _)| n)
-                .collect();
-            assert!(
-                is_set(&got, new),
-                "{what}: not the new set after recovery ({} files, {} expected; differ: {differ:?})",
-                got.len(),
-                new.len()
-            )
+        Left::Old | Left::OldInCommit => {
+            assert!(is_set(&got, old), "{what}: not the old set after recovery")
         }
+        Left::New | Left::NewInCommit | Left::MidCommit => assert!(
+            is_set(&got, new),
+            "{what}: not the new set after recovery ({} files, {} expected; differ: {:?})",
+            got.len(),
+            new.len(),
+            differ(&got, new)
+        ),
     }
 }
 
@@ -241,10 +285,19 @@ fn spawn(args: &[String], pause_ms: u64) -> Child {
         .expect("spawns")
 }
 
-/// Wait until `d` holds a commit journal (or the child ended).
-fn wait_for_journal(child: &mut Child, d: &Path) {
+/// Wait until the commit into `d` has begun (or the child ended): a journal
+/// in `d` on the journal path; on the exchange path the user file carried
+/// over into the new tree beside `d`.
+fn wait_for_commit(child: &mut Child, d: &Path, journal_path: bool) {
     let t = Instant::now();
-    while !staging(d).1 && t.elapsed() < Duration::from_secs(120) {
+    let begun = || {
+        if journal_path {
+            staging(d).1
+        } else {
+            trees(d).1
+        }
+    };
+    while !begun() && t.elapsed() < Duration::from_secs(120) {
         if child.try_wait().ok().flatten().is_some() {
             return;
         }
@@ -257,16 +310,21 @@ struct Case<'a> {
     what: &'a str,
     /// The command with `{}` for the output directory.
     args: Vec<String>,
-    /// Milliseconds slept before each rename of a commit.
+    /// Milliseconds slept before each step of a commit.
     pause_ms: u64,
-    /// Files in the new set (for the length of the commit window).
-    files: usize,
+    /// Run in the output directory with `--out .`: the journal path.
+    journal_path: bool,
+    /// Paused steps of the commit after the point `wait_for_commit` sees
+    /// (the exchange and the deletion of the old tree: 2; on the journal
+    /// path, one per file of the new set).
+    steps: usize,
     /// Kills at uniform points of [0, spread T] of the measured duration T.
     spread_kills: usize,
     /// See `spread_kills`.
     spread: f64,
-    /// Kills at uniform points of the first 80 % of the commit window, found
-    /// by watching for the journal.
+    /// Kills inside the commit: from the point `wait_for_commit` sees, at
+    /// points spread evenly (one uniform point per equal part) over the
+    /// first 80 % of the rest of the commit.
     commit_kills: usize,
     /// Recover every other kill point by running the command again instead
     /// of `kestrel recover` (for the quick commands).
@@ -274,17 +332,25 @@ struct Case<'a> {
 }
 
 impl Case<'_> {
-    fn args_for(&self, d: &Path) -> Vec<String> {
-        self.args
-            .iter()
-            .map(|a| if a == "{}" { s(d) } else { a.clone() })
-            .collect()
+    /// The command writing into `d`.
+    fn command(&self, d: &Path) -> Command {
+        let out = if self.journal_path { ".".into() } else { s(d) };
+        let mut c = kestrel();
+        c.args(
+            self.args
+                .iter()
+                .map(|a| if a == "{}" { out.clone() } else { a.clone() }),
+        );
+        if self.journal_path {
+            c.current_dir(d);
+        }
+        c
     }
 }
 
 /// The new set (completed in a fresh directory, plus the user file) and its
 /// duration; then every kill point into `d`, restored to `old` each time.
-/// Returns how often each outcome was seen.
+/// Returns what each kill left.
 fn kill_at_random_points(case: &Case, d: &Path, old: &Set, rng: &mut Rng) -> Vec<Left> {
     let fresh = d.with_extension("reference");
     restore(
@@ -295,8 +361,8 @@ fn kill_at_random_points(case: &Case, d: &Path, old: &Set, rng: &mut Rng) -> Vec
             .collect(),
     );
     let t = Instant::now();
-    let out = kestrel()
-        .args(case.args_for(&fresh))
+    let out = case
+        .command(&fresh)
         .env(PAUSE_ENV, case.pause_ms.to_string())
         .output()
         .expect("runs");
@@ -305,34 +371,39 @@ fn kill_at_random_points(case: &Case, d: &Path, old: &Set, rng: &mut Rng) -> Vec
     let new = visible(&fresh).0;
     std::fs::remove_dir_all(&fresh).ok();
     assert_ne!(new.len(), 0);
-    let window = (case.pause_ms as usize * case.files) as f64 / 1000.0;
+    let window = (case.pause_ms as usize * case.steps) as f64 / 1000.0;
     let mut seen = Vec::new();
     for k in 0..case.spread_kills + case.commit_kills {
         restore(d, old);
-        let mut child = spawn(&case.args_for(d), case.pause_ms);
+        let mut child = case
+            .command(d)
+            .env(PAUSE_ENV, case.pause_ms.to_string())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawns");
         let what = format!("{} kill {k}", case.what);
         if k < case.spread_kills {
             std::thread::sleep(Duration::from_secs_f64(
                 rng.uniform(0.0, case.spread * duration),
             ));
         } else {
-            wait_for_journal(&mut child, d);
+            wait_for_commit(&mut child, d, case.journal_path);
             // Short of the window's end, so that the kill lands inside it.
-            std::thread::sleep(Duration::from_secs_f64(rng.uniform(0.0, 0.8 * window)));
+            let part = 0.8 * window / case.commit_kills as f64;
+            let i = (k - case.spread_kills) as f64;
+            std::thread::sleep(Duration::from_secs_f64(part * rng.uniform(i, i + 1.0)));
         }
         let _ = child.kill();
         let _ = child.wait();
-        let left = after_kill(d, old, &new, &what);
+        let left = after_kill(d, old, &new, case.journal_path, &what);
         // Recovery: alternately the recover command and the command itself
         // (which then completes the new set).
         if k % 2 == 0 || !case.rerun {
             recover(d);
             after_recovery(d, old, &new, left, &what);
         } else {
-            ok(
-                &kestrel().args(case.args_for(d)).output().expect("runs"),
-                &what,
-            );
+            ok(&case.command(d).output().expect("runs"), &what);
             after_recovery(d, old, &new, Left::New, &what);
         }
         seen.push(left);
@@ -387,11 +458,19 @@ fn old_set(d: &Path, args: &[String]) -> Set {
 fn summary(seen: &[Left]) -> String {
     let n = |l: Left| seen.iter().filter(|x| **x == l).count();
     format!(
-        "old {}, new {}, mid-commit {}",
+        "old {}, new {}, old with the new tree beside (killed in the commit, before the exchange) {}, new with the old tree beside (after it) {}, mid-commit with a journal {}",
         n(Left::Old),
         n(Left::New),
+        n(Left::OldInCommit),
+        n(Left::NewInCommit),
         n(Left::MidCommit)
     )
+}
+
+/// Some kill landed inside the commit.
+fn in_commit(seen: &[Left]) -> bool {
+    seen.iter()
+        .any(|l| matches!(l, Left::OldInCommit | Left::NewInCommit | Left::MidCommit))
 }
 
 #[test]
@@ -417,7 +496,8 @@ fn killed_run_and_compare_leave_the_old_or_the_new_set() {
         what: "run",
         args: run(&["--seed", "3"]),
         pause_ms: 25,
-        files: 4,
+        journal_path: false,
+        steps: 2,
         spread_kills: 16,
         spread: 1.3,
         commit_kills: 4,
@@ -425,8 +505,25 @@ fn killed_run_and_compare_leave_the_old_or_the_new_set() {
     };
     let seen = kill_at_random_points(&case, &d, &old, &mut rng);
     eprintln!("run: {}", summary(&seen));
-    assert!(seen.contains(&Left::MidCommit), "run: {}", summary(&seen));
+    assert!(in_commit(&seen), "run: {}", summary(&seen));
     assert!(seen.contains(&Left::Old), "run: {}", summary(&seen));
+    assert!(!seen.contains(&Left::MidCommit), "run: {}", summary(&seen));
+    // The journal path (the fallback): run in the output directory.
+    let case = Case {
+        what: "run, journal path",
+        journal_path: true,
+        steps: 4,
+        spread_kills: 6,
+        commit_kills: 3,
+        ..case
+    };
+    let seen = kill_at_random_points(&case, &d, &old, &mut rng);
+    eprintln!("run, journal path: {}", summary(&seen));
+    assert!(
+        seen.contains(&Left::MidCommit),
+        "run, journal path: {}",
+        summary(&seen)
+    );
 
     let d = base.join("cmp");
     let cmp = |runs: &str| {
@@ -448,7 +545,8 @@ fn killed_run_and_compare_leave_the_old_or_the_new_set() {
         what: "compare",
         args: cmp("3"),
         pause_ms: 40,
-        files: 2,
+        journal_path: false,
+        steps: 2,
         spread_kills: 10,
         spread: 1.3,
         commit_kills: 3,
@@ -456,11 +554,7 @@ fn killed_run_and_compare_leave_the_old_or_the_new_set() {
     };
     let seen = kill_at_random_points(&case, &d, &old, &mut rng);
     eprintln!("compare: {}", summary(&seen));
-    assert!(
-        seen.contains(&Left::MidCommit),
-        "compare: {}",
-        summary(&seen)
-    );
+    assert!(in_commit(&seen), "compare: {}", summary(&seen));
     std::fs::remove_dir_all(&base).ok();
 }
 
@@ -498,7 +592,8 @@ fn killed_report_leaves_the_old_or_the_new_set() {
             "{}",
         ]),
         pause_ms: 100,
-        files: 8,
+        journal_path: false,
+        steps: 2,
         spread_kills: 1,
         spread: 0.9,
         commit_kills: 1,
@@ -507,11 +602,7 @@ fn killed_report_leaves_the_old_or_the_new_set() {
     let mut rng = Rng(0x5eed_0008);
     let seen = kill_at_random_points(&case, &d, &old, &mut rng);
     eprintln!("report: {}", summary(&seen));
-    assert!(
-        seen.contains(&Left::MidCommit),
-        "report: {}",
-        summary(&seen)
-    );
+    assert!(in_commit(&seen), "report: {}", summary(&seen));
     std::fs::remove_dir_all(&d).ok();
     std::fs::remove_dir_all(d.with_extension("reference")).ok();
 }
@@ -570,6 +661,7 @@ fn interrupted_run_leaves_the_old_set_or_commits_the_new_one() {
         let (got, parts) = visible(&d);
         assert!(parts.is_empty(), "{what}: partial files {parts:?}");
         assert_eq!(staging(&d).0, 0, "{what}: a staging directory survived");
+        assert_eq!(trees(&d).0, 0, "{what}: a tree beside the output survived");
         if status.success() {
             completed += 1;
             assert!(is_set(&got, &new), "{what}: exit 0 without the new set");
@@ -634,6 +726,7 @@ fn a_failed_commit_leaves_the_old_set() {
     let (got, parts) = visible(&d);
     assert!(parts.is_empty());
     assert_eq!(staging(&d).0, 0);
+    assert_eq!(trees(&d).0, 0);
     assert!(is_set(&got, &old), "the old set changed");
     assert!(d.join("errors.svg").is_dir());
     std::fs::remove_dir_all(&base).ok();
