@@ -366,13 +366,19 @@ fn locked(dir: &Path) -> bool {
     File::open(dir).is_ok_and(|h| matches!(h.try_lock(), Err(TryLockError::WouldBlock)))
 }
 
-/// A working directory of kestrel's (a staging directory, a new tree of a
-/// nested output directory), never part of an output set.
+/// The name of a working directory of kestrel's (a staging directory
+/// `.kestrel-staging-<pid>`, a nested output directory's new tree
+/// `.NAME.kestrel-new-<pid>`), never part of an output set.
 fn is_work_dir(name: &OsStr) -> bool {
     let b = name.as_encoded_bytes();
-    b.starts_with(STAGING_PREFIX.as_bytes())
-        || b.windows(NEW_TREE_INFIX.len())
-            .any(|w| w == NEW_TREE_INFIX.as_bytes())
+    let pid = |rest: &[u8]| !rest.is_empty() && rest.iter().all(u8::is_ascii_digit);
+    if let Some(rest) = b.strip_prefix(STAGING_PREFIX.as_bytes()) {
+        return pid(rest);
+    }
+    b.starts_with(b".")
+        && b.windows(NEW_TREE_INFIX.len())
+            .rposition(|w| w == NEW_TREE_INFIX.as_bytes())
+            .is_some_and(|i| i > 0 && pid(&b[i + NEW_TREE_INFIX.len()..]))
 }
 
 /// An output directory's place: its real parent and its name there.
@@ -672,8 +678,8 @@ fn carry_over(
         let ft = e
             .file_type()
             .map_err(|e| format!("cannot read {}: {e}", src.display()))?;
-        if is_work_dir(&name) {
-            if ft.is_dir() && locked(&src) {
+        if ft.is_dir() && is_work_dir(&name) {
+            if locked(&src) {
                 return Err(format!(
                     "{} belongs to a running kestrel command",
                     src.display()
@@ -1592,7 +1598,16 @@ mod tests {
         }
         assert!(is_work_dir(OsStr::new(".kestrel-staging-3")));
         assert!(is_work_dir(OsStr::new(".sub.kestrel-new-3")));
-        assert!(!is_work_dir(OsStr::new("notes.txt")));
+        for not in [
+            "notes.txt",
+            ".kestrel-staging-",
+            ".kestrel-staging-3x",
+            "backup.kestrel-new-3",
+            ".sub.kestrel-new-3.old",
+            ".kestrel-new-3",
+        ] {
+            assert!(!is_work_dir(OsStr::new(not)), "{not}");
+        }
         fs::remove_dir_all(&base).ok();
     }
 }
