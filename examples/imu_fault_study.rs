@@ -31,20 +31,7 @@ fn max_h_error(sol: &Solution, truth: &[NavState]) -> f64 {
 type Fault = (&'static str, fn(&mut Vec<ImuSample>, f64));
 
 fn freeze(imu: &mut [ImuSample], t0: f64, from: f64, to: f64, ch: usize) {
-    let a = imu.iter().position(|x| x.t >= t0 + from).unwrap_or(0);
-    let b = imu.iter().position(|x| x.t >= t0 + to).unwrap_or(imu.len());
-    let v = if ch < 3 {
-        imu[a].gyro[ch]
-    } else {
-        imu[a].accel[ch - 3]
-    };
-    for x in &mut imu[a..b] {
-        if ch < 3 {
-            x.gyro[ch] = v;
-        } else {
-            x.accel[ch - 3] = v;
-        }
-    }
+    kestrel::sim::faults::freeze(imu, ch, t0 + from, t0 + to);
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -192,33 +192,13 @@ fn frozen_channels_and_an_unranged_rail_are_bounded_on_three_seeds() {
         let t0 = data.imu[0].t;
         let clean = run(&data.imu, &data.gnss, &cfg).expect("clean run");
         let clean_max = max_h_error(&clean, &data.truth, (f64::NAN, f64::NAN));
-        let idx = |t: f64| {
-            data.imu
-                .iter()
-                .position(|x| x.t >= t0 + t)
-                .expect("in range")
-        };
         let freeze = |ch: usize, from: f64, to: f64| {
             let mut imu = data.imu.clone();
-            let (a, b) = (idx(from), idx(to));
-            let v = if ch < 3 {
-                imu[a].gyro[ch]
-            } else {
-                imu[a].accel[ch - 3]
-            };
-            for x in &mut imu[a..b] {
-                if ch < 3 {
-                    x.gyro[ch] = v;
-                } else {
-                    x.accel[ch - 3] = v;
-                }
-            }
+            kestrel::sim::faults::freeze(&mut imu, ch, t0 + from, t0 + to);
             imu
         };
         let mut railed = data.imu.clone();
-        for x in &mut railed[idx(150.0)..idx(152.0)] {
-            x.accel[0] = 16.0 * 9.80665;
-        }
+        kestrel::sim::faults::hold(&mut railed, 3, t0 + 150.0, t0 + 152.0, 16.0 * 9.80665);
         for (name, imu, key) in [
             ("roll gyro frozen", freeze(0, 200.0, 260.0), "gyro x stuck"),
             ("yaw gyro frozen", freeze(2, 150.0, 210.0), "gyro z stuck"),

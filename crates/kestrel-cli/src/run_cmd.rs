@@ -517,14 +517,8 @@ pub fn load_noise(path: &Path) -> Result<kestrel_nav::model::InsNoise, CliError>
         gyro_gm: (get("gyro_gm_sigma")?, get("gyro_gm_tau_s")?),
         accel_gm: (get("accel_gm_sigma")?, get("accel_gm_tau_s")?),
         gyro_bias_rw: 0.0,
-        gyro_scale_gm: (
-            kestrel_nav::model::DEFAULT_SCALE_SIGMA,
-            kestrel_nav::model::DEFAULT_SCALE_TAU_S,
-        ),
-        accel_scale_gm: (
-            kestrel_nav::model::DEFAULT_SCALE_SIGMA,
-            kestrel_nav::model::DEFAULT_SCALE_TAU_S,
-        ),
+        gyro_scale_gm: kestrel_nav::model::DEFAULT_SCALE_GM,
+        accel_scale_gm: kestrel_nav::model::DEFAULT_SCALE_GM,
     })
 }
 

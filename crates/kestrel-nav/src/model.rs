@@ -97,6 +97,9 @@ pub const DEFAULT_SCALE_SIGMA: f64 = 1e-3;
 /// KF-GINS).
 pub const DEFAULT_SCALE_TAU_S: f64 = 3600.0;
 
+/// The scale-factor Gauss-Markov `(sigma, tau)` when none is given.
+pub const DEFAULT_SCALE_GM: (f64, f64) = (DEFAULT_SCALE_SIGMA, DEFAULT_SCALE_TAU_S);
+
 impl InsNoise {
     /// From an IMU datasheet description.
     pub fn from_spec(spec: &crate::imu::ImuSpec) -> Self {

@@ -478,14 +478,8 @@ impl NoiseReport {
             accel_gm: (worst(3..6, &|f| f.bias_instability), tau(3..6)),
             gyro_bias_rw: 0.0,
             // Not identifiable at rest: the defaults.
-            gyro_scale_gm: (
-                crate::model::DEFAULT_SCALE_SIGMA,
-                crate::model::DEFAULT_SCALE_TAU_S,
-            ),
-            accel_scale_gm: (
-                crate::model::DEFAULT_SCALE_SIGMA,
-                crate::model::DEFAULT_SCALE_TAU_S,
-            ),
+            gyro_scale_gm: crate::model::DEFAULT_SCALE_GM,
+            accel_scale_gm: crate::model::DEFAULT_SCALE_GM,
         }
     }
 

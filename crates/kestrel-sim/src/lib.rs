@@ -20,6 +20,7 @@
 
 pub mod axes;
 pub mod experiments;
+pub mod faults;
 pub mod inverse;
 pub mod monte_carlo;
 pub mod motion;
