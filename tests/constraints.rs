@@ -2,21 +2,35 @@
 //! scenario's set-up; GNSS every 3 s with 2 m noise, and 15 s outages every
 //! 45 s): it must help where its assumption holds (the simulated car does
 //! not slide: body frame = vehicle frame), and where it does not (a mounting
-//! 20 deg off, a constant sideways velocity of a third of the speed, as a
-//! crabbing vehicle) its gate and the GNSS watchdog must name it.
+//! 20 deg off; a skid and a crab inserted into the drive) its gate, the slip
+//! monitor and the watchdogs must name it and keep it from doing harm.
 //!
-//! Measured (horizontal RMS / max): 3 s + 2 m 2.48 / 8.45 m without, 1.78 /
-//! 6.19 m with; outages 5.55 / 35.2 m without, 3.21 / 13.1 m with. Not yet
-//! harmless where it does not hold: a mounting error is absorbed into the
-//! heading while that is uncertain (20 deg: 6.96 / 34.5 m in 3 s + 2 m; 5
-//! deg in outages: 95 m max), which is why the CLI estimates the mounting
-//! by a calibration pass; an online mounting estimate is issue 17's.
+//! Measured (horizontal RMS / max): 3 s + 2 m 2.48 / 8.45 m without, 1.79 /
+//! 6.19 m with; outages 5.55 / 35.2 m without, 3.22 / 13.1 m with. A
+//! mounting 20 deg off is caught by the slip monitor (the lateral velocity
+//! along the wrong axis changes with every change of speed): 2.60 / 8.47 m
+//! in 3 s + 2 m, 5.45 / 31.7 m in outages (before the monitor, 6.96 / 34.5
+//! m in 3 s + 2 m). A mounting 5 deg off is not caught until a turn
+//! and still costs (3 s + 2 m: 2.93 / 11.7 m; outages 5.25 / 27.6 m, 95 m
+//! max before the monitor), which is why the CLI estimates the mounting by
+//! a calibration pass.
+//!
+//! Skid and crab (`nhc_does_no_harm_in_a_skid_or_a_crab`, seeds 1-3, 3 s +
+//! 2 m): the maximum horizontal error over the slide and the 30 s after it
+//! with the constraint against without: skid 0.82 / 0.66 / 1.06, crab 0.58
+//! / 0.86 / 0.61 (bound 1.2). Over 20 seeds (`cargo run --release --example
+//! constraints_study`): skid mean 0.80, max 1.06; crab 0.96, 1.41 (2.05,
+//! 2.95 without the slip monitor). With the slide inside a GNSS outage the
+//! ratio compares two unaided INS drifts (the constraint is off for the
+//! slide) and scatters: skid mean 0.66, max 1.71; crab 1.01, 2.66 (2.38,
+//! 5.18 without the monitor).
 
 use kestrel::nav::earth::enu_difference;
 use kestrel::nav::integrator::{Solution, run};
 use kestrel::nav::protocol::{outage_windows, remove_windows};
 use kestrel::signal::PrefilterSpec;
 use kestrel::sim::monte_carlo::config_for;
+use kestrel::sim::motion::Segment;
 use kestrel::sim::scenario::Scenario;
 
 /// RMS and max horizontal error against the truth.
@@ -72,6 +86,120 @@ fn nhc_helps_where_it_holds_and_does_no_harm_where_it_does_not() {
             matches!(e, kestrel::nav::navigator::NavEvent::Warning { message, .. } if message.starts_with("nhc: "))
         });
         assert!(named, "{name}: the wrong mounting is not named");
+    }
+}
+
+/// The paper vehicle with a slide 20 s into its minute of straight road
+/// after the first turn (from 129 s): the scenario and the slide's start and
+/// end (s from the start of the truth).
+fn sliding_vehicle(slide: Segment) -> (Scenario, f64, f64) {
+    let mut s = Scenario::built_in("paper-vehicle").expect("built-in");
+    assert!(
+        matches!(s.motion.segments[4], Segment::Hold { duration } if duration == 60.0),
+        "the straight after the first turn"
+    );
+    let Segment::Skid { duration, .. } = slide else {
+        panic!("a skid segment");
+    };
+    s.motion.segments.splice(
+        4..5,
+        [
+            Segment::Hold { duration: 20.0 },
+            slide,
+            Segment::Hold {
+                duration: 40.0 - duration,
+            },
+        ],
+    );
+    s.name = "paper-vehicle-slide".into();
+    (s, 129.0, 129.0 + duration)
+}
+
+/// Maximum horizontal error over `[a, b]` (s of truth time).
+fn max_h_error_in(
+    sol: &Solution,
+    truth: &[kestrel::nav::mechanization::NavState],
+    a: f64,
+    b: f64,
+) -> f64 {
+    sol.records
+        .iter()
+        .filter(|r| r.t >= a && r.t <= b)
+        .filter_map(|r| {
+            let t = kestrel::sim::sensors::truth_at(truth, r.t)?;
+            let d = enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h));
+            Some(d[0].hypot(d[1]))
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Where the NHC's assumption is wrong for a while: a skid (3 m/s sideways
+/// at 15 m/s for 8 s, 2 s ramps: 11 deg of sideslip) and a crab (1.5 m/s
+/// for 30 s, 5 s ramps), 3 s + 2 m GNSS, seeds 1-3. The constraint is
+/// rejected during the slide (counted; none are rejected on the plain
+/// drive) and named with a warning within it, and the maximum horizontal
+/// error over the slide and the 30 s after it is within 1.2 times that of
+/// the run without the constraint.
+#[test]
+fn nhc_does_no_harm_in_a_skid_or_a_crab() {
+    let slides = [
+        (
+            "skid",
+            Segment::Skid {
+                duration: 8.0,
+                lateral_speed: 3.0,
+                ramp_s: 2.0,
+                rate_deg_s: 0.0,
+            },
+        ),
+        (
+            "crab",
+            Segment::Skid {
+                duration: 30.0,
+                lateral_speed: 1.5,
+                ramp_s: 5.0,
+                rate_deg_s: 0.0,
+            },
+        ),
+    ];
+    for (name, slide) in slides {
+        let (s, from, to) = sliding_vehicle(slide);
+        for seed in 1..=3 {
+            let data = s.simulate(seed, None).expect("simulate");
+            let t0 = data.truth[0].t;
+            let cfg = config_for(&s, &data.truth[0], &PrefilterSpec::None, seed);
+            let mut nhc = cfg.clone();
+            nhc.nhc.enabled = true;
+            let base = run(&data.imu, &data.gnss, &cfg).expect("runs");
+            let with = run(&data.imu, &data.gnss, &nhc).expect("runs");
+            let (a, b) = (t0 + from, t0 + to + 30.0);
+            let (mb, mw) = (
+                max_h_error_in(&base, &data.truth, a, b),
+                max_h_error_in(&with, &data.truth, a, b),
+            );
+            let warning = with.events.iter().find_map(|e| match e {
+                kestrel::nav::navigator::NavEvent::Warning { t, message }
+                    if message.starts_with("nhc: ") =>
+                {
+                    Some((*t - t0, message.clone()))
+                }
+                _ => None,
+            });
+            println!(
+                "{name}, seed {seed}: max horizontal error {from:.0}-{:.0} s without {mb:.2} m, with NHC {mw:.2} m (ratio {:.2}); updates applied / rejected / skipped {:?}; {warning:?}",
+                to + 30.0,
+                mw / mb,
+                with.nhc_updates
+            );
+            assert!(
+                with.nhc_updates.1 > 10,
+                "{name} {seed}: {:?}",
+                with.nhc_updates
+            );
+            let (t, _) = warning.expect("the slide is named");
+            assert!((from..=to).contains(&t), "{name} {seed}: named at {t} s");
+            assert!(mw <= 1.2 * mb, "{name} {seed}: {mw} m against {mb} m");
+        }
     }
 }
 

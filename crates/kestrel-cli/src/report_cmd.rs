@@ -7,6 +7,11 @@ use std::time::Instant;
 use clap::Args;
 use kestrel_nav::io::drive0708;
 use kestrel_signal::PrefilterSpec;
+use kestrel_sim::constraint_study::{
+    ConstraintRow, ConstraintSet, SlideRun, constraint_study, constraint_table_md,
+    paper_vehicle_with_slide, pedestrian_with_stops, slide_study, slide_table_md, study_slides,
+};
+use kestrel_sim::experiments::GnssProtocol;
 use kestrel_sim::experiments::{
     Comparison, PAPER_TABLE1, PAPER_TABLE2, StudyRow, best, compare, default_sweep,
     prefilter_study, recording_comparison,
@@ -33,6 +38,9 @@ pub struct ReportArgs {
     /// Monte Carlo runs per spec in the prefilter study.
     #[arg(long, default_value_t = 20)]
     pub study_runs: usize,
+    /// Monte Carlo runs per scenario and per slide in the constraints study.
+    #[arg(long, default_value_t = 30)]
+    pub constraint_runs: usize,
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
@@ -82,6 +90,127 @@ fn study_md(md: &mut String, rows: &[StudyRow]) {
     }
 }
 
+/// The constraints study: per scenario its constraint sets, and the slides.
+struct ConstraintsStudy {
+    scenarios: Vec<(String, Vec<ConstraintRow>)>,
+    slides: Vec<(&'static str, Vec<SlideRun>, (f64, f64))>,
+}
+
+const CONSTRAINTS_FIGURE: &str = "figures/constraints_outage_drift.svg";
+
+/// `paper-vehicle` with none / NHC / ZUPT / both, `pedestrian` and
+/// `pedestrian-stops` (3 s + 2 m from their RTK) with none / ZUPT, and the
+/// two slides; `tick` once per seed of each (5 x `runs`).
+fn constraints_study(runs: usize, tick: &(dyn Fn() + Sync)) -> Result<ConstraintsStudy, CliError> {
+    let proto = GnssProtocol {
+        interval_s: 3.0,
+        sigma_m: 2.0,
+    };
+    let all = [
+        ConstraintSet::NONE,
+        ConstraintSet::NHC,
+        ConstraintSet::ZUPT,
+        ConstraintSet::BOTH,
+    ];
+    let walk = [ConstraintSet::NONE, ConstraintSet::ZUPT];
+    let mut scenarios = Vec::new();
+    for (s, sets, p) in [
+        (Scenario::built_in("paper-vehicle")?, &all[..], None),
+        (Scenario::built_in("pedestrian")?, &walk[..], Some(proto)),
+        (pedestrian_with_stops()?, &walk[..], Some(proto)),
+    ] {
+        let rows = constraint_study(&s, sets, p, runs, 1, Some(tick))?;
+        scenarios.push((s.name.clone(), rows));
+    }
+    let mut slides = Vec::new();
+    for (label, seg) in study_slides() {
+        let (s, from, to) = paper_vehicle_with_slide(seg)?;
+        slides.push((
+            label,
+            slide_study(&s, (from, to), runs, 1, Some(tick))?,
+            (from, to),
+        ));
+    }
+    Ok(ConstraintsStudy { scenarios, slides })
+}
+
+/// Outage drift per constraint set and scenario, with CI whiskers.
+fn constraints_plot(path: &std::path::Path, c: &ConstraintsStudy) -> Result<String, CliError> {
+    let labels: Vec<String> = c.scenarios.iter().map(|(n, _)| n.clone()).collect();
+    let series: Vec<BarSeries> = [
+        ConstraintSet::NONE,
+        ConstraintSet::NHC,
+        ConstraintSet::ZUPT,
+        ConstraintSet::BOTH,
+    ]
+    .iter()
+    .map(|set| {
+        let stat = |rows: &Vec<ConstraintRow>| {
+            rows.iter()
+                .find(|r| r.set == *set)
+                .map_or((f64::NAN, f64::NAN), |r| {
+                    let d = r.outage_drift();
+                    (d.mean, d.ci95)
+                })
+        };
+        BarSeries {
+            name: set.label().into(),
+            values: c.scenarios.iter().map(|(_, r)| stat(r).0).collect(),
+            ci95: Some(c.scenarios.iter().map(|(_, r)| stat(r).1).collect()),
+        }
+    })
+    .collect();
+    bars(
+        path,
+        "outage drift per constraint set (15 s outages every 45 s, 3 s + 2 m GNSS)",
+        "drift: RMS over outages of the max horizontal error [m]",
+        &labels,
+        &series,
+        &[],
+    )
+}
+
+fn constraints_md(md: &mut String, c: &ConstraintsStudy, runs: usize) {
+    let _ = writeln!(md, "## Constraints\n");
+    let _ = writeln!(
+        md,
+        "The non-holonomic constraint (NHC: no lateral or vertical velocity in the vehicle frame, 0.1 m/s, 10 Hz, off below 1 m/s, above 29 deg/s and while the slip monitor sees a slide) and the zero-velocity update (ZUPT: at the standstill detector's stops, 0.02 m/s, 10 Hz) in simulation, {runs} runs each, seeds 1-{runs}, the same seeds for every configuration (`kestrel_sim::constraint_study`; the tables alone: `cargo run --release --example constraints_study`). Protocols as for drive_0708: GNSS every 3 s with 2 m noise per axis (`paper-vehicle`'s own; the pedestrians' 4 Hz RTK degraded to it), and on that the outage protocol (15 s without GNSS, then 30 s with it, from 40 s on). Horizontal RMS over every epoch the solution has; drift = RMS over a run's outages of each outage's maximum horizontal error. Mean over runs ± the half-width of the 95 % confidence interval of the mean. The ZUPT's standstill detector gets each scenario's vibration at rest as its accelerometer spread (`paper-vehicle`'s idling engine: 0.30 m/s^2; with the default 0.1 it never fires). No NHC on the pedestrians: the device is hand-held, its body axes are not the direction of walking.\n"
+    );
+    for (name, rows) in &c.scenarios {
+        let _ = writeln!(md, "### `{name}`\n");
+        let _ = writeln!(md, "{}", constraint_table_md(rows));
+    }
+    let _ = writeln!(
+        md,
+        "`pedestrian` never stops after its first 10 s (standing during the start-up, before the heading is known, where the ZUPT is not applied); `pedestrian-stops` is the same walk with three 10 s stops. On `paper-vehicle` the ZUPT costs accuracy: its braking and pulling away at constant specific force on a perfect road pass the IMU standstill test (a limit of any IMU-only test, see `kestrel_nav::alignment`), and ZUPTs below the 1 m/s speed guard in the last metre of a stop and the first of a start get through the gate; the real drive's stops do not show it (`tests/constraints.rs`).\n"
+    );
+    let _ = writeln!(
+        md,
+        "![outage drift per constraint set]({CONSTRAINTS_FIGURE})\n"
+    );
+    let _ = writeln!(md, "### The NHC where it does not hold\n");
+    let _ = writeln!(
+        md,
+        "`paper-vehicle` with a slide from 129 s, 20 s into its minute of straight road at 15 m/s (a `skid` motion segment: lateral velocity in the body frame, raised-cosine ramps): the maximum horizontal error over the slide and the 30 s after it with the NHC, over that of the run without constraints on the same seed; with the slip monitor (`kestrel_nav::constraints::SlipMonitor`, the default) and without it (gate and watchdogs only). Inside an outage both runs are unaided INS for most of the window (the constraint is off during the slide), so there the ratio scatters with the two filters' states.\n"
+    );
+    let table: Vec<(&str, Vec<SlideRun>)> =
+        c.slides.iter().map(|(l, r, _)| (*l, r.clone())).collect();
+    let _ = writeln!(md, "{}", slide_table_md(&table));
+    for (label, r, (from, to)) in &c.slides {
+        let named = r
+            .iter()
+            .filter(|x| x.named_at.is_some_and(|t| t >= *from && t <= *to))
+            .count();
+        let rejected = r.iter().map(|x| x.rejected).sum::<usize>() as f64 / r.len().max(1) as f64;
+        let _ = writeln!(
+            md,
+            "- {label} ({from:.0}-{to:.0} s): named (an `nhc:` warning) within the slide in {named} of {} runs; {rejected:.0} constraint updates rejected per run (3 s + 2 m).",
+            r.len()
+        );
+    }
+    let _ = writeln!(md);
+}
+
 fn without_constant_errors(mut s: Scenario) -> Scenario {
     s.name = format!("{}-calibrated", s.name);
     s.imu.accel.bias_mg = 0.0;
@@ -97,16 +226,20 @@ fn without_constant_errors(mut s: Scenario) -> Scenario {
 /// figures/*.svg as one set.
 pub fn run(a: &ReportArgs) -> Result<(), CliError> {
     let max = kestrel_sim::monte_carlo::MAX_RUNS;
-    if a.runs < 2 || a.study_runs < 2 || a.runs > max || a.study_runs > max {
+    if [a.runs, a.study_runs, a.constraint_runs]
+        .iter()
+        .any(|r| *r < 2 || *r > max)
+    {
         return Err(CliError(format!(
-            "invalid --runs/--study-runs: expected 2 to {max}"
+            "invalid --runs/--study-runs/--constraint-runs: expected 2 to {max}"
         )));
     }
     let t_all = Instant::now();
     let figs = a.out.join("figures");
     let mut st = Staging::begin(&a.out)?;
     let sweep = default_sweep();
-    let total = 4 * a.runs + 2 * a.runs + 2 * sweep.len() * a.study_runs + 1;
+    let total =
+        4 * a.runs + 2 * a.runs + 2 * sweep.len() * a.study_runs + 5 * a.constraint_runs + 1;
     let pb = crate::output::progress(total as u64, "report", a.quiet);
     let tick = || pb.inc(1);
     let spec = PrefilterSpec::parse("butter:2:10")?;
@@ -166,6 +299,7 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         1,
     )?;
     pb.inc(1);
+    let constraints = constraints_study(a.constraint_runs, &tick)?;
     pb.finish_and_clear();
     let best_uav = best(&study_uav)
         .map(|r| r.spec.clone())
@@ -337,6 +471,8 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         }],
     )?;
     st.add("figures/drive0708_outage.svg", svg)?;
+    let svg = constraints_plot(&st.target(CONSTRAINTS_FIGURE), &constraints)?;
+    st.add(CONSTRAINTS_FIGURE, svg)?;
 
     // The document.
     let mut md = String::new();
@@ -457,6 +593,7 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         );
     }
     let _ = writeln!(md);
+    constraints_md(&mut md, &constraints, a.constraint_runs);
     let _ = writeln!(md, "## Discussion\n");
     let _ = writeln!(
         md,

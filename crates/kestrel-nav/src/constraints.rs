@@ -20,6 +20,13 @@
 //! `v_b,comp = v_b,true + C^T dv - C^T [v x] phi`, so the measurement
 //! `z = 0 - v_b,comp` (rows right and up) is predicted by
 //! `H = [C^T [v x], -C^T]` on `(phi, dv)`, zero elsewhere.
+//!
+//! # Where it does not hold
+//! A skid, a drift on ice, a crabbing rover: the navigator's gate rejects
+//! an update whose lateral velocity is far outside `sigma`, and a window of
+//! rejections or a GNSS disagreement suspends the constraint. A slide that
+//! starts smoothly passes the gate update by update; [`SlipMonitor`] sees it
+//! in the IMU itself and keeps the constraint off until it is over.
 
 use kestrel_estimate::MeasurementModel;
 use nalgebra::{Matrix2, Matrix2x3, SMatrix, SVector, Vector2, Vector3};
@@ -56,6 +63,16 @@ pub struct NhcConfig {
     /// of the body forward axis; default `[0, 0]`). See
     /// [`estimate_mounting`].
     pub mounting: [f64; 2],
+    /// Watch for slides with a [`SlipMonitor`] (default true; false is the
+    /// constraint with its gate and watchdogs only).
+    pub slip_monitor: bool,
+    /// Off from the moment the velocity along the vehicle's right axis that
+    /// the IMU alone has built up over the last `slip_tau_s` exceeds this
+    /// until the slide is over (m/s; default 0.3; see [`SlipMonitor`]).
+    pub slip_limit: f64,
+    /// Memory of that build-up (s, the time constant of its exponential
+    /// forgetting; default 5).
+    pub slip_tau_s: f64,
 }
 
 impl Default for NhcConfig {
@@ -68,6 +85,9 @@ impl Default for NhcConfig {
             max_rate: 0.5,
             max_heading_sigma: 8f64.to_radians(),
             mounting: [0.0, 0.0],
+            slip_monitor: true,
+            slip_limit: 0.3,
+            slip_tau_s: 5.0,
         }
     }
 }
@@ -81,6 +101,8 @@ impl NhcConfig {
         positive("nhc.min_speed", self.min_speed)?;
         positive("nhc.max_rate", self.max_rate)?;
         positive("nhc.max_heading_sigma", self.max_heading_sigma)?;
+        positive("nhc.slip_limit", self.slip_limit)?;
+        positive("nhc.slip_tau_s", self.slip_tau_s)?;
         if !self
             .mounting
             .iter()
@@ -157,6 +179,16 @@ impl<const N: usize> NonHolonomic<N> {
     /// for the vehicle's right and up axes `m` in the body frame (rows, see
     /// [`NhcConfig::axes`]), and the measurement `z = -m v_b`.
     pub fn new(nav: &NavState, m: &Matrix2x3<f64>, sigma: f64) -> (Self, Vector2<f64>) {
+        Self::with_sigmas(nav, m, Vector2::repeat(sigma))
+    }
+
+    /// [`NonHolonomic::new`] with a standard deviation per row (right, up;
+    /// m/s).
+    pub fn with_sigmas(
+        nav: &NavState,
+        m: &Matrix2x3<f64>,
+        sigma: Vector2<f64>,
+    ) -> (Self, Vector2<f64>) {
         let c = nav.q_nb.to_rotation_matrix().into_inner();
         let mct = m * c.transpose();
         let h_phi = mct * skew(&nav.vel);
@@ -167,7 +199,7 @@ impl<const N: usize> NonHolonomic<N> {
         (
             Self {
                 h,
-                r: Matrix2::identity() * sigma * sigma,
+                r: Matrix2::from_diagonal(&sigma.component_mul(&sigma)),
             },
             z,
         )
@@ -183,6 +215,188 @@ impl<const N: usize> MeasurementModel<f64, N, 2> for NonHolonomic<N> {
     }
     fn noise(&self, _dx: &SVector<f64, N>) -> Matrix2<f64> {
         self.r
+    }
+}
+
+/// Skid detection for the NHC: the velocity along the vehicle's right
+/// axis that the IMU alone builds up, seen without the filter.
+///
+/// The gate alone cannot see a slide that starts smoothly: each constraint
+/// update finds only the lateral velocity gained since the previous one
+/// (0.05 m/s per 10 Hz update at 0.5 m/s^2), inside the gate, and accepts
+/// it, so the filter is dragged along with the wrong assumption and puts the
+/// slide into its heading, velocity and biases (the simulated paper vehicle
+/// crabbing at 1.5 m/s for 30 s, 20 seeds, 3 s + 2 m GNSS: the maximum
+/// horizontal error over the slide and the 30 s after it 2.05 times that of
+/// the run without the constraint on average, 2.95 at worst; with the
+/// monitor 0.96 and 1.41; `examples/constraints_study.rs`).
+///
+/// The monitor sums the change of the INS lateral velocity `r^T C^T v` (`r`
+/// the vehicle right axis in the body frame) over each mechanization step,
+/// the IMU's own evidence with the filter's corrections left out, and
+/// forgets it with time constant `tau`. On a road that sum is the INS
+/// drift, which the constraint is there to remove: a tilt error `phi` and
+/// an accelerometer error `nabla` make it drift at
+/// `r^T C^T (f^n x phi) + r^T nabla`, so the onset limit is the larger of
+/// the configured one and three times the drift over `tau` that the
+/// filter's covariance allows (with 0.5 deg of tilt, at a start, 1.3 m/s;
+/// converged, the configured 0.3 m/s). In a slide the sum reaches the
+/// velocity gained. Below the limit, the build-up beyond `sigma` widens the
+/// constraint's lateral sigma ([`SlipMonitor::lateral_sigma`]), so that the
+/// slide's first moments drag the filter less.
+///
+/// From the onset the vehicle counts as sliding, and the lateral velocity
+/// gained since then is summed without forgetting, until that sum is back
+/// within half the limit (widened by three times the drift the covariance
+/// allows over the slide's length, so that a false onset does not lock the
+/// constraint out) and the INS lateral velocity itself (GNSS-corrected,
+/// IMU-propagated, not dragged while the constraint is off) is within the
+/// limit or twice its standard deviation: a steady slide (a crab) keeps the
+/// constraint off however long it lasts, one that ends brings it back.
+///
+/// Only the lateral axis: a car's body-up velocity changes with bumps,
+/// suspension travel and the pitch about a point away from the IMU
+/// (drive_0708: the same test on the up axis fired at 1.6 % of the updates
+/// and cost 17 % of the up RMS in the 3 s + 2 m protocol), so the vertical
+/// row is left to the gate. On drive_0708 with the monitor (3 s + 2 m, seed
+/// 1, mounting from the calibration pass) E / N / U RMS 1.470 / 1.341 /
+/// 1.087 m against 1.476 / 1.349 / 1.096 m without it.
+///
+/// Not caught: a slide that builds up more slowly than the limit within
+/// `tau` (0.6 m/s over 5 s ramps, 2.3 deg of sideslip at 15 m/s, is at the
+/// edge, half caught: mean ratio 1.06 against 1.02 without the monitor).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlipMonitor {
+    axes: Matrix2x3<f64>,
+    tau: f64,
+    limit: f64,
+    built_up: f64,
+    /// While sliding: the lateral velocity gained since the slide began
+    /// (not forgotten) and the time it began.
+    slide: Option<(f64, f64)>,
+}
+
+impl SlipMonitor {
+    /// A monitor for the axes, limit and memory of `cfg`.
+    pub fn new(cfg: &NhcConfig) -> Self {
+        Self {
+            axes: cfg.axes(),
+            tau: cfg.slip_tau_s,
+            limit: cfg.slip_limit,
+            built_up: 0.0,
+            slide: None,
+        }
+    }
+
+    /// The INS velocity along the vehicle's right axis (m/s).
+    fn lateral(&self, nav: &NavState) -> f64 {
+        self.axes
+            .row(0)
+            .dot(&(nav.q_nb.inverse() * nav.vel).transpose())
+    }
+
+    /// One mechanization step from `before` to `after` (nothing but the
+    /// IMU's increment between them).
+    pub fn push(&mut self, before: &NavState, after: &NavState) {
+        let dt = (after.t - before.t).max(0.0);
+        let d = self.lateral(after) - self.lateral(before);
+        if d.is_finite() {
+            self.built_up = self.built_up * (-dt / self.tau).exp() + d;
+            if let Some((g, _)) = &mut self.slide {
+                *g += d;
+            }
+        }
+    }
+
+    /// The lateral velocity built up (m/s).
+    pub fn built_up(&self) -> f64 {
+        self.built_up
+    }
+
+    /// The standard deviation of the constraint's lateral row (m/s) for
+    /// its configured `sigma`: the build-up beyond `sigma` (what the
+    /// constraint allows anyway) is added in quadrature, so that the updates
+    /// of a slide's first moments, before the build-up reaches the limit,
+    /// drag the filter less (on drive_0708 the build-up exceeds 0.1 m/s at
+    /// 12 % of the updates; without the dead zone of `sigma` the east RMS
+    /// of the 3 s + 2 m protocol grew by 8 %).
+    pub fn lateral_sigma(&self, sigma: f64) -> f64 {
+        sigma.hypot((self.built_up.abs() - sigma).max(0.0))
+    }
+
+    /// The standard deviation of the drift rate of the INS lateral
+    /// velocity (m/s^2) at `nav`, with the bias-corrected specific force
+    /// `f_b` (m/s^2), from the filter covariance `p` of the tilt and of the
+    /// accelerometer bias (block at `accel_bias`; `None`: none):
+    /// `d/dt (r^T C^T dv) = r^T C^T [f^n x] phi + r^T nabla` to first order.
+    pub fn drift_rate_sd<const N: usize>(
+        &self,
+        nav: &NavState,
+        f_b: &Vector3<f64>,
+        p: &SMatrix<f64, N, N>,
+        accel_bias: Option<usize>,
+    ) -> f64 {
+        let c = nav.q_nb.to_rotation_matrix().into_inner();
+        let r = self.axes.row(0).into_owned();
+        let mut j = SMatrix::<f64, 1, N>::zeros();
+        j.fixed_view_mut::<1, 3>(0, 0)
+            .copy_from(&(r * c.transpose() * skew(&(c * f_b))));
+        if let Some(k) = accel_bias.filter(|k| k + 3 <= N) {
+            j.fixed_view_mut::<1, 3>(0, k).copy_from(&r);
+        }
+        (j * p * j.transpose())[(0, 0)].max(0.0).sqrt()
+    }
+
+    /// The onset limit (m/s; arguments as for
+    /// [`SlipMonitor::drift_rate_sd`]): the configured limit, or three
+    /// times the drift over `tau` that the covariance allows, if larger.
+    pub fn limit<const N: usize>(
+        &self,
+        nav: &NavState,
+        f_b: &Vector3<f64>,
+        p: &SMatrix<f64, N, N>,
+        accel_bias: Option<usize>,
+    ) -> f64 {
+        (3.0 * self.tau * self.drift_rate_sd(nav, f_b, p, accel_bias)).max(self.limit)
+    }
+
+    /// Whether the vehicle slides at `nav` (arguments as for
+    /// [`SlipMonitor::drift_rate_sd`]): from the update at which the
+    /// build-up exceeds the limit to the one at which the lateral velocity
+    /// gained since then is back within half the limit (widened by three
+    /// times the drift the covariance allows over the slide's length) and
+    /// the INS lateral velocity is within the limit or twice the standard
+    /// deviation the covariance gives it (the constraint's `H P H^T`).
+    pub fn slipping<const N: usize>(
+        &mut self,
+        nav: &NavState,
+        f_b: &Vector3<f64>,
+        p: &SMatrix<f64, N, N>,
+        accel_bias: Option<usize>,
+    ) -> bool {
+        let rate = self.drift_rate_sd(nav, f_b, p, accel_bias);
+        let limit = (3.0 * self.tau * rate).max(self.limit);
+        self.slide = match self.slide {
+            None if self.built_up.abs() > limit => Some((self.built_up, nav.t)),
+            Some((gained, t0)) => {
+                let (m, _) = NonHolonomic::<N>::new(nav, &self.axes, 1.0);
+                let sd = (m.h.row(0) * p * m.h.row(0).transpose())[(0, 0)]
+                    .max(0.0)
+                    .sqrt();
+                let drift = 3.0 * rate * (nav.t - t0).max(0.0);
+                let over = gained.abs() <= 0.5 * limit + drift
+                    && self.lateral(nav).abs() <= limit.max(2.0 * sd);
+                if over {
+                    // What is left is drift: the next onset starts afresh.
+                    self.built_up = 0.0;
+                    None
+                } else {
+                    Some((gained, t0))
+                }
+            }
+            None => None,
+        };
+        self.slide.is_some()
     }
 }
 
@@ -312,6 +526,77 @@ mod tests {
         // Second-order small: |phi|^2 |v| ~ 2e-4 m/s.
         assert!((z - zp).norm() < 3e-4, "z {z:?} predicted {zp:?}");
         assert!(z.norm() > 1e-2, "the perturbation is visible: {z:?}");
+    }
+
+    /// A straight drive north at 15 m/s (body = vehicle frame) whose INS
+    /// states gain a lateral velocity over 2 s, hold it and lose it again:
+    /// the monitor stays quiet on the road, says "sliding" once 0.3 m/s has
+    /// built up and until the lateral velocity is gone, and de-weights the
+    /// constraint in between.
+    #[test]
+    fn slip_monitor_sees_a_slide_and_its_end() {
+        let cfg = NhcConfig::default();
+        let mut m = SlipMonitor::new(&cfg);
+        let q = quat_from_euler(0.0, 0.0, 0.0);
+        let at = |t: f64, lateral: f64| NavState {
+            t,
+            lat: 0.7,
+            lon: 0.2,
+            h: 0.0,
+            vel: q * Vector3::new(lateral, 15.0, 0.0),
+            q_nb: q,
+        };
+        let profile = |t: f64| match t {
+            t if t < 10.0 => 0.0,
+            t if t < 12.0 => 1.5 * (1.0 - (std::f64::consts::PI * (t - 10.0) / 2.0).cos()),
+            t if t < 20.0 => 3.0,
+            t if t < 22.0 => 1.5 * (1.0 + (std::f64::consts::PI * (t - 20.0) / 2.0).cos()),
+            _ => 0.0,
+        };
+        // A converged filter: 0.01 deg of tilt, 0.1 mg of accelerometer bias.
+        let mut p = SMatrix::<f64, 15, 15>::identity() * 1e-4;
+        for i in 0..3 {
+            p[(i, i)] = 0.01f64.to_radians().powi(2);
+            p[(12 + i, 12 + i)] = (1e-4 * 9.81f64).powi(2);
+        }
+        let f_b = Vector3::new(0.0, 0.0, 9.81);
+        assert_eq!(m.limit(&at(0.0, 0.0), &f_b, &p, Some(12)), cfg.slip_limit);
+        let mut onset = None;
+        let mut end = None;
+        let mut prev = at(0.0, 0.0);
+        for k in 1..=3000 {
+            let t = k as f64 * 0.01;
+            let now = at(t, profile(t));
+            m.push(&prev, &now);
+            prev = now;
+            if k % 10 == 0 {
+                let s = m.slipping(&now, &f_b, &p, Some(12));
+                if s && onset.is_none() {
+                    onset = Some(t);
+                    assert!(m.lateral_sigma(cfg.sigma) > 0.2, "{}", m.built_up());
+                }
+                if !s && onset.is_some() && end.is_none() {
+                    end = Some(t);
+                }
+                if t < 10.0 {
+                    assert!(!s && m.lateral_sigma(cfg.sigma) == cfg.sigma, "at {t}");
+                }
+            }
+        }
+        let (onset, end) = (onset.expect("seen"), end.expect("over"));
+        // 0.3 m/s of the raised cosine: 0.64 s into the ramp.
+        assert!((10.5..10.8).contains(&onset), "onset at {onset} s");
+        // Over once the lateral velocity is back under the limit (0.16 m/s at 21.7 s).
+        assert!((21.5..22.5).contains(&end), "over at {end} s");
+        // With 0.5 deg of tilt the INS drifts 0.086 m/s^2: 1.3 m/s in 5 s.
+        for i in 0..3 {
+            p[(i, i)] = 0.5f64.to_radians().powi(2);
+        }
+        let l = m.limit(&at(0.0, 0.0), &f_b, &p, Some(12));
+        assert!(
+            (l - 3.0 * 5.0 * 9.81 * 0.5f64.to_radians()).abs() < 0.01,
+            "{l}"
+        );
     }
 
     /// A body mounted 7 deg nose-up and 5 deg to the left of the travel

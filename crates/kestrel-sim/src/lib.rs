@@ -19,6 +19,7 @@
 //! `tests/round_trip.rs` (80 s `paper-uav`, 10 min `paper-vehicle`).
 
 pub mod axes;
+pub mod constraint_study;
 pub mod experiments;
 pub mod faults;
 pub mod inverse;

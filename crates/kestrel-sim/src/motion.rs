@@ -7,8 +7,15 @@
 //! `C_b^n = R_z(-psi) R_x(theta) R_y(phi)` (kestrel-nav's convention). Each
 //! segment commands constant rates of `s, psi, theta, phi`; position is
 //! integrated with RK4 on the WGS-84 ellipsoid at four sub-steps per sample.
+//!
+//! The one exception to "no sideslip" is [`Segment::Skid`]: for its length
+//! the velocity gains a component `v_r` along the body right axis,
+//! `v_n = s C e_y + v_r C e_x`, with `v_r` a smooth profile of the time in
+//! the segment (zero, with zero rate, at both ends), so a vehicle sliding on
+//! ice or a crabbing rover violates the non-holonomic constraint by a known
+//! amount while its IMU output stays continuous.
 
-use kestrel_nav::attitude::quat_from_euler;
+use kestrel_nav::attitude::{dcm_from_euler, quat_from_euler};
 use kestrel_nav::earth::radii;
 use kestrel_nav::mechanization::NavState;
 use nalgebra::Vector3;
@@ -84,6 +91,32 @@ pub enum Segment {
         /// Acceleration magnitude (m/s^2, > 0).
         accel: f64,
     },
+    /// Slide sideways: for `duration` s the velocity gains a component along
+    /// the body right axis that rises to `lateral_speed` over `ramp_s`
+    /// (raised cosine), stays there and falls back to zero over the last
+    /// `ramp_s` (peak lateral acceleration `pi lateral_speed / (2 ramp_s)`);
+    /// the forward speed is kept and the heading turns at `rate_deg_s` (a
+    /// drifting car yaws while it slides; default 0). The body-frame lateral
+    /// velocity is what the non-holonomic constraint says is zero.
+    ///
+    /// ```json
+    /// { "kind": "skid", "duration": 8.0, "lateral_speed": 3.0, "ramp_s": 2.0 }
+    /// ```
+    Skid {
+        /// Length (s).
+        duration: f64,
+        /// Lateral velocity in the body frame at the plateau (m/s, positive
+        /// to the right).
+        lateral_speed: f64,
+        /// Length of each of the two ramps (s, > 0, at most half the
+        /// duration; default 1).
+        #[serde(default = "default_ramp_s")]
+        ramp_s: f64,
+        /// Heading rate during the slide (deg/s, positive clockwise seen
+        /// from above; default 0).
+        #[serde(default)]
+        rate_deg_s: f64,
+    },
     /// Reach an attitude in a given time (angles not given stay).
     ReachAttitude {
         /// Length (s).
@@ -98,6 +131,10 @@ pub enum Segment {
         #[serde(default)]
         heading_deg: Option<f64>,
     },
+}
+
+fn default_ramp_s() -> f64 {
+    1.0
 }
 
 /// A motion definition.
@@ -119,6 +156,8 @@ struct Kin {
     psi: f64,
     theta: f64,
     phi: f64,
+    /// Velocity along the body right axis (m/s; non-zero only in a skid).
+    side: f64,
 }
 
 impl Kin {
@@ -131,15 +170,24 @@ impl Kin {
             psi: st.heading_deg.to_radians(),
             theta: st.pitch_deg.to_radians(),
             phi: st.roll_deg.to_radians(),
+            side: 0.0,
         }
     }
 
     fn vel(&self) -> Vector3<f64> {
-        Vector3::new(
+        let fwd = Vector3::new(
             self.psi.sin() * self.theta.cos(),
             self.psi.cos() * self.theta.cos(),
             self.theta.sin(),
-        ) * self.s
+        ) * self.s;
+        if self.side == 0.0 {
+            return fwd;
+        }
+        // The body right axis in ENU: the first column of C_b^n.
+        let right = dcm_from_euler(self.phi, self.theta, self.psi)
+            .column(0)
+            .into_owned();
+        fwd + right * self.side
     }
 
     fn nav(&self, t: f64) -> NavState {
@@ -154,8 +202,34 @@ impl Kin {
     }
 }
 
-/// Commanded rates `(s', psi', theta', phi')` of a segment and its length.
-fn rates(seg: &Segment, k: &Kin) -> Result<(f64, [f64; 4]), SimError> {
+/// The lateral body velocity of a segment as a function of the time in it
+/// (zero except in a skid).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Side {
+    None,
+    /// Plateau speed, ramp length and segment length (s).
+    Skid {
+        speed: f64,
+        ramp: f64,
+        len: f64,
+    },
+}
+
+impl Side {
+    fn at(&self, tau: f64) -> f64 {
+        match *self {
+            Side::None => 0.0,
+            Side::Skid { speed, ramp, len } => {
+                let edge = tau.min(len - tau).clamp(0.0, ramp);
+                speed * 0.5 * (1.0 - (std::f64::consts::PI * edge / ramp).cos())
+            }
+        }
+    }
+}
+
+/// Commanded rates `(s', psi', theta', phi')` of a segment and its length,
+/// and its lateral velocity profile.
+fn rates(seg: &Segment, k: &Kin) -> Result<(f64, [f64; 4], Side), SimError> {
     let bad = |what: &str| Err(SimError::Motion(what.to_string()));
     let check = |d: f64| -> Result<f64, SimError> {
         if d.is_finite() && d > 0.0 {
@@ -166,7 +240,7 @@ fn rates(seg: &Segment, k: &Kin) -> Result<(f64, [f64; 4]), SimError> {
             )))
         }
     };
-    Ok(match *seg {
+    let (len, r) = match *seg {
         Segment::Hold { duration } => (check(duration)?, [0.0; 4]),
         Segment::Accelerate { duration, accel } => (check(duration)?, [accel, 0.0, 0.0, 0.0]),
         Segment::Turn {
@@ -193,7 +267,7 @@ fn rates(seg: &Segment, k: &Kin) -> Result<(f64, [f64; 4]), SimError> {
             }
             let d = (speed - k.s).abs() / accel;
             if d == 0.0 {
-                return Ok((0.0, [0.0; 4]));
+                return Ok((0.0, [0.0; 4], Side::None));
             }
             (d, [(speed - k.s).signum() * accel, 0.0, 0.0, 0.0])
         }
@@ -212,7 +286,30 @@ fn rates(seg: &Segment, k: &Kin) -> Result<(f64, [f64; 4]), SimError> {
             let dph = roll_deg.map_or(0.0, |r| r.to_radians() - k.phi);
             (d, [0.0, dpsi / d, dth / d, dph / d])
         }
-    })
+        Segment::Skid {
+            duration,
+            lateral_speed,
+            ramp_s,
+            rate_deg_s,
+        } => {
+            let d = check(duration)?;
+            if !(ramp_s > 0.0 && ramp_s <= d / 2.0) {
+                return Err(SimError::Motion(format!(
+                    "skid ramp_s {ramp_s} s must be > 0 and at most half the duration ({d} s)"
+                )));
+            }
+            if !(lateral_speed.is_finite() && rate_deg_s.is_finite()) {
+                return bad("skid lateral_speed and rate_deg_s must be finite");
+            }
+            let side = Side::Skid {
+                speed: lateral_speed,
+                ramp: ramp_s,
+                len: d,
+            };
+            return Ok((d, [0.0, rate_deg_s.to_radians(), 0.0, 0.0], side));
+        }
+    };
+    Ok((len, r, Side::None))
 }
 
 fn deriv(k: &Kin, r: &[f64; 4]) -> [f64; 7] {
@@ -238,19 +335,27 @@ fn add(k: &Kin, d: &[f64; 7], h: f64) -> Kin {
         psi: k.psi + d[4] * h,
         theta: k.theta + d[5] * h,
         phi: k.phi + d[6] * h,
+        side: k.side,
     }
 }
 
-fn rk4(k: &Kin, r: &[f64; 4], h: f64) -> Kin {
-    let k1 = deriv(k, r);
-    let k2 = deriv(&add(k, &k1, h / 2.0), r);
-    let k3 = deriv(&add(k, &k2, h / 2.0), r);
-    let k4 = deriv(&add(k, &k3, h), r);
+/// One RK4 step of length `h` from `k`, at time `tau` into a segment whose
+/// lateral velocity follows `side` (known in closed form, so each stage
+/// takes it at its own time rather than integrating it).
+fn rk4(k: &Kin, r: &[f64; 4], h: f64, tau: f64, side: &Side) -> Kin {
+    let at = |k: Kin, t: f64| Kin {
+        side: side.at(t),
+        ..k
+    };
+    let k1 = deriv(&at(*k, tau), r);
+    let k2 = deriv(&at(add(k, &k1, h / 2.0), tau + h / 2.0), r);
+    let k3 = deriv(&at(add(k, &k2, h / 2.0), tau + h / 2.0), r);
+    let k4 = deriv(&at(add(k, &k3, h), tau + h), r);
     let mut d = [0.0; 7];
     for i in 0..7 {
         d[i] = (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) / 6.0;
     }
-    add(k, &d, h)
+    at(add(k, &d, h), tau + h)
 }
 
 impl Motion {
@@ -279,29 +384,33 @@ impl Motion {
         // `k` is the state at time `t_k`, a sample time or a segment boundary.
         let mut t_k = 0.0;
         let mut t_end = 0.0;
-        let step = |k: &Kin, r: &[f64; 4], span: f64| {
+        // `tau` is the time into the segment at `k`.
+        let step = |k: &Kin, r: &[f64; 4], span: f64, tau: f64, side: &Side| {
             let mut kk = *k;
-            for _ in 0..4 {
-                kk = rk4(&kk, r, span / 4.0);
+            for i in 0..4 {
+                kk = rk4(&kk, r, span / 4.0, tau + i as f64 * span / 4.0, side);
             }
             kk
         };
         for seg in &self.segments {
-            let (len, r) = rates(seg, &k)?;
+            let (len, r, side) = rates(seg, &k)?;
+            let t_start = t_end;
             t_end = (t_end + len).min(limit);
             loop {
                 let t_s = out.len() as f64 * dt;
                 if t_s > t_end + 1e-9 {
                     break;
                 }
-                k = step(&k, &r, t_s - t_k);
+                k = step(&k, &r, t_s - t_k, t_k - t_start, &side);
                 t_k = t_s;
                 out.push((t_s, k));
             }
             if t_end > t_k {
-                k = step(&k, &r, t_end - t_k);
+                k = step(&k, &r, t_end - t_k, t_k - t_start, &side);
                 t_k = t_end;
             }
+            // A skid ends at zero lateral velocity (exactly, not to round-off).
+            k.side = 0.0;
             if t_end >= limit {
                 break;
             }
@@ -320,7 +429,7 @@ impl Motion {
         let mut k = Kin::from_start(&self.start);
         let mut total = 0.0;
         for seg in &self.segments {
-            let (len, r) = rates(seg, &k)?;
+            let (len, r, _) = rates(seg, &k)?;
             total += len;
             k.s += r[0] * len;
             k.psi += r[1] * len;
@@ -328,5 +437,139 @@ impl Motion {
             k.phi += r[3] * len;
         }
         Ok(total)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use kestrel_nav::earth::enu_difference;
+    use kestrel_nav::mechanization::Strapdown;
+
+    fn drive(skid: Option<Segment>) -> Vec<NavState> {
+        let mut segments = vec![Segment::Hold { duration: 5.0 }];
+        segments.push(skid.unwrap_or(Segment::Hold { duration: 8.0 }));
+        segments.push(Segment::Hold { duration: 5.0 });
+        Motion {
+            start: Start {
+                lat_deg: 30.5,
+                lon_deg: 114.3,
+                h: 20.0,
+                speed: 15.0,
+                heading_deg: 45.0,
+                pitch_deg: 0.0,
+                roll_deg: 0.0,
+            },
+            segments,
+        }
+        .generate(100.0, None)
+        .expect("valid motion")
+    }
+
+    #[test]
+    fn skid_parses_with_defaults_and_rejects_bad_ramps() {
+        let seg: Segment = serde_json::from_str(
+            r#"{ "kind": "skid", "duration": 8.0, "lateral_speed": 3.0, "ramp_s": 2.0 }"#,
+        )
+        .expect("parses");
+        assert_eq!(
+            seg,
+            Segment::Skid {
+                duration: 8.0,
+                lateral_speed: 3.0,
+                ramp_s: 2.0,
+                rate_deg_s: 0.0
+            }
+        );
+        let again: Segment =
+            serde_json::from_str(&serde_json::to_string(&seg).expect("serialises"))
+                .expect("parses");
+        assert_eq!(seg, again);
+        let short: Segment =
+            serde_json::from_str(r#"{ "kind": "skid", "duration": 4.0, "lateral_speed": -2.0 }"#)
+                .expect("parses");
+        assert!(
+            matches!(short, Segment::Skid { ramp_s, rate_deg_s, .. } if ramp_s == 1.0 && rate_deg_s == 0.0)
+        );
+        assert!(
+            serde_json::from_str::<Segment>(
+                r#"{ "kind": "skid", "duration": 4.0, "lateral_speed": 2.0, "slip": 1 }"#
+            )
+            .is_err()
+        );
+        let k = Kin::from_start(&Start {
+            lat_deg: 0.0,
+            lon_deg: 0.0,
+            h: 0.0,
+            speed: 10.0,
+            heading_deg: 0.0,
+            pitch_deg: 0.0,
+            roll_deg: 0.0,
+        });
+        for (d, ramp) in [(4.0, 2.5), (4.0, 0.0), (0.0, 1.0), (4.0, f64::NAN)] {
+            let seg = Segment::Skid {
+                duration: d,
+                lateral_speed: 3.0,
+                ramp_s: ramp,
+                rate_deg_s: 0.0,
+            };
+            assert!(rates(&seg, &k).is_err(), "{d} s, ramp {ramp} s");
+        }
+    }
+
+    /// The body-frame lateral velocity follows the profile (zero before and
+    /// after, the plateau in the middle), the forward speed is kept, the
+    /// slide moves the vehicle `lateral_speed (duration - ramp_s)` to the
+    /// right of a drive without it, and the inverse mechanization's IMU
+    /// output mechanizes back to the truth.
+    #[test]
+    fn skid_slides_sideways_by_its_profile() {
+        let skid = drive(Some(Segment::Skid {
+            duration: 8.0,
+            lateral_speed: 3.0,
+            ramp_s: 2.0,
+            rate_deg_s: 0.0,
+        }));
+        let plain = drive(None);
+        assert_eq!(skid.len(), plain.len());
+        let body = |s: &NavState| s.q_nb.inverse() * s.vel;
+        let mut peak: f64 = 0.0;
+        for s in &skid {
+            let vb = body(s);
+            assert!((vb[1] - 15.0).abs() < 1e-9, "forward {vb:?} at {}", s.t);
+            assert!(vb[2].abs() < 1e-9, "up {vb:?} at {}", s.t);
+            if s.t <= 5.0 || s.t >= 13.0 {
+                assert!(vb[0].abs() < 1e-9, "lateral {vb:?} at {}", s.t);
+            }
+            if (7.0..=11.0).contains(&s.t) {
+                assert!((vb[0] - 3.0).abs() < 1e-9, "plateau {vb:?} at {}", s.t);
+            }
+            peak = peak.max(vb[0]);
+        }
+        assert!((peak - 3.0).abs() < 1e-9);
+        let (a, b) = (
+            skid.last().expect("samples"),
+            plain.last().expect("samples"),
+        );
+        let d = enu_difference((a.lat, a.lon, a.h), (b.lat, b.lon, b.h));
+        // 18 m towards heading 135 deg (the right of 45 deg).
+        let right = Vector3::new(135f64.to_radians().sin(), 135f64.to_radians().cos(), 0.0);
+        assert!((d - right * 18.0).norm() < 1e-3, "offset {d:?}");
+        let incs = crate::inverse::increments(&skid);
+        let mut ins = Strapdown::new(skid[0]);
+        let mut err: f64 = 0.0;
+        let mut lateral_accel: f64 = 0.0;
+        for (k, inc) in incs.iter().enumerate() {
+            ins.step(inc);
+            let (x, t) = (ins.state(), &skid[k + 1]);
+            err = err.max(enu_difference((x.lat, x.lon, x.h), (t.lat, t.lon, t.h)).norm());
+            lateral_accel = lateral_accel.max((inc.dv[0] / inc.dt).abs());
+        }
+        assert!(err < 1e-3, "round trip {err} m");
+        // pi 3 / (2 * 2) = 2.36 m/s^2 at the middle of each ramp.
+        assert!(
+            (lateral_accel - 3.0 * std::f64::consts::PI / 4.0).abs() < 0.05,
+            "{lateral_accel}"
+        );
     }
 }

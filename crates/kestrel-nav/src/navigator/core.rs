@@ -243,6 +243,8 @@ pub(crate) struct Core<const N: usize> {
     still_for: f64,
     /// Whether each of the latest constraint updates was rejected.
     nhc_recent: VecDeque<bool>,
+    /// With NHC: the lateral velocity the IMU alone builds up (a skid).
+    slip: Option<crate::constraints::SlipMonitor>,
     /// The constraint is suspended until this time (s).
     nhc_suspended_until: f64,
     /// Times it was suspended.
@@ -378,6 +380,8 @@ impl<const N: usize> Core<N> {
             zupt: (0, 0),
             still_for: 0.0,
             nhc_recent: VecDeque::new(),
+            slip: (cfg.nhc.enabled && cfg.nhc.slip_monitor)
+                .then(|| crate::constraints::SlipMonitor::new(&cfg.nhc)),
             nhc_suspended_until: f64::NEG_INFINITY,
             nhc_suspensions: 0,
             gnss_nis_ema: 1.0,
@@ -605,7 +609,11 @@ impl<const N: usize> Core<N> {
                 break;
             };
             let (a, b) = inc.split(fix.t);
+            let before = *self.ins.state();
             self.ins.step(&a);
+            if let Some(m) = &mut self.slip {
+                m.push(&before, self.ins.state());
+            }
             if let Some(y) = &mut self.yaw {
                 y.push_imu(&a);
             }
@@ -637,7 +645,11 @@ impl<const N: usize> Core<N> {
             self.open_smoother_node();
             inc = b;
         }
+        let before = *self.ins.state();
         self.ins.step(&inc);
+        if let Some(m) = &mut self.slip {
+            m.push(&before, self.ins.state());
+        }
         if let Some(y) = &mut self.yaw {
             y.push_imu(&inc);
         }
@@ -661,7 +673,10 @@ impl<const N: usize> Core<N> {
             } else {
                 self.still_for = 0.0;
             }
-            let still = self.still_for >= self.cfg.zupt.min_still_s;
+            // Not while the heading is unknown: ZUPTs at a walker's stops
+            // before the yaw estimator had settled set the heading 25 deg
+            // off (simulated pedestrian with stops, seed 4).
+            let still = self.still_for >= self.cfg.zupt.min_still_s && self.heading_known;
             self.zupt_due -= inc.dt;
             if still && self.zupt_due <= 0.0 {
                 self.zupt_due = 1.0 / self.cfg.zupt.rate_hz;
@@ -760,8 +775,9 @@ impl<const N: usize> Core<N> {
 
     /// The non-holonomic constraint at the current sample (see
     /// [`crate::constraints`]): skipped below the minimum speed or above the
-    /// turn rate, gated (a skid, a ferry or a train: its assumption is wrong,
-    /// the update is rejected and counted).
+    /// turn rate, rejected while the slip monitor says the vehicle slides,
+    /// gated (a skid, a ferry or a train: its assumption is wrong, the
+    /// update is rejected and counted).
     fn nhc_update(
         &mut self,
         inc: &ImuIncrement,
@@ -778,8 +794,25 @@ impl<const N: usize> Core<N> {
             self.nhc.2 += 1;
             return Ok(());
         }
-        let (m, z) = crate::constraints::NonHolonomic::<N>::new(&nav, &c.axes(), c.sigma);
-        let accepted = self.constraint_update(&m, &z, inc, cur)?;
+        // The IMU itself says the vehicle slides: rejected without the gate.
+        let p = self.kf.covariance();
+        let accel_bias = Some(InsErrorModel::<N>::LAYOUT.accel_gm);
+        let slipping = self
+            .slip
+            .as_mut()
+            .is_some_and(|m| m.slipping(&nav, &cur.accel, p, accel_bias));
+        let accepted = if slipping {
+            false
+        } else {
+            let lateral = self
+                .slip
+                .as_ref()
+                .map_or(c.sigma, |m| m.lateral_sigma(c.sigma));
+            let sigmas = nalgebra::Vector2::new(lateral, c.sigma);
+            let (m, z) =
+                crate::constraints::NonHolonomic::<N>::with_sigmas(&nav, &c.axes(), sigmas);
+            self.constraint_update(&m, &z, inc, cur)?
+        };
         if accepted {
             self.nhc.0 += 1;
         } else {
