@@ -119,11 +119,17 @@ impl NhcConfig {
         Ok(())
     }
 
+    /// The body-frame unit vector of the direction of travel (vehicle
+    /// forward) for [`NhcConfig::mounting`].
+    pub fn forward(&self) -> Vector3<f64> {
+        let [p, y] = self.mounting;
+        Vector3::new(y.sin() * p.cos(), y.cos() * p.cos(), p.sin())
+    }
+
     /// The two body-frame unit vectors orthogonal to the direction of
     /// travel (vehicle right and up), as rows.
     pub fn axes(&self) -> Matrix2x3<f64> {
-        let [p, y] = self.mounting;
-        let f = Vector3::new(y.sin() * p.cos(), y.cos() * p.cos(), p.sin());
+        let f = self.forward();
         let r = f.cross(&Vector3::z()).normalize();
         let u = r.cross(&f);
         Matrix2x3::from_rows(&[r.transpose(), u.transpose()])

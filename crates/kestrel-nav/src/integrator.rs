@@ -49,11 +49,14 @@ pub enum ModelKind {
     /// 21 states: the 15 plus gyro and accelerometer scale factors (as
     /// KF-GINS carries).
     Ins21,
+    /// 16 states: the 15 plus the odometer scale factor
+    /// ([`crate::odometer`]).
+    Ins16,
 }
 
 impl ModelKind {
     /// The state counts there are models for, in words (for messages).
-    pub const CHOICES: &'static str = "18, 15 or 21";
+    pub const CHOICES: &'static str = "18, 15, 16 or 21";
 
     /// The model with `n` states, if there is one.
     pub fn from_states(n: u32) -> Option<Self> {
@@ -61,6 +64,7 @@ impl ModelKind {
             18 => Some(Self::Ins18),
             15 => Some(Self::Ins15),
             21 => Some(Self::Ins21),
+            16 => Some(Self::Ins16),
             _ => None,
         }
     }
@@ -71,6 +75,7 @@ impl ModelKind {
             Self::Ins18 => 18,
             Self::Ins15 => 15,
             Self::Ins21 => 21,
+            Self::Ins16 => 16,
         }
     }
 }
@@ -310,6 +315,9 @@ pub struct IntegratorConfig {
     pub nhc: crate::constraints::NhcConfig,
     /// Zero-velocity updates at a standstill (off by default).
     pub zupt: crate::constraints::ZuptConfig,
+    /// Wheel-speed updates, used when readings are given
+    /// ([`run_aided`], [`crate::navigator::Navigator::push_odometer`]).
+    pub odometer: crate::odometer::OdometerConfig,
     /// Ignore GNSS after initialisation (INS only).
     pub ins_only: bool,
     /// Record the position/velocity covariance after every GNSS update (for
@@ -341,6 +349,7 @@ impl Default for IntegratorConfig {
             consistency: crate::navigator::ConsistencyConfig::default(),
             nhc: crate::constraints::NhcConfig::default(),
             zupt: crate::constraints::ZuptConfig::default(),
+            odometer: crate::odometer::OdometerConfig::default(),
             ins_only: false,
             record_covariance: false,
             smooth: false,
@@ -420,6 +429,12 @@ pub struct Solution {
     pub nhc_updates: (usize, usize, usize),
     /// Zero-velocity updates: applied, rejected by their gate.
     pub zupt_updates: (usize, usize),
+    /// Wheel-speed updates: applied, rejected by their gate, skipped
+    /// (turning hard, heading not known, reading too old).
+    pub odometer_updates: (usize, usize, usize),
+    /// The odometer scale factor at the end (the configured one where the
+    /// model does not estimate it; `None` without readings).
+    pub odometer_scale: Option<f64>,
 }
 
 fn check_inputs(imu: &[ImuSample], gnss: &[GnssFix]) -> Result<(), NavError> {
@@ -475,9 +490,37 @@ pub fn run_with(
     imu: &[ImuSample],
     gnss: &[GnssFix],
     cfg: &IntegratorConfig,
+    sink: impl FnMut(&[SolutionRecord]),
+) -> Result<Solution, NavError> {
+    run_aided_with(imu, gnss, &[], cfg, sink)
+}
+
+/// [`run`] with wheel-speed readings (see [`crate::odometer`]; in time
+/// order, on the IMU's time base), each applied at the first IMU sample at
+/// or after its time. With [`ModelKind::Ins16`] the odometer scale factor
+/// is estimated.
+pub fn run_aided(
+    imu: &[ImuSample],
+    gnss: &[GnssFix],
+    odometer: &[crate::odometer::WheelSpeed],
+    cfg: &IntegratorConfig,
+) -> Result<Solution, NavError> {
+    let mut records = Vec::with_capacity(imu.len());
+    let mut sol = run_aided_with(imu, gnss, odometer, cfg, |r| records.extend_from_slice(r))?;
+    sol.records = records;
+    Ok(sol)
+}
+
+/// [`run_aided`] with the records going to `sink` (as [`run_with`]).
+pub fn run_aided_with(
+    imu: &[ImuSample],
+    gnss: &[GnssFix],
+    odometer: &[crate::odometer::WheelSpeed],
+    cfg: &IntegratorConfig,
     mut sink: impl FnMut(&[SolutionRecord]),
 ) -> Result<Solution, NavError> {
     check_inputs(imu, gnss)?;
+    crate::odometer::check_readings(odometer)?;
     if let (Some(i0), Some(i1), Some(g0), Some(g1)) =
         (imu.first(), imu.last(), gnss.first(), gnss.last())
         && (g1.t < i0.t || g0.t > i1.t)
@@ -502,7 +545,12 @@ pub fn run_with(
     let mut nav = Navigator::new(cfg)?;
     let mut events = Vec::new();
     let mut j = 0;
+    let mut k = 0;
     for s in imu {
+        while k < odometer.len() && odometer[k].t <= s.t {
+            nav.push(Event::Odometer(odometer[k]))?;
+            k += 1;
+        }
         while j < gnss.len() && gnss[j].t <= s.t {
             let o = nav.push(Event::Gnss(gnss[j]))?;
             if !o.records.is_empty() {
@@ -536,5 +584,7 @@ pub fn run_with(
         consistency: f.consistency,
         nhc_updates: f.nhc_updates,
         zupt_updates: f.zupt_updates,
+        odometer_updates: f.odometer_updates,
+        odometer_scale: f.odometer_scale,
     })
 }

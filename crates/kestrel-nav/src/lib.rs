@@ -38,6 +38,7 @@ pub mod io;
 pub mod mechanization;
 pub mod model;
 pub mod navigator;
+pub mod odometer;
 pub mod protocol;
 pub mod sensor_noise;
 pub mod setup;

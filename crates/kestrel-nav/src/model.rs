@@ -147,7 +147,7 @@ pub struct Linearization {
     pub omega_b: Vector3<f64>,
 }
 
-/// The INS error-state model with `N = 18`, `N = 15` or `N = 21` states.
+/// The INS error-state model with `N = 18`, `N = 15`, `N = 16` or `N = 21` states.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InsErrorModel<const N: usize> {
     /// Linearisation point (refresh every propagation).
@@ -164,6 +164,9 @@ pub type Ins18 = InsErrorModel<18>;
 pub type Ins15 = InsErrorModel<15>;
 /// The 21-state variant: the 15 plus gyro and accelerometer scale factors.
 pub type Ins21 = InsErrorModel<21>;
+/// The 16-state variant: the 15 plus the odometer scale factor (a random
+/// constant; [`crate::odometer`]).
+pub type Ins16 = InsErrorModel<16>;
 
 /// Indices of the sensor-error blocks in an `N`-state layout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -178,14 +181,18 @@ pub struct Layout {
     pub gyro_scale: Option<usize>,
     /// Accelerometer scale-factor block start, if any.
     pub accel_scale: Option<usize>,
+    /// The odometer scale-factor state, if any (a random constant: no
+    /// coupling into the navigation states, no process noise; see
+    /// [`crate::odometer`]).
+    pub odo_scale: Option<usize>,
 }
 
 impl<const N: usize> InsErrorModel<N> {
     /// The state layout of this model size.
     pub const LAYOUT: Layout = {
         assert!(
-            N == 15 || N == 18 || N == 21,
-            "INS error models have 15, 18 or 21 states"
+            N == 15 || N == 16 || N == 18 || N == 21,
+            "INS error models have 15, 16, 18 or 21 states"
         );
         if N == 18 {
             Layout {
@@ -194,6 +201,7 @@ impl<const N: usize> InsErrorModel<N> {
                 accel_gm: 15,
                 gyro_scale: None,
                 accel_scale: None,
+                odo_scale: None,
             }
         } else if N == 21 {
             Layout {
@@ -202,6 +210,7 @@ impl<const N: usize> InsErrorModel<N> {
                 accel_gm: 12,
                 gyro_scale: Some(15),
                 accel_scale: Some(18),
+                odo_scale: None,
             }
         } else {
             Layout {
@@ -210,6 +219,7 @@ impl<const N: usize> InsErrorModel<N> {
                 accel_gm: 12,
                 gyro_scale: None,
                 accel_scale: None,
+                odo_scale: if N == 16 { Some(15) } else { None },
             }
         }
     };

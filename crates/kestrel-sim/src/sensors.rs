@@ -419,3 +419,77 @@ pub fn simulate_gnss(
     }
     out
 }
+
+/// A simulated wheel-speed sensor (odometer) of a land vehicle.
+///
+/// It reads the truth's forward speed in the body frame (the simulator's
+/// vehicles have body = vehicle frame and do not slide outside a
+/// [`crate::motion::Segment::Skid`], whose sideways velocity the wheels do
+/// not see), with a scale-factor error, white noise and a resolution:
+/// `y = round((1 + scale) u + sigma n, quantum)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WheelSpeedSpec {
+    /// Readings per second (default 10; at most the truth's rate).
+    pub rate_hz: f64,
+    /// Scale-factor error (a fraction: 0.02 reads 2 % fast; default 0.02,
+    /// a tyre a few millimetres larger than its nominal radius).
+    pub scale: f64,
+    /// White noise per reading (m/s; default 0.05).
+    pub sigma: f64,
+    /// Resolution (m/s; default 0.01; 0: none).
+    pub quantum: f64,
+}
+
+impl Default for WheelSpeedSpec {
+    fn default() -> Self {
+        Self {
+            rate_hz: 10.0,
+            scale: 0.02,
+            sigma: 0.05,
+            quantum: 0.01,
+        }
+    }
+}
+
+/// Simulated wheel-speed readings over `truth` (see [`WheelSpeedSpec`]),
+/// the noise drawn from `rng`.
+pub fn simulate_wheel_speed(
+    truth: &[NavState],
+    spec: &WheelSpeedSpec,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<kestrel_nav::odometer::WheelSpeed>, SimError> {
+    let finite = [spec.rate_hz, spec.scale, spec.sigma, spec.quantum]
+        .iter()
+        .all(|v| v.is_finite());
+    if !finite || !(spec.rate_hz > 0.0) || spec.sigma < 0.0 || spec.quantum < 0.0 {
+        return Err(SimError::Scenario(format!(
+            "wheel-speed sensor: rate {} Hz, sigma {} m/s, quantum {} m/s: expected a rate > 0 and sigma, quantum >= 0",
+            spec.rate_hz, spec.sigma, spec.quantum
+        )));
+    }
+    if truth.len() < 2 {
+        return Ok(Vec::new());
+    }
+    let (t0, t1) = (truth[0].t, truth[truth.len() - 1].t);
+    let mut out = Vec::new();
+    let mut k = 1u64;
+    loop {
+        let t = t0 + k as f64 / spec.rate_hz;
+        k += 1;
+        if t > t1 {
+            break;
+        }
+        let n: f64 = StandardNormal.sample(rng);
+        let Some(s) = truth_at(truth, t) else {
+            continue;
+        };
+        let u = (s.q_nb.inverse() * s.vel)[1];
+        let mut y = (1.0 + spec.scale) * u + spec.sigma * n;
+        if spec.quantum > 0.0 {
+            y = (y / spec.quantum).round() * spec.quantum;
+        }
+        out.push(kestrel_nav::odometer::WheelSpeed { t, speed: y });
+    }
+    Ok(out)
+}

@@ -87,6 +87,9 @@ pub(crate) struct Nominal<'a, const N: usize> {
     /// Gyro and accelerometer scale factors (21 states; `None` where they
     /// are not carried on, as in the smoother's nodes).
     pub(crate) scale: Option<&'a mut [Vector3<f64>; 2]>,
+    /// The odometer scale factor (16 states; `None` where it is not
+    /// carried on).
+    pub(crate) odo_scale: Option<&'a mut f64>,
 }
 
 impl<const N: usize> ErrorInjection<f64, N> for Nominal<'_, N> {
@@ -111,6 +114,9 @@ impl<const N: usize> ErrorInjection<f64, N> for Nominal<'_, N> {
             if let Some(a) = lay.accel_scale {
                 s[1] += dx.fixed_rows::<3>(a);
             }
+        }
+        if let (Some(k), Some(s)) = (lay.odo_scale, self.odo_scale.as_deref_mut()) {
+            *s += dx[k];
         }
     }
 }
@@ -193,6 +199,19 @@ pub(crate) struct Core<const N: usize> {
     /// Gyro and accelerometer scale-factor estimates (21 states; zero for
     /// the others).
     scale: [Vector3<f64>; 2],
+    /// The odometer scale-factor estimate (estimated with 16 states; the
+    /// configured one for the others).
+    odo_scale: f64,
+    /// Wheel-speed readings not yet applied, in time order.
+    odo_queue: VecDeque<crate::odometer::WheelSpeed>,
+    /// Whether any reading arrived.
+    odo_seen: bool,
+    /// Odometer updates: applied, rejected by the gate, skipped.
+    pub(crate) odo: (usize, usize, usize),
+    /// Whether each of the latest odometer updates was rejected.
+    odo_recent: VecDeque<bool>,
+    /// Whether the odometer warning was given.
+    odo_warned: bool,
     pub(crate) heading_known: bool,
     /// Heading sigma reported while the heading is unknown (rad).
     pub(crate) unknown_heading_sigma: f64,
@@ -313,6 +332,9 @@ impl<const N: usize> Core<N> {
                 d[a + i] = cfg.noise.accel_scale_gm.0.powi(2).max(1e-20);
             }
         }
+        if let Some(k) = lay.odo_scale {
+            d[k] = cfg.odometer.scale_sigma.powi(2);
+        }
         let kf = ErrorStateFilter::with_backend(SMatrix::from_diagonal(&d), NavBackend)
             .map_err(|e| NavError::Filter {
                 t: st.nav.t,
@@ -345,6 +367,12 @@ impl<const N: usize> Core<N> {
             gyro_bias,
             accel_bias,
             scale: [Vector3::zeros(); 2],
+            odo_scale: cfg.odometer.scale,
+            odo_queue: VecDeque::new(),
+            odo_seen: false,
+            odo: (0, 0, 0),
+            odo_recent: VecDeque::new(),
+            odo_warned: false,
             heading_known: st.heading_known,
             unknown_heading_sigma: UNKNOWN_HEADING_SIGMA,
             stuck_course: None,
@@ -483,7 +511,7 @@ impl<const N: usize> Core<N> {
             let (mut gb, mut ab) = (self.gyro_bias, self.accel_bias);
             let gate = self.gate(fix);
             let dx = gnss_update(
-                &mut kf, &mut nav, &mut gb, &mut ab, None, &self.cfg, gate, fix, a, cur,
+                &mut kf, &mut nav, &mut gb, &mut ab, None, None, &self.cfg, gate, fix, a, cur,
             )?
             .dx;
             if let Some(sm) = &mut self.sm {
@@ -683,6 +711,12 @@ impl<const N: usize> Core<N> {
                 self.zupt_update(&inc, &cur)?;
             }
         }
+        while let Some(w) = self.odo_queue.front().copied()
+            && w.t <= cur.t
+        {
+            self.odo_queue.pop_front();
+            self.odometer_update(&w, &inc, &cur, events)?;
+        }
         if self.cfg.nhc.enabled && self.heading_known {
             self.nhc_due -= inc.dt;
             if self.nhc_due <= 0.0 {
@@ -728,6 +762,97 @@ impl<const N: usize> Core<N> {
         Ok(())
     }
 
+    /// Queue a wheel-speed reading (applied at the first IMU sample at or
+    /// after its time).
+    pub(crate) fn queue_odometer(&mut self, w: crate::odometer::WheelSpeed) {
+        self.odo_seen = true;
+        self.odo_queue.push_back(w);
+    }
+
+    /// Odometer updates (applied, rejected, skipped, the readings still
+    /// queued counted as skipped) and the scale factor (`None` without
+    /// readings).
+    pub(crate) fn odometer_stats(&self) -> ((usize, usize, usize), Option<f64>) {
+        let (a, r, k) = self.odo;
+        (
+            (a, r, k + self.odo_queue.len()),
+            self.odo_seen.then_some(self.odo_scale),
+        )
+    }
+
+    /// A wheel-speed update with reading `w` at the current sample (see
+    /// [`crate::odometer`]): skipped if the reading is older than
+    /// `max_age_s`, above the turn rate or while the heading is not known;
+    /// gated (a wheel that slips or locks: rejected and counted, a warning
+    /// when most of a window are).
+    fn odometer_update(
+        &mut self,
+        w: &crate::odometer::WheelSpeed,
+        inc: &ImuIncrement,
+        cur: &ImuSample,
+        events: &mut Vec<NavEvent>,
+    ) -> Result<(), NavError> {
+        let c = self.cfg.odometer;
+        let Some(k) = InsErrorModel::<N>::LAYOUT.odo_scale else {
+            // Without the scale-factor state its error would be white noise
+            // to the filter, which averages it away (see crate::odometer).
+            self.odo.2 += 1;
+            if !self.odo_warned {
+                self.odo_warned = true;
+                events.push(NavEvent::Warning {
+                    t: cur.t,
+                    message: format!(
+                        "odometer: wheel-speed readings are used only with the 16-state model (filter.model = 16), which estimates their scale factor; with {N} states they are skipped"
+                    ),
+                });
+            }
+            return Ok(());
+        };
+        let heading_sigma = self.kf.covariance()[(2, 2)].max(0.0).sqrt();
+        if cur.t - w.t > c.max_age_s
+            || !self.heading_known
+            || heading_sigma > c.max_heading_sigma
+            || cur.gyro.amax() > c.max_rate
+        {
+            self.odo.2 += 1;
+            return Ok(());
+        }
+        let nav = *self.ins.state();
+        let (m, z) = crate::odometer::Odometer::<N>::new(
+            &nav,
+            &self.cfg.nhc.forward(),
+            w.speed,
+            self.odo_scale,
+            Some(k),
+            &c,
+        );
+        let accepted = self.constraint_update(&m, &z, inc, cur)?;
+        if accepted {
+            self.odo.0 += 1;
+        } else {
+            self.odo.1 += 1;
+        }
+        self.odo_recent.push_back(!accepted);
+        if self.odo_recent.len() > NHC_WINDOW {
+            self.odo_recent.pop_front();
+        }
+        let rejected = self.odo_recent.iter().filter(|x| **x).count();
+        if !self.odo_warned
+            && self.odo_recent.len() == NHC_WINDOW
+            && rejected as f64 > NHC_MAX_REJECTED * NHC_WINDOW as f64
+        {
+            self.odo_warned = true;
+            events.push(NavEvent::Warning {
+                t: cur.t,
+                message: format!(
+                    "odometer: {rejected} of the last {NHC_WINDOW} wheel-speed updates rejected: the wheels slip or lock, the readings are late, in other units or scaled (odometer.scale, now {:.4})",
+                    self.odo_scale
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// A constraint update at the current sample, gated at [`CONSTRAINT_GATE`]:
     /// propagate to it, close the smoother node, update, inject, open the
     /// next node. Returns whether the gate accepted it.
@@ -762,6 +887,7 @@ impl<const N: usize> Core<N> {
                 gyro_bias: &mut self.gyro_bias,
                 accel_bias: &mut self.accel_bias,
                 scale: Some(&mut self.scale),
+                odo_scale: Some(&mut self.odo_scale),
             };
             let dx = self.kf.inject(&mut nominal).map_err(err)?;
             self.ins.set_state(nav);
@@ -945,6 +1071,7 @@ impl<const N: usize> Core<N> {
             gyro_bias: &mut self.gyro_bias,
             accel_bias: &mut self.accel_bias,
             scale: Some(&mut self.scale),
+            odo_scale: Some(&mut self.odo_scale),
         };
         nominal.inject(&dx);
         self.ins.set_state(nav);
@@ -1296,6 +1423,7 @@ impl<const N: usize> Core<N> {
             &mut self.gyro_bias,
             &mut self.accel_bias,
             Some(&mut self.scale),
+            Some(&mut self.odo_scale),
             &self.cfg,
             gate,
             fix,
@@ -1430,6 +1558,7 @@ fn gnss_update<const N: usize>(
     gyro_bias: &mut Vector3<f64>,
     accel_bias: &mut Vector3<f64>,
     scale: Option<&mut [Vector3<f64>; 2]>,
+    odo_scale: Option<&mut f64>,
     cfg: &IntegratorConfig,
     gate: Gate,
     fix: &GnssFix,
@@ -1484,6 +1613,7 @@ fn gnss_update<const N: usize>(
         gyro_bias,
         accel_bias,
         scale,
+        odo_scale,
     };
     outcome.dx = Some(kf.inject(&mut nominal).map_err(err)?);
     Ok(outcome)

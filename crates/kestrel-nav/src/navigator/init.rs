@@ -248,6 +248,7 @@ impl Initialiser {
         cfg.imu_faults.validate()?;
         cfg.nhc.validate()?;
         cfg.zupt.validate()?;
+        cfg.odometer.validate()?;
         if auto.is_some() {
             cfg.alignment.standstill.validate()?;
             for (name, v) in [

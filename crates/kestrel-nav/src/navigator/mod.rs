@@ -70,6 +70,8 @@ pub enum Event {
     Imu(ImuSample),
     /// A GNSS fix (antenna).
     Gnss(GnssFix),
+    /// A wheel-speed reading ([`crate::odometer`]).
+    Odometer(crate::odometer::WheelSpeed),
 }
 
 /// How the navigation state was initialised.
@@ -156,6 +158,7 @@ enum Running {
     Ins18(Box<Core<18>>),
     Ins15(Box<Core<15>>),
     Ins21(Box<Core<21>>),
+    Ins16(Box<Core<16>>),
 }
 
 macro_rules! with_core {
@@ -164,6 +167,7 @@ macro_rules! with_core {
             Running::Ins18($c) => $e,
             Running::Ins15($c) => $e,
             Running::Ins21($c) => $e,
+            Running::Ins16($c) => $e,
         }
     };
 }
@@ -188,6 +192,9 @@ pub struct Navigator {
     events: Vec<NavEvent>,
     last_imu_t: Option<f64>,
     last_gnss_t: Option<f64>,
+    last_odometer_t: Option<f64>,
+    /// Wheel-speed readings before the start (not used).
+    odometer_before_start: usize,
     rate_hz: Option<f64>,
     heading_set_at: Option<f64>,
     /// Set by the first error: the navigator refuses everything after it.
@@ -217,6 +224,8 @@ impl Navigator {
             events: Vec::new(),
             last_imu_t: None,
             last_gnss_t: None,
+            last_odometer_t: None,
+            odometer_before_start: 0,
             rate_hz: None,
             heading_set_at: None,
             failed: None,
@@ -228,6 +237,7 @@ impl Navigator {
         match ev {
             Event::Imu(s) => self.push_imu(s),
             Event::Gnss(f) => self.push_gnss(f),
+            Event::Odometer(w) => self.push_odometer(w),
         }
     }
 
@@ -343,6 +353,43 @@ impl Navigator {
         })
     }
 
+    /// Push a wheel-speed reading (its time must increase). It is applied
+    /// at the first IMU sample at or after its time (dropped, and counted
+    /// as skipped, if that is more than
+    /// [`OdometerConfig::max_age_s`](crate::odometer::OdometerConfig) later);
+    /// readings before the start are not used.
+    pub fn push_odometer(
+        &mut self,
+        w: crate::odometer::WheelSpeed,
+    ) -> Result<Output<'_>, NavError> {
+        self.check_alive()?;
+        self.records.clear();
+        self.events.clear();
+        if !(w.t.is_finite() && w.speed.is_finite()) {
+            return Err(NavError::Data(format!(
+                "wheel-speed reading at t = {} is not finite ({} m/s)",
+                w.t, w.speed
+            )));
+        }
+        if let Some(t0) = self.last_odometer_t
+            && !(w.t > t0)
+        {
+            return Err(NavError::Data(format!(
+                "wheel-speed time does not increase (t = {} after {t0})",
+                w.t
+            )));
+        }
+        self.last_odometer_t = Some(w.t);
+        match &mut self.run {
+            Some(run) => with_core!(run, c => c.queue_odometer(w)),
+            None => self.odometer_before_start += 1,
+        }
+        Ok(Output {
+            records: &self.records,
+            events: &self.events,
+        })
+    }
+
     /// End of data: start with what is buffered if the start-up is still
     /// waiting (a static window longer than the record, say). Records of
     /// the replay come back as usual.
@@ -403,6 +450,9 @@ impl Navigator {
                 &self.cfg, &start, &raw0, fs, last_fix,
             )?)),
             ModelKind::Ins21 => Running::Ins21(Box::new(Core::<21>::new(
+                &self.cfg, &start, &raw0, fs, last_fix,
+            )?)),
+            ModelKind::Ins16 => Running::Ins16(Box::new(Core::<16>::new(
                 &self.cfg, &start, &raw0, fs, last_fix,
             )?)),
         };
@@ -517,6 +567,12 @@ impl Navigator {
         let events = with_core!(run, c => c.final_events());
         let nhc_updates = with_core!(run, c => c.nhc);
         let zupt_updates = with_core!(run, c => c.zupt);
+        let (odometer_updates, odometer_scale) = with_core!(run, c => c.odometer_stats());
+        let odometer_updates = (
+            odometer_updates.0,
+            odometer_updates.1,
+            odometer_updates.2 + self.odometer_before_start,
+        );
         let (imu_samples, gnss_updates, gnss_rejected, pv, heading_known, consistency) = with_core!(run, c => (
             c.imu_samples,
             c.gnss_updates,
@@ -541,6 +597,8 @@ impl Navigator {
             consistency,
             nhc_updates,
             zupt_updates,
+            odometer_updates,
+            odometer_scale,
         })
     }
 }
@@ -572,4 +630,9 @@ pub struct Finished {
     pub nhc_updates: (usize, usize, usize),
     /// Zero-velocity updates: applied, rejected.
     pub zupt_updates: (usize, usize),
+    /// Wheel-speed updates: applied, rejected, skipped (before the start,
+    /// turning hard, heading not known, reading too old).
+    pub odometer_updates: (usize, usize, usize),
+    /// The odometer scale factor at the end (`None` without readings).
+    pub odometer_scale: Option<f64>,
 }

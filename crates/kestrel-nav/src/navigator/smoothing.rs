@@ -191,6 +191,7 @@ impl<const N: usize> Smoother<N> {
                     gyro_bias: &mut gb,
                     accel_bias: &mut ab,
                     scale: None,
+                    odo_scale: None,
                 };
                 nominal.inject(&dx);
                 let mut r = super::core::record_from::<N>(&nav, p, &gb, &ab, lever);
