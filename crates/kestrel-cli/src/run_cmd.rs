@@ -61,7 +61,8 @@ pub struct RunArgs {
     /// Prefilter spec applied to every IMU channel [default: the set-up's, else none].
     #[arg(long)]
     pub prefilter: Option<String>,
-    /// Error model: 18, 15 or 21 states (21: with scale factors).
+    /// Error model: 18, 15, 16 or 21 states (21: with IMU scale factors;
+    /// 16: with the odometer scale factor, the one --odometer takes).
     #[arg(long)]
     pub model: Option<u32>,
     /// Keep one GNSS epoch every S seconds.
@@ -93,6 +94,12 @@ pub struct RunArgs {
     /// set-up's, else 0.999999].
     #[arg(long)]
     pub gate: Option<String>,
+    /// Wheel-speed file (CSV with the header t,speed: s, forward m/s) for
+    /// odometer aiding; its times plus the set-up's odometer.time_offset_s
+    /// must be on GNSS time. Selects the 16-state model (the 15 plus the
+    /// odometer scale factor); another --model or set-up model is refused.
+    #[arg(long)]
+    pub odometer: Option<PathBuf>,
     /// Motion constraints, comma-separated: "nhc" (a land vehicle's zero
     /// lateral and vertical velocity), "zupt" (zero velocity at a detected
     /// standstill), or "none" [default: the set-up's, else none].
@@ -174,6 +181,8 @@ pub struct RunOutcome {
     pub nhc_mounting: serde_json::Value,
     /// Time of the first IMU sample (s).
     pub first_imu_t: f64,
+    /// The odometer file and its settings (null without `--odometer`).
+    pub odometer: serde_json::Value,
 }
 
 /// A lag estimate above this is reported as a warning (s).
@@ -652,10 +661,47 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
             .gate()
             .map_err(|m| CliError(format!("invalid --gate {m}")))?;
     }
+    let (odometer, odometer_json) = match &a.odometer {
+        Some(p) => {
+            let model_given = a
+                .model
+                .or(configures.then_some(setup.filter.model))
+                .filter(|m| *m != 16 && *m != 18);
+            if let Some(m) = model_given {
+                return Err(CliError(format!(
+                    "--odometer needs the 16-state model (the 15 plus the odometer scale factor), not {m} states: drop --model / filter.model or set it to 16"
+                )));
+            }
+            cfg.model = ModelKind::Ins16;
+            let mut w = kestrel_nav::io::kestrel_csv::read_wheel_speed(p)?;
+            let dt = setup.odometer.time_offset_s;
+            for x in &mut w {
+                x.t += dt;
+            }
+            let json = json!({
+                "file": p.display().to_string(),
+                "readings": w.len(),
+                "time_offset_s": dt,
+                "sigma_mps": cfg.odometer.sigma,
+                "scale_prior": cfg.odometer.scale,
+                "scale_sigma": cfg.odometer.scale_sigma,
+            });
+            (w, json)
+        }
+        None => (Vec::new(), serde_json::Value::Null),
+    };
     let nhc_mounting = nhc_mounting(&setup, configures, &imu, &gnss, &mut cfg, &mut warnings)?;
     let t = Instant::now();
-    let solution = kestrel_nav::integrator::run(&imu, &gnss, &cfg)?;
+    let solution = kestrel_nav::integrator::run_aided(&imu, &gnss, &odometer, &cfg)?;
     let elapsed_s = t.elapsed().as_secs_f64();
+    if !odometer.is_empty() && solution.odometer_updates.0 == 0 {
+        warnings.push(format!(
+            "odometer: none of the {} wheel-speed readings was used ({} rejected, {} skipped): are their times on GNSS time (odometer.time_offset_s) and the speeds in m/s?",
+            odometer.len(),
+            solution.odometer_updates.1,
+            solution.odometer_updates.2
+        ));
+    }
     if cfg.adaptive_gnss_sigma {
         warnings.push(format!(
             "GNSS sigmas: {floored} of {} fixes had sigmas below the reader's floor (missing or meaningless): all sigmas were estimated from the innovations instead (covariance matching; final factor {:.3e} on the file's variances)",
@@ -721,6 +767,7 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         imu_timing,
         nhc_mounting,
         first_imu_t: imu.first().map_or(0.0, |s| s.t),
+        odometer: odometer_json,
     })
 }
 
@@ -810,6 +857,17 @@ pub fn run(a: &RunArgs) -> Result<usize, CliError> {
             "zupt": {
                 "updates": sol.zupt_updates.0,
                 "rejected": sol.zupt_updates.1,
+            },
+            "odometer": if o.odometer.is_null() {
+                serde_json::Value::Null
+            } else {
+                json!({
+                    "updates": sol.odometer_updates.0,
+                    "rejected": sol.odometer_updates.1,
+                    "skipped": sol.odometer_updates.2,
+                    "scale": sol.odometer_scale,
+                    "input": o.odometer,
+                })
             },
         },
         "elapsed_s": o.elapsed_s,

@@ -25,6 +25,12 @@ pub struct SimulateArgs {
     /// Shorten the scenario to this many seconds.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Also write odometer.csv: a wheel-speed sensor's readings (10 Hz, 2 %
+    /// scale-factor error, 0.05 m/s noise, 0.01 m/s resolution; for land
+    /// vehicles: it reads the body-forward speed), for `kestrel run
+    /// --odometer`.
+    #[arg(long)]
+    pub odometer: bool,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -49,8 +55,8 @@ pub fn load_scenario(s: &str) -> Result<Scenario, CliError> {
     Scenario::from_json(&text).map_err(|e| CliError(format!("{s}: {e}")))
 }
 
-/// `kestrel simulate`: commit imu.csv, gnss.csv, truth.csv and
-/// scenario.json as one set.
+/// `kestrel simulate`: commit imu.csv, gnss.csv, truth.csv,
+/// scenario.json (and with `--odometer` odometer.csv) as one set.
 pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
     let s = load_scenario(&a.scenario)?;
     if let Some(d) = a.duration
@@ -78,6 +84,17 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
     st.add("imu.csv", format_imu(&s.imu_in_file_axes(&data.imu)))?;
     st.add("gnss.csv", format_gnss(&data.gnss))?;
     st.add("truth.csv", format_truth(&truth))?;
+    if a.odometer {
+        let w = kestrel_sim::sensors::wheel_speed_for_seed(
+            &data.truth,
+            &kestrel_sim::sensors::WheelSpeedSpec::default(),
+            a.seed,
+        )?;
+        st.add(
+            "odometer.csv",
+            kestrel_nav::io::kestrel_csv::format_wheel_speed(&w),
+        )?;
+    }
     st.add("scenario.json", s.to_json())?;
     st.commit()?;
     if !a.quiet {

@@ -362,6 +362,8 @@ fn reduced_report_writes_results_and_figures() {
         "2",
         "--study-runs",
         "2",
+        "--constraint-runs",
+        "2",
         "--quiet",
         "--out",
         d.to_str().expect("utf-8"),
@@ -373,6 +375,8 @@ fn reduced_report_writes_results_and_figures() {
         "Prefilter study",
         "drive_0708",
         "NEES",
+        "## Constraints",
+        "The NHC where it does not hold",
     ] {
         assert!(md.contains(needle), "results.md lacks {needle}");
     }
@@ -382,6 +386,7 @@ fn reduced_report_writes_results_and_figures() {
         "rms_vs_cutoff.svg",
         "vehicle_nees.svg",
         "drive0708_outage.svg",
+        "constraints_outage_drift.svg",
     ] {
         assert!(d.join("figures").join(f).exists(), "missing figure {f}");
     }
@@ -640,4 +645,109 @@ fn analyze_finds_the_idle_vibration_and_feeds_run() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("ins_noise.gyro_arw"));
     std::fs::remove_dir_all(&d).ok();
+}
+
+/// `simulate --odometer` then `run --odometer` on the paper vehicle (300 s,
+/// seed 2, its scenario's configuration, GNSS every 3 s with 2 m noise,
+/// 15/45 outages, NHC; measured 3.29 m horizontal RMS without, 1.52 m
+/// with, scale 0.0202): the readings
+/// are used with the 16-state model, the summary carries their counts and
+/// the estimated scale factor (the sensor's 2 %), the horizontal error is
+/// below the run without them; a model without the scale factor is refused
+/// with one line, and readings on another time base are named.
+#[test]
+fn run_with_an_odometer_file() {
+    let d = dir("odo");
+    let ds = d.to_str().expect("utf-8");
+    ok(&kestrel(&[
+        "simulate",
+        "--scenario",
+        "paper-vehicle",
+        "--seed",
+        "2",
+        "--duration",
+        "300",
+        "--odometer",
+        "--out",
+        ds,
+    ]));
+    let p = |f: &str| d.join(f).to_str().expect("utf-8").to_string();
+    let text = std::fs::read_to_string(d.join("odometer.csv")).expect("odometer.csv");
+    assert!(text.starts_with("t,speed\n"), "{}", &text[..20]);
+    let run = |name: &str, extra: &[&str]| {
+        let r = d.join(name);
+        let rs = r.to_str().expect("utf-8").to_string();
+        let mut args = vec![
+            "run".to_string(),
+            "--imu".into(),
+            p("imu.csv"),
+            "--gnss".into(),
+            p("gnss.csv"),
+            "--truth".into(),
+            p("truth.csv"),
+            "--config".into(),
+            p("scenario.json"),
+            "--seed".into(),
+            "2".into(),
+            "--constraints".into(),
+            "nhc".into(),
+            "--outage".into(),
+            "15/45".into(),
+            "--out".into(),
+            rs,
+            "--quiet".into(),
+        ];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        (kestrel(&refs), r)
+    };
+    let (o, plain) = run("plain", &[]);
+    ok(&o);
+    let (o, with) = run("with", &["--odometer", &p("odometer.csv")]);
+    ok(&o);
+    let (a, b) = (
+        json_file(&plain.join("summary.json")),
+        json_file(&with.join("summary.json")),
+    );
+    let odo = &b["constraints"]["odometer"];
+    let scale = odo["scale"].as_f64().expect("scale");
+    println!(
+        "odometer: {odo}; horizontal RMS without {} m, with {} m",
+        a["rms_m"]["horizontal"], b["rms_m"]["horizontal"]
+    );
+    assert!(odo["updates"].as_u64().expect("updates") > 2000, "{odo}");
+    assert!((scale - 0.02).abs() < 3e-3, "{scale}");
+    assert!(a["constraints"]["odometer"].is_null());
+    let h = |s: &Value| s["rms_m"]["horizontal"].as_f64().expect("horizontal RMS");
+    assert!(h(&b) < 0.8 * h(&a), "{} against {}", h(&b), h(&a));
+    assert_eq!(
+        b["warnings"].as_array().map(Vec::len),
+        Some(0),
+        "{}",
+        b["warnings"]
+    );
+    // 21 states carry no odometer scale factor: refused, one line.
+    let (o, r21) = run("m21", &["--odometer", &p("odometer.csv"), "--model", "21"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("16-state") && err.trim().lines().count() == 1,
+        "{err}"
+    );
+    assert!(!r21.join("summary.json").exists());
+    // Readings 1000 s late: none used, named.
+    let late: String = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| match (i, l.split_once(',')) {
+            (0, _) | (_, None) => format!("{l}\n"),
+            (_, Some((t, v))) => format!("{},{v}\n", t.parse::<f64>().expect("t") + 1000.0),
+        })
+        .collect();
+    std::fs::write(d.join("late.csv"), late).expect("write");
+    let (o, r) = run("late", &["--odometer", &p("late.csv")]);
+    ok(&o);
+    let w = json_file(&r.join("summary.json"))["warnings"].to_string();
+    assert!(w.contains("odometer: none of the"), "{w}");
+    let _ = std::fs::remove_dir_all(&d);
 }

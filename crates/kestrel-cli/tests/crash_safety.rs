@@ -573,6 +573,7 @@ fn killed_report_leaves_the_old_or_the_new_set() {
         "vehicle_nees",
         "rms_vs_cutoff",
         "drive0708_outage",
+        "constraints_outage_drift",
     ] {
         old.insert(
             format!("figures/{f}.svg"),
@@ -586,6 +587,8 @@ fn killed_report_leaves_the_old_or_the_new_set() {
             "--runs",
             "2",
             "--study-runs",
+            "2",
+            "--constraint-runs",
             "2",
             "--quiet",
             "--out",

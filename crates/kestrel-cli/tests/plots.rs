@@ -206,6 +206,8 @@ fn report_plots_render_with_text() {
         "2",
         "--study-runs",
         "2",
+        "--constraint-runs",
+        "2",
         "--quiet",
         "--out",
         d.to_str().expect("utf-8"),
@@ -214,6 +216,7 @@ fn report_plots_render_with_text() {
     assert_eq!(
         seen,
         [
+            "constraints_outage_drift",
             "drive0708_outage",
             "rms_vs_cutoff",
             "table1",

@@ -68,6 +68,39 @@ pub struct SensorSetup {
     pub startup: StartupSetup,
     /// `[filter]`.
     pub filter: FilterSetup,
+    /// `[odometer]`: used when wheel-speed readings are given.
+    pub odometer: OdometerSetup,
+}
+
+/// `[odometer]`: wheel-speed readings (`kestrel run --odometer FILE`,
+/// [`crate::io::kestrel_csv::WHEEL_SPEED_HEADER`]; see
+/// [`crate::odometer`]). They need the 16-state model, which estimates
+/// their scale factor.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OdometerSetup {
+    /// Standard deviation of one reading (m/s; default 0.1).
+    pub sigma_mps: f64,
+    /// Scale factor the readings are known to carry (a fraction; default 0).
+    pub scale: f64,
+    /// Its standard deviation (default 0.02).
+    pub scale_sigma: f64,
+    /// Added to the file's times to put them on GNSS time (s; default 0:
+    /// already there). A wheel speed logged with the IMU needs the IMU's
+    /// `imu.time_offset_s`.
+    pub time_offset_s: f64,
+}
+
+impl Default for OdometerSetup {
+    fn default() -> Self {
+        let d = crate::odometer::OdometerConfig::default();
+        Self {
+            sigma_mps: d.sigma,
+            scale: d.scale,
+            scale_sigma: d.scale_sigma,
+            time_offset_s: 0.0,
+        }
+    }
 }
 
 /// Use of the IMU-to-GNSS lag estimated from the data.
@@ -503,7 +536,7 @@ impl GateSetting {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FilterSetup {
-    /// Error model states: 18 (default), 15 or 21.
+    /// Error model states: 18 (default), 15, 16 (with an odometer) or 21.
     pub model: u32,
     /// Prefilter spec for every IMU channel (default `none`; e.g. `butter:2:10`).
     pub prefilter: String,
@@ -1089,6 +1122,23 @@ impl SensorSetup {
             }
         }
         positive(origin, "filter.nhc_sigma_mps", f.nhc_sigma_mps)?;
+        let o = &self.odometer;
+        positive(origin, "odometer.sigma_mps", o.sigma_mps)?;
+        positive(origin, "odometer.scale_sigma", o.scale_sigma)?;
+        if !(o.scale.is_finite() && o.scale.abs() < 0.5) {
+            return Err(err(
+                origin,
+                "odometer.scale",
+                format!("{}: expected a fraction within (-0.5, 0.5)", o.scale),
+            ));
+        }
+        if !o.time_offset_s.is_finite() {
+            return Err(err(
+                origin,
+                "odometer.time_offset_s",
+                "expected a finite number of seconds",
+            ));
+        }
         if let Some(m) = f.nhc_mounting_deg
             && !m.iter().all(|a| a.is_finite() && a.abs() < 45.0)
         {
@@ -1172,6 +1222,12 @@ impl SensorSetup {
                     .nhc_mounting_deg
                     .map_or([0.0, 0.0], |m| [units::deg(m[0]), units::deg(m[1])]),
                 ..crate::constraints::NhcConfig::default()
+            },
+            odometer: crate::odometer::OdometerConfig {
+                sigma: self.odometer.sigma_mps,
+                scale: self.odometer.scale,
+                scale_sigma: self.odometer.scale_sigma,
+                ..crate::odometer::OdometerConfig::default()
             },
             init,
             sigma: InitialSigma {
@@ -1617,8 +1673,9 @@ gyro_bias_deg_per_h = 200.0
 accel_bias_mg = 20.0
 
 [filter]
-# Error model: 18, 15 or 21 states (21: the 15 plus gyro and accelerometer
-# scale factors, as KF-GINS carries).
+# Error model: 18, 15, 16 or 21 states (21: the 15 plus gyro and
+# accelerometer scale factors, as KF-GINS carries; 16: the 15 plus the
+# odometer scale factor, chosen by itself with --odometer).
 model = 18
 # Prefilter spec for every IMU channel: none, ma:LEN, ema:HZ, fir:TAPS:HZ,
 # butter:ORDER:HZ, cheby1:ORDER:RIPPLE_DB:HZ, bessel:ORDER:HZ.
@@ -1637,6 +1694,18 @@ nhc_sigma_mps = 0.1
 # Direction of travel in the body frame [pitch, yaw] (deg); without it a
 # calibration pass without the constraint estimates it.
 # nhc_mounting_deg = [0.0, 0.0]
+
+[odometer]
+# Wheel-speed readings, used with `kestrel run --odometer FILE` (CSV with
+# the header t,speed: s, forward m/s). Standard deviation of one reading:
+sigma_mps = 0.1
+# Scale factor the readings are known to carry (0.01: 1 % fast), and its
+# standard deviation: the 16-state model estimates it from there.
+scale = 0.0
+scale_sigma = 0.02
+# Added to the file's times to put them on GNSS time (s); a wheel speed
+# logged with the IMU needs the same value as imu.time_offset_s.
+time_offset_s = 0.0
 "#;
 
 #[cfg(test)]

@@ -452,6 +452,20 @@ impl Default for WheelSpeedSpec {
     }
 }
 
+/// [`simulate_wheel_speed`] with its own generator for run `seed` (a
+/// stream apart from the IMU's and the GNSS's: the same seed gives the same
+/// readings whatever else was drawn).
+pub fn wheel_speed_for_seed(
+    truth: &[NavState],
+    spec: &WheelSpeedSpec,
+    seed: u64,
+) -> Result<Vec<kestrel_nav::odometer::WheelSpeed>, SimError> {
+    use rand::SeedableRng;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(0x6f64_6f6d);
+    simulate_wheel_speed(truth, spec, &mut rng)
+}
+
 /// Simulated wheel-speed readings over `truth` (see [`WheelSpeedSpec`]),
 /// the noise drawn from `rng`.
 pub fn simulate_wheel_speed(

@@ -31,6 +31,9 @@ pub const IMU_HEADER: &str = "t,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z";
 pub const GNSS_HEADER: &str = "t,lat_deg,lon_deg,h,sd_e,sd_n,sd_u,ve,vn,vu,sd_ve,sd_vn,sd_vu";
 /// Truth header line.
 pub const TRUTH_HEADER: &str = "t,lat_deg,lon_deg,h,ve,vn,vu,roll_deg,pitch_deg,yaw_deg";
+/// Wheel-speed header line: time (s), forward speed (m/s, negative when
+/// reversing).
+pub const WHEEL_SPEED_HEADER: &str = "t,speed";
 
 /// One truth epoch.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -257,6 +260,54 @@ pub fn parse_gnss(path: &Path, text: &str) -> Result<GnssFile, NavError> {
         fixes: out,
         floored,
     })
+}
+
+/// Read a wheel-speed file ([`WHEEL_SPEED_HEADER`]).
+pub fn read_wheel_speed(path: &Path) -> Result<Vec<crate::odometer::WheelSpeed>, NavError> {
+    parse_wheel_speed(path, &read_text(path)?)
+}
+
+/// Parse wheel-speed CSV text (`path` only names the source in errors):
+/// the columns of [`WHEEL_SPEED_HEADER`] by name, time increasing, speeds
+/// finite and within 150 m/s (a larger one is a unit or column mistake).
+pub fn parse_wheel_speed(
+    path: &Path,
+    text: &str,
+) -> Result<Vec<crate::odometer::WheelSpeed>, NavError> {
+    let names: Vec<&str> = WHEEL_SPEED_HEADER.split(',').collect();
+    let tab = table(path, text, WHEEL_SPEED_HEADER, 2)?;
+    let mut out: Vec<crate::odometer::WheelSpeed> = Vec::with_capacity(tab.rows.len());
+    for r in 0..tab.rows.len() {
+        let line = tab.rows[r].0;
+        let v: [f64; 2] = tab.values(path, r, &names)?;
+        check_time(path, line, out.last().map(|s| s.t), v[0])?;
+        if v[1].abs() > 150.0 {
+            return Err(parse_err(
+                path,
+                line,
+                format!(
+                    "speed {} m/s is beyond any wheeled vehicle's (km/h or mph? the column is m/s)",
+                    v[1]
+                ),
+            ));
+        }
+        out.push(crate::odometer::WheelSpeed {
+            t: v[0],
+            speed: v[1],
+        });
+    }
+    Ok(out)
+}
+
+/// Wheel-speed readings as [`WHEEL_SPEED_HEADER`] CSV text.
+pub fn format_wheel_speed(readings: &[crate::odometer::WheelSpeed]) -> String {
+    let mut s = String::with_capacity(24 * (readings.len() + 1));
+    s.push_str(WHEEL_SPEED_HEADER);
+    s.push('\n');
+    for w in readings {
+        let _ = writeln!(s, "{:.6},{:.4}", w.t, w.speed);
+    }
+    s
 }
 
 /// Read a truth file.
@@ -542,6 +593,37 @@ mod tests {
             parse_truth(p, &truth).expect("reads"),
             parse_truth(p, &reorder(&truth, &[9, 8, 7, 6, 5, 4, 3, 2, 1, 0])).expect("reads")
         );
+    }
+
+    /// Wheel speeds: written and read back, columns in any order, and the
+    /// mistakes a user makes named with their line.
+    #[test]
+    fn wheel_speed_round_trips_and_names_its_faults() {
+        let p = Path::new("odo.csv");
+        let w = [
+            crate::odometer::WheelSpeed {
+                t: 0.1,
+                speed: 12.5,
+            },
+            crate::odometer::WheelSpeed {
+                t: 0.2,
+                speed: -1.25,
+            },
+        ];
+        let text = format_wheel_speed(&w);
+        assert_eq!(parse_wheel_speed(p, &text).expect("reads"), w);
+        assert_eq!(
+            parse_wheel_speed(p, &reorder(&text, &[1, 0])).expect("reads"),
+            w
+        );
+        let (line, m) = parse_message(parse_wheel_speed(p, "t,speed\n0.1,45\n0.2,200\n"));
+        assert!(line == 3 && m.contains("km/h"), "{line}: {m}");
+        let (line, m) = parse_message(parse_wheel_speed(p, "t,speed\n0.2,1\n0.1,1\n"));
+        assert_eq!(line, 3, "{m}");
+        let (line, m) = parse_message(parse_wheel_speed(p, "t,v\n0.1,1\n"));
+        assert!(line == 1 && m.contains("unknown column 'v'"), "{m}");
+        let (line, _) = parse_message(parse_wheel_speed(p, "t,speed\n0.1,nan\n"));
+        assert_eq!(line, 2);
     }
 
     #[test]
