@@ -163,6 +163,9 @@ pub struct RunOutcome {
     pub errors: Option<([f64; 4], [f64; 4])>,
     /// The same for the smoothed solution, with `--smooth`.
     pub smoothed_errors: Option<([f64; 4], [f64; 4])>,
+    /// With `--outage` and a reference: per outage window its start and the
+    /// maximum horizontal and vertical error inside it (m).
+    pub outage_drift: Vec<(f64, f64, f64)>,
     /// Error trace `(t, e, 3 sigma)` for plots.
     pub trace: Vec<TracePoint>,
     /// Wall time (s).
@@ -574,11 +577,12 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         warnings.extend(warning);
         gnss = degraded;
     }
+    let mut windows = Vec::new();
     if let Some(o) = &a.outage {
         let (off, period) = parse_outage(o)?;
         if let (Some(f), Some(l)) = (gnss.first(), gnss.last()) {
-            let w = outage_windows(f.t, l.t, 40.0, off, period - off);
-            gnss = remove_windows(&gnss, &w);
+            windows = outage_windows(f.t, l.t, 40.0, off, period - off);
+            gnss = remove_windows(&gnss, &windows);
         }
     }
     // Configuration.
@@ -749,6 +753,16 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         Some((trace, rms, max)) => (trace, Some((rms, max))),
         None => (Vec::new(), None),
     };
+    let errs: Vec<(f64, Vector3<f64>)> = trace.iter().map(|(t, e, _)| (*t, *e)).collect();
+    let outage_drift = kestrel_nav::protocol::outage_drift(&errs, &windows)
+        .into_iter()
+        .zip(
+            windows
+                .iter()
+                .filter(|(a, b)| errs.iter().any(|(t, _)| t >= a && t < b)),
+        )
+        .map(|((h, v), (a, _))| (*a - imu.first().map_or(0.0, |s| s.t), h, v))
+        .collect();
     let smoothed_errors = if a.smooth {
         score(&solution.smoothed).map(|(_, r, m)| (r, m))
     } else {
@@ -758,6 +772,7 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         solution,
         errors,
         smoothed_errors,
+        outage_drift,
         trace,
         elapsed_s,
         prefilter,
@@ -894,6 +909,19 @@ pub fn run(a: &RunArgs) -> Result<usize, CliError> {
         summary["rms_m"] = axes_json(rms);
         summary["max_m"] = axes_json(max);
     }
+    if !o.outage_drift.is_empty() {
+        let d = &o.outage_drift;
+        let rms = (d.iter().map(|x| x.1 * x.1).sum::<f64>() / d.len() as f64).sqrt();
+        summary["outage_drift_m"] = json!({
+            "what": "per --outage window, the maximum horizontal (and vertical) error inside it; rms_horizontal is their RMS",
+            "rms_horizontal": rms,
+            "max_horizontal": d.iter().map(|x| x.1).fold(0.0, f64::max),
+            "windows": d.len(),
+            "start_after_first_imu_s": d.iter().map(|x| x.0).collect::<Vec<_>>(),
+            "horizontal": d.iter().map(|x| x.1).collect::<Vec<_>>(),
+            "vertical": d.iter().map(|x| x.2).collect::<Vec<_>>(),
+        });
+    }
     if let Some((rms, max)) = &o.smoothed_errors {
         summary["smoothed_rms_m"] = axes_json(rms);
         summary["smoothed_max_m"] = axes_json(max);
@@ -931,6 +959,14 @@ pub fn run(a: &RunArgs) -> Result<usize, CliError> {
             println!(
                 "position error RMS E/N/U/H {:.3}/{:.3}/{:.3}/{:.3} m, max {:.3}/{:.3}/{:.3}/{:.3} m",
                 rms[0], rms[1], rms[2], rms[3], max[0], max[1], max[2], max[3]
+            );
+        }
+        if let Some(d) = summary.get("outage_drift_m") {
+            println!(
+                "outage drift (maximum horizontal error per outage): RMS {:.2} m over {} outages, worst {:.2} m",
+                d["rms_horizontal"].as_f64().unwrap_or(f64::NAN),
+                d["windows"],
+                d["max_horizontal"].as_f64().unwrap_or(f64::NAN)
             );
         }
     }

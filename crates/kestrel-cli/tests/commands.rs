@@ -720,6 +720,18 @@ fn run_with_an_odometer_file() {
     assert!(a["constraints"]["odometer"].is_null());
     let h = |s: &Value| s["rms_m"]["horizontal"].as_f64().expect("horizontal RMS");
     assert!(h(&b) < 0.8 * h(&a), "{} against {}", h(&b), h(&a));
+    // The outage protocol's own figure: per window the maximum error.
+    let drift = |s: &Value| {
+        let d = &s["outage_drift_m"];
+        assert!(d["windows"].as_u64().expect("windows") >= 5, "{d}");
+        assert_eq!(
+            d["horizontal"].as_array().map(Vec::len),
+            d["windows"].as_u64().map(|n| n as usize)
+        );
+        d["rms_horizontal"].as_f64().expect("rms")
+    };
+    println!("outage drift without {} m, with {} m", drift(&a), drift(&b));
+    assert!(drift(&b) < drift(&a));
     assert_eq!(
         b["warnings"].as_array().map(Vec::len),
         Some(0),
