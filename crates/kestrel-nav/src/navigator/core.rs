@@ -50,6 +50,26 @@ const NHC_WINDOW: usize = 50;
 /// Fraction of rejected constraint updates in the window that suspends it.
 const NHC_MAX_REJECTED: f64 = 0.2;
 
+/// Whether each of a constraint's latest [`NHC_WINDOW`] updates was
+/// rejected: its assumption fails once more than [`NHC_MAX_REJECTED`] of
+/// a full window were.
+#[derive(Debug, Clone, Default)]
+struct Rejections(VecDeque<bool>);
+
+impl Rejections {
+    /// Record one update; `Some(rejected in the window)` when the window is
+    /// full and too many were rejected.
+    fn push(&mut self, accepted: bool) -> Option<usize> {
+        self.0.push_back(!accepted);
+        if self.0.len() > NHC_WINDOW {
+            self.0.pop_front();
+        }
+        let rejected = self.0.iter().filter(|x| **x).count();
+        (self.0.len() == NHC_WINDOW && rejected as f64 > NHC_MAX_REJECTED * NHC_WINDOW as f64)
+            .then_some(rejected)
+    }
+}
+
 /// How long a suspension lasts (s).
 const NHC_SUSPEND_S: f64 = 10.0;
 
@@ -209,7 +229,7 @@ pub(crate) struct Core<const N: usize> {
     /// Odometer updates: applied, rejected by the gate, skipped.
     pub(crate) odo: (usize, usize, usize),
     /// Whether each of the latest odometer updates was rejected.
-    odo_recent: VecDeque<bool>,
+    odo_recent: Rejections,
     /// Whether the odometer warning was given.
     odo_warned: bool,
     pub(crate) heading_known: bool,
@@ -261,7 +281,7 @@ pub(crate) struct Core<const N: usize> {
     /// How long the standstill detector has said "still" (s).
     still_for: f64,
     /// Whether each of the latest constraint updates was rejected.
-    nhc_recent: VecDeque<bool>,
+    nhc_recent: Rejections,
     /// With NHC: the lateral velocity the IMU alone builds up (a skid).
     slip: Option<crate::constraints::SlipMonitor>,
     /// The constraint is suspended until this time (s).
@@ -371,7 +391,7 @@ impl<const N: usize> Core<N> {
             odo_queue: VecDeque::new(),
             odo_seen: false,
             odo: (0, 0, 0),
-            odo_recent: VecDeque::new(),
+            odo_recent: Rejections::default(),
             odo_warned: false,
             heading_known: st.heading_known,
             unknown_heading_sigma: UNKNOWN_HEADING_SIGMA,
@@ -407,7 +427,7 @@ impl<const N: usize> Core<N> {
             zupt_due: 0.0,
             zupt: (0, 0),
             still_for: 0.0,
-            nhc_recent: VecDeque::new(),
+            nhc_recent: Rejections::default(),
             slip: (cfg.nhc.enabled && cfg.nhc.slip_monitor)
                 .then(|| crate::constraints::SlipMonitor::new(&cfg.nhc)),
             nhc_suspended_until: f64::NEG_INFINITY,
@@ -832,14 +852,8 @@ impl<const N: usize> Core<N> {
         } else {
             self.odo.1 += 1;
         }
-        self.odo_recent.push_back(!accepted);
-        if self.odo_recent.len() > NHC_WINDOW {
-            self.odo_recent.pop_front();
-        }
-        let rejected = self.odo_recent.iter().filter(|x| **x).count();
-        if !self.odo_warned
-            && self.odo_recent.len() == NHC_WINDOW
-            && rejected as f64 > NHC_MAX_REJECTED * NHC_WINDOW as f64
+        if let Some(rejected) = self.odo_recent.push(accepted)
+            && !self.odo_warned
         {
             self.odo_warned = true;
             events.push(NavEvent::Warning {
@@ -946,15 +960,8 @@ impl<const N: usize> Core<N> {
         }
         // Its assumption does not hold (skidding, crabbing, a wrong
         // mounting, a platform that is not a car): suspended for a while.
-        self.nhc_recent.push_back(!accepted);
-        if self.nhc_recent.len() > NHC_WINDOW {
-            self.nhc_recent.pop_front();
-        }
-        let rejected = self.nhc_recent.iter().filter(|x| **x).count();
-        if self.nhc_recent.len() == NHC_WINDOW
-            && rejected as f64 > NHC_MAX_REJECTED * NHC_WINDOW as f64
-        {
-            self.nhc_recent.clear();
+        if let Some(rejected) = self.nhc_recent.push(accepted) {
+            self.nhc_recent = Rejections::default();
             self.nhc_suspended_until = cur.t + NHC_SUSPEND_S;
             self.nhc_suspensions += 1;
             if self.nhc_suspensions == 1 {
