@@ -754,14 +754,15 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         None => (Vec::new(), None),
     };
     let errs: Vec<(f64, Vector3<f64>)> = trace.iter().map(|(t, e, _)| (*t, *e)).collect();
-    let outage_drift = kestrel_nav::protocol::outage_drift(&errs, &windows)
-        .into_iter()
-        .zip(
-            windows
-                .iter()
-                .filter(|(a, b)| errs.iter().any(|(t, _)| t >= a && t < b)),
-        )
-        .map(|((h, v), (a, _))| (*a - imu.first().map_or(0.0, |s| s.t), h, v))
+    // One window at a time, to keep each result with its window (a window
+    // without scored epochs gives none).
+    let outage_drift = windows
+        .iter()
+        .filter_map(|w| {
+            let (h, v) =
+                *kestrel_nav::protocol::outage_drift(&errs, std::slice::from_ref(w)).first()?;
+            Some((w.0 - imu.first().map_or(0.0, |s| s.t), h, v))
+        })
         .collect();
     let smoothed_errors = if a.smooth {
         score(&solution.smoothed).map(|(_, r, m)| (r, m))
