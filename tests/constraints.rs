@@ -238,3 +238,67 @@ fn zupt_applies_at_stops_and_does_no_harm() {
         );
     }
 }
+
+/// Issue 17's drive targets, against KF-GINS on the same degraded GNSS
+/// (3.44 / 2.79 / 1.17 m E / N / U RMS with a fix every 3 s and 2 m noise;
+/// 6.54 m RMS of the per-outage maximum drift with 15 s outages every
+/// 45 s): on drive_0708 with its set-up, `butter:2:10`, the NHC (mounting
+/// from a calibration pass) and ZUPT, forward filter only, every axis 20 %
+/// better (E <= 2.75, N <= 2.23, U <= 0.94 m) and the outage drift at most
+/// 3 m. Measured (every 12th RTK epoch, seed 1; the calibration pass
+/// without constraints): 1.390 / 1.283 / 0.812 m and 2.37 m; `kestrel run --gnss-interval 3 --gnss-noise 2` over seeds
+/// 1-6 gives 1.19-1.67 / 1.03-1.58 / 0.72-0.88 m. The first outage (37-52
+/// s, the car still below 5 m/s) drifts 1.7 m now that the course sets the
+/// heading at 1 m/s (11 m before, with no heading and so no NHC).
+#[test]
+fn the_drive_beats_kf_gins_by_a_fifth_with_constraints() {
+    use kestrel::nav::constraints::estimate_mounting;
+    use kestrel::nav::integrator::IntegratorConfig;
+    use kestrel::nav::io::drive0708;
+    use kestrel::nav::protocol::{decimate_with_noise, errors_at, outage_drift, stats};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/drive_0708");
+    let (imu, reference) = drive0708::read_recording(&dir).expect("the bundled drive");
+    let cfg = IntegratorConfig {
+        prefilter: PrefilterSpec::parse("butter:2:10").expect("spec"),
+        ..drive0708::recommended_config()
+    };
+    let constrained = |gnss: &[kestrel::nav::integrator::GnssFix]| {
+        let cal = run(&imu.samples, gnss, &cfg).expect("runs");
+        let mut c = cfg.clone();
+        c.nhc.enabled = true;
+        c.zupt.enabled = true;
+        let (m, _) = estimate_mounting(&cal.records, 3.0).expect("a mounting");
+        c.nhc.mounting = m;
+        run(&imu.samples, gnss, &c).expect("runs")
+    };
+    let paper = decimate_with_noise(&reference, 12, 2.0, 1);
+    let s = stats(&errors_at(&constrained(&paper).records, &reference));
+    let t0 = reference[0].t;
+    let t1 = reference.last().map_or(t0, |r| r.t);
+    let w = outage_windows(t0, t1, 40.0, 15.0, 30.0);
+    let d = outage_drift(
+        &errors_at(
+            &constrained(&remove_windows(&reference, &w)).records,
+            &reference,
+        ),
+        &w,
+    );
+    let drift = (d.iter().map(|x| x.0 * x.0).sum::<f64>() / d.len() as f64).sqrt();
+    println!(
+        "drive, butter:2:10 + NHC + ZUPT: 3 s + 2 m E/N/U RMS {:.3} / {:.3} / {:.3} m; outages {:.2} m over {} ({:?})",
+        s.rms[0],
+        s.rms[1],
+        s.rms[2],
+        drift,
+        d.len(),
+        d.iter()
+            .map(|x| (x.0 * 10.0).round() / 10.0)
+            .collect::<Vec<_>>()
+    );
+    for (i, bound) in [2.75, 2.23, 0.94].into_iter().enumerate() {
+        assert!(s.rms[i] <= bound, "axis {i}: {:?}", s.rms);
+    }
+    assert!(d.len() >= 10, "{d:?}");
+    assert!(drift <= 3.0, "{drift} m: {d:?}");
+    assert!(d[0].0 < 4.0, "first outage {:?}", d[0]);
+}

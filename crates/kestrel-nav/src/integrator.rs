@@ -140,6 +140,11 @@ pub struct HeadingConfig {
     /// this much older (s; default 3): slow platforms with precise fixes
     /// need a longer baseline than one fix interval.
     pub course_window_s: f64,
+    /// A course whose own sigma (the fixes' cross-track noise over the
+    /// chord and a quarter of the turn over it; rad) is above this is not
+    /// used (default 10 deg): the heading waits for a straighter or longer
+    /// chord.
+    pub course_sigma_max: f64,
     /// Run the Gaussian-sum yaw estimator while the heading is unknown.
     pub yaw_estimator: bool,
     /// The yaw estimator hands its heading to the main filter once its
@@ -156,6 +161,7 @@ impl Default for HeadingConfig {
             course_speed: 1.0,
             course_distance_sigmas: 10.0,
             course_window_s: 3.0,
+            course_sigma_max: 10f64.to_radians(),
             yaw_estimator: true,
             yaw_handover_sigma: 5f64.to_radians(),
             yaw: crate::yaw::YawEstimatorConfig::default(),

@@ -409,7 +409,9 @@ pub struct StandstillSetup {
 pub struct SigmaSetup {
     /// Roll and pitch (deg; default 1).
     pub level_deg: f64,
-    /// Heading (deg; default 10), also the sigma a GNSS-course heading gets.
+    /// Heading (deg; default 10), also how far the body may point off its
+    /// GNSS course (slip, mounting): a course heading gets this and the
+    /// chord's own sigma together.
     pub heading_deg: f64,
     /// Velocity per axis (m/s; default 0.1).
     pub vel_mps: f64,
@@ -452,6 +454,10 @@ pub struct StartupSetup {
     /// The course may reach back to a fix this much older than the newest
     /// (s; default 3).
     pub course_window_s: f64,
+    /// A course is used only when its own sigma (the fixes' cross-track
+    /// noise over the chord and a quarter of the gyros' turn over it) is at
+    /// most this (deg; default 10).
+    pub course_sigma_max_deg: f64,
     /// Run the Gaussian-sum yaw estimator while the heading is unknown
     /// (default true).
     pub yaw_estimator: bool,
@@ -479,6 +485,7 @@ impl Default for StartupSetup {
             course_speed: 1.0,
             course_distance_sigmas: h.course_distance_sigmas,
             course_window_s: h.course_window_s,
+            course_sigma_max_deg: h.course_sigma_max.to_degrees(),
             yaw_estimator: h.yaw_estimator,
             yaw_handover_sigma_deg: 5.0,
             search_s: a.search_s,
@@ -1059,6 +1066,11 @@ impl SensorSetup {
             s.yaw_handover_sigma_deg,
         )?;
         positive(origin, "startup.course_window_s", s.course_window_s)?;
+        positive(
+            origin,
+            "startup.course_sigma_max_deg",
+            s.course_sigma_max_deg,
+        )?;
         positive(origin, "startup.search_s", s.search_s)?;
         positive(origin, "startup.min_static_s", s.min_static_s)?;
         if s.min_static_s > s.search_s {
@@ -1248,6 +1260,7 @@ impl SensorSetup {
                 course_speed: s.course_speed,
                 course_distance_sigmas: s.course_distance_sigmas,
                 course_window_s: s.course_window_s,
+                course_sigma_max: units::deg(s.course_sigma_max_deg),
                 yaw_estimator: s.yaw_estimator,
                 yaw_handover_sigma: units::deg(s.yaw_handover_sigma_deg),
                 ..HeadingConfig::default()
@@ -1644,10 +1657,16 @@ static_s = 10.0
 # heading_deg = 90.0
 # The GNSS course sets the heading above course_speed (m/s) over a baseline
 # of course_distance_sigmas horizontal sigmas, reaching back to a fix at most
-# course_window_s (s) older than the newest.
+# course_window_s (s) older than the newest; of those chords the one whose
+# sigma (the fixes' noise over its length and a quarter of the gyros' turn
+# over it) is smallest, when at most course_sigma_max_deg. The heading it
+# gives is the chord's direction plus half that turn, with the sigma
+# startup.sigma.heading_deg (the body's offset from its course) and the
+# chord's together.
 course_speed = 1.0
 course_distance_sigmas = 10.0
 course_window_s = 3.0
+course_sigma_max_deg = 10.0
 # Gaussian-sum yaw estimator while the heading is unknown; hand-over sigma (deg).
 yaw_estimator = true
 yaw_handover_sigma_deg = 5.0

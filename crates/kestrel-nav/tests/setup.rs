@@ -155,7 +155,10 @@ fn axis_strings_and_rpy_agree_for_the_drive() {
 }
 
 /// The drive's set-up gives exactly the configuration that was hard-coded
-/// in `drive0708::recommended_config` before set-up files.
+/// in `drive0708::recommended_config` before set-up files, but for the
+/// heading from the course: at the default speed with a 3 deg sigma for the
+/// body's offset from its course (the set-up says why), where that code
+/// took it above 5 m/s with 10 deg.
 #[test]
 fn drive_setup_reproduces_the_former_config() {
     let former = IntegratorConfig {
@@ -176,12 +179,11 @@ fn drive_setup_reproduces_the_former_config() {
         sigma: InitialSigma {
             gyro_bias: units::deg_per_h(100.0),
             accel_bias: 0.1,
-            heading: units::deg(10.0),
+            heading: units::deg(3.0),
             ..InitialSigma::default()
         },
         // The car's heading comes from the GNSS course only (see its set-up).
         heading: kestrel_nav::integrator::HeadingConfig {
-            course_speed: 5.0,
             yaw_estimator: false,
             ..IntegratorConfig::default().heading
         },

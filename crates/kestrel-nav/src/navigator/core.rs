@@ -93,6 +93,22 @@ const GATE_LEVEL_UPDATES: f64 = 20.0;
 /// Longest chord (s) from the previous fix that may give a course.
 const MAX_COURSE_CHORD_S: f64 = 5.0;
 
+/// A heading from the GNSS course (see `Core::course_chord`).
+#[derive(Debug, Clone, Copy)]
+struct Course {
+    /// The chord, ENU (m).
+    dp: Vector3<f64>,
+    /// Its length in time (s).
+    dt: f64,
+    /// Its direction, clockwise from north (rad).
+    chord: f64,
+    /// The heading of travel at its newer fix: `chord` plus half the turn
+    /// over it (rad).
+    heading: f64,
+    /// The sigma of `heading` from the fixes' noise and the turn (rad).
+    sigma: f64,
+}
+
 /// Course checks needed before the mounting check speaks.
 const MIN_COURSE_CHECKS: usize = 20;
 
@@ -246,8 +262,12 @@ pub(crate) struct Core<const N: usize> {
     gaps: (usize, f64, f64),
     pending_dt: f64,
     steps_since: usize,
-    /// Recent fixes (newest last) within the course window.
-    recent: VecDeque<GnssFix>,
+    /// Recent fixes (newest last) within the course window, each with
+    /// [`turn`](Self::turn) at its time.
+    recent: VecDeque<(GnssFix, f64)>,
+    /// Clockwise heading change the gyros measured since the start (rad):
+    /// a chord's turn is the difference between its fixes' values.
+    turn: f64,
     queue: VecDeque<GnssFix>,
     sm: Option<Smoother<N>>,
     /// Heading minus GNSS course (rad) at the fixes where a course was
@@ -401,7 +421,8 @@ impl<const N: usize> Core<N> {
             gaps: (0, 0.0, 0.0),
             pending_dt: 0.0,
             steps_since: 0,
-            recent: last_fix.into_iter().collect(),
+            recent: last_fix.into_iter().map(|f| (f, 0.0)).collect(),
+            turn: 0.0,
             queue: VecDeque::new(),
             sm: cfg.smooth.then(|| Smoother::new(st.heading_known)),
             yaw: None,
@@ -658,6 +679,7 @@ impl<const N: usize> Core<N> {
             };
             let (a, b) = inc.split(fix.t);
             let before = *self.ins.state();
+            self.turn -= (before.q_nb * a.dtheta)[2];
             self.ins.step(&a);
             if let Some(m) = &mut self.slip {
                 m.push(&before, self.ins.state());
@@ -682,10 +704,10 @@ impl<const N: usize> Core<N> {
             }
             if self.update(&fix, &a, &cur, events)? {
                 // Only fixes the gate accepted may form a course.
-                self.recent.push_back(fix);
+                self.recent.push_back((fix, self.turn));
                 let window = self.cfg.heading.course_window_s;
                 while self.recent.len() > 1
-                    && self.recent.front().is_some_and(|g| fix.t - g.t > window)
+                    && self.recent.front().is_some_and(|g| fix.t - g.0.t > window)
                 {
                     self.recent.pop_front();
                 }
@@ -694,6 +716,7 @@ impl<const N: usize> Core<N> {
             inc = b;
         }
         let before = *self.ins.state();
+        self.turn -= (before.q_nb * inc.dtheta)[2];
         self.ins.step(&inc);
         if let Some(m) = &mut self.slip {
             m.push(&before, self.ins.state());
@@ -1166,32 +1189,68 @@ impl<const N: usize> Core<N> {
             .map_err(|e| NavError::Filter { t, source: e })
     }
 
-    /// The horizontal chord (ENU m) to `fix` from the newest earlier fix far
-    /// enough back (the previous fix counts when at most
-    /// [`MAX_COURSE_CHORD_S`] back, older ones within the course window),
-    /// when moving faster than the course speed. A chord across a GNSS
-    /// outage is not a course: the platform may have turned.
-    fn course_chord(&self, fix: &GnssFix) -> Option<(Vector3<f64>, f64)> {
+    /// The best GNSS course ending at `fix`: over the chords to the earlier
+    /// fixes (the previous one when at most [`MAX_COURSE_CHORD_S`] back,
+    /// older ones within the course window) that pass the speed and
+    /// distance tests, the one of smallest sigma, when that is at most the
+    /// course's limit. A chord across a GNSS outage is not a course: the
+    /// platform may have turned.
+    ///
+    /// The chord of a circular arc points midway between the headings at
+    /// its ends, so the heading at `fix` is the chord's direction plus half
+    /// the turn the gyros measured over it. Its sigma combines the fixes'
+    /// cross-track noise over its length (`sqrt(s_a^2 + s_b^2) / d`, each
+    /// fix's `s^2` the mean of its east and north variances) with a quarter
+    /// of that turn (a turn that is not a steady arc); the body's own
+    /// offset from its course (slip, mounting) is added by the caller.
+    fn course_chord(&self, fix: &GnssFix) -> Option<Course> {
         let hc = &self.cfg.heading;
         let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt();
         let newest = self.recent.len().saturating_sub(1);
-        self.recent.iter().enumerate().rev().find_map(|(i, lf)| {
-            let dp = enu_difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
+        let stuck = self.heading_gyro_stuck();
+        let mut best: Option<Course> = None;
+        for (i, (lf, lturn)) in self.recent.iter().enumerate().rev() {
             let dt = fix.t - lf.t;
             if i == newest && dt > MAX_COURSE_CHORD_S.max(hc.course_window_s) {
                 return None;
             }
-            let dist = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
-            (dt > 0.0 && dist / dt > hc.course_speed && dist > hc.course_distance_sigmas * noise)
-                .then_some((dp, dt))
-        })
+            let dp = enu_difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
+            let dist = dp[0].hypot(dp[1]);
+            if !(dt > 0.0
+                && dist / dt > hc.course_speed
+                && dist > hc.course_distance_sigmas * noise)
+            {
+                continue;
+            }
+            // A stuck heading gyro measures no turn: the chord's own
+            // direction, as before the correction (see
+            // `course_for_stuck_gyro`).
+            let turn = if stuck { 0.0 } else { self.turn - lturn };
+            let cross = ((fix.sigma[0].powi(2)
+                + fix.sigma[1].powi(2)
+                + lf.sigma[0].powi(2)
+                + lf.sigma[1].powi(2))
+                / 2.0)
+                .sqrt();
+            let sigma = (cross / dist).hypot(0.25 * turn);
+            if best.is_none_or(|b| sigma < b.sigma) {
+                best = Some(Course {
+                    dp,
+                    dt,
+                    chord: dp[0].atan2(dp[1]),
+                    heading: dp[0].atan2(dp[1]) + 0.5 * turn,
+                    sigma,
+                });
+            }
+        }
+        best.filter(|b| b.sigma <= hc.course_sigma_max)
     }
 
     /// Once the heading is known: record heading minus course where a course
     /// is measurable, for the mounting check at the end.
     fn monitor_course(&mut self, fix: &GnssFix) {
-        if let Some((dp, _)) = self.course_chord(fix) {
-            let course = dp[0].atan2(dp[1]) - self.cfg.nhc.mounting[1];
+        if let Some(c) = self.course_chord(fix) {
+            let course = c.heading - self.cfg.nhc.mounting[1];
             let (_, _, y) = euler_from_quat(&self.ins.state().q_nb);
             let d = (y - course + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
                 - std::f64::consts::PI;
@@ -1269,17 +1328,24 @@ impl<const N: usize> Core<N> {
         events: &mut Vec<NavEvent>,
     ) -> Result<(), NavError> {
         let chord = self.course_chord(fix);
-        if let Some((dp, dt)) = chord {
+        if let Some(c) = chord {
             // The body heading: the course less the direction of travel in
             // the body frame (the mounting's yaw, to the right of the body
             // forward axis), where the set-up or a calibration gives it.
-            let mut course = dp[0].atan2(dp[1]) - self.cfg.nhc.mounting[1];
+            let mut course = c.heading - self.cfg.nhc.mounting[1];
             if self.heading_gyro_stuck() {
                 let noise = (2.0 * (fix.sigma[0].powi(2) + fix.sigma[1].powi(2))).sqrt();
-                let sigma_course = noise / dp[0].hypot(dp[1]);
-                course = self.course_for_stuck_gyro(course, sigma_course, fix.t, dt);
+                let sigma_course = noise / c.dp[0].hypot(c.dp[1]);
+                course = self.course_for_stuck_gyro(
+                    c.chord - self.cfg.nhc.mounting[1],
+                    sigma_course,
+                    fix.t,
+                    c.dt,
+                );
             }
-            let sigma = self.cfg.sigma.heading;
+            // The set-up's sigma is how far the body may point off its
+            // course (slip, mounting); the chord's own adds to it.
+            let sigma = self.cfg.sigma.heading.hypot(c.sigma);
             self.set_heading(course, sigma, fix, ctx)?;
             events.push(NavEvent::HeadingSet {
                 t: fix.t,
