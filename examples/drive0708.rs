@@ -60,18 +60,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 if !nhc {
                     return Ok(run(imu, gnss, cfg)?);
                 }
-                let cal = run(
-                    imu,
-                    gnss,
-                    &IntegratorConfig {
-                        smooth: false,
-                        ..cfg.clone()
-                    },
-                )?;
                 let mut c = cfg.clone();
                 c.nhc.enabled = true;
-                if let Some((m, _)) =
-                    kestrel::nav::constraints::estimate_mounting(&cal.records, 3.0)
+                if let Some((m, _)) = kestrel::nav::constraints::calibrate_mounting(imu, gnss, &c)?
                 {
                     c.nhc.mounting = m;
                 }

@@ -245,14 +245,14 @@ fn zupt_applies_at_stops_and_does_no_harm() {
 /// 45 s): on drive_0708 with its set-up, `butter:2:10`, the NHC (mounting
 /// from a calibration pass) and ZUPT, forward filter only, every axis 20 %
 /// better (E <= 2.75, N <= 2.23, U <= 0.94 m) and the outage drift at most
-/// 3 m. Measured (every 12th RTK epoch, seed 1; the calibration pass
-/// without constraints): 1.390 / 1.283 / 0.812 m and 2.37 m; `kestrel run --gnss-interval 3 --gnss-noise 2` over seeds
+/// 3 m. Measured (every 12th RTK epoch, seed 1): 1.381 / 1.286 / 0.864 m
+/// and 2.38 m; `kestrel run --gnss-interval 3 --gnss-noise 2` over seeds
 /// 1-6 gives 1.19-1.67 / 1.03-1.58 / 0.72-0.88 m. The first outage (37-52
 /// s, the car still below 5 m/s) drifts 1.7 m now that the course sets the
 /// heading at 1 m/s (11 m before, with no heading and so no NHC).
 #[test]
 fn the_drive_beats_kf_gins_by_a_fifth_with_constraints() {
-    use kestrel::nav::constraints::estimate_mounting;
+    use kestrel::nav::constraints::calibrate_mounting;
     use kestrel::nav::integrator::IntegratorConfig;
     use kestrel::nav::io::drive0708;
     use kestrel::nav::protocol::{decimate_with_noise, errors_at, outage_drift, stats};
@@ -263,11 +263,12 @@ fn the_drive_beats_kf_gins_by_a_fifth_with_constraints() {
         ..drive0708::recommended_config()
     };
     let constrained = |gnss: &[kestrel::nav::integrator::GnssFix]| {
-        let cal = run(&imu.samples, gnss, &cfg).expect("runs");
         let mut c = cfg.clone();
         c.nhc.enabled = true;
         c.zupt.enabled = true;
-        let (m, _) = estimate_mounting(&cal.records, 3.0).expect("a mounting");
+        let (m, _) = calibrate_mounting(&imu.samples, gnss, &c)
+            .expect("runs")
+            .expect("a mounting");
         c.nhc.mounting = m;
         run(&imu.samples, gnss, &c).expect("runs")
     };

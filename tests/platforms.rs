@@ -4,9 +4,9 @@
 //!
 //! Measured (2-core AMD EPYC, `cargo run --release --example platforms`):
 //! on the scenarios' 4 Hz RTK-grade fixes the heading error 60 s after the
-//! start of motion is at most 3.0 deg (pedestrian, yaw estimator) and 3.7
+//! start of motion is at most 3.2 deg (pedestrian, yaw estimator) and 3.8
 //! deg (ugv, mounted FRD in its file, moving from the first sample); the
-//! slow rover's median is 6.2 deg (its 450 deg/h vertical gyro bias is not
+//! slow rover's median is 6.6 deg (its 450 deg/h vertical gyro bias is not
 //! observable without a static part or a motion constraint), so it is not
 //! asserted here. In the "3 s + 2 m" protocol the smoothed solution beats
 //! the raw fixes on both horizontal axes in 20/20, 17/20 and 20/20 runs; the
@@ -78,5 +78,65 @@ fn smoothed_solution_beats_the_raw_fixes_in_the_3s_2m_protocol() {
                 r.gnss_rms
             );
         }
+    }
+}
+
+/// The GNSS course in a steady turn: the chord of a circular arc points
+/// midway between the headings at its ends, so the course heading is the
+/// chord's direction plus half the turn the gyros measured over it. The ugv
+/// circling at 5 m/s and 30 deg/s from its first sample (4 Hz fixes of 5 mm,
+/// seeds 1-5): measured heading errors when the course sets it (2.25 s)
+/// 0.01-0.23 deg; without the correction -3.6 deg (seed 1: half the 7.5 deg
+/// turn over the 0.25 s chord).
+#[test]
+fn course_heading_in_a_steady_turn_is_corrected_by_half_the_turn() {
+    use kestrel::nav::navigator::{HeadingSource, NavEvent};
+    use kestrel::sim::motion::Segment;
+    let mut s = Scenario::built_in("ugv").expect("built-in");
+    s.motion.start.speed = 5.0;
+    s.motion.segments = vec![Segment::Turn {
+        duration: 40.0,
+        rate_deg_s: 30.0,
+    }];
+    // Fixes precise enough that the turn, not their noise, decides.
+    s.gnss.sigma_m = [0.005, 0.005, 0.01];
+    for seed in 1..=5 {
+        let data = s.simulate(seed, None).expect("simulates");
+        let cfg = kestrel::sim::monte_carlo::config_for(
+            &s,
+            &data.truth[0],
+            &kestrel::signal::PrefilterSpec::None,
+            seed,
+        );
+        let sol = kestrel::nav::integrator::run(&data.imu, &data.gnss, &cfg).expect("runs");
+        let (t, heading, sigma) = sol
+            .events
+            .iter()
+            .find_map(|e| match e {
+                NavEvent::HeadingSet {
+                    t,
+                    source: HeadingSource::Course,
+                    heading,
+                    sigma,
+                } => Some((*t, *heading, *sigma)),
+                _ => None,
+            })
+            .expect("the course sets the heading");
+        let truth = kestrel::sim::sensors::truth_at(&data.truth, t).expect("inside the truth");
+        let d = (heading - truth.euler().2 + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        println!(
+            "seed {seed}: course heading at {:.2} s, error {:.2} deg, sigma {:.2} deg",
+            t - data.truth[0].t,
+            d.to_degrees(),
+            sigma.to_degrees()
+        );
+        assert!(
+            d.abs() < 1f64.to_radians(),
+            "seed {seed}: {} deg",
+            d.to_degrees()
+        );
+        assert!(d.abs() < 2.0 * sigma, "seed {seed}: {d} against {sigma}");
     }
 }

@@ -15,8 +15,8 @@ use serde_json::json;
 use crate::CliError;
 use crate::output::Staging;
 use crate::plot::{
-    BarSeries, KF_GINS_DRIVE0708_RMS, Marker, PaperRef, RefAt, RefSet, Series, axis_labels, bars,
-    comparison_bars, horizontal_trace, panels, with_difference,
+    BarSeries, KF_GINS_DRIVE0708_OUTAGE_H, KF_GINS_DRIVE0708_RMS, Marker, PaperRef, RefAt, RefSet,
+    Series, axis_labels, bars, comparison_bars, horizontal_trace, panels, with_difference,
 };
 
 /// Arguments of `kestrel demo`.
@@ -99,13 +99,23 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
     let t2 = compare(&veh, &spec, a.runs, a.seed, Some(&tick))?;
     let (imu, reference) = crate::compare_cmd::load_drive()?;
     let specs = vec!["none".to_string(), spec.to_string()];
-    let drive = recording_comparison(
+    let mut drive = recording_comparison(
         &imu,
         &reference,
         &drive0708::recommended_config(),
         &specs,
         a.seed,
     )?;
+    // The car's motion constraints as well (the NHC's mounting from a
+    // calibration pass, ZUPT at stops): what a land vehicle can do beyond
+    // plain loose coupling.
+    let mut constrained = drive0708::recommended_config();
+    constrained.nhc.enabled = true;
+    constrained.zupt.enabled = true;
+    for mut r in recording_comparison(&imu, &reference, &constrained, &specs[1..], a.seed)? {
+        r.spec = format!("{}+nhc,zupt", r.spec);
+        drive.push(r);
+    }
     pb.inc(1);
     pb.finish_and_clear();
 
@@ -127,17 +137,28 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
         &PAPER_TABLE2,
         ("paper GPS/INS", "paper LP"),
     );
-    println!("\ndrive_0708 (real car, consumer MEMS): paper protocol RMS and outage drift");
     println!(
-        "{:<14} {:>8} {:>8} {:>8} {:>14} {:>14}",
+        "\ndrive_0708 (real car, consumer MEMS): paper protocol RMS and outage drift, KF-GINS on the same protocols"
+    );
+    println!(
+        "{:<24} {:>8} {:>8} {:>8} {:>14} {:>14}",
         "prefilter", "E [m]", "N [m]", "U [m]", "outage H [m]", "outage V [m]"
     );
     for r in &drive {
         println!(
-            "{:<14} {:>8.3} {:>8.3} {:>8.3} {:>14.2} {:>14.2}",
+            "{:<24} {:>8.3} {:>8.3} {:>8.3} {:>14.2} {:>14.2}",
             r.spec, r.paper_rms[0], r.paper_rms[1], r.paper_rms[2], r.outage_rms_h, r.outage_rms_v
         );
     }
+    println!(
+        "{:<24} {:>8.3} {:>8.3} {:>8.3} {:>14.2} {:>14}",
+        "KF-GINS",
+        KF_GINS_DRIVE0708_RMS[0],
+        KF_GINS_DRIVE0708_RMS[1],
+        KF_GINS_DRIVE0708_RMS[2],
+        KF_GINS_DRIVE0708_OUTAGE_H,
+        "-"
+    );
 
     let summary = json!({
         "table1": comparison_json(&t1, &PAPER_TABLE1),

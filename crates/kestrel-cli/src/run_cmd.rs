@@ -208,11 +208,7 @@ fn nhc_mounting(
     if let (true, Some(m)) = (configures, setup.filter.nhc_mounting_deg) {
         return Ok(json!({"mounting_deg": m, "source": "set-up"}));
     }
-    let mut c = cfg.clone();
-    c.nhc.enabled = false;
-    c.smooth = false;
-    let cal = kestrel_nav::integrator::run(imu, gnss, &c)?;
-    match kestrel_nav::constraints::estimate_mounting(&cal.records, 3.0) {
+    match kestrel_nav::constraints::calibrate_mounting(imu, gnss, cfg)? {
         Some((m, n)) => {
             cfg.nhc.mounting = m;
             let deg = [m[0].to_degrees(), m[1].to_degrees()];

@@ -49,12 +49,17 @@ fn reduced_demo_writes_tables_plots_and_summary() {
         assert_eq!(s[t]["rms_none_m"].as_array().map(|a| a.len()), Some(3));
         assert_eq!(s[t]["improvement_pct"].as_array().map(|a| a.len()), Some(3));
     }
-    assert_eq!(s["drive0708"].as_array().map(|a| a.len()), Some(2));
-    assert!(
-        s["drive0708"][0]["outage_rms_h_m"]
+    // none, the prefilter, the prefilter with the car's constraints.
+    assert_eq!(s["drive0708"].as_array().map(|a| a.len()), Some(3));
+    let outage = |i: usize| {
+        s["drive0708"][i]["outage_rms_h_m"]
             .as_f64()
-            .is_some_and(|v| v > 0.0)
-    );
+            .expect("outage drift")
+    };
+    assert!(outage(0) > 0.0);
+    assert_eq!(s["drive0708"][2]["spec"], "butter:2:10+nhc,zupt");
+    assert!(outage(2) < 0.5 * outage(1), "{}", s["drive0708"]);
+    assert!(text.contains("KF-GINS"), "{text}");
     assert!(s["elapsed_s"].as_f64().is_some());
     std::fs::remove_dir_all(&d).ok();
 }

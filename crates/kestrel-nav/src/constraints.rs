@@ -136,6 +136,27 @@ impl NhcConfig {
     }
 }
 
+/// Speed above which [`calibrate_mounting`] takes the direction of travel
+/// (m/s).
+pub const CALIBRATION_MIN_SPEED: f64 = 3.0;
+
+/// The NHC's mounting from a calibration pass: `cfg` run on `imu` and
+/// `gnss` without the NHC and without smoothing, then
+/// [`estimate_mounting`] above [`CALIBRATION_MIN_SPEED`]. `Ok(None)` when
+/// the pass drives too little above that speed (the caller keeps its
+/// mounting and should say so); a pass that fails is the run's error.
+pub fn calibrate_mounting(
+    imu: &[crate::imu::ImuSample],
+    gnss: &[crate::integrator::GnssFix],
+    cfg: &crate::integrator::IntegratorConfig,
+) -> Result<Option<([f64; 2], usize)>, crate::error::NavError> {
+    let mut c = cfg.clone();
+    c.nhc.enabled = false;
+    c.smooth = false;
+    let cal = crate::integrator::run(imu, gnss, &c)?;
+    Ok(estimate_mounting(&cal.records, CALIBRATION_MIN_SPEED))
+}
+
 /// The mounting of the body frame in a land vehicle from a solution
 /// without the constraint (a calibration pass): the median direction of
 /// the body-frame velocity over the records faster than `min_speed`, as

@@ -434,12 +434,9 @@ fn execute(
         match (configures, setup.filter.nhc_mounting_deg) {
             (true, Some(_)) => {}
             _ => {
-                let mut c = cfg.clone();
-                c.nhc.enabled = false;
-                c.smooth = false;
-                let cal =
-                    kestrel_nav::integrator::run(&imu, &gnss, &c).map_err(|e| e.to_string())?;
-                match kestrel_nav::constraints::estimate_mounting(&cal.records, 3.0) {
+                match kestrel_nav::constraints::calibrate_mounting(&imu, &gnss, &cfg)
+                    .map_err(|e| e.to_string())?
+                {
                     Some((m, _)) => cfg.nhc.mounting = m,
                     None => warnings.push(
                         "nhc: too little driving above 3 m/s to estimate the mounting; 0 deg assumed (give filter.nhc_mounting_deg)".to_string(),

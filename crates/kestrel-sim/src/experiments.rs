@@ -171,7 +171,10 @@ pub struct RecordingResult {
 }
 
 /// Run `specs` on a recording in the paper and outage protocols (seeded);
-/// with `base.smooth`, the RTS-smoothed figures too.
+/// with `base.smooth`, the RTS-smoothed figures too. With the NHC on in
+/// `base`, each run takes its mounting from a calibration pass on the GNSS
+/// of its protocol ([`kestrel_nav::constraints::calibrate_mounting`], as
+/// `kestrel run` does; `base`'s mounting where the pass drives too little).
 pub fn recording_comparison(
     imu: &[kestrel_nav::imu::ImuSample],
     reference: &[kestrel_nav::integrator::GnssFix],
@@ -198,12 +201,22 @@ pub fn recording_comparison(
                 prefilter: PrefilterSpec::parse(s)?,
                 ..base.clone()
             };
-            let sol = kestrel_nav::integrator::run(imu, &paper, &cfg)?;
+            let calibrated = |gnss: &[kestrel_nav::integrator::GnssFix]| {
+                let mut c = cfg.clone();
+                if c.nhc.enabled
+                    && let Some((m, _)) =
+                        kestrel_nav::constraints::calibrate_mounting(imu, gnss, &c)?
+                {
+                    c.nhc.mounting = m;
+                }
+                Ok::<_, SimError>(c)
+            };
+            let sol = kestrel_nav::integrator::run(imu, &paper, &calibrated(&paper)?)?;
             let p = stats(&errors_at(&sol.records, reference));
             let smoothed_paper_rms = cfg
                 .smooth
                 .then(|| stats(&errors_at(&sol.smoothed, reference)).rms);
-            let sol = kestrel_nav::integrator::run(imu, &visible, &cfg)?;
+            let sol = kestrel_nav::integrator::run(imu, &visible, &calibrated(&visible)?)?;
             let d = outage_drift(&errors_at(&sol.records, reference), &windows);
             let n = d.len().max(1) as f64;
             let smoothed_outage_rms_h = cfg.smooth.then(|| {
