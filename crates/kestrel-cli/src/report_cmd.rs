@@ -13,8 +13,8 @@ use kestrel_sim::constraint_study::{
 };
 use kestrel_sim::experiments::GnssProtocol;
 use kestrel_sim::experiments::{
-    Comparison, PAPER_TABLE1, PAPER_TABLE2, StudyRow, best, compare, default_sweep,
-    prefilter_study, recording_comparison,
+    Comparison, PAPER_TABLE1, PAPER_TABLE2, RecordingResult, StudyRow, best, compare,
+    default_sweep, prefilter_study, recording_comparison,
 };
 use kestrel_sim::monte_carlo::monte_carlo;
 use kestrel_sim::scenario::Scenario;
@@ -22,8 +22,8 @@ use kestrel_sim::scenario::Scenario;
 use crate::CliError;
 use crate::output::Staging;
 use crate::plot::{
-    BarSeries, KF_GINS_DRIVE0708_OUTAGE_H, Marker, PaperRef, RefAt, RefSet, Series, bars,
-    comparison_bars, horizontal_trace, panels, with_difference,
+    BarSeries, KF_GINS_DRIVE0708_OUTAGE_H, KF_GINS_DRIVE0708_RMS, Marker, PaperRef, RefAt, RefSet,
+    Series, bars, comparison_bars, horizontal_trace, panels, with_difference,
 };
 
 /// Arguments of `kestrel report`.
@@ -298,6 +298,23 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         &["none".to_string(), best_drive_spec],
         1,
     )?;
+    // The car's constraints on the drive: none and butter:2:10, each
+    // without, with the NHC (mounting from a calibration pass per
+    // protocol) and with the NHC and ZUPT.
+    let pair = ["none".to_string(), "butter:2:10".to_string()];
+    let mut drive_constrained: Vec<(&str, RecordingResult)> = drive_all
+        .iter()
+        .filter(|r| pair.contains(&r.spec))
+        .map(|r| ("-", r.clone()))
+        .collect();
+    for (label, zupt) in [("nhc", false), ("nhc, zupt", true)] {
+        let mut base = drive0708::recommended_config();
+        base.nhc.enabled = true;
+        base.zupt.enabled = zupt;
+        for r in recording_comparison(&imu, &reference, &base, &pair, 1)? {
+            drive_constrained.push((label, r));
+        }
+    }
     pb.inc(1);
     let constraints = constraints_study(a.constraint_runs, &tick)?;
     pb.finish_and_clear();
@@ -593,6 +610,35 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         );
     }
     let _ = writeln!(md);
+    let _ = writeln!(
+        md,
+        "### With the car's constraints
+"
+    );
+    let _ = writeln!(
+        md,
+        "The same protocols, forward filter only, with the non-holonomic constraint (its mounting from a calibration pass on each protocol's GNSS, as `kestrel run` does) and the zero-velocity update at stops (see the Constraints section below), against KF-GINS on the same degraded GNSS. The heading comes from the GNSS course at 1 m/s (the set-up), so the constraint holds through the first outage.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| constraints | prefilter | E (m) | N (m) | U (m) | outage H (m) | outage V (m) |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+    for (label, r) in &drive_constrained {
+        let _ = writeln!(
+            md,
+            "| {label} | `{}` | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} |",
+            r.spec, r.paper_rms[0], r.paper_rms[1], r.paper_rms[2], r.outage_rms_h, r.outage_rms_v
+        );
+    }
+    let _ = writeln!(
+        md,
+        "| KF-GINS | - | {:.2} | {:.2} | {:.2} | {:.2} | - |\n",
+        KF_GINS_DRIVE0708_RMS[0],
+        KF_GINS_DRIVE0708_RMS[1],
+        KF_GINS_DRIVE0708_RMS[2],
+        KF_GINS_DRIVE0708_OUTAGE_H
+    );
     constraints_md(&mut md, &constraints, a.constraint_runs);
     let _ = writeln!(md, "## Discussion\n");
     let _ = writeln!(

@@ -382,6 +382,9 @@ fn reduced_report_writes_results_and_figures() {
         "NEES",
         "## Constraints",
         "The NHC where it does not hold",
+        "### With the car's constraints",
+        "| nhc, zupt | `butter:2:10` |",
+        "| KF-GINS | - | 3.44 | 2.79 | 1.17 | 6.54 | - |",
     ] {
         assert!(md.contains(needle), "results.md lacks {needle}");
     }
