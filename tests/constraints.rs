@@ -205,9 +205,9 @@ fn nhc_does_no_harm_in_a_skid_or_a_crab() {
 
 /// Zero-velocity updates on drive_0708 (the bundled car, which stops at
 /// junctions; its set-up, GNSS every 3 s with 2 m noise, seed 1): applied
-/// at the stops and no worse than 2 % per axis; measured 2.466 / 2.002 /
-/// 1.322 m E / N / U RMS without, 2.397 / 2.018 / 1.195 m with (322 applied,
-/// 22 rejected).
+/// at the stops and no worse than 2 % per axis; measured 2.466 / 1.958 /
+/// 1.324 m E / N / U RMS without, 2.404 / 1.941 / 1.259 m with (291 applied,
+/// 17 rejected).
 #[test]
 fn zupt_applies_at_stops_and_does_no_harm() {
     use kestrel::nav::io::drive0708;
