@@ -165,24 +165,28 @@ fn spikes_saturation_and_a_frozen_gyro_are_named_and_bounded() {
 
 /// Frozen channels and a rail with no range configured, on seeds 1-3
 /// (an independent review found the single-seed test above too kind: on
-/// seed 2 a frozen accelerometer gave 32 m, a frozen roll gyro 1.1 km on
+/// seed 2 a frozen accelerometer gave 32 m, a frozen pitch gyro 1.1 km on
 /// seeds 1-3, a 16 g rail with no range 42 m). A stuck channel now gets its
 /// running mean from before it froze, what the samples integrated before it
 /// was recognised is taken out of the state, a stuck roll or pitch gyro no
 /// longer grows the attitude covariance without bound, and a stuck heading
-/// gyro gets the rate of the GNSS courses it is re-set from. Each case is
-/// named and within 3x the clean maximum; measured (seed 1 / 2 / 3, clean
-/// 8.45 / 7.37 / 7.58 m): roll gyro 200-260 s 15.9 / 13.4 / 7.6 m, yaw gyro
-/// 150-210 s (a stop and two speed changes) 12.6 / 14.1 / 18.6 m, forward
-/// accelerometer 150-210 s 9.0 / 8.3 / 16.7 m, vertical 8.6 / 7.4 / 7.6 m,
-/// rail 8.4 / 7.4 / 7.3 m.
+/// gyro turns with the direction of travel: between GNSS courses its
+/// stand-in is the turn rate of the INS's own velocity from its horizontal
+/// acceleration, `a_perp / v` (above 3 m/s; the rate between two courses 3
+/// s apart lagged the turn's start and end). The paper vehicle's IMU is
+/// written right-forward-up: gyro x is the pitch gyro, accelerometer x the
+/// lateral one, y the forward one. Each case is named and within 3x the
+/// clean maximum; measured (seed 1 / 2 / 3, clean 8.45 / 7.37 / 7.58 m):
+/// pitch gyro 200-260 s 15.9 / 13.4 / 7.6 m, yaw gyro 150-210 s (a stop
+/// and two speed changes) 11.7 / 13.5 / 13.9 m, yaw gyro 200-260 s (through
+/// the 180 deg turn) 14.9 / 12.0 / 13.7 m (26.7-38.1 m, 3.2-6.0x, with the
+/// rate of the courses), lateral accelerometer 150-210 s 9.0 / 8.3 / 16.7
+/// m, vertical 8.6 / 7.4 / 7.6 m, rail 8.4 / 7.4 / 7.3 m.
 ///
 /// Not bounded (`cargo run --release --example imu_fault_study 5`, seeds
-/// 1-5): the yaw gyro frozen through the 180 deg turn (200-260 s: 26.7-38.1
-/// m, 3.2-6.0x; 48-55 m with the heading only re-set from each course: the
-/// rate of two courses 3 s apart lags the turn's start and end) and the
-/// lateral accelerometer frozen through it (17.8-31.7 m, 2.1-4.2x); the yaw
-/// gyro 150-210 s on seed 4 (20.6 m, 3.3x).
+/// 1-5): the forward accelerometer frozen through the turn and its speed
+/// changes (200-260 s: 17.8-31.7 m, 2.0-4.2x; the speed between fixes is
+/// left to the GNSS, which overshoots on 2 m fixes 3 s apart).
 #[test]
 fn frozen_channels_and_an_unranged_rail_are_bounded_on_three_seeds() {
     let s = Scenario::built_in("paper-vehicle").expect("built-in");
@@ -200,10 +204,15 @@ fn frozen_channels_and_an_unranged_rail_are_bounded_on_three_seeds() {
         let mut railed = data.imu.clone();
         kestrel::sim::faults::hold(&mut railed, 3, t0 + 150.0, t0 + 152.0, 16.0 * 9.80665);
         for (name, imu, key) in [
-            ("roll gyro frozen", freeze(0, 200.0, 260.0), "gyro x stuck"),
+            ("pitch gyro frozen", freeze(0, 200.0, 260.0), "gyro x stuck"),
             ("yaw gyro frozen", freeze(2, 150.0, 210.0), "gyro z stuck"),
             (
-                "forward accelerometer frozen",
+                "yaw gyro frozen through the turn",
+                freeze(2, 200.0, 260.0),
+                "gyro z stuck",
+            ),
+            (
+                "lateral accelerometer frozen",
                 freeze(3, 150.0, 210.0),
                 "accelerometer x stuck",
             ),

@@ -93,6 +93,11 @@ const GATE_LEVEL_UPDATES: f64 = 20.0;
 /// Longest chord (s) from the previous fix that may give a course.
 const MAX_COURSE_CHORD_S: f64 = 5.0;
 
+/// Speed above which a stuck heading gyro takes the turn rate of the
+/// direction of travel from the horizontal acceleration (m/s): below it the
+/// rate `a / v` is mostly the accelerometers' noise over a small speed.
+const STUCK_TURN_MIN_SPEED: f64 = 3.0;
+
 /// A heading from the GNSS course (see `Core::course_chord`).
 #[derive(Debug, Clone, Copy)]
 struct Course {
@@ -635,6 +640,11 @@ impl<const N: usize> Core<N> {
         events: &mut Vec<NavEvent>,
     ) -> Result<SolutionRecord, NavError> {
         let step = raw.t - self.prev.t;
+        if self.heading_gyro_stuck()
+            && let Some(rate) = self.travel_turn_rate()
+        {
+            self.set_stuck_heading_rate(rate);
+        }
         let mut found = Vec::new();
         let checked = self.faults.check(raw, self.period, &mut found);
         for message in found {
@@ -1391,6 +1401,26 @@ impl<const N: usize> Core<N> {
         let rate = rate.filter(|r| r.is_finite()).unwrap_or(0.0);
         self.set_stuck_heading_rate(rate);
         course + rate * (t - t_mid)
+    }
+
+    /// The clockwise turn rate of the direction of travel (rad/s) from the
+    /// INS's own horizontal acceleration, `(v_N a_E - v_E a_N) / |v_h|^2`
+    /// with `a = C f` of the last sample (gravity has no horizontal part);
+    /// `None` below [`STUCK_TURN_MIN_SPEED`]. The stand-in for a stuck
+    /// heading gyro between GNSS courses: a body that points along its
+    /// course turns with it, and this rate has none of the lag of the rate
+    /// between two courses a fix interval apart. A heading error rotates
+    /// the velocity and the acceleration alike, so it does not enter.
+    fn travel_turn_rate(&self) -> Option<f64> {
+        let n = self.ins.state();
+        let v = n.vel;
+        let s2 = v[0] * v[0] + v[1] * v[1];
+        if !(s2 >= STUCK_TURN_MIN_SPEED * STUCK_TURN_MIN_SPEED) {
+            return None;
+        }
+        let a = n.q_nb * self.prev.accel;
+        let rate = (v[1] * a[0] - v[0] * a[1]) / s2;
+        rate.is_finite().then_some(rate)
     }
 
     /// A stuck heading gyro stands for the clockwise heading rate `rate`

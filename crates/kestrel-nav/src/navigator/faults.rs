@@ -110,9 +110,9 @@ const FAST_STUCK_GYRO: f64 = 5.0;
 /// replacement (the channel's mean) is near the truth for a roll or pitch
 /// axis of most platforms, the GNSS keeps the tilt observable, and a
 /// random walk at the rate reached (0.35 rad^2/s) put the linearised filter
-/// past any meaning within seconds (a roll gyro frozen for 60 s on the
+/// past any meaning within seconds (the pitch gyro frozen for 60 s on the
 /// simulated vehicle: 1 to 40 km). A stuck heading axis is handed to the
-/// GNSS course instead.
+/// turn rate of the direction of travel and the GNSS course instead.
 const MAX_GYRO_SIGMA: f64 = 0.35;
 
 /// Velocity standard deviation up to which an accelerometer fault episode
