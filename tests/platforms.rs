@@ -9,9 +9,12 @@
 //! slow rover's median is 6.6 deg (its 450 deg/h vertical gyro bias is not
 //! observable without a static part or a motion constraint), so it is not
 //! asserted here. In the "3 s + 2 m" protocol the smoothed solution beats
-//! the raw fixes on both horizontal axes in 20/20, 17/20 and 20/20 runs; the
-//! forward solution does not (the heading is not known within 60 s from 2 m
-//! fixes every 3 s at walking speed), which is the open part of the issue.
+//! the raw fixes on both horizontal axes in 20/20 runs on each; the forward
+//! solution does not (the pedestrian's and the slow rover's heading is not
+//! known within 60 s from 2 m fixes every 3 s; the ugv's is, median 3.9
+//! deg, from chords up to 30 s long, and its forward solution is level with
+//! the fixes: 1.97 / 1.90 m against 1.95 / 1.97 m), which is the open part
+//! of the issue.
 
 use kestrel::nav::navigator::AlignmentMethod;
 use kestrel::sim::experiments::{GnssProtocol, PlatformRun, platform_study};
@@ -54,7 +57,7 @@ fn smoothed_solution_beats_the_raw_fixes_in_the_3s_2m_protocol() {
         interval_s: 3.0,
         sigma_m: 2.0,
     });
-    for (name, need) in [("pedestrian", 20), ("ugv", 17), ("slow-rover", 20)] {
+    for (name, need) in [("pedestrian", 20), ("ugv", 20), ("slow-rover", 20)] {
         let rows = study(name, p);
         if name == "slow-rover" {
             // Moving from the first sample: on 2 m fixes the GNSS cannot

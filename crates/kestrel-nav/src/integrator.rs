@@ -137,8 +137,12 @@ pub struct HeadingConfig {
     /// multiple of one fix's horizontal position sigma (default 10).
     pub course_distance_sigmas: f64,
     /// The course may be taken from the newest fix back to any fix up to
-    /// this much older (s; default 3): slow platforms with precise fixes
-    /// need a longer baseline than one fix interval.
+    /// this much older (s; default 30): slow platforms and noisy fixes need
+    /// a longer baseline than one fix interval; the gyros' turn over it
+    /// corrects the chord or, where the path bends, rejects it (see
+    /// `course_sigma_max`). Measured on the simulated ugv (2 m fixes every
+    /// 3 s, 20 seeds): heading error 60 s into motion median 3.9 deg with
+    /// 30 s, 25 deg with 3 s; drive_0708 the same with 3, 15 or 30 s.
     pub course_window_s: f64,
     /// A course whose own sigma (the fixes' cross-track noise over the
     /// chord and a quarter of the turn over it; rad) is above this is not
@@ -160,7 +164,7 @@ impl Default for HeadingConfig {
             initial: None,
             course_speed: 1.0,
             course_distance_sigmas: 10.0,
-            course_window_s: 3.0,
+            course_window_s: 30.0,
             course_sigma_max: 10f64.to_radians(),
             yaw_estimator: true,
             yaw_handover_sigma: 5f64.to_radians(),

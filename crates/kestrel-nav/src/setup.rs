@@ -452,7 +452,7 @@ pub struct StartupSetup {
     /// Minimum course baseline in horizontal position sigmas (default 10).
     pub course_distance_sigmas: f64,
     /// The course may reach back to a fix this much older than the newest
-    /// (s; default 3).
+    /// (s; default 30).
     pub course_window_s: f64,
     /// A course is used only when its own sigma (the fixes' cross-track
     /// noise over the chord and a quarter of the gyros' turn over it) is at
@@ -1665,7 +1665,7 @@ static_s = 10.0
 # chord's together.
 course_speed = 1.0
 course_distance_sigmas = 10.0
-course_window_s = 3.0
+course_window_s = 30.0
 course_sigma_max_deg = 10.0
 # Gaussian-sum yaw estimator while the heading is unknown; hand-over sigma (deg).
 yaw_estimator = true

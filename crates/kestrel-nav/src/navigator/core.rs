@@ -273,6 +273,8 @@ pub(crate) struct Core<const N: usize> {
     /// Clockwise heading change the gyros measured since the start (rad):
     /// a chord's turn is the difference between its fixes' values.
     turn: f64,
+    /// Whether a heading gyro was stuck at the previous sample.
+    heading_gyro_was_stuck: bool,
     queue: VecDeque<GnssFix>,
     sm: Option<Smoother<N>>,
     /// Heading minus GNSS course (rad) at the fixes where a course was
@@ -428,6 +430,7 @@ impl<const N: usize> Core<N> {
             steps_since: 0,
             recent: last_fix.into_iter().map(|f| (f, 0.0)).collect(),
             turn: 0.0,
+            heading_gyro_was_stuck: false,
             queue: VecDeque::new(),
             sm: cfg.smooth.then(|| Smoother::new(st.heading_known)),
             yaw: None,
@@ -651,9 +654,17 @@ impl<const N: usize> Core<N> {
             events.push(NavEvent::Warning { t: raw.t, message });
         }
         let raw = &checked.sample;
-        if !self.heading_gyro_stuck() {
+        let stuck = self.heading_gyro_stuck();
+        if !stuck {
             self.stuck_course = None;
         }
+        if self.heading_gyro_was_stuck && !stuck {
+            // The turn recorded with the older fixes spans the stuck time:
+            // no chord reaches back across it.
+            let keep = self.recent.len().saturating_sub(1);
+            self.recent.drain(..keep);
+        }
+        self.heading_gyro_was_stuck = stuck;
         if self.heading_known && self.heading_gyro_stuck() {
             // The gyro no longer measures the turns: the heading comes from
             // the GNSS course at every fix that gives one, until it recovers.
@@ -1211,18 +1222,30 @@ impl<const N: usize> Core<N> {
     /// the turn the gyros measured over it. Its sigma combines the fixes'
     /// cross-track noise over its length (`sqrt(s_a^2 + s_b^2) / d`, each
     /// fix's `s^2` the mean of its east and north variances) with a quarter
-    /// of that turn (a turn that is not a steady arc); the body's own
-    /// offset from its course (slip, mounting) is added by the caller.
+    /// of that turn (a turn that is not a steady arc) and half of the
+    /// heading's swing beyond it (the range of the gyros' heading at the
+    /// chord's fixes less the net turn: an S-bend whose net turn is small
+    /// is no arc, and its chord says little about either end); the body's
+    /// own offset from its course (slip, mounting) is added by the caller.
     fn course_chord(&self, fix: &GnssFix) -> Option<Course> {
         let hc = &self.cfg.heading;
         let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt();
         let newest = self.recent.len().saturating_sub(1);
         let stuck = self.heading_gyro_stuck();
         let mut best: Option<Course> = None;
+        // The range of the gyros' heading over the chord so far (at its
+        // fixes): wider than the net turn where the path is not one arc.
+        let (mut lo, mut hi) = (self.turn, self.turn);
         for (i, (lf, lturn)) in self.recent.iter().enumerate().rev() {
+            lo = lo.min(*lturn);
+            hi = hi.max(*lturn);
             let dt = fix.t - lf.t;
             if i == newest && dt > MAX_COURSE_CHORD_S.max(hc.course_window_s) {
                 return None;
+            }
+            // Without the gyros' turn only a short chord is a course.
+            if stuck && dt > MAX_COURSE_CHORD_S {
+                break;
             }
             let dp = enu_difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
             let dist = dp[0].hypot(dp[1]);
@@ -1233,8 +1256,7 @@ impl<const N: usize> Core<N> {
                 continue;
             }
             // A stuck heading gyro measures no turn: the chord's own
-            // direction, as before the correction (see
-            // `course_for_stuck_gyro`).
+            // direction, uncorrected (see `course_for_stuck_gyro`).
             let turn = if stuck { 0.0 } else { self.turn - lturn };
             let cross = ((fix.sigma[0].powi(2)
                 + fix.sigma[1].powi(2)
@@ -1242,7 +1264,12 @@ impl<const N: usize> Core<N> {
                 + lf.sigma[1].powi(2))
                 / 2.0)
                 .sqrt();
-            let sigma = (cross / dist).hypot(0.25 * turn);
+            let bend = if stuck {
+                0.0
+            } else {
+                (hi - lo - turn.abs()).max(0.0)
+            };
+            let sigma = (cross / dist).hypot(0.25 * turn.abs() + 0.5 * bend);
             if best.is_none_or(|b| sigma < b.sigma) {
                 best = Some(Course {
                     dp,
@@ -1251,6 +1278,11 @@ impl<const N: usize> Core<N> {
                     heading: dp[0].atan2(dp[1]) + 0.5 * turn,
                     sigma,
                 });
+            }
+            // Without the gyros' turn a longer chord is not a better one:
+            // the newest that passes, as the stuck gyro's rate expects.
+            if stuck {
+                break;
             }
         }
         best.filter(|b| b.sigma <= hc.course_sigma_max)
