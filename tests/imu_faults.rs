@@ -178,7 +178,7 @@ fn spikes_saturation_and_a_frozen_gyro_are_named_and_bounded() {
 /// lateral one, y the forward one. Each case is named and within 3x the
 /// clean maximum; measured (seed 1 / 2 / 3, clean 8.45 / 7.37 / 7.58 m):
 /// pitch gyro 200-260 s 15.9 / 13.4 / 7.6 m, yaw gyro 150-210 s (a stop
-/// and two speed changes) 13.7 / 7.4 / 18.3 m, yaw gyro 200-260 s (through
+/// and two speed changes) 13.7 / 9.3 / 18.3 m, yaw gyro 200-260 s (through
 /// the 180 deg turn) 12.3 / 12.0 / 16.0 m (26.7-38.1 m, 3.2-6.0x, with the
 /// rate of the courses), lateral accelerometer 150-210 s 9.0 / 8.3 / 16.7
 /// m, vertical 8.6 / 7.4 / 7.6 m, rail 8.4 / 7.4 / 7.3 m. Seeds 1-5 of the

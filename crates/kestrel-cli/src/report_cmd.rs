@@ -211,6 +211,15 @@ fn constraints_md(md: &mut String, c: &ConstraintsStudy, runs: usize) {
     let _ = writeln!(md);
 }
 
+/// A drive row's figures as table cells: paper-protocol E / N / U RMS,
+/// outage drift horizontal and vertical.
+fn drive_cells(r: &RecordingResult) -> String {
+    format!(
+        "{:.3} | {:.3} | {:.3} | {:.2} | {:.2}",
+        r.paper_rms[0], r.paper_rms[1], r.paper_rms[2], r.outage_rms_h, r.outage_rms_v
+    )
+}
+
 fn without_constant_errors(mut s: Scenario) -> Scenario {
     s.name = format!("{}-calibrated", s.name);
     s.imu.accel.bias_mg = 0.0;
@@ -573,11 +582,7 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|");
     for r in &drive_all {
-        let _ = writeln!(
-            md,
-            "| `{}` | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} |",
-            r.spec, r.paper_rms[0], r.paper_rms[1], r.paper_rms[2], r.outage_rms_h, r.outage_rms_v
-        );
+        let _ = writeln!(md, "| `{}` | {} |", r.spec, drive_cells(r));
     }
     let _ = writeln!(
         md,
@@ -610,11 +615,7 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         );
     }
     let _ = writeln!(md);
-    let _ = writeln!(
-        md,
-        "### With the car's constraints
-"
-    );
+    let _ = writeln!(md, "### With the car's constraints\n");
     let _ = writeln!(
         md,
         "The same protocols, forward filter only, with the non-holonomic constraint (its mounting from a calibration pass on each protocol's GNSS, as `kestrel run` does) and the zero-velocity update at stops (see the Constraints section below), against KF-GINS on the same degraded GNSS. The heading comes from the GNSS course at 1 m/s (the set-up), so the constraint holds through the first outage.\n"
@@ -625,11 +626,7 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|");
     for (label, r) in &drive_constrained {
-        let _ = writeln!(
-            md,
-            "| {label} | `{}` | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} |",
-            r.spec, r.paper_rms[0], r.paper_rms[1], r.paper_rms[2], r.outage_rms_h, r.outage_rms_v
-        );
+        let _ = writeln!(md, "| {label} | `{}` | {} |", r.spec, drive_cells(r));
     }
     let _ = writeln!(
         md,

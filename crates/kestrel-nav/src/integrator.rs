@@ -145,9 +145,9 @@ pub struct HeadingConfig {
     /// 30 s, 25 deg with 3 s; drive_0708 the same with 3, 15 or 30 s.
     pub course_window_s: f64,
     /// A course whose own sigma (the fixes' cross-track noise over the
-    /// chord and a quarter of the turn over it; rad) is above this is not
-    /// used (default 10 deg): the heading waits for a straighter or longer
-    /// chord.
+    /// chord, a quarter of the gyros' turn over it and half the heading's
+    /// swing beyond that turn; rad) is above this is not used (default 10
+    /// deg): the heading waits for a straighter or longer chord.
     pub course_sigma_max: f64,
     /// Run the Gaussian-sum yaw estimator while the heading is unknown.
     pub yaw_estimator: bool,

@@ -455,8 +455,9 @@ pub struct StartupSetup {
     /// (s; default 30).
     pub course_window_s: f64,
     /// A course is used only when its own sigma (the fixes' cross-track
-    /// noise over the chord and a quarter of the gyros' turn over it) is at
-    /// most this (deg; default 10).
+    /// noise over the chord, a quarter of the gyros' turn over it and half
+    /// the heading's swing beyond that turn) is at most this (deg; default
+    /// 10).
     pub course_sigma_max_deg: f64,
     /// Run the Gaussian-sum yaw estimator while the heading is unknown
     /// (default true).
@@ -1658,11 +1659,11 @@ static_s = 10.0
 # The GNSS course sets the heading above course_speed (m/s) over a baseline
 # of course_distance_sigmas horizontal sigmas, reaching back to a fix at most
 # course_window_s (s) older than the newest; of those chords the one whose
-# sigma (the fixes' noise over its length and a quarter of the gyros' turn
-# over it) is smallest, when at most course_sigma_max_deg. The heading it
-# gives is the chord's direction plus half that turn, with the sigma
-# startup.sigma.heading_deg (the body's offset from its course) and the
-# chord's together.
+# sigma (the fixes' noise over its length, a quarter of the gyros' turn
+# over it, half the heading's swing beyond that turn) is smallest, when at
+# most course_sigma_max_deg. The heading it gives is the chord's direction
+# plus half that turn, with the sigma startup.sigma.heading_deg (the body's
+# offset from its course) and the chord's together.
 course_speed = 1.0
 course_distance_sigmas = 10.0
 course_window_s = 30.0

@@ -90,7 +90,9 @@ const R_SCALE_GAIN: f64 = 0.1;
 /// Fixes over which the gate's NIS level is averaged (exponential weight).
 const GATE_LEVEL_UPDATES: f64 = 20.0;
 
-/// Longest chord (s) from the previous fix that may give a course.
+/// The previous fix must be at most this far back (s) for a course (one
+/// across a GNSS outage is none), and a stuck heading gyro's chord at most
+/// this long.
 const MAX_COURSE_CHORD_S: f64 = 5.0;
 
 /// Speed above which a stuck heading gyro takes the turn rate of the
@@ -112,6 +114,22 @@ struct Course {
     heading: f64,
     /// The sigma of `heading` from the fixes' noise and the turn (rad).
     sigma: f64,
+}
+
+/// A fix that may start a GNSS course (see `Core::course_chord`).
+#[derive(Debug, Clone, Copy)]
+struct CourseFix {
+    fix: GnssFix,
+    /// `Core::turn` at the fix (rad).
+    turn: f64,
+    /// The lowest and highest `Core::turn` between the fix before and this
+    /// one (rad).
+    range: (f64, f64),
+}
+
+/// `a` wrapped into `[-pi, pi)`.
+fn wrap_pi(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
 /// Course checks needed before the mounting check speaks.
@@ -268,11 +286,14 @@ pub(crate) struct Core<const N: usize> {
     pending_dt: f64,
     steps_since: usize,
     /// Recent fixes (newest last) within the course window, each with
-    /// [`turn`](Self::turn) at its time.
-    recent: VecDeque<(GnssFix, f64)>,
+    /// [`turn`](Self::turn) at its time and its range since the fix before.
+    recent: VecDeque<CourseFix>,
     /// Clockwise heading change the gyros measured since the start (rad):
     /// a chord's turn is the difference between its fixes' values.
     turn: f64,
+    /// The lowest and highest [`turn`](Self::turn) since the newest entry
+    /// of `recent`.
+    turn_range: (f64, f64),
     /// Whether a heading gyro was stuck at the previous sample.
     heading_gyro_was_stuck: bool,
     queue: VecDeque<GnssFix>,
@@ -428,8 +449,16 @@ impl<const N: usize> Core<N> {
             gaps: (0, 0.0, 0.0),
             pending_dt: 0.0,
             steps_since: 0,
-            recent: last_fix.into_iter().map(|f| (f, 0.0)).collect(),
+            recent: last_fix
+                .into_iter()
+                .map(|fix| CourseFix {
+                    fix,
+                    turn: 0.0,
+                    range: (0.0, 0.0),
+                })
+                .collect(),
             turn: 0.0,
+            turn_range: (0.0, 0.0),
             heading_gyro_was_stuck: false,
             queue: VecDeque::new(),
             sm: cfg.smooth.then(|| Smoother::new(st.heading_known)),
@@ -659,10 +688,9 @@ impl<const N: usize> Core<N> {
             self.stuck_course = None;
         }
         if self.heading_gyro_was_stuck && !stuck {
-            // The turn recorded with the older fixes spans the stuck time:
-            // no chord reaches back across it.
-            let keep = self.recent.len().saturating_sub(1);
-            self.recent.drain(..keep);
+            // The turn recorded with the fixes spans the stuck time: no
+            // chord reaches back across it.
+            self.recent.clear();
         }
         self.heading_gyro_was_stuck = stuck;
         if self.heading_known && self.heading_gyro_stuck() {
@@ -700,7 +728,7 @@ impl<const N: usize> Core<N> {
             };
             let (a, b) = inc.split(fix.t);
             let before = *self.ins.state();
-            self.turn -= (before.q_nb * a.dtheta)[2];
+            self.add_turn(&before, &a);
             self.ins.step(&a);
             if let Some(m) = &mut self.slip {
                 m.push(&before, self.ins.state());
@@ -725,10 +753,18 @@ impl<const N: usize> Core<N> {
             }
             if self.update(&fix, &a, &cur, events)? {
                 // Only fixes the gate accepted may form a course.
-                self.recent.push_back((fix, self.turn));
+                self.recent.push_back(CourseFix {
+                    fix,
+                    turn: self.turn,
+                    range: self.turn_range,
+                });
+                self.turn_range = (self.turn, self.turn);
                 let window = self.cfg.heading.course_window_s;
                 while self.recent.len() > 1
-                    && self.recent.front().is_some_and(|g| fix.t - g.0.t > window)
+                    && self
+                        .recent
+                        .front()
+                        .is_some_and(|g| fix.t - g.fix.t > window)
                 {
                     self.recent.pop_front();
                 }
@@ -737,7 +773,7 @@ impl<const N: usize> Core<N> {
             inc = b;
         }
         let before = *self.ins.state();
-        self.turn -= (before.q_nb * inc.dtheta)[2];
+        self.add_turn(&before, &inc);
         self.ins.step(&inc);
         if let Some(m) = &mut self.slip {
             m.push(&before, self.ins.state());
@@ -1211,11 +1247,11 @@ impl<const N: usize> Core<N> {
     }
 
     /// The best GNSS course ending at `fix`: over the chords to the earlier
-    /// fixes (the previous one when at most [`MAX_COURSE_CHORD_S`] back,
-    /// older ones within the course window) that pass the speed and
-    /// distance tests, the one of smallest sigma, when that is at most the
-    /// course's limit. A chord across a GNSS outage is not a course: the
-    /// platform may have turned.
+    /// fixes within the course window that pass the speed and distance
+    /// tests, the one of smallest sigma, when that is at most the course's
+    /// limit; none when the previous fix is more than
+    /// [`MAX_COURSE_CHORD_S`] back (a chord that starts across a GNSS
+    /// outage is not a course).
     ///
     /// The chord of a circular arc points midway between the headings at
     /// its ends, so the heading at `fix` is the chord's direction plus half
@@ -1223,25 +1259,34 @@ impl<const N: usize> Core<N> {
     /// cross-track noise over its length (`sqrt(s_a^2 + s_b^2) / d`, each
     /// fix's `s^2` the mean of its east and north variances) with a quarter
     /// of that turn (a turn that is not a steady arc) and half of the
-    /// heading's swing beyond it (the range of the gyros' heading at the
-    /// chord's fixes less the net turn: an S-bend whose net turn is small
-    /// is no arc, and its chord says little about either end); the body's
-    /// own offset from its course (slip, mounting) is added by the caller.
+    /// heading's swing beyond it (the range of the gyros' heading over the
+    /// chord, at every IMU step, less the net turn: an S-bend whose net
+    /// turn is small is no arc, and its chord says little about either
+    /// end); the body's own offset from its course (slip, mounting) is
+    /// added by the caller. Not in it: the heading an unestimated gyro bias
+    /// adds over the chord (`b dt / 2`; 0.75 deg for 0.1 deg/s over 15 s).
     fn course_chord(&self, fix: &GnssFix) -> Option<Course> {
         let hc = &self.cfg.heading;
         let noise = (fix.sigma[0].powi(2) + fix.sigma[1].powi(2)).sqrt();
         let newest = self.recent.len().saturating_sub(1);
         let stuck = self.heading_gyro_stuck();
         let mut best: Option<Course> = None;
-        // The range of the gyros' heading over the chord so far (at its
-        // fixes): wider than the net turn where the path is not one arc.
-        let (mut lo, mut hi) = (self.turn, self.turn);
-        for (i, (lf, lturn)) in self.recent.iter().enumerate().rev() {
+        // The range of the gyros' heading over the chord so far: wider
+        // than the net turn where the path is not one arc.
+        let (mut lo, mut hi) = (
+            self.turn_range.0.min(self.turn),
+            self.turn_range.1.max(self.turn),
+        );
+        for (i, cf) in self.recent.iter().enumerate().rev() {
+            let (lf, lturn) = (&cf.fix, &cf.turn);
             lo = lo.min(*lturn);
             hi = hi.max(*lturn);
             let dt = fix.t - lf.t;
-            if i == newest && dt > MAX_COURSE_CHORD_S.max(hc.course_window_s) {
+            if i == newest && dt > MAX_COURSE_CHORD_S {
                 return None;
+            }
+            if i != newest && dt > hc.course_window_s {
+                break;
             }
             // Without the gyros' turn only a short chord is a course.
             if stuck && dt > MAX_COURSE_CHORD_S {
@@ -1275,7 +1320,7 @@ impl<const N: usize> Core<N> {
                     dp,
                     dt,
                     chord: dp[0].atan2(dp[1]),
-                    heading: dp[0].atan2(dp[1]) + 0.5 * turn,
+                    heading: wrap_pi(dp[0].atan2(dp[1]) + 0.5 * turn),
                     sigma,
                 });
             }
@@ -1284,6 +1329,9 @@ impl<const N: usize> Core<N> {
             if stuck {
                 break;
             }
+            // Older chords also span the interval before this fix.
+            lo = lo.min(cf.range.0);
+            hi = hi.max(cf.range.1);
         }
         best.filter(|b| b.sigma <= hc.course_sigma_max)
     }
@@ -1361,8 +1409,9 @@ impl<const N: usize> Core<N> {
         out
     }
 
-    /// Heading from the GNSS course between the previous fix and `fix`, once
-    /// moving fast and far enough.
+    /// Heading from the GNSS course ending at `fix` (see
+    /// [`course_chord`](Self::course_chord)), once moving fast and far
+    /// enough.
     fn heading_from_course(
         &mut self,
         fix: &GnssFix,
@@ -1435,14 +1484,29 @@ impl<const N: usize> Core<N> {
         course + rate * (t - t_mid)
     }
 
+    /// Add the clockwise heading change of one mechanization step (the
+    /// rotation about up is its negative) to [`turn`](Self::turn) and its
+    /// range.
+    fn add_turn(&mut self, before: &NavState, inc: &ImuIncrement) {
+        self.turn -= (before.q_nb * inc.dtheta)[2];
+        self.turn_range = (
+            self.turn_range.0.min(self.turn),
+            self.turn_range.1.max(self.turn),
+        );
+    }
+
     /// The clockwise turn rate of the direction of travel (rad/s) from the
     /// INS's own horizontal acceleration, `(v_N a_E - v_E a_N) / |v_h|^2`
     /// with `a = C f` of the last sample (gravity has no horizontal part);
     /// `None` below [`STUCK_TURN_MIN_SPEED`]. The stand-in for a stuck
     /// heading gyro between GNSS courses: a body that points along its
     /// course turns with it, and this rate has none of the lag of the rate
-    /// between two courses a fix interval apart. A heading error rotates
-    /// the velocity and the acceleration alike, so it does not enter.
+    /// between two courses a fix interval apart. Its errors: the GNSS holds
+    /// the velocity near the truth while `C f` carries the heading and tilt
+    /// errors, so an along-track acceleration `a` reads as a turn of
+    /// `a sin(d_psi) / v` (3 m/s^2 at 5 m/s with 5 deg: 3 deg/s) and a tilt
+    /// error `d` as `g d / v`; the GNSS course re-sets the heading at every
+    /// fix that gives one.
     fn travel_turn_rate(&self) -> Option<f64> {
         let n = self.ins.state();
         let v = n.vel;
