@@ -97,7 +97,8 @@ pub struct RunArgs {
     /// Wheel-speed file (CSV with the header t,speed: s, forward m/s) for
     /// odometer aiding; its times plus the set-up's odometer.time_offset_s
     /// must be on GNSS time. Selects the 16-state model (the 15 plus the
-    /// odometer scale factor); another --model or set-up model is refused.
+    /// odometer scale factor); another --model (18 included) is refused, and
+    /// so is a set-up model other than 16 or 18 (the set-up's default).
     #[arg(long)]
     pub odometer: Option<PathBuf>,
     /// Motion constraints, comma-separated: "nhc" (a land vehicle's zero
@@ -663,10 +664,14 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     }
     let (odometer, odometer_json) = match &a.odometer {
         Some(p) => {
-            let model_given = a
-                .model
-                .or(configures.then_some(setup.filter.model))
-                .filter(|m| *m != 16 && *m != 18);
+            // An explicit --model other than 16 is refused; the set-up's
+            // 18 is its default (a file need not say it), taken as 16.
+            let model_given = match a.model {
+                Some(m) => (m != 16).then_some(m),
+                None => configures
+                    .then_some(setup.filter.model)
+                    .filter(|m| *m != 16 && *m != 18),
+            };
             if let Some(m) = model_given {
                 return Err(CliError(format!(
                     "--odometer needs the 16-state model (the 15 plus the odometer scale factor), not {m} states: drop --model / filter.model or set it to 16"

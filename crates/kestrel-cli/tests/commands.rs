@@ -755,6 +755,15 @@ fn run_with_an_odometer_file() {
         "{err}"
     );
     assert!(!r21.join("summary.json").exists());
+    // Nor an explicit 18 (it used to be replaced by 16 without a word).
+    let (o, r18) = run("m18", &["--odometer", &p("odometer.csv"), "--model", "18"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("not 18 states"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!r18.join("summary.json").exists());
     // Readings 1000 s late: none used, named.
     let late: String = text
         .lines()
