@@ -3,11 +3,14 @@
 //! without truth would (standstill search, heading unknown, default
 //! settings), in the "3 s + 2 m" GNSS protocol, over 20 seeds: heading error
 //! 60 s after the start of motion, and the forward and smoothed position RMS
-//! after the first 60 s against the raw GNSS fixes.
+//! after the first 60 s against the raw GNSS fixes. The wheeled platforms
+//! also with the non-holonomic constraint, as their set-up would turn it
+//! on (`constraints = ["nhc"]`): no slide, no vertical velocity in the
+//! vehicle frame, which makes the heading observable at any speed.
 //!
 //! `cargo run --release --example platforms [RUNS]`
 
-use kestrel::sim::experiments::{GnssProtocol, platform_study};
+use kestrel::sim::experiments::{GnssProtocol, platform_study_with};
 use kestrel::sim::scenario::Scenario;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -20,13 +23,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "| scenario | heading err at 60 s, median / max (deg) | runs < 5 deg | forward E / N RMS (m) | smoothed E / N (m) | raw GNSS E / N (m) | runs beating GNSS (fwd / smoothed) |"
     );
     println!("|---|---|---|---|---|---|---|");
-    for name in ["pedestrian", "ugv", "slow-rover"] {
+    for (name, nhc) in [
+        ("pedestrian", false),
+        ("ugv", false),
+        ("slow-rover", false),
+        ("ugv", true),
+        ("slow-rover", true),
+    ] {
         let s = Scenario::built_in(name)?;
         let proto = (std::env::var("PROTO").is_ok()).then_some(GnssProtocol {
             interval_s: 3.0,
             sigma_m: 2.0,
         });
-        let rows = platform_study(
+        let rows = platform_study_with(
             &s,
             runs,
             1,
@@ -35,7 +44,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .ok()
                 .and_then(|v| v.parse().ok())
                 .unwrap_or(60.0),
+            if nhc {
+                |c| c.nhc.enabled = true
+            } else {
+                |_| {}
+            },
         )?;
+        let name = if nhc {
+            format!("{name}, nhc")
+        } else {
+            name.to_string()
+        };
         let mut h: Vec<f64> = rows
             .iter()
             .map(|r| r.heading_error_60_deg.unwrap_or(180.0))

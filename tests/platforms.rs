@@ -15,9 +15,16 @@
 //! deg, from chords up to 30 s long, and its forward solution is level with
 //! the fixes: 1.97 / 1.90 m against 1.95 / 1.97 m), which is the open part
 //! of the issue.
+//!
+//! The wheeled platforms with the non-holonomic constraint, as their set-up
+//! would say (`constraints = ["nhc"]`): on RTK fixes the slow rover's heading
+//! error at 60 s is at most 0.6 deg (median 0.3), the ugv's 0.1; in the
+//! "3 s + 2 m" protocol the ugv's forward solution beats the fixes on
+//! average (1.32 / 1.72 m against 1.95 / 1.97 m, 14 of 20 runs on both
+//! axes), the slow rover's heading is still not found there.
 
 use kestrel::nav::navigator::AlignmentMethod;
-use kestrel::sim::experiments::{GnssProtocol, PlatformRun, platform_study};
+use kestrel::sim::experiments::{GnssProtocol, PlatformRun, platform_study, platform_study_with};
 use kestrel::sim::scenario::Scenario;
 
 const RUNS: usize = 20;
@@ -49,6 +56,40 @@ fn heading_within_5_deg_60_s_into_motion_on_rtk_fixes() {
             assert!(r.rms.iter().all(|v| *v < 0.05), "{name}: {:?}", r.rms);
         }
     }
+}
+
+/// A wheeled platform's heading is observable at any speed once the NHC
+/// ties the body to its direction of travel: the slow rover (0.3-0.5 m/s,
+/// no static part, 450 deg/h of vertical gyro bias) keeps it within 2 deg
+/// (0.6 measured) where without the constraint it drifts to 13 deg, which
+/// needs the NHC's default minimum speed below its 0.3 m/s (it was 1 m/s).
+#[test]
+fn the_nhc_holds_a_slow_rovers_heading_on_rtk_fixes() {
+    for name in ["slow-rover", "ugv"] {
+        let s = Scenario::built_in(name).expect("built-in");
+        let rows =
+            platform_study_with(&s, 10, 1, None, 60.0, |c| c.nhc.enabled = true).expect("runs");
+        for r in &rows {
+            let e = r
+                .heading_error_60_deg
+                .expect("solution reaches 60 s of motion");
+            assert!(e < 2.0, "{name} seed {}: heading error {e:.1} deg", r.seed);
+            assert!(r.rms.iter().all(|v| *v < 0.05), "{name}: {:?}", r.rms);
+        }
+    }
+    // Without it the slow rover's heading drifts (the test above leaves it
+    // out for that reason): the constraint, not the seeds, makes the
+    // difference.
+    let s = Scenario::built_in("slow-rover").expect("built-in");
+    let worst = platform_study(&s, 10, 1, None, 60.0)
+        .expect("runs")
+        .iter()
+        .filter_map(|r| r.heading_error_60_deg)
+        .fold(0.0, f64::max);
+    assert!(
+        worst > 5.0,
+        "slow rover without the NHC: worst {worst:.1} deg"
+    );
 }
 
 #[test]

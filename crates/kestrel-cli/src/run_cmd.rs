@@ -194,7 +194,8 @@ const LAG_WARNING_S: f64 = 0.05;
 
 /// With the NHC on: the mounting from the set-up, or from a calibration
 /// pass (the same run without the constraint; the median direction of the
-/// body velocity above 3 m/s). Returns the summary object.
+/// body velocity over the records that resolve it, see
+/// `constraints::CALIBRATION_SPEED_SIGMAS`). Returns the summary object.
 fn nhc_mounting(
     setup: &SensorSetup,
     configures: bool,
@@ -215,12 +216,12 @@ fn nhc_mounting(
             let deg = [m[0].to_degrees(), m[1].to_degrees()];
             Ok(json!({
                 "mounting_deg": deg,
-                "source": format!("calibration pass ({n} records above 3 m/s)"),
+                "source": format!("calibration pass ({n} records that resolve the direction of travel)"),
             }))
         }
         None => {
             warnings.push(
-                "nhc: too little driving above 3 m/s to estimate the mounting; 0 deg assumed (give filter.nhc_mounting_deg)".to_string(),
+                "nhc: too few records resolve the direction of travel (faster than filter.nhc_min_speed_mps and 5 of their own velocity sigmas) to estimate the mounting; 0 deg assumed (give filter.nhc_mounting_deg)".to_string(),
             );
             Ok(json!({"mounting_deg": [0.0, 0.0], "source": "default (calibration failed)"}))
         }

@@ -44,8 +44,12 @@ pub struct NhcConfig {
     pub sigma: f64,
     /// Rate at which it is applied (Hz; default 10).
     pub rate_hz: f64,
-    /// Off below this speed (m/s; default 1: at a stop the constraint
-    /// says nothing and a creeping vehicle may pivot).
+    /// Off below this speed (m/s; default 0.2: at a stop the constraint
+    /// says nothing, and a skid-steer robot may pivot on the spot, which
+    /// puts the IMU's lever arm to the pivot into lateral velocity; a slow
+    /// rover at 0.3-0.5 m/s keeps it. The default was 1 m/s, which kept
+    /// such a rover's heading unobserved: drive_0708 measures the same
+    /// with either, within 1 cm).
     pub min_speed: f64,
     /// Off while the body turns faster than this about any axis (rad/s;
     /// default 0.5, about 29 deg/s: hard turns skid, and the lever arm of
@@ -81,7 +85,7 @@ impl Default for NhcConfig {
             enabled: false,
             sigma: 0.1,
             rate_hz: 10.0,
-            min_speed: 1.0,
+            min_speed: 0.2,
             max_rate: 0.5,
             max_heading_sigma: 8f64.to_radians(),
             mounting: [0.0, 0.0],
@@ -136,15 +140,24 @@ impl NhcConfig {
     }
 }
 
-/// Speed above which [`calibrate_mounting`] takes the direction of travel
-/// (m/s).
-pub const CALIBRATION_MIN_SPEED: f64 = 3.0;
+/// How many of its own horizontal velocity sigmas a record's speed must
+/// reach for [`estimate_mounting`] to take its direction of travel: 5
+/// puts that direction within about 11 deg (1/5 rad) per record, and the
+/// median over thousands of records removes that noise, at any speed the
+/// solution resolves (a car with RTK fixes from 0.2 m/s, with 2 m fixes
+/// every 3 s from about 2 m/s; a slow rover with RTK fixes at 0.4 m/s). It
+/// replaces a fixed 3 m/s, which no rover below it reached. drive_0708,
+/// 2 m fixes every 3 s, seeds 1-6: E / N / U within 0.03 m of the 3 m/s
+/// rule's (seed 1's mounting within 0.02 deg); with 10 sigmas seed 3's U
+/// was 0.19 m worse (fewer records: 27 000 against 43 000).
+pub const CALIBRATION_SPEED_SIGMAS: f64 = 5.0;
 
 /// The NHC's mounting from a calibration pass: `cfg` run on `imu` and
 /// `gnss` without the NHC and without smoothing, then
-/// [`estimate_mounting`] above [`CALIBRATION_MIN_SPEED`]. `Ok(None)` when
-/// the pass drives too little above that speed (the caller keeps its
-/// mounting and should say so); a pass that fails is the run's error.
+/// [`estimate_mounting`] above `cfg.nhc.min_speed`. `Ok(None)` when the
+/// pass has too few records whose direction of travel it resolves (the
+/// caller keeps its mounting and should say so); a pass that fails is the
+/// run's error.
 pub fn calibrate_mounting(
     imu: &[crate::imu::ImuSample],
     gnss: &[crate::integrator::GnssFix],
@@ -154,13 +167,15 @@ pub fn calibrate_mounting(
     c.nhc.enabled = false;
     c.smooth = false;
     let cal = crate::integrator::run(imu, gnss, &c)?;
-    Ok(estimate_mounting(&cal.records, CALIBRATION_MIN_SPEED))
+    Ok(estimate_mounting(&cal.records, cfg.nhc.min_speed))
 }
 
 /// The mounting of the body frame in a land vehicle from a solution
 /// without the constraint (a calibration pass): the median direction of
-/// the body-frame velocity over the records faster than `min_speed`, as
-/// `[pitch, yaw]` (rad), with the records used. `None` with fewer than 100.
+/// the body-frame velocity over the records faster than `min_speed` and
+/// than [`CALIBRATION_SPEED_SIGMAS`] of their own horizontal velocity
+/// sigma (`sd_vel`), as `[pitch, yaw]` (rad), with the records used.
+/// `None` with fewer than 100.
 ///
 /// `records` carry ENU velocity and roll, pitch, yaw; the body velocity is
 /// `C^T v`. The median makes turns, slips and bumps irrelevant.
@@ -172,7 +187,10 @@ pub fn estimate_mounting(
     let mut y = Vec::new();
     for r in records {
         let v = r.vel;
-        if !(v[0].hypot(v[1]) > min_speed) {
+        let speed = v[0].hypot(v[1]);
+        if !(speed > min_speed
+            && speed >= CALIBRATION_SPEED_SIGMAS * r.sd_vel[0].hypot(r.sd_vel[1]))
+        {
             continue;
         }
         let q = crate::attitude::quat_from_euler(r.rpy[0], r.rpy[1], r.rpy[2]);

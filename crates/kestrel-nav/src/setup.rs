@@ -559,6 +559,9 @@ pub struct FilterSetup {
     /// Standard deviation of the NHC's lateral and vertical velocity (m/s;
     /// default 0.1).
     pub nhc_sigma_mps: f64,
+    /// The NHC is off below this speed (m/s; default 0.2, see
+    /// `constraints::NhcConfig::min_speed`).
+    pub nhc_min_speed_mps: f64,
     /// The direction of travel in the body frame, `[pitch, yaw]` (deg; see
     /// `constraints::NhcConfig::mounting`); default: estimated by a
     /// calibration pass without the constraint.
@@ -574,6 +577,7 @@ impl Default for FilterSetup {
             propagate_every: 1,
             constraints: Vec::new(),
             nhc_sigma_mps: crate::constraints::NhcConfig::default().sigma,
+            nhc_min_speed_mps: crate::constraints::NhcConfig::default().min_speed,
             nhc_mounting_deg: None,
         }
     }
@@ -1135,6 +1139,7 @@ impl SensorSetup {
             }
         }
         positive(origin, "filter.nhc_sigma_mps", f.nhc_sigma_mps)?;
+        positive(origin, "filter.nhc_min_speed_mps", f.nhc_min_speed_mps)?;
         let o = &self.odometer;
         positive(origin, "odometer.sigma_mps", o.sigma_mps)?;
         positive(origin, "odometer.scale_sigma", o.scale_sigma)?;
@@ -1230,6 +1235,7 @@ impl SensorSetup {
             nhc: crate::constraints::NhcConfig {
                 enabled: self.filter.constraints.iter().any(|c| c == "nhc"),
                 sigma: self.filter.nhc_sigma_mps,
+                min_speed: self.filter.nhc_min_speed_mps,
                 mounting: self
                     .filter
                     .nhc_mounting_deg
@@ -1707,10 +1713,14 @@ gate = 0.999999
 # Propagate the covariance every k IMU samples.
 propagate_every = 1
 # Motion constraints: any of "nhc" (a car's zero lateral and vertical
-# velocity, at 10 Hz above 1 m/s, off in hard turns, gated) and "zupt"
-# (zero velocity at a standstill, by [startup.standstill]'s detector).
+# velocity, at 10 Hz above nhc_min_speed_mps, off in hard turns, gated)
+# and "zupt" (zero velocity at a standstill, by [startup.standstill]'s
+# detector).
 constraints = []
 nhc_sigma_mps = 0.1
+# Below this speed (m/s) the NHC is off: at a stop it says nothing, and a
+# skid-steer robot may pivot on the spot.
+nhc_min_speed_mps = 0.2
 # Direction of travel in the body frame [pitch, yaw] (deg); without it a
 # calibration pass without the constraint estimates it.
 # nhc_mounting_deg = [0.0, 0.0]

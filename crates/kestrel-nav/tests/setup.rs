@@ -66,6 +66,8 @@ fn template_parses_to_default_and_round_trips() {
     s.startup.standstill.window_s = Some(0.25);
     s.filter.gate = GateSetting::Probability(0.999);
     s.filter.prefilter = "butter:2:10".into();
+    s.filter.constraints = vec!["nhc".into()];
+    s.filter.nhc_min_speed_mps = 0.35;
     let text = s.to_toml();
     assert_eq!(
         SensorSetup::from_toml(&text, "x").expect("parses"),
@@ -105,6 +107,11 @@ fn errors_are_one_line_and_name_the_key() {
     assert!(e.starts_with("setup.toml: noise.accel_gm_tau_s: "), "{e}");
     let e = error_of("[filter]\ngate = 1.5\n");
     assert!(e.starts_with("setup.toml: filter.gate: "), "{e}");
+    let e = error_of("[filter]\nnhc_min_speed_mps = 0.0\n");
+    assert!(
+        e.starts_with("setup.toml: filter.nhc_min_speed_mps: 0: expected a number > 0"),
+        "{e}"
+    );
     let e = error_of("[filter]\nprefilter = \"bogus:3\"\n");
     assert!(e.starts_with("setup.toml: filter.prefilter: "), "{e}");
     let e = error_of("[startup.sigma]\nlevel = 1.0\n");

@@ -439,7 +439,7 @@ fn execute(
                 {
                     Some((m, _)) => cfg.nhc.mounting = m,
                     None => warnings.push(
-                        "nhc: too little driving above 3 m/s to estimate the mounting; 0 deg assumed (give filter.nhc_mounting_deg)".to_string(),
+                        "nhc: too few records resolve the direction of travel (faster than filter.nhc_min_speed_mps and 5 of their own velocity sigmas) to estimate the mounting; 0 deg assumed (give filter.nhc_mounting_deg)".to_string(),
                     ),
                 }
             }

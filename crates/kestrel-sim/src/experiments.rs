@@ -307,6 +307,20 @@ pub fn platform_run(
     protocol: Option<GnssProtocol>,
     score_from_s: f64,
 ) -> Result<PlatformRun, SimError> {
+    platform_run_with(s, clean, seed, protocol, score_from_s, |_| {})
+}
+
+/// [`platform_run`] with `adjust` applied to the filter's configuration
+/// (as a set-up file would: constraints on, another model, ...) after the
+/// scenario's defaults.
+pub fn platform_run_with(
+    s: &Scenario,
+    clean: &crate::scenario::CleanData,
+    seed: u64,
+    protocol: Option<GnssProtocol>,
+    score_from_s: f64,
+    adjust: fn(&mut kestrel_nav::integrator::IntegratorConfig),
+) -> Result<PlatformRun, SimError> {
     let mut data = s.realise(clean, seed)?;
     if let Some(p) = protocol {
         let every = if s.gnss.rate_hz > 0.0 {
@@ -319,6 +333,7 @@ pub fn platform_run(
     let t0 = data.truth.first().map_or(0.0, |x| x.t);
     let mut cfg = crate::monte_carlo::config_for(s, &data.truth[0], &PrefilterSpec::None, seed);
     cfg.smooth = true;
+    adjust(&mut cfg);
     let sol = kestrel_nav::integrator::run(&data.imu, &data.gnss, &cfg)?;
     let t_move = data
         .truth
@@ -372,11 +387,24 @@ pub fn platform_study(
     protocol: Option<GnssProtocol>,
     score_from_s: f64,
 ) -> Result<Vec<PlatformRun>, SimError> {
+    platform_study_with(s, runs, base_seed, protocol, score_from_s, |_| {})
+}
+
+/// [`platform_study`] with `adjust` applied to each run's filter
+/// configuration ([`platform_run_with`]).
+pub fn platform_study_with(
+    s: &Scenario,
+    runs: usize,
+    base_seed: u64,
+    protocol: Option<GnssProtocol>,
+    score_from_s: f64,
+    adjust: fn(&mut kestrel_nav::integrator::IntegratorConfig),
+) -> Result<Vec<PlatformRun>, SimError> {
     use rayon::prelude::*;
     crate::monte_carlo::check_runs(runs)?;
     let clean = s.clean(None)?;
     (0..runs as u64)
         .into_par_iter()
-        .map(|i| platform_run(s, &clean, base_seed + i, protocol, score_from_s))
+        .map(|i| platform_run_with(s, &clean, base_seed + i, protocol, score_from_s, adjust))
         .collect()
 }
