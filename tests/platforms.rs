@@ -17,8 +17,10 @@
 //! of the issue.
 //!
 //! The wheeled platforms with the non-holonomic constraint, as their set-up
-//! would say (`constraints = ["nhc"]`): on RTK fixes the slow rover's heading
-//! error at 60 s is at most 0.6 deg (median 0.3), the ugv's 0.1; in the
+//! would say (`constraints = ["nhc"]`, the mounting from the calibration
+//! pass as in `kestrel run`; the slow rover's is refused, its pass's heading
+//! too uncertain, and 0 assumed): on RTK fixes the slow rover's heading
+//! error at 60 s is at most 0.6 deg (median 0.3), the ugv's 0.8; in the
 //! "3 s + 2 m" protocol the ugv's forward solution beats the fixes on
 //! average (1.32 / 1.72 m against 1.95 / 1.97 m, 14 of 20 runs on both
 //! axes), the slow rover's heading is still not found there.

@@ -155,9 +155,9 @@ pub const CALIBRATION_SPEED_SIGMAS: f64 = 5.0;
 /// The NHC's mounting from a calibration pass: `cfg` run on `imu` and
 /// `gnss` without the NHC and without smoothing, then
 /// [`estimate_mounting`] above `cfg.nhc.min_speed`. `Ok(None)` when the
-/// pass has too few records whose direction of travel it resolves (the
-/// caller keeps its mounting and should say so); a pass that fails is the
-/// run's error.
+/// pass has too few records whose direction of travel it resolves, or does
+/// not know its heading well enough (the caller keeps its mounting and
+/// should say so); a pass that fails is the run's error.
 pub fn calibrate_mounting(
     imu: &[crate::imu::ImuSample],
     gnss: &[crate::integrator::GnssFix],
@@ -170,12 +170,24 @@ pub fn calibrate_mounting(
     Ok(estimate_mounting(&cal.records, cfg.nhc.min_speed))
 }
 
+/// The largest median heading sigma of the records [`estimate_mounting`]
+/// uses (rad; 3 deg). The pass's heading error drifts slowly, so the median
+/// does not average it away: the yaw found is no better than that sigma.
+/// drive_0708 with 2 m fixes every 3 s has 2.3 deg (its yaw within 1.1 deg
+/// over seeds 1-3); a 0.4 m/s rover with 450 deg/h of vertical gyro bias
+/// and no constraint has 4.6 deg, and its pass took the drift for a
+/// mounting of up to 7 deg.
+pub const CALIBRATION_MAX_HEADING_SIGMA: f64 = 3.0 * core::f64::consts::PI / 180.0;
+
 /// The mounting of the body frame in a land vehicle from a solution
 /// without the constraint (a calibration pass): the median direction of
 /// the body-frame velocity over the records faster than `min_speed` and
 /// than [`CALIBRATION_SPEED_SIGMAS`] of their own horizontal velocity
-/// sigma (`sd_vel`), as `[pitch, yaw]` (rad), with the records used.
-/// `None` with fewer than 100.
+/// sigma (`sd_vel`, finite), as `[pitch, yaw]` (rad), with the records
+/// used. `None` with fewer than 100, or when their median heading sigma
+/// (`sd_att[2]`) exceeds [`CALIBRATION_MAX_HEADING_SIGMA`]: the pass then
+/// does not know its heading well enough to tell a mounting from its own
+/// heading error.
 ///
 /// `records` carry ENU velocity and roll, pitch, yaw; the body velocity is
 /// `C^T v`. The median makes turns, slips and bumps irrelevant.
@@ -185,14 +197,15 @@ pub fn estimate_mounting(
 ) -> Option<([f64; 2], usize)> {
     let mut p = Vec::new();
     let mut y = Vec::new();
+    let mut heading_sigma = Vec::new();
     for r in records {
         let v = r.vel;
         let speed = v[0].hypot(v[1]);
-        if !(speed > min_speed
-            && speed >= CALIBRATION_SPEED_SIGMAS * r.sd_vel[0].hypot(r.sd_vel[1]))
-        {
+        let sd = r.sd_vel[0].hypot(r.sd_vel[1]);
+        if !(speed > min_speed && sd.is_finite() && speed >= CALIBRATION_SPEED_SIGMAS * sd) {
             continue;
         }
+        heading_sigma.push(r.sd_att[2]);
         let q = crate::attitude::quat_from_euler(r.rpy[0], r.rpy[1], r.rpy[2]);
         let vb = q.inverse() * v;
         if !(vb[1] > 0.0) {
@@ -208,6 +221,9 @@ pub fn estimate_mounting(
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
+    if !(med(&mut heading_sigma) <= CALIBRATION_MAX_HEADING_SIGMA) {
+        return None;
+    }
     let n = p.len();
     Some(([med(&mut p), med(&mut y)], n))
 }
@@ -685,5 +701,31 @@ mod tests {
             (est[0] - p).abs() < 1e-9 && (est[1] - y).abs() < 1e-9,
             "{est:?}"
         );
+        // Records whose speed (10 m/s) is under 5 of their velocity sigmas,
+        // or whose sigma is not finite, are left out: 150 of them leave 50.
+        let mut noisy = records.clone();
+        for (k, r) in noisy.iter_mut().enumerate() {
+            r.sd_vel = match k % 4 {
+                0 => Vector3::repeat(1.0),
+                1 => Vector3::repeat(1.5),
+                2 => Vector3::repeat(f64::NAN),
+                _ => Vector3::repeat(2.0),
+            };
+        }
+        assert!(estimate_mounting(&noisy, 1.0).is_none());
+        noisy
+            .iter_mut()
+            .for_each(|r| r.sd_vel = Vector3::repeat(1.0));
+        assert_eq!(estimate_mounting(&noisy, 1.0).map(|m| m.1), Some(200));
+        // A pass whose heading is uncertain by more than 3 deg tells no
+        // mounting; 2.9 deg still does.
+        noisy
+            .iter_mut()
+            .for_each(|r| r.sd_att[2] = 3.1f64.to_radians());
+        assert!(estimate_mounting(&noisy, 1.0).is_none());
+        noisy
+            .iter_mut()
+            .for_each(|r| r.sd_att[2] = 2.9f64.to_radians());
+        assert!(estimate_mounting(&noisy, 1.0).is_some());
     }
 }

@@ -439,7 +439,7 @@ fn execute(
                 {
                     Some((m, _)) => cfg.nhc.mounting = m,
                     None => warnings.push(
-                        "nhc: too few records resolve the direction of travel (faster than filter.nhc_min_speed_mps and 5 of their own velocity sigmas) to estimate the mounting; 0 deg assumed (give filter.nhc_mounting_deg)".to_string(),
+                        "nhc: the calibration pass cannot tell the mounting (fewer than 100 records faster than filter.nhc_min_speed_mps and 5 of their own velocity sigmas, or its heading sigma above 3 deg); 0 deg assumed (give filter.nhc_mounting_deg)".to_string(),
                     ),
                 }
             }

@@ -312,7 +312,10 @@ pub fn platform_run(
 
 /// [`platform_run`] with `adjust` applied to the filter's configuration
 /// (as a set-up file would: constraints on, another model, ...) after the
-/// scenario's defaults.
+/// scenario's defaults. With the NHC on, its mounting comes from a
+/// calibration pass on the run's own GNSS, as `kestrel run` does when the
+/// set-up gives none ([`kestrel_nav::constraints::calibrate_mounting`];
+/// the scenario's mounting, 0, when the pass cannot tell).
 pub fn platform_run_with(
     s: &Scenario,
     clean: &crate::scenario::CleanData,
@@ -334,6 +337,12 @@ pub fn platform_run_with(
     let mut cfg = crate::monte_carlo::config_for(s, &data.truth[0], &PrefilterSpec::None, seed);
     cfg.smooth = true;
     adjust(&mut cfg);
+    if cfg.nhc.enabled
+        && let Some((m, _)) =
+            kestrel_nav::constraints::calibrate_mounting(&data.imu, &data.gnss, &cfg)?
+    {
+        cfg.nhc.mounting = m;
+    }
     let sol = kestrel_nav::integrator::run(&data.imu, &data.gnss, &cfg)?;
     let t_move = data
         .truth
