@@ -44,11 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .ok()
                 .and_then(|v| v.parse().ok())
                 .unwrap_or(60.0),
-            if nhc {
-                |c| c.nhc.enabled = true
-            } else {
-                |_| {}
-            },
+            &move |c| c.nhc.enabled = nhc,
         )?;
         let name = if nhc {
             format!("{name}, nhc")

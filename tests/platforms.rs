@@ -70,7 +70,7 @@ fn the_nhc_holds_a_slow_rovers_heading_on_rtk_fixes() {
     for name in ["slow-rover", "ugv"] {
         let s = Scenario::built_in(name).expect("built-in");
         let rows =
-            platform_study_with(&s, 10, 1, None, 60.0, |c| c.nhc.enabled = true).expect("runs");
+            platform_study_with(&s, 10, 1, None, 60.0, &|c| c.nhc.enabled = true).expect("runs");
         for r in &rows {
             let e = r
                 .heading_error_60_deg

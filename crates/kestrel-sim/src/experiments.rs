@@ -307,7 +307,7 @@ pub fn platform_run(
     protocol: Option<GnssProtocol>,
     score_from_s: f64,
 ) -> Result<PlatformRun, SimError> {
-    platform_run_with(s, clean, seed, protocol, score_from_s, |_| {})
+    platform_run_with(s, clean, seed, protocol, score_from_s, &|_| {})
 }
 
 /// [`platform_run`] with `adjust` applied to the filter's configuration
@@ -322,7 +322,7 @@ pub fn platform_run_with(
     seed: u64,
     protocol: Option<GnssProtocol>,
     score_from_s: f64,
-    adjust: fn(&mut kestrel_nav::integrator::IntegratorConfig),
+    adjust: &(dyn Fn(&mut kestrel_nav::integrator::IntegratorConfig) + Sync),
 ) -> Result<PlatformRun, SimError> {
     let mut data = s.realise(clean, seed)?;
     if let Some(p) = protocol {
@@ -396,7 +396,7 @@ pub fn platform_study(
     protocol: Option<GnssProtocol>,
     score_from_s: f64,
 ) -> Result<Vec<PlatformRun>, SimError> {
-    platform_study_with(s, runs, base_seed, protocol, score_from_s, |_| {})
+    platform_study_with(s, runs, base_seed, protocol, score_from_s, &|_| {})
 }
 
 /// [`platform_study`] with `adjust` applied to each run's filter
@@ -407,7 +407,7 @@ pub fn platform_study_with(
     base_seed: u64,
     protocol: Option<GnssProtocol>,
     score_from_s: f64,
-    adjust: fn(&mut kestrel_nav::integrator::IntegratorConfig),
+    adjust: &(dyn Fn(&mut kestrel_nav::integrator::IntegratorConfig) + Sync),
 ) -> Result<Vec<PlatformRun>, SimError> {
     use rayon::prelude::*;
     crate::monte_carlo::check_runs(runs)?;
