@@ -10,6 +10,11 @@
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
+/// An angle wrapped into `[-pi, pi)` (rad).
+pub(crate) fn wrap_pi(a: f64) -> f64 {
+    (a + core::f64::consts::PI).rem_euclid(core::f64::consts::TAU) - core::f64::consts::PI
+}
+
 /// Skew-symmetric matrix `[v x]` with `[v x] w = v x w`.
 pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v[2], v[1], v[2], 0.0, -v[0], -v[1], v[0], 0.0)

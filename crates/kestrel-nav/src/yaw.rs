@@ -121,7 +121,7 @@ use std::f64::consts::{PI, TAU};
 
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 
-use crate::attitude::{euler_from_quat, quat_from_euler};
+use crate::attitude::{euler_from_quat, quat_from_euler, wrap_pi};
 use crate::earth::{enu_difference, gravity};
 use crate::error::NavError;
 use crate::imu::ImuIncrement;
@@ -308,10 +308,6 @@ pub struct YawEstimator {
     updates: usize,
     rejected_imu: usize,
     rejected_gnss: usize,
-}
-
-fn wrap_pi(a: f64) -> f64 {
-    (a + PI).rem_euclid(TAU) - PI
 }
 
 fn finite3(v: &Vector3<f64>) -> bool {

@@ -23,7 +23,7 @@ use super::consistency::Monitor;
 use super::faults::FaultDetector;
 use super::smoothing::Smoother;
 use super::{HeadingSource, NavEvent};
-use crate::attitude::{euler_from_quat, quat_from_euler, quat_from_rotvec};
+use crate::attitude::{euler_from_quat, quat_from_euler, quat_from_rotvec, wrap_pi};
 use crate::earth::{enu_difference, radii};
 use crate::error::NavError;
 use crate::gnss::{GnssPosVel, GnssPosition, antenna_position, antenna_velocity};
@@ -125,11 +125,6 @@ struct CourseFix {
     /// The lowest and highest `Core::turn` between the fix before and this
     /// one (rad).
     range: (f64, f64),
-}
-
-/// `a` wrapped into `[-pi, pi)`.
-fn wrap_pi(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
 /// Course checks needed before the mounting check speaks.
@@ -1316,11 +1311,12 @@ impl<const N: usize> Core<N> {
             };
             let sigma = (cross / dist).hypot(0.25 * turn.abs() + 0.5 * bend);
             if best.is_none_or(|b| sigma < b.sigma) {
+                let chord = dp[0].atan2(dp[1]);
                 best = Some(Course {
                     dp,
                     dt,
-                    chord: dp[0].atan2(dp[1]),
-                    heading: wrap_pi(dp[0].atan2(dp[1]) + 0.5 * turn),
+                    chord,
+                    heading: wrap_pi(chord + 0.5 * turn),
                     sigma,
                 });
             }
@@ -1342,9 +1338,7 @@ impl<const N: usize> Core<N> {
         if let Some(c) = self.course_chord(fix) {
             let course = c.heading - self.cfg.nhc.mounting[1];
             let (_, _, y) = euler_from_quat(&self.ins.state().q_nb);
-            let d = (y - course + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                - std::f64::consts::PI;
-            self.course_diffs.push(d);
+            self.course_diffs.push(wrap_pi(y - course));
         }
     }
 
@@ -1467,13 +1461,10 @@ impl<const N: usize> Core<N> {
     /// chords does not spin the heading on a straight road.
     fn course_for_stuck_gyro(&mut self, course: f64, sigma_course: f64, t: f64, dt: f64) -> f64 {
         let t_mid = t - 0.5 * dt;
-        let wrap = |a: f64| {
-            (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
-        };
         let rate = self.stuck_course.and_then(|(t0, c0, s0)| {
             let h = t_mid - t0;
             (h > 0.0 && h <= 10.0).then(|| {
-                let w = wrap(course - c0) / h;
+                let w = wrap_pi(course - c0) / h;
                 let s2 = (s0 * s0 + sigma_course * sigma_course) / (h * h);
                 w * w * w / (w * w + s2)
             })
