@@ -220,9 +220,7 @@ fn nhc_mounting(
             }))
         }
         None => {
-            warnings.push(
-                "nhc: the calibration pass cannot tell the mounting (fewer than 100 records faster than filter.nhc_min_speed_mps and 5 of their own velocity sigmas, or its heading sigma above 3 deg); 0 deg assumed (give filter.nhc_mounting_deg)".to_string(),
-            );
+            warnings.push(kestrel_nav::constraints::calibration_refused_warning());
             Ok(json!({"mounting_deg": [0.0, 0.0], "source": "default (calibration failed)"}))
         }
     }

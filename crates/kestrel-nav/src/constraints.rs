@@ -179,12 +179,25 @@ pub fn calibrate_mounting(
 /// mounting of up to 7 deg.
 pub const CALIBRATION_MAX_HEADING_SIGMA: f64 = 3.0 * core::f64::consts::PI / 180.0;
 
+/// Fewest records [`estimate_mounting`] takes a mounting from.
+pub const CALIBRATION_MIN_RECORDS: usize = 100;
+
+/// The warning for a run whose calibration pass told no mounting
+/// ([`calibrate_mounting`] returned `None`), naming both reasons and the
+/// set-up key that gives the mounting instead.
+pub fn calibration_refused_warning() -> String {
+    format!(
+        "nhc: the calibration pass cannot tell the mounting (fewer than {CALIBRATION_MIN_RECORDS} records faster than filter.nhc_min_speed_mps and {CALIBRATION_SPEED_SIGMAS} of their own velocity sigmas, or its heading sigma above {:.0} deg); 0 deg assumed (give filter.nhc_mounting_deg)",
+        CALIBRATION_MAX_HEADING_SIGMA.to_degrees()
+    )
+}
+
 /// The mounting of the body frame in a land vehicle from a solution
 /// without the constraint (a calibration pass): the median direction of
 /// the body-frame velocity over the records faster than `min_speed` and
 /// than [`CALIBRATION_SPEED_SIGMAS`] of their own horizontal velocity
 /// sigma (`sd_vel`, finite), as `[pitch, yaw]` (rad), with the records
-/// used. `None` with fewer than 100, or when their median heading sigma
+/// used. `None` with fewer than [`CALIBRATION_MIN_RECORDS`], or when their median heading sigma
 /// (`sd_att[2]`) exceeds [`CALIBRATION_MAX_HEADING_SIGMA`]: the pass then
 /// does not know its heading well enough to tell a mounting from its own
 /// heading error.
@@ -205,16 +218,16 @@ pub fn estimate_mounting(
         if !(speed > min_speed && sd.is_finite() && speed >= CALIBRATION_SPEED_SIGMAS * sd) {
             continue;
         }
-        heading_sigma.push(r.sd_att[2]);
         let q = crate::attitude::quat_from_euler(r.rpy[0], r.rpy[1], r.rpy[2]);
         let vb = q.inverse() * v;
         if !(vb[1] > 0.0) {
             continue;
         }
+        heading_sigma.push(r.sd_att[2]);
         p.push(vb[2].atan2(vb[0].hypot(vb[1])));
         y.push(vb[0].atan2(vb[1]));
     }
-    if p.len() < 100 {
+    if p.len() < CALIBRATION_MIN_RECORDS {
         return None;
     }
     let med = |v: &mut Vec<f64>| {

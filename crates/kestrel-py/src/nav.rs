@@ -438,9 +438,7 @@ fn execute(
                     .map_err(|e| e.to_string())?
                 {
                     Some((m, _)) => cfg.nhc.mounting = m,
-                    None => warnings.push(
-                        "nhc: the calibration pass cannot tell the mounting (fewer than 100 records faster than filter.nhc_min_speed_mps and 5 of their own velocity sigmas, or its heading sigma above 3 deg); 0 deg assumed (give filter.nhc_mounting_deg)".to_string(),
-                    ),
+                    None => warnings.push(kestrel_nav::constraints::calibration_refused_warning()),
                 }
             }
         }
