@@ -156,6 +156,16 @@ pub struct HeadingConfig {
     pub yaw_handover_sigma: f64,
     /// The yaw estimator's parameters.
     pub yaw: crate::yaw::YawEstimatorConfig,
+    /// Until the heading is known, hold the horizontal velocity constant
+    /// (a random walk driven by the left-out increments) instead of
+    /// mechanizing it with a heading that may be anything.
+    pub constant_velocity_while_unknown: bool,
+    /// Once the heading is found, process the data since the start again
+    /// with the heading at the start known (the heading found less the
+    /// gyros' turn since), if they span at most this long (s; default 600;
+    /// 0: never). Costs a second pass over that span and memory for its
+    /// samples.
+    pub reprocess_s: f64,
 }
 
 impl Default for HeadingConfig {
@@ -169,6 +179,8 @@ impl Default for HeadingConfig {
             yaw_estimator: true,
             yaw_handover_sigma: 5f64.to_radians(),
             yaw: crate::yaw::YawEstimatorConfig::default(),
+            constant_velocity_while_unknown: true,
+            reprocess_s: 600.0,
         }
     }
 }

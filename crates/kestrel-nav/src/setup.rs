@@ -464,6 +464,13 @@ pub struct StartupSetup {
     pub yaw_estimator: bool,
     /// Yaw estimator hand-over sigma (deg; default 5).
     pub yaw_handover_sigma_deg: f64,
+    /// Until the heading is known, hold the horizontal velocity constant in
+    /// the body's turning frame instead of mechanizing it with a heading
+    /// that may be anything (default true).
+    pub constant_velocity_while_unknown: bool,
+    /// Once the heading is found, process the data since the start again
+    /// with it, if they span at most this long (s; default 600; 0: never).
+    pub reprocess_s: f64,
     /// `auto`: look for a static span within this many seconds of the start
     /// (s; default 60).
     pub search_s: f64,
@@ -489,6 +496,8 @@ impl Default for StartupSetup {
             course_sigma_max_deg: h.course_sigma_max.to_degrees(),
             yaw_estimator: h.yaw_estimator,
             yaw_handover_sigma_deg: 5.0,
+            constant_velocity_while_unknown: h.constant_velocity_while_unknown,
+            reprocess_s: h.reprocess_s,
             search_s: a.search_s,
             min_static_s: a.min_static_s,
             standstill: StandstillSetup::default(),
@@ -1071,6 +1080,7 @@ impl SensorSetup {
             s.yaw_handover_sigma_deg,
         )?;
         positive(origin, "startup.course_window_s", s.course_window_s)?;
+        non_negative(origin, "startup.reprocess_s", s.reprocess_s)?;
         positive(
             origin,
             "startup.course_sigma_max_deg",
@@ -1270,6 +1280,8 @@ impl SensorSetup {
                 course_sigma_max: units::deg(s.course_sigma_max_deg),
                 yaw_estimator: s.yaw_estimator,
                 yaw_handover_sigma: units::deg(s.yaw_handover_sigma_deg),
+                constant_velocity_while_unknown: s.constant_velocity_while_unknown,
+                reprocess_s: s.reprocess_s,
                 ..HeadingConfig::default()
             },
             imu_rate_hz: self.imu.rate_hz,
@@ -1677,6 +1689,13 @@ course_sigma_max_deg = 10.0
 # Gaussian-sum yaw estimator while the heading is unknown; hand-over sigma (deg).
 yaw_estimator = true
 yaw_handover_sigma_deg = 5.0
+# Until the heading is known the horizontal velocity is held constant,
+# turning with the gyros (a random walk as large as the accelerations left
+# out): with an unknown heading the strapdown's would point anywhere. Once
+# it is found, the data since the start (up to reprocess_s seconds; 0:
+# never) are processed again with it.
+constant_velocity_while_unknown = true
+reprocess_s = 600.0
 # "auto": static span searched within search_s (s) of the start, at least
 # min_static_s (s) long.
 search_s = 60.0

@@ -17,7 +17,7 @@ use kestrel_estimate::{
     Gate, Nalgebra, ProcessModel, Simd,
 };
 use kestrel_signal::SignalFilter;
-use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
+use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 
 use super::consistency::Monitor;
 use super::faults::FaultDetector;
@@ -224,6 +224,141 @@ impl Backend<f64> for NavBackend {
     }
 }
 
+/// The horizontal velocity while the heading is unknown: a random walk
+/// instead of the strapdown's.
+///
+/// With the heading wrong by an unknown `d_psi`, the strapdown puts every
+/// horizontal velocity increment `d` in a direction `d_psi` off; over a
+/// turn-free stretch the velocity it builds is `R(d_psi) D` for the sum `D`
+/// of the increments, which is as wrong as it is large (a walker's device
+/// swinging and a car pulling away alike). The error-state model covers
+/// `d_psi` only to first order, and a filter that believes it puts the
+/// mis-rotated accelerations into tilt, biases and the velocity. Here the
+/// horizontal increments are left out of the nominal velocity altogether,
+/// the horizontal velocity and position errors are decoupled from the other
+/// states ([`CvMasked`]), and the velocity is driven by noise as large as
+/// what was left out: per propagation, half of (the sum of the increments'
+/// squares, for vibration, plus the growth of `|D|^2` since the last GNSS
+/// fix, for a coherent acceleration; a direction uniform over the circle
+/// puts half of a squared length on each axis). The GNSS fixes then carry
+/// the horizontal solution until the heading is found, and the velocity
+/// they gave stays when it is (it is not rotated).
+#[derive(Debug, Clone, Copy, Default)]
+struct CvChannel {
+    /// Sum of the horizontal increments since the last fix (m/s).
+    sum: Vector2<f64>,
+    /// Sum of the increments' squares since the last propagation.
+    sq: f64,
+    /// Time since the last fix (s).
+    since_fix: f64,
+    /// The gyros' clockwise heading change since the last propagation (rad).
+    rot: f64,
+    /// Whether the platform has moved since the start (the channel is
+    /// engaged from then on; standing, the strapdown's velocity is right
+    /// whatever the heading, and its drift tells the tilt).
+    engaged: bool,
+    /// The coherent excess at the last propagation (m^2/s^2).
+    excess_prev: f64,
+}
+
+impl CvChannel {
+    fn push(&mut self, dv: Vector2<f64>, dt: f64) {
+        self.sum += dv;
+        self.sq += dv.norm_squared();
+        self.since_fix += dt;
+    }
+
+    /// A GNSS fix: the coherent sum restarts.
+    fn fix(&mut self) {
+        self.sum = Vector2::zeros();
+        self.since_fix = 0.0;
+        self.excess_prev = 0.0;
+    }
+
+    /// The velocity noise variance per horizontal axis since the last
+    /// call (m^2/s^2), `sigma_a` the standard deviation of the INS's own
+    /// horizontal acceleration error (tilt and bias; m/s^2).
+    fn take_noise(&mut self, sigma_a: f64) -> f64 {
+        let s2 = self.sum.norm_squared();
+        // The part of |D|^2 beyond twice what the INS's own acceleration
+        // error builds over the time since the fix is taken for motion
+        // (the simulated slow rover, whose sum is its tilt error's: 2.25 /
+        // 2.23 m with all of it counted, 1.37 / 1.57 m with this).
+        let excess = (s2 - (CV_ERROR_SIGMAS * self.since_fix * sigma_a).powi(2)).max(0.0);
+        let coherent = (excess - self.excess_prev).max(0.0);
+        self.excess_prev = self.excess_prev.max(excess);
+        let q = 0.5 * (self.sq + coherent);
+        self.sq = 0.0;
+        q
+    }
+}
+
+/// How many standard deviations of the INS's own horizontal acceleration
+/// error (tilt times gravity, accelerometer bias) over the time since the
+/// last fix the constant-velocity channel's coherent sum may reach before
+/// the rest is taken for motion.
+const CV_ERROR_SIGMAS: f64 = 2.0;
+
+/// The horizontal velocity and position error states (east, north;
+/// latitude, longitude).
+const CV_STATES: [usize; 4] = [3, 4, 6, 7];
+
+/// An INS error model with the horizontal velocity and position errors
+/// decoupled from all other states and the velocity driven by white noise of
+/// variance `q` per axis over the interval ([`CvChannel`]).
+struct CvMasked<'a, const N: usize> {
+    inner: &'a InsErrorModel<N>,
+    q: f64,
+    /// The clockwise heading change over the interval (rad): the
+    /// horizontal velocity and its error turn with it.
+    rot: f64,
+}
+
+/// `v` (east, north) turned clockwise by `dpsi` (rad): the velocity of a
+/// course `chi` becomes that of `chi + dpsi`.
+fn rotate_heading(dpsi: f64, v: Vector2<f64>) -> Vector2<f64> {
+    let (s, c) = dpsi.sin_cos();
+    Vector2::new(c * v[0] + s * v[1], -s * v[0] + c * v[1])
+}
+
+impl<const N: usize> CvMasked<'_, N> {
+    /// Zero the covariance between the horizontal velocity and position
+    /// errors and all other states.
+    fn decouple(m: &mut SMatrix<f64, N, N>) {
+        for i in CV_STATES {
+            for j in (0..N).filter(|j| !CV_STATES.contains(j)) {
+                m[(i, j)] = 0.0;
+                m[(j, i)] = 0.0;
+            }
+        }
+    }
+}
+
+impl<const N: usize> ProcessModel<f64, N> for CvMasked<'_, N> {
+    fn transition(&self, x: &SVector<f64, N>, dt: f64) -> SMatrix<f64, N, N> {
+        let mut phi = self.inner.transition(x, dt);
+        Self::decouple(&mut phi);
+        let (s, c) = self.rot.sin_cos();
+        let r = nalgebra::Matrix2::new(c, s, -s, c);
+        let vv = r * phi.fixed_view::<2, 2>(3, 3);
+        phi.fixed_view_mut::<2, 2>(3, 3).copy_from(&vv);
+        phi
+    }
+
+    fn noise(&self, x: &SVector<f64, N>, dt: f64) -> SMatrix<f64, N, N> {
+        let mut q = self.inner.noise(x, dt);
+        Self::decouple(&mut q);
+        for i in CV_STATES {
+            for j in CV_STATES {
+                q[(i, j)] = 0.0;
+            }
+        }
+        q[(3, 3)] = self.q;
+        q[(4, 4)] = self.q;
+        q
+    }
+}
+
 /// What initialisation hands to the filter loop.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Start {
@@ -267,6 +402,11 @@ pub(crate) struct Core<const N: usize> {
     /// Whether the odometer warning was given.
     odo_warned: bool,
     pub(crate) heading_known: bool,
+    /// While the heading is unknown and the set-up asks for it: the
+    /// horizontal velocity is held constant (see [`CvChannel`]).
+    cv: Option<CvChannel>,
+    /// The standstill detector that engages it.
+    cv_still: Option<crate::alignment::StandstillDetector>,
     /// Heading sigma reported while the heading is unknown (rad).
     pub(crate) unknown_heading_sigma: f64,
     /// While a heading gyro is stuck: the last course taken, `(t, course)`
@@ -438,6 +578,16 @@ impl<const N: usize> Core<N> {
             odo_warned: false,
             heading_known: st.heading_known,
             unknown_heading_sigma: UNKNOWN_HEADING_SIGMA,
+            cv: (!st.heading_known && cfg.heading.constant_velocity_while_unknown)
+                .then(CvChannel::default),
+            cv_still: if !st.heading_known && cfg.heading.constant_velocity_while_unknown {
+                Some(crate::alignment::StandstillDetector::new(
+                    cfg.zupt.standstill,
+                    fs,
+                )?)
+            } else {
+                None
+            },
             stuck_course: None,
             prev,
             period: 1.0 / fs,
@@ -515,6 +665,26 @@ impl<const N: usize> Core<N> {
     }
 
     /// The current nominal state.
+    /// The clockwise heading change the gyros measured since the start
+    /// (rad).
+    pub(crate) fn turn(&self) -> f64 {
+        self.turn
+    }
+
+    /// Restart the heading row of the covariance with standard deviation
+    /// `sigma` (rad), uncorrelated with the other states.
+    pub(crate) fn set_heading_sigma(&mut self, sigma: f64, t: f64) -> Result<(), NavError> {
+        let mut pm = *self.kf.covariance();
+        for j in 0..N {
+            pm[(2, j)] = 0.0;
+            pm[(j, 2)] = 0.0;
+        }
+        pm[(2, 2)] = sigma * sigma;
+        self.kf
+            .set_covariance(pm)
+            .map_err(|e| NavError::Filter { t, source: e })
+    }
+
     pub(crate) fn state(&self) -> &NavState {
         self.ins.state()
     }
@@ -597,8 +767,14 @@ impl<const N: usize> Core<N> {
         let mut nav = *self.ins.state();
         let (r, p, y_old) = euler_from_quat(&nav.q_nb);
         nav.q_nb = quat_from_euler(r, p, yaw);
-        let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -(yaw - y_old));
-        nav.vel = rot * nav.vel;
+        // The velocity was mechanized with the old heading; the
+        // constant-velocity channel's is the GNSS's and stays.
+        let was_cv = self.cv.take().is_some_and(|c| c.engaged);
+        self.cv_still = None;
+        if !was_cv {
+            let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -(yaw - y_old));
+            nav.vel = rot * nav.vel;
+        }
         self.ins.set_state(nav);
         let mut pm = *self.kf.covariance();
         for j in 0..N {
@@ -606,8 +782,10 @@ impl<const N: usize> Core<N> {
             pm[(j, 2)] = 0.0;
         }
         pm[(2, 2)] = sigma.powi(2);
-        for j in 3..5 {
-            pm[(j, j)] = pm[(j, j)].max(1.0);
+        if !was_cv {
+            for j in 3..5 {
+                pm[(j, j)] = pm[(j, j)].max(1.0);
+            }
         }
         self.kf
             .set_covariance(pm)
@@ -647,6 +825,35 @@ impl<const N: usize> Core<N> {
             self.cfg.noise,
             self.cfg.discretization,
         );
+        if let Some(cv) = self.cv.as_mut().filter(|c| c.engaged) {
+            let p = self.kf.covariance();
+            let g = crate::earth::gravity(self.ins.state().lat, self.ins.state().h);
+            let ab = InsErrorModel::<N>::LAYOUT.accel_gm;
+            let sigma_a = (g * g * p[(0, 0)].max(p[(1, 1)]) + p[(ab, ab)].max(p[(ab + 1, ab + 1)]))
+                .max(0.0)
+                .sqrt();
+            let q = cv.take_noise(sigma_a);
+            let m = CvMasked {
+                inner: &m,
+                q,
+                rot: cv.rot,
+            };
+            cv.rot = 0.0;
+            if let Some(sm) = &mut self.sm {
+                sm.accumulate(&m.transition(&SVector::zeros(), self.pending_dt));
+            }
+            let mut pm = *self.kf.covariance();
+            CvMasked::<N>::decouple(&mut pm);
+            self.kf
+                .set_covariance(pm)
+                .map_err(|e| NavError::Filter { t, source: e })?;
+            self.kf
+                .predict(&m, self.pending_dt)
+                .map_err(|e| NavError::Filter { t, source: e })?;
+            self.pending_dt = 0.0;
+            self.steps_since = 0;
+            return Ok(());
+        }
         if let Some(sm) = &mut self.sm {
             sm.accumulate(&m.transition(&SVector::zeros(), self.pending_dt));
         }
@@ -656,6 +863,34 @@ impl<const N: usize> Core<N> {
         self.pending_dt = 0.0;
         self.steps_since = 0;
         Ok(())
+    }
+
+    /// One strapdown step over `inc`, with what watches it: the gyros' turn,
+    /// the slip monitor, the yaw estimator and the constant-velocity channel
+    /// while the heading is unknown.
+    fn mechanize(&mut self, inc: &ImuIncrement) {
+        let before = *self.ins.state();
+        self.add_turn(&before, inc);
+        self.ins.step(inc);
+        if let Some(m) = &mut self.slip {
+            m.push(&before, self.ins.state());
+        }
+        if let Some(y) = &mut self.yaw {
+            y.push_imu(inc);
+        }
+        if let Some(cv) = self.cv.as_mut().filter(|c| c.engaged) {
+            let mut after = *self.ins.state();
+            let dv = Vector2::new(after.vel[0] - before.vel[0], after.vel[1] - before.vel[1]);
+            if dv.iter().all(|v| v.is_finite()) {
+                let dpsi = -(before.q_nb * inc.dtheta)[2];
+                let v = rotate_heading(dpsi, Vector2::new(before.vel[0], before.vel[1]));
+                after.vel[0] = v[0];
+                after.vel[1] = v[1];
+                cv.rot += dpsi;
+                self.ins.set_state(after);
+                cv.push(dv, inc.dt);
+            }
+        }
     }
 
     /// Process one raw IMU sample (later than the previous one): apply the
@@ -705,6 +940,19 @@ impl<const N: usize> Core<N> {
         if checked.retro.iter().any(|d| d[0] != 0.0 || d[1] != 0.0) {
             self.remove_stuck_content(&checked.retro, raw)?;
         }
+        if let (Some(cv), Some(d)) = (self.cv.as_mut(), self.cv_still.as_mut())
+            && !cv.engaged
+            && d.push(raw) == Some(false)
+        {
+            cv.engaged = true;
+            self.cv_still = None;
+            let mut pm = *self.kf.covariance();
+            CvMasked::<N>::decouple(&mut pm);
+            self.kf.set_covariance(pm).map_err(|e| NavError::Filter {
+                t: raw.t,
+                source: e,
+            })?;
+        }
         let cur = compensate(
             raw,
             &mut self.pre,
@@ -722,15 +970,7 @@ impl<const N: usize> Core<N> {
                 break;
             };
             let (a, b) = inc.split(fix.t);
-            let before = *self.ins.state();
-            self.add_turn(&before, &a);
-            self.ins.step(&a);
-            if let Some(m) = &mut self.slip {
-                m.push(&before, self.ins.state());
-            }
-            if let Some(y) = &mut self.yaw {
-                y.push_imu(&a);
-            }
+            self.mechanize(&a);
             self.pending_dt += a.dt;
             if self.pending_dt > 0.0 {
                 self.propagate(&a, fix.t)?;
@@ -745,6 +985,9 @@ impl<const N: usize> Core<N> {
             }
             if !self.heading_known {
                 self.heading_from_yaw_estimator(&fix, (&a, &cur), events)?;
+            }
+            if let Some(cv) = self.cv.as_mut().filter(|c| c.engaged) {
+                cv.fix();
             }
             if self.update(&fix, &a, &cur, events)? {
                 // Only fixes the gate accepted may form a course.
@@ -767,15 +1010,7 @@ impl<const N: usize> Core<N> {
             self.open_smoother_node();
             inc = b;
         }
-        let before = *self.ins.state();
-        self.add_turn(&before, &inc);
-        self.ins.step(&inc);
-        if let Some(m) = &mut self.slip {
-            m.push(&before, self.ins.state());
-        }
-        if let Some(y) = &mut self.yaw {
-            y.push_imu(&inc);
-        }
+        self.mechanize(&inc);
         self.pending_dt += inc.dt;
         self.steps_since += 1;
         if self.steps_since >= self.cfg.propagate_every && self.pending_dt > 0.0 {

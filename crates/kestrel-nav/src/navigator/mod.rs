@@ -161,6 +161,32 @@ enum Running {
     Ins16(Box<Core<16>>),
 }
 
+impl Running {
+    /// The core of `cfg.model`'s state count.
+    fn new(
+        cfg: &IntegratorConfig,
+        start: &self::core::Start,
+        raw0: &ImuSample,
+        fs: f64,
+        last_fix: Option<GnssFix>,
+    ) -> Result<Self, NavError> {
+        Ok(match cfg.model {
+            ModelKind::Ins18 => {
+                Running::Ins18(Box::new(Core::<18>::new(cfg, start, raw0, fs, last_fix)?))
+            }
+            ModelKind::Ins15 => {
+                Running::Ins15(Box::new(Core::<15>::new(cfg, start, raw0, fs, last_fix)?))
+            }
+            ModelKind::Ins21 => {
+                Running::Ins21(Box::new(Core::<21>::new(cfg, start, raw0, fs, last_fix)?))
+            }
+            ModelKind::Ins16 => {
+                Running::Ins16(Box::new(Core::<16>::new(cfg, start, raw0, fs, last_fix)?))
+            }
+        })
+    }
+}
+
 macro_rules! with_core {
     ($r:expr, $c:ident => $e:expr) => {
         match $r {
@@ -199,6 +225,27 @@ pub struct Navigator {
     heading_set_at: Option<f64>,
     /// Set by the first error: the navigator refuses everything after it.
     failed: Option<String>,
+    /// While the heading is unknown: what the run started from and every
+    /// input since, to be processed again once the heading is found.
+    replay: Option<Replay>,
+}
+
+/// One input, as it arrived.
+#[derive(Debug, Clone, Copy)]
+enum Logged {
+    Imu(ImuSample),
+    Gnss(GnssFix),
+    Odometer(crate::odometer::WheelSpeed),
+}
+
+/// The start of a run whose heading is unknown and its inputs since (see
+/// [`HeadingConfig::reprocess_s`](crate::integrator::HeadingConfig::reprocess_s)).
+struct Replay {
+    start: self::core::Start,
+    raw0: ImuSample,
+    fs: f64,
+    last_fix: Option<GnssFix>,
+    log: Vec<Logged>,
 }
 
 impl Navigator {
@@ -229,6 +276,7 @@ impl Navigator {
             rate_hz: None,
             heading_set_at: None,
             failed: None,
+            replay: None,
         })
     }
 
@@ -292,6 +340,8 @@ impl Navigator {
             let rec = with_core!(run, c => c.push_imu(&s, &mut self.events))?;
             self.records.push(rec);
             self.note_events();
+            self.log(Logged::Imu(s));
+            self.reprocess_if_found()?;
         } else if let Some(init) = &mut self.init {
             init.push_imu(s, &self.cfg)?;
             self.try_start()?;
@@ -341,6 +391,7 @@ impl Navigator {
                 });
             } else {
                 with_core!(run, c => c.queue_fix(f));
+                self.log(Logged::Gnss(f));
             }
         } else if let Some(init) = &mut self.init {
             init.push_gnss(f);
@@ -381,7 +432,10 @@ impl Navigator {
         }
         self.last_odometer_t = Some(w.t);
         match &mut self.run {
-            Some(run) => with_core!(run, c => c.queue_odometer(w)),
+            Some(run) => {
+                with_core!(run, c => c.queue_odometer(w));
+                self.log(Logged::Odometer(w));
+            }
             None => self.odometer_before_start += 1,
         }
         Ok(Output {
@@ -442,20 +496,8 @@ impl Navigator {
         let (imu, gnss) = init.into_buffers();
         let raw0 = imu[raw_index];
         let last_fix = gnss.iter().rev().find(|g| g.t <= start.nav.t).copied();
-        let mut run = match self.cfg.model {
-            ModelKind::Ins18 => Running::Ins18(Box::new(Core::<18>::new(
-                &self.cfg, &start, &raw0, fs, last_fix,
-            )?)),
-            ModelKind::Ins15 => Running::Ins15(Box::new(Core::<15>::new(
-                &self.cfg, &start, &raw0, fs, last_fix,
-            )?)),
-            ModelKind::Ins21 => Running::Ins21(Box::new(Core::<21>::new(
-                &self.cfg, &start, &raw0, fs, last_fix,
-            )?)),
-            ModelKind::Ins16 => Running::Ins16(Box::new(Core::<16>::new(
-                &self.cfg, &start, &raw0, fs, last_fix,
-            )?)),
-        };
+        let mut run = Running::new(&self.cfg, &start, &raw0, fs, last_fix)?;
+        let mut log = Vec::new();
         self.rate_hz = Some(fs);
         let (r, p, y) = start.nav.euler();
         self.events.push(NavEvent::Aligned {
@@ -497,13 +539,105 @@ impl Navigator {
         }
         for f in gnss.into_iter().filter(|g| g.t > start.nav.t) {
             with_core!(&mut run, c => c.queue_fix(f));
+            log.push(Logged::Gnss(f));
         }
         for s in &imu[raw_index + 1..] {
             let rec = with_core!(&mut run, c => c.push_imu(s, &mut self.events))?;
             self.records.push(rec);
+            log.push(Logged::Imu(*s));
         }
+        self.replay =
+            (!start.heading_known && self.cfg.heading.reprocess_s > 0.0).then_some(Replay {
+                start,
+                raw0,
+                fs,
+                last_fix,
+                log,
+            });
         self.run = Some(run);
         self.note_events();
+        self.reprocess_if_found()
+    }
+
+    /// Keep `input` for processing again, while the heading is unknown and
+    /// the inputs span at most `reprocess_s`.
+    fn log(&mut self, input: Logged) {
+        let Some(r) = &mut self.replay else {
+            return;
+        };
+        let t = match input {
+            Logged::Imu(s) => s.t,
+            Logged::Gnss(f) => f.t,
+            Logged::Odometer(w) => w.t,
+        };
+        if t - r.start.nav.t > self.cfg.heading.reprocess_s {
+            self.replay = None;
+        } else {
+            r.log.push(input);
+        }
+    }
+
+    /// Once the heading has been found (from the GNSS course or the yaw
+    /// estimator), process the inputs since the start again with the
+    /// heading at the start known: the heading found less the turn the
+    /// gyros measured since the start, with the sigma it was found with.
+    /// Until then the horizontal solution was the GNSS's alone (see
+    /// `HeadingConfig::constant_velocity_while_unknown`); from now on the
+    /// filter is the one that would have run had the heading been given,
+    /// tilt, biases and (with `smooth`) the smoother's nodes included. The
+    /// solution records already returned stay as they were. Should the
+    /// second pass fail, the run goes on as it was and says so.
+    fn reprocess_if_found(&mut self) -> Result<(), NavError> {
+        let Some(run) = &self.run else {
+            return Ok(());
+        };
+        if self.replay.is_none() || !with_core!(run, c => c.heading_known) {
+            return Ok(());
+        }
+        let Some(r) = self.replay.take() else {
+            return Ok(());
+        };
+        let Some(sigma) = self.events.iter().rev().find_map(|e| match e {
+            NavEvent::HeadingSet { sigma, .. } => Some(*sigma),
+            _ => None,
+        }) else {
+            return Ok(());
+        };
+        let (yaw_now, turn) = with_core!(run, c => (c.state().euler().2, c.turn()));
+        let (roll, pitch, _) = r.start.nav.euler();
+        let mut start = r.start;
+        start.nav.q_nb = crate::attitude::quat_from_euler(roll, pitch, yaw_now - turn);
+        start.heading_known = true;
+        let again = (|| -> Result<(Running, Option<SolutionRecord>), NavError> {
+            let mut run = Running::new(&self.cfg, &start, &r.raw0, r.fs, r.last_fix)?;
+            with_core!(&mut run, c => c.set_heading_sigma(sigma, start.nav.t))?;
+            let mut events = Vec::new();
+            let mut last = None;
+            for input in &r.log {
+                match input {
+                    Logged::Imu(s) => {
+                        last = Some(with_core!(&mut run, c => c.push_imu(s, &mut events))?);
+                    }
+                    Logged::Gnss(f) => with_core!(&mut run, c => c.queue_fix(*f)),
+                    Logged::Odometer(w) => with_core!(&mut run, c => c.queue_odometer(*w)),
+                }
+            }
+            Ok((run, last))
+        })();
+        match again {
+            Ok((run, last)) => {
+                if let (Some(rec), Some(slot)) = (last, self.records.last_mut()) {
+                    *slot = rec;
+                }
+                self.run = Some(run);
+            }
+            Err(e) => self.events.push(NavEvent::Warning {
+                t: start.nav.t,
+                message: format!(
+                    "heading found: processing the data since the start again failed ({e}); the run goes on without it"
+                ),
+            }),
+        }
         Ok(())
     }
 
