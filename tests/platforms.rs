@@ -9,12 +9,12 @@
 //! slow rover's median is 6.6 deg (its 450 deg/h vertical gyro bias is not
 //! observable without a static part or a motion constraint), so it is not
 //! asserted here. In the "3 s + 2 m" protocol the smoothed solution beats
-//! the raw fixes on both horizontal axes in 20/20 runs on each; the forward
-//! solution does not (the pedestrian's and the slow rover's heading is not
-//! known within 60 s from 2 m fixes every 3 s; the ugv's is, median 3.9
-//! deg, from chords up to 30 s long, and its forward solution is level with
-//! the fixes: 1.97 / 1.90 m against 1.95 / 1.97 m), which is the open part
-//! of the issue.
+//! the raw fixes on both horizontal axes in 20/20 runs on each, and the
+//! forward solution beats them on average on each (pedestrian 1.76 / 1.73
+//! m, ugv 1.75 / 1.67 m, slow rover 1.15 / 1.20 m in 20 of 20 runs, against
+//! 1.95 / 1.97 m), though the pedestrian's and the slow rover's heading is
+//! not known within 60 s from 2 m fixes every 3 s (the ugv's is, median 3.6
+//! deg, from chords up to 30 s long), which is the open part of the issue.
 //!
 //! The wheeled platforms with the non-holonomic constraint, as their set-up
 //! would say (`constraints = ["nhc"]`, the mounting from the calibration
@@ -22,7 +22,7 @@
 //! too uncertain, and 0 assumed): on RTK fixes the slow rover's heading
 //! error at 60 s is at most 0.6 deg (median 0.3), the ugv's 0.8; in the
 //! "3 s + 2 m" protocol the ugv's forward solution beats the fixes on
-//! average (1.32 / 1.72 m against 1.95 / 1.97 m, 14 of 20 runs on both
+//! average (1.06 / 1.38 m against 1.95 / 1.97 m, 18 of 20 runs on both
 //! axes), the slow rover's heading is still not found there.
 
 use kestrel::nav::navigator::AlignmentMethod;
@@ -116,6 +116,32 @@ fn smoothed_solution_beats_the_raw_fixes_in_the_3s_2m_protocol() {
             beats >= need,
             "{name}: smoothed beats the fixes in {beats}/{RUNS}"
         );
+        // While the heading is unknown the horizontal velocity is a
+        // constant turning with the gyros (not the strapdown's, pointing
+        // wherever the unknown heading says): the forward solution beats
+        // the fixes on average on each platform, the slow rover in every
+        // run (measured: pedestrian 1.76 / 1.73 m, ugv 1.75 / 1.67 m,
+        // slow rover 1.15 / 1.20 m, 20 / 20, against 1.95 / 1.97 m; with the
+        // strapdown's velocity 2.33 / 2.45, 1.97 / 1.90 and 2.11 / 2.04 m).
+        let mean =
+            |f: &dyn Fn(&PlatformRun) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
+        for axis in 0..2 {
+            let (fwd, raw) = (mean(&|r| r.rms[axis]), mean(&|r| r.gnss_rms[axis]));
+            assert!(
+                fwd < 0.95 * raw,
+                "{name} axis {axis}: forward {fwd:.2} m, fixes {raw:.2} m"
+            );
+        }
+        if name == "slow-rover" {
+            let fwd = rows
+                .iter()
+                .filter(|r| r.rms[0] < r.gnss_rms[0] && r.rms[1] < r.gnss_rms[1])
+                .count();
+            assert_eq!(
+                fwd, RUNS,
+                "slow rover: forward beats the fixes in {fwd}/{RUNS}"
+            );
+        }
         // Raw fixes are what the protocol says they are.
         for r in &rows {
             assert!(

@@ -234,15 +234,26 @@ impl Backend<f64> for NavBackend {
 /// swinging and a car pulling away alike). The error-state model covers
 /// `d_psi` only to first order, and a filter that believes it puts the
 /// mis-rotated accelerations into tilt, biases and the velocity. Here the
-/// horizontal increments are left out of the nominal velocity altogether,
-/// the horizontal velocity and position errors are decoupled from the other
-/// states ([`CvMasked`]), and the velocity is driven by noise as large as
-/// what was left out: per propagation, half of (the sum of the increments'
-/// squares, for vibration, plus the growth of `|D|^2` since the last GNSS
-/// fix, for a coherent acceleration; a direction uniform over the circle
-/// puts half of a squared length on each axis). The GNSS fixes then carry
-/// the horizontal solution until the heading is found, and the velocity
-/// they gave stays when it is (it is not rotated).
+/// horizontal increments are left out of the nominal velocity altogether:
+/// the velocity is held constant in the body's turning frame (turned by the
+/// gyros' heading change at every step, which needs no absolute heading: a
+/// vehicle's or a walker's velocity stays put in its body), the horizontal
+/// velocity and position errors are decoupled from the other states
+/// ([`CvMasked`]), and the velocity is driven by noise as large as what was
+/// left out, less what the turn explains (the increments of a velocity
+/// along the body's direction of travel turning with the gyros): per
+/// propagation, half of (the sum of the increments' squares, plus the
+/// growth of `|D|^2` since the last GNSS fix beyond what the INS's own tilt
+/// and bias errors build, for a coherent acceleration; a direction uniform
+/// over the circle puts half of a squared length on each axis). The GNSS
+/// fixes then carry the horizontal solution until the heading is found,
+/// and the velocity they gave stays when it is (it is not rotated).
+///
+/// drive_0708, 3 s + 2 m: without the turn the car park's 150 deg bend
+/// left the constant velocity 14 m off between fixes (E / N RMS 2.59 /
+/// 2.31 m); with it 2.51 / 2.11 m, and 2.52 / 2.08 m with the turn also
+/// taken out of the noise. The simulated pedestrian (20 seeds): 1.78 / 1.75
+/// m, and 1.76 / 1.73 m with the turn taken out of the noise.
 #[derive(Debug, Clone, Copy, Default)]
 struct CvChannel {
     /// Sum of the horizontal increments since the last fix (m/s).
@@ -264,8 +275,8 @@ struct CvChannel {
 impl CvChannel {
     fn push(&mut self, dv: Vector2<f64>, dt: f64) {
         self.sum += dv;
-        self.sq += dv.norm_squared();
         self.since_fix += dt;
+        self.sq += dv.norm_squared();
     }
 
     /// A GNSS fix: the coherent sum restarts.
@@ -887,8 +898,14 @@ impl<const N: usize> Core<N> {
                 after.vel[0] = v[0];
                 after.vel[1] = v[1];
                 cv.rot += dpsi;
+                // The turn of a velocity along the body's direction of
+                // travel (the mounting's), in the strapdown's frame: what
+                // the increments hold of the turn, already followed.
+                let chi = euler_from_quat(&before.q_nb).2 + self.cfg.nhc.mounting[1];
+                let along = Vector2::new(chi.sin(), chi.cos()) * before.vel[0].hypot(before.vel[1]);
+                let turned = rotate_heading(dpsi, along) - along;
                 self.ins.set_state(after);
-                cv.push(dv, inc.dt);
+                cv.push(dv - turned, inc.dt);
             }
         }
     }
@@ -2128,5 +2145,65 @@ pub(crate) fn record_from<const N: usize>(
         gyro_bias: *gyro_bias,
         accel_bias: *accel_bias,
         antenna: antenna_position(n, lever),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A clockwise heading change turns a velocity's course by as much:
+    /// north at 90 deg becomes east, east becomes south.
+    #[test]
+    fn rotate_heading_turns_the_course_clockwise() {
+        let q = std::f64::consts::FRAC_PI_2;
+        let east = rotate_heading(q, Vector2::new(0.0, 2.0));
+        assert!((east - Vector2::new(2.0, 0.0)).norm() < 1e-12, "{east}");
+        let south = rotate_heading(q, Vector2::new(2.0, 0.0));
+        assert!((south - Vector2::new(0.0, -2.0)).norm() < 1e-12, "{south}");
+        let back = rotate_heading(-0.3, rotate_heading(0.3, Vector2::new(1.0, -4.0)));
+        assert!((back - Vector2::new(1.0, -4.0)).norm() < 1e-12);
+    }
+
+    /// The masked model leaves no coupling between the horizontal
+    /// velocity and position errors and the other states, in the
+    /// transition and the noise, and turns the velocity rows.
+    #[test]
+    fn cv_masked_model_is_decoupled_and_turns_the_velocity() {
+        let lin = Linearization {
+            lat: 0.7,
+            h: 100.0,
+            vel: Vector3::new(3.0, 4.0, 0.1),
+            c_bn: nalgebra::Rotation3::from_euler_angles(0.05, -0.02, 1.0).into_inner(),
+            f_n: Vector3::new(1.5, -0.5, 9.8),
+            omega_b: Vector3::new(0.01, 0.02, 0.3),
+        };
+        let inner = InsErrorModel::<18>::new(
+            lin,
+            crate::model::InsNoise::from_spec(&crate::imu::ImuSpec::paper_vehicle()),
+            crate::model::Discretization::FirstOrder,
+        );
+        let m = CvMasked {
+            inner: &inner,
+            q: 0.25,
+            rot: 0.1,
+        };
+        let x = SVector::<f64, 18>::zeros();
+        let (phi, q) = (m.transition(&x, 0.01), m.noise(&x, 0.01));
+        let full = inner.transition(&x, 0.01);
+        for i in CV_STATES {
+            for j in (0..18).filter(|j| !CV_STATES.contains(j)) {
+                assert_eq!(phi[(i, j)], 0.0, "Phi {i},{j}");
+                assert_eq!(phi[(j, i)], 0.0, "Phi {j},{i}");
+                assert_eq!(q[(i, j)], 0.0, "Q {i},{j}");
+            }
+        }
+        assert_eq!((q[(3, 3)], q[(4, 4)], q[(3, 4)]), (0.25, 0.25, 0.0));
+        let (s, c) = 0.1f64.sin_cos();
+        let vv = nalgebra::Matrix2::new(c, s, -s, c) * full.fixed_view::<2, 2>(3, 3);
+        assert!((phi.fixed_view::<2, 2>(3, 3) - vv).norm() < 1e-15);
+        // The other states keep their transition.
+        assert_eq!(phi[(0, 0)], full[(0, 0)]);
+        assert_eq!(phi[(8, 5)], full[(8, 5)]);
     }
 }

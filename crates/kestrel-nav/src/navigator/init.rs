@@ -490,17 +490,7 @@ impl Initialiser {
         };
         let heading = cfg.heading.initial;
         let lvl = static_level(&imu[span.start..span.end], fix.lat, heading)?;
-        let q = quat_from_euler(
-            lvl.roll,
-            lvl.pitch,
-            heading.unwrap_or(
-                std::env::var("KES_GUESS")
-                    .ok()
-                    .and_then(|v| v.parse::<f64>().ok())
-                    .unwrap_or(0.0)
-                    .to_radians(),
-            ),
-        );
+        let q = quat_from_euler(lvl.roll, lvl.pitch, heading.unwrap_or(0.0));
         let nav = state_at_fix(t_end, &fix, q, Vector3::zeros(), &cfg.lever_arm);
         let Some(fs) = self.rate(cfg, span.end) else {
             return Ok(Some(Decision::Wait));
