@@ -10,7 +10,7 @@
 //! observable without a static part or a motion constraint), so it is not
 //! asserted here. In the "3 s + 2 m" protocol the smoothed solution beats
 //! the raw fixes on both horizontal axes in 20/20 runs on each, and the
-//! forward solution beats them on average on each (pedestrian 1.76 / 1.73
+//! forward solution beats them on average on each (pedestrian 1.77 / 1.74
 //! m, ugv 1.75 / 1.67 m, slow rover 1.15 / 1.20 m in 20 of 20 runs, against
 //! 1.95 / 1.97 m), though the pedestrian's and the slow rover's heading is
 //! not known within 60 s from 2 m fixes every 3 s (the ugv's is, median 3.6
@@ -120,7 +120,7 @@ fn smoothed_solution_beats_the_raw_fixes_in_the_3s_2m_protocol() {
         // constant turning with the gyros (not the strapdown's, pointing
         // wherever the unknown heading says): the forward solution beats
         // the fixes on average on each platform, the slow rover in every
-        // run (measured: pedestrian 1.76 / 1.73 m, ugv 1.75 / 1.67 m,
+        // run (measured: pedestrian 1.77 / 1.74 m, ugv 1.75 / 1.67 m,
         // slow rover 1.15 / 1.20 m, 20 / 20, against 1.95 / 1.97 m; with the
         // strapdown's velocity 2.33 / 2.45, 1.97 / 1.90 and 2.11 / 2.04 m).
         let mean =

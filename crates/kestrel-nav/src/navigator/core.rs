@@ -240,20 +240,20 @@ impl Backend<f64> for NavBackend {
 /// vehicle's or a walker's velocity stays put in its body), the horizontal
 /// velocity and position errors are decoupled from the other states
 /// ([`CvMasked`]), and the velocity is driven by noise as large as what was
-/// left out, less what the turn explains (the increments of a velocity
-/// along the body's direction of travel turning with the gyros): per
-/// propagation, half of (the sum of the increments' squares, plus the
-/// growth of `|D|^2` since the last GNSS fix beyond what the INS's own tilt
-/// and bias errors build, for a coherent acceleration; a direction uniform
-/// over the circle puts half of a squared length on each axis). The GNSS
+/// left out: per propagation, half of (the sum of the increments' squares,
+/// plus the growth of `|D|^2` since the last GNSS fix, for a coherent
+/// acceleration, after taking off what a constant speed turned by the
+/// gyros explains and what the INS's own tilt and bias errors build; a
+/// direction uniform over the circle puts half of a squared length on each
+/// axis). The GNSS
 /// fixes then carry the horizontal solution until the heading is found,
 /// and the velocity they gave stays when it is (it is not rotated).
 ///
 /// drive_0708, 3 s + 2 m: without the turn the car park's 150 deg bend
 /// left the constant velocity 14 m off between fixes (E / N RMS 2.59 /
-/// 2.31 m); with it 2.51 / 2.11 m, and 2.52 / 2.08 m with the turn also
+/// 2.31 m); with it 2.51 / 2.11 m, and 2.53 / 2.06 m with the turn also
 /// taken out of the noise. The simulated pedestrian (20 seeds): 1.78 / 1.75
-/// m, and 1.76 / 1.73 m with the turn taken out of the noise.
+/// m, and 1.77 / 1.74 m with the turn taken out of the noise.
 #[derive(Debug, Clone, Copy, Default)]
 struct CvChannel {
     /// Sum of the horizontal increments since the last fix (m/s).
@@ -262,6 +262,10 @@ struct CvChannel {
     sq: f64,
     /// Time since the last fix (s).
     since_fix: f64,
+    /// The gyros' clockwise heading change since the last fix (rad).
+    turn_since_fix: f64,
+    /// The horizontal speed (m/s).
+    speed: f64,
     /// The gyros' clockwise heading change since the last propagation (rad).
     rot: f64,
     /// Whether the platform has moved since the start (the channel is
@@ -283,6 +287,7 @@ impl CvChannel {
     fn fix(&mut self) {
         self.sum = Vector2::zeros();
         self.since_fix = 0.0;
+        self.turn_since_fix = 0.0;
         self.excess_prev = 0.0;
     }
 
@@ -290,7 +295,13 @@ impl CvChannel {
     /// call (m^2/s^2), `sigma_a` the standard deviation of the INS's own
     /// horizontal acceleration error (tilt and bias; m/s^2).
     fn take_noise(&mut self, sigma_a: f64) -> f64 {
-        let s2 = self.sum.norm_squared();
+        // A constant speed turned by the gyros' turn since the fix changes
+        // the velocity by 2 |v| sin(turn / 2) in some direction: as much of
+        // the sum is explained whatever the body's direction of travel
+        // (walk_0827, 3 s + 2 m seeds 1-3: E / N 2.05-2.46 / 2.00-2.40 m
+        // without, 1.78-2.06 / 1.68-1.97 m with it).
+        let turned = 2.0 * self.speed * (0.5 * self.turn_since_fix).sin().abs();
+        let s2 = (self.sum.norm() - turned).max(0.0).powi(2);
         // The part of |D|^2 beyond twice what the INS's own acceleration
         // error builds over the time since the fix is taken for motion
         // (the simulated slow rover, whose sum is its tilt error's: 2.25 /
@@ -843,6 +854,8 @@ impl<const N: usize> Core<N> {
             let sigma_a = (g * g * p[(0, 0)].max(p[(1, 1)]) + p[(ab, ab)].max(p[(ab + 1, ab + 1)]))
                 .max(0.0)
                 .sqrt();
+            let v = self.ins.state().vel;
+            cv.speed = v[0].hypot(v[1]);
             let q = cv.take_noise(sigma_a);
             let m = CvMasked {
                 inner: &m,
@@ -898,14 +911,9 @@ impl<const N: usize> Core<N> {
                 after.vel[0] = v[0];
                 after.vel[1] = v[1];
                 cv.rot += dpsi;
-                // The turn of a velocity along the body's direction of
-                // travel (the mounting's), in the strapdown's frame: what
-                // the increments hold of the turn, already followed.
-                let chi = euler_from_quat(&before.q_nb).2 + self.cfg.nhc.mounting[1];
-                let along = Vector2::new(chi.sin(), chi.cos()) * before.vel[0].hypot(before.vel[1]);
-                let turned = rotate_heading(dpsi, along) - along;
                 self.ins.set_state(after);
-                cv.push(dv - turned, inc.dt);
+                cv.turn_since_fix += dpsi;
+                cv.push(dv, inc.dt);
             }
         }
     }
