@@ -212,3 +212,37 @@ fn course_heading_in_a_steady_turn_is_corrected_by_half_the_turn() {
         assert!(d.abs() < 2.0 * sigma, "seed {seed}: {d} against {sigma}");
     }
 }
+
+/// The second pass once the heading is found (`reprocess_s`) carries the
+/// heading back to the start by the strapdown's own turn; an IMU gap
+/// bridged before that (re-initialised from GNSS, its turn unknown) must
+/// leave the run on its first pass rather than start it from a heading the
+/// gap made up. The pedestrian, 3 s + 2 m, 2 s of IMU cut out 20 s into the
+/// walk: the run ends with a heading and a solution at the fixes' level,
+/// as without the second pass.
+#[test]
+fn a_gap_before_the_heading_is_found_skips_the_second_pass() {
+    use kestrel::nav::integrator::run;
+    use kestrel::signal::PrefilterSpec;
+    let s = Scenario::built_in("pedestrian").expect("built-in");
+    let clean = s.clean(None).expect("clean");
+    let mut data = s.realise(&clean, 1).expect("realise");
+    let every = (3.0 * s.gnss.rate_hz).round() as usize;
+    data.gnss = kestrel::nav::protocol::decimate_with_noise(&data.gnss, every, 2.0, 1);
+    let t0 = data.imu[0].t;
+    data.imu.retain(|x| !(x.t > t0 + 30.0 && x.t < t0 + 32.0));
+    let mut cfg =
+        kestrel::sim::monte_carlo::config_for(&s, &data.truth[0], &PrefilterSpec::None, 1);
+    let with = run(&data.imu, &data.gnss, &cfg).expect("run");
+    cfg.heading.reprocess_s = 0.0;
+    let without = run(&data.imu, &data.gnss, &cfg).expect("run");
+    assert!(with.heading_set_at.is_some(), "heading never found");
+    let last = |sol: &kestrel::nav::integrator::Solution| *sol.records.last().expect("records");
+    let (a, b) = (last(&with), last(&without));
+    let d = kestrel::nav::earth::enu_difference((a.lat, a.lon, a.h), (b.lat, b.lon, b.h));
+    assert!(d.norm() < 1e-6, "the second pass ran across the gap: {d:?}");
+    assert!(
+        with.events.iter().any(|e| matches!(e, kestrel::nav::navigator::NavEvent::Warning { message, .. } if message.contains("gap"))),
+        "the gap is named"
+    );
+}

@@ -162,9 +162,11 @@ pub struct HeadingConfig {
     pub constant_velocity_while_unknown: bool,
     /// Once the heading is found, process the data since the start again
     /// with the heading at the start known (the heading found less the
-    /// gyros' turn since), if they span at most this long (s; default 600;
-    /// 0: never). Costs a second pass over that span and memory for its
-    /// samples.
+    /// strapdown's turn since), if they span at most this long (s; default
+    /// 600; 0: never) and no IMU gap was bridged and no heading gyro stuck
+    /// in between. Costs a second pass over that span, within the call
+    /// that finds the heading, and memory for its inputs (about 120 bytes
+    /// each).
     pub reprocess_s: f64,
 }
 

@@ -429,6 +429,8 @@ pub(crate) struct Core<const N: usize> {
     cv: Option<CvChannel>,
     /// The standstill detector that engages it.
     cv_still: Option<crate::alignment::StandstillDetector>,
+    /// See [`heading_change`](Self::heading_change).
+    heading_steps: Option<f64>,
     /// Heading sigma reported while the heading is unknown (rad).
     pub(crate) unknown_heading_sigma: f64,
     /// While a heading gyro is stuck: the last course taken, `(t, course)`
@@ -600,9 +602,13 @@ impl<const N: usize> Core<N> {
             odo_warned: false,
             heading_known: st.heading_known,
             unknown_heading_sigma: UNKNOWN_HEADING_SIGMA,
-            cv: (!st.heading_known && cfg.heading.constant_velocity_while_unknown)
+            cv: (!st.heading_known && cfg.heading.constant_velocity_while_unknown && !cfg.ins_only)
                 .then(CvChannel::default),
-            cv_still: if !st.heading_known && cfg.heading.constant_velocity_while_unknown {
+            heading_steps: Some(0.0),
+            cv_still: if !st.heading_known
+                && cfg.heading.constant_velocity_while_unknown
+                && !cfg.ins_only
+            {
                 Some(crate::alignment::StandstillDetector::new(
                     cfg.zupt.standstill,
                     fs,
@@ -686,11 +692,14 @@ impl<const N: usize> Core<N> {
         }
     }
 
-    /// The current nominal state.
-    /// The clockwise heading change the gyros measured since the start
-    /// (rad).
-    pub(crate) fn turn(&self) -> f64 {
-        self.turn
+    /// The change of the nominal heading (rad, clockwise) over every
+    /// strapdown step since the start, Earth and transport rate included:
+    /// with no filter correction of the heading and no heading set, the
+    /// heading now less this is the heading the start had; `None` once a
+    /// data gap was bridged or a heading gyro was stuck or taken back (the
+    /// sum no longer says how the heading turned).
+    pub(crate) fn heading_change(&self) -> Option<f64> {
+        self.heading_steps
     }
 
     /// Restart the heading row of the covariance with standard deviation
@@ -896,6 +905,11 @@ impl<const N: usize> Core<N> {
         let before = *self.ins.state();
         self.add_turn(&before, inc);
         self.ins.step(inc);
+        if let Some(h) = &mut self.heading_steps {
+            *h += wrap_pi(
+                euler_from_quat(&self.ins.state().q_nb).2 - euler_from_quat(&before.q_nb).2,
+            );
+        }
         if let Some(m) = &mut self.slip {
             m.push(&before, self.ins.state());
         }
@@ -939,6 +953,9 @@ impl<const N: usize> Core<N> {
         }
         let raw = &checked.sample;
         let stuck = self.heading_gyro_stuck();
+        if stuck {
+            self.heading_steps = None;
+        }
         if !stuck {
             self.stuck_course = None;
         }
@@ -1014,7 +1031,20 @@ impl<const N: usize> Core<N> {
             if let Some(cv) = self.cv.as_mut().filter(|c| c.engaged) {
                 cv.fix();
             }
-            if self.update(&fix, &a, &cur, events)? {
+            let accepted = self.update(&fix, &a, &cur, events)?;
+            if self.cv.as_ref().is_some_and(|c| c.engaged) {
+                // A lever arm ties the fix to the attitude: the update
+                // couples what the channel keeps apart, and the smoother's
+                // next node must start from the decoupled covariance the
+                // filter propagates.
+                let mut pm = *self.kf.covariance();
+                CvMasked::<N>::decouple(&mut pm);
+                self.kf.set_covariance(pm).map_err(|e| NavError::Filter {
+                    t: fix.t,
+                    source: e,
+                })?;
+            }
+            if accepted {
                 // Only fixes the gate accepted may form a course.
                 self.recent.push_back(CourseFix {
                     fix,
@@ -1360,6 +1390,7 @@ impl<const N: usize> Core<N> {
         raw: &ImuSample,
     ) -> Result<(), NavError> {
         let t = raw.t;
+        self.heading_steps = None;
         let nav0 = *self.ins.state();
         let c = nav0.q_nb.to_rotation_matrix().into_inner();
         let f_n = c * (raw.accel - self.accel_bias);
@@ -1453,6 +1484,7 @@ impl<const N: usize> Core<N> {
         self.reopen_position_velocity(nav.vel.norm() * gap + 10.0, raw.t)?;
         // The platform may have turned: the heading is found again (course
         // or yaw estimator), as at the start.
+        self.heading_steps = None;
         self.heading_known = false;
         self.unknown_heading_sigma = UNKNOWN_HEADING_SIGMA;
         self.recent.clear();

@@ -242,6 +242,7 @@ enum Logged {
 /// [`HeadingConfig::reprocess_s`](crate::integrator::HeadingConfig::reprocess_s)).
 struct Replay {
     start: self::core::Start,
+    method: AlignmentMethod,
     raw0: ImuSample,
     fs: f64,
     last_fix: Option<GnssFix>,
@@ -261,6 +262,15 @@ impl Navigator {
             return Err(NavError::Config {
                 name: "reacquire_after",
                 message: "0: expected >= 1".into(),
+            });
+        }
+        if !(cfg.heading.reprocess_s.is_finite() && cfg.heading.reprocess_s >= 0.0) {
+            return Err(NavError::Config {
+                name: "heading.reprocess_s",
+                message: format!(
+                    "{}: expected a finite number of seconds >= 0",
+                    cfg.heading.reprocess_s
+                ),
             });
         }
         Ok(Self {
@@ -547,13 +557,15 @@ impl Navigator {
             log.push(Logged::Imu(*s));
         }
         self.replay =
-            (!start.heading_known && self.cfg.heading.reprocess_s > 0.0).then_some(Replay {
-                start,
-                raw0,
-                fs,
-                last_fix,
-                log,
-            });
+            (!start.heading_known && !self.cfg.ins_only && self.cfg.heading.reprocess_s > 0.0)
+                .then_some(Replay {
+                    start,
+                    method,
+                    raw0,
+                    fs,
+                    last_fix,
+                    log,
+                });
         self.run = Some(run);
         self.note_events();
         self.reprocess_if_found()
@@ -570,7 +582,13 @@ impl Navigator {
             Logged::Gnss(f) => f.t,
             Logged::Odometer(w) => w.t,
         };
-        if t - r.start.nav.t > self.cfg.heading.reprocess_s {
+        // Against the filter's own time: fixes may come ahead of the IMU.
+        let now = self
+            .run
+            .as_ref()
+            .map_or(t, |run| with_core!(run, c => c.time()))
+            .min(t);
+        if now - r.start.nav.t > self.cfg.heading.reprocess_s {
             self.replay = None;
         } else {
             r.log.push(input);
@@ -579,8 +597,14 @@ impl Navigator {
 
     /// Once the heading has been found (from the GNSS course or the yaw
     /// estimator), process the inputs since the start again with the
-    /// heading at the start known: the heading found less the turn the
-    /// gyros measured since the start, with the sigma it was found with.
+    /// heading at the start known: the heading found less the nominal
+    /// heading's change over the strapdown steps since the start (Earth and
+    /// transport rate included), with the sigma it was found with, and a
+    /// static start's gyro bias freed of the north Earth rate it still held.
+    /// Not after a bridged IMU gap, a stuck or taken-back heading gyro (the
+    /// turn across them is not known), nor when the inputs span more than
+    /// `reprocess_s`. The second pass's own events are not reported (the
+    /// first pass reported the same inputs).
     /// Until then the horizontal solution was the GNSS's alone (see
     /// `HeadingConfig::constant_velocity_while_unknown`); from now on the
     /// filter is the one that would have run had the heading been given,
@@ -603,11 +627,28 @@ impl Navigator {
         }) else {
             return Ok(());
         };
-        let (yaw_now, turn) = with_core!(run, c => (c.state().euler().2, c.turn()));
+        let (yaw_now, change) = with_core!(run, c => (c.state().euler().2, c.heading_change()));
+        let Some(change) = change else {
+            // A gap bridged or a heading gyro stuck: the strapdown's turn
+            // since the start is not known well enough to carry back.
+            return Ok(());
+        };
         let (roll, pitch, _) = r.start.nav.euler();
         let mut start = r.start;
-        start.nav.q_nb = crate::attitude::quat_from_euler(roll, pitch, yaw_now - turn);
+        start.nav.q_nb = crate::attitude::quat_from_euler(roll, pitch, yaw_now - change);
         start.heading_known = true;
+        if matches!(
+            r.method,
+            AlignmentMethod::StaticWindow | AlignmentMethod::Standstill
+        ) {
+            // The static gyro bias took out only the vertical part of the
+            // Earth rate, the heading being unknown; with it known, the
+            // north part too (`alignment::static_level`).
+            let c = start.nav.q_nb.to_rotation_matrix().into_inner();
+            let north =
+                nalgebra::Vector3::new(0.0, crate::earth::OMEGA_IE * start.nav.lat.cos(), 0.0);
+            start.gyro_bias -= c.transpose() * north;
+        }
         let again = (|| -> Result<(Running, Option<SolutionRecord>), NavError> {
             let mut run = Running::new(&self.cfg, &start, &r.raw0, r.fs, r.last_fix)?;
             with_core!(&mut run, c => c.set_heading_sigma(sigma, start.nav.t))?;
@@ -625,6 +666,12 @@ impl Navigator {
             Ok((run, last))
         })();
         match again {
+            Ok((run, _)) if !with_core!(&run, c => c.heading_known) => {
+                self.events.push(NavEvent::Warning {
+                    t: start.nav.t,
+                    message: "heading found: processing the data since the start again lost the heading; the run goes on without it".into(),
+                });
+            }
             Ok((run, last)) => {
                 if let (Some(rec), Some(slot)) = (last, self.records.last_mut()) {
                     *slot = rec;
