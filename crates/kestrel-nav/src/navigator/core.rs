@@ -521,6 +521,12 @@ impl<const N: usize> Core<N> {
         last_fix: Option<GnssFix>,
     ) -> Result<Self, NavError> {
         let lay = InsErrorModel::<N>::LAYOUT;
+        // The constant-velocity channel while the heading is unknown (not
+        // in an INS-only run: no fix would carry it), engaged by a
+        // standstill detector of its own.
+        let cv_on =
+            !st.heading_known && cfg.heading.constant_velocity_while_unknown && !cfg.ins_only;
+        let detector = || crate::alignment::StandstillDetector::new(cfg.zupt.standstill, fs);
         let mut pre: Vec<Box<dyn SignalFilter<f64> + Send>> = (0..6)
             .map(|_| cfg.prefilter.build::<f64>(fs))
             .collect::<Result<_, _>>()?;
@@ -602,20 +608,9 @@ impl<const N: usize> Core<N> {
             odo_warned: false,
             heading_known: st.heading_known,
             unknown_heading_sigma: UNKNOWN_HEADING_SIGMA,
-            cv: (!st.heading_known && cfg.heading.constant_velocity_while_unknown && !cfg.ins_only)
-                .then(CvChannel::default),
+            cv: cv_on.then(CvChannel::default),
             heading_steps: Some(0.0),
-            cv_still: if !st.heading_known
-                && cfg.heading.constant_velocity_while_unknown
-                && !cfg.ins_only
-            {
-                Some(crate::alignment::StandstillDetector::new(
-                    cfg.zupt.standstill,
-                    fs,
-                )?)
-            } else {
-                None
-            },
+            cv_still: cv_on.then(detector).transpose()?,
             stuck_course: None,
             prev,
             period: 1.0 / fs,
@@ -647,14 +642,7 @@ impl<const N: usize> Core<N> {
             r_scale: None,
             nhc: (0, 0, 0),
             nhc_due: 0.0,
-            standstill: if cfg.zupt.enabled {
-                Some(crate::alignment::StandstillDetector::new(
-                    cfg.zupt.standstill,
-                    fs,
-                )?)
-            } else {
-                None
-            },
+            standstill: cfg.zupt.enabled.then(detector).transpose()?,
             zupt_due: 0.0,
             zupt: (0, 0),
             still_for: 0.0,
@@ -875,11 +863,7 @@ impl<const N: usize> Core<N> {
             if let Some(sm) = &mut self.sm {
                 sm.accumulate(&m.transition(&SVector::zeros(), self.pending_dt));
             }
-            let mut pm = *self.kf.covariance();
-            CvMasked::<N>::decouple(&mut pm);
-            self.kf
-                .set_covariance(pm)
-                .map_err(|e| NavError::Filter { t, source: e })?;
+            self.decouple_cv(t)?;
             self.kf
                 .predict(&m, self.pending_dt)
                 .map_err(|e| NavError::Filter { t, source: e })?;
@@ -896,6 +880,16 @@ impl<const N: usize> Core<N> {
         self.pending_dt = 0.0;
         self.steps_since = 0;
         Ok(())
+    }
+
+    /// Zero the covariance between the constant-velocity channel's states
+    /// and all others (see [`CvMasked::decouple`]); `t` for the error.
+    fn decouple_cv(&mut self, t: f64) -> Result<(), NavError> {
+        let mut pm = *self.kf.covariance();
+        CvMasked::<N>::decouple(&mut pm);
+        self.kf
+            .set_covariance(pm)
+            .map_err(|e| NavError::Filter { t, source: e })
     }
 
     /// One strapdown step over `inc`, with what watches it: the gyros' turn,
@@ -988,12 +982,7 @@ impl<const N: usize> Core<N> {
         {
             cv.engaged = true;
             self.cv_still = None;
-            let mut pm = *self.kf.covariance();
-            CvMasked::<N>::decouple(&mut pm);
-            self.kf.set_covariance(pm).map_err(|e| NavError::Filter {
-                t: raw.t,
-                source: e,
-            })?;
+            self.decouple_cv(raw.t)?;
         }
         let cur = compensate(
             raw,
@@ -1037,12 +1026,7 @@ impl<const N: usize> Core<N> {
                 // couples what the channel keeps apart, and the smoother's
                 // next node must start from the decoupled covariance the
                 // filter propagates.
-                let mut pm = *self.kf.covariance();
-                CvMasked::<N>::decouple(&mut pm);
-                self.kf.set_covariance(pm).map_err(|e| NavError::Filter {
-                    t: fix.t,
-                    source: e,
-                })?;
+                self.decouple_cv(fix.t)?;
             }
             if accepted {
                 // Only fixes the gate accepted may form a course.
