@@ -62,7 +62,9 @@ fn imu_gaps_are_bridged_and_named() {
         |e| matches!(e, NavEvent::Warning { message, .. } if message.starts_with("IMU gap of 60.")),
     );
     assert!(warned, "{:?}", sol.events);
-    // Re-acquired within 10 s of the hole's end.
+    // Re-acquired within 10 s of the hole's end (measured 10.4 m against
+    // a clean 8.5 m; 19.3 m before the constant-velocity channel covered
+    // the heading lost in the gap).
     let after = max_h_error(&sol, &data.truth, (hole.0, hole.1 + 10.0));
     println!("clean max {clean_max:.2} m, with the hole {after:.2} m");
     assert!(

@@ -156,8 +156,9 @@ pub struct HeadingConfig {
     pub yaw_handover_sigma: f64,
     /// The yaw estimator's parameters.
     pub yaw: crate::yaw::YawEstimatorConfig,
-    /// Until the heading is known, hold the horizontal velocity constant
-    /// (a random walk driven by the left-out increments) instead of
+    /// Until the heading is known (at the start, and again after an IMU gap
+    /// bridged), hold the horizontal velocity constant, turning with the
+    /// gyros (a random walk driven by the left-out increments), instead of
     /// mechanizing it with a heading that may be anything.
     pub constant_velocity_while_unknown: bool,
     /// Once the heading is found, process the data since the start again

@@ -1476,6 +1476,17 @@ impl<const N: usize> Core<N> {
             let (r, p, _) = nav.euler();
             self.yaw = Some(YawEstimator::new(self.cfg.heading.yaw, r, p)?);
         }
+        if self.cfg.heading.constant_velocity_while_unknown && !self.cfg.ins_only {
+            // As at the start: the horizontal velocity is the fixes' until
+            // the heading is found again (engaged at once: the platform
+            // may be moving).
+            self.cv = Some(CvChannel {
+                engaged: true,
+                ..CvChannel::default()
+            });
+            self.cv_still = None;
+            self.decouple_cv(raw.t)?;
+        }
         // Fixes inside the gap refer to states never computed: dropped.
         let before = self.queue.len();
         self.queue.retain(|g| g.t > t_new);
