@@ -218,8 +218,9 @@ fn course_heading_in_a_steady_turn_is_corrected_by_half_the_turn() {
 /// bridged before that (re-initialised from GNSS, its turn unknown) must
 /// leave the run on its first pass rather than start it from a heading the
 /// gap made up. The pedestrian, 3 s + 2 m, 2 s of IMU cut out 20 s into the
-/// walk: the run ends with a heading and a solution at the fixes' level,
-/// as without the second pass.
+/// walk: the run ends with a heading, the gap named, and the very solution
+/// of a run without the second pass (without the gap the second pass moves
+/// the last position by more than 1 mm, so this tells the two apart).
 #[test]
 fn a_gap_before_the_heading_is_found_skips_the_second_pass() {
     use kestrel::nav::integrator::run;

@@ -264,8 +264,6 @@ struct CvChannel {
     since_fix: f64,
     /// The gyros' clockwise heading change since the last fix (rad).
     turn_since_fix: f64,
-    /// The horizontal speed (m/s).
-    speed: f64,
     /// The gyros' clockwise heading change since the last propagation (rad).
     rot: f64,
     /// Whether the platform has moved since the start (the channel is
@@ -292,15 +290,16 @@ impl CvChannel {
     }
 
     /// The velocity noise variance per horizontal axis since the last
-    /// call (m^2/s^2), `sigma_a` the standard deviation of the INS's own
-    /// horizontal acceleration error (tilt and bias; m/s^2).
-    fn take_noise(&mut self, sigma_a: f64) -> f64 {
+    /// call (m^2/s^2) at horizontal speed `speed` (m/s), `sigma_a` the
+    /// standard deviation of the INS's own horizontal acceleration error
+    /// (tilt and bias; m/s^2).
+    fn take_noise(&mut self, speed: f64, sigma_a: f64) -> f64 {
         // A constant speed turned by the gyros' turn since the fix changes
         // the velocity by 2 |v| sin(turn / 2) in some direction: as much of
         // the sum is explained whatever the body's direction of travel
         // (walk_0827, 3 s + 2 m seeds 1-3: E / N 2.05-2.46 / 2.00-2.40 m
         // without, 1.78-2.06 / 1.68-1.97 m with it).
-        let turned = 2.0 * self.speed * (0.5 * self.turn_since_fix).sin().abs();
+        let turned = 2.0 * speed * (0.5 * self.turn_since_fix).sin().abs();
         let s2 = (self.sum.norm() - turned).max(0.0).powi(2);
         // The part of |D|^2 beyond twice what the INS's own acceleration
         // error builds over the time since the fix is taken for motion
@@ -339,8 +338,13 @@ struct CvMasked<'a, const N: usize> {
 /// `v` (east, north) turned clockwise by `dpsi` (rad): the velocity of a
 /// course `chi` becomes that of `chi + dpsi`.
 fn rotate_heading(dpsi: f64, v: Vector2<f64>) -> Vector2<f64> {
+    heading_rotation(dpsi) * v
+}
+
+/// The matrix of [`rotate_heading`] (east, north).
+fn heading_rotation(dpsi: f64) -> nalgebra::Matrix2<f64> {
     let (s, c) = dpsi.sin_cos();
-    Vector2::new(c * v[0] + s * v[1], -s * v[0] + c * v[1])
+    nalgebra::Matrix2::new(c, s, -s, c)
 }
 
 impl<const N: usize> CvMasked<'_, N> {
@@ -360,9 +364,7 @@ impl<const N: usize> ProcessModel<f64, N> for CvMasked<'_, N> {
     fn transition(&self, x: &SVector<f64, N>, dt: f64) -> SMatrix<f64, N, N> {
         let mut phi = self.inner.transition(x, dt);
         Self::decouple(&mut phi);
-        let (s, c) = self.rot.sin_cos();
-        let r = nalgebra::Matrix2::new(c, s, -s, c);
-        let vv = r * phi.fixed_view::<2, 2>(3, 3);
+        let vv = heading_rotation(self.rot) * phi.fixed_view::<2, 2>(3, 3);
         phi.fixed_view_mut::<2, 2>(3, 3).copy_from(&vv);
         phi
     }
@@ -379,6 +381,16 @@ impl<const N: usize> ProcessModel<f64, N> for CvMasked<'_, N> {
         q[(4, 4)] = self.q;
         q
     }
+}
+
+/// The heading row and column of the covariance `pm` restarted with
+/// standard deviation `sigma` (rad), uncorrelated with the other states.
+fn restart_heading_row<const N: usize>(pm: &mut SMatrix<f64, N, N>, sigma: f64) {
+    for j in 0..N {
+        pm[(2, j)] = 0.0;
+        pm[(j, 2)] = 0.0;
+    }
+    pm[(2, 2)] = sigma * sigma;
 }
 
 /// What initialisation hands to the filter loop.
@@ -609,7 +621,7 @@ impl<const N: usize> Core<N> {
             heading_known: st.heading_known,
             unknown_heading_sigma: UNKNOWN_HEADING_SIGMA,
             cv: cv_on.then(CvChannel::default),
-            heading_steps: Some(0.0),
+            heading_steps: (!st.heading_known).then_some(0.0),
             cv_still: cv_on.then(detector).transpose()?,
             stuck_course: None,
             prev,
@@ -685,7 +697,9 @@ impl<const N: usize> Core<N> {
     /// with no filter correction of the heading and no heading set, the
     /// heading now less this is the heading the start had; `None` once a
     /// data gap was bridged or a heading gyro was stuck or taken back (the
-    /// sum no longer says how the heading turned).
+    /// sum no longer says how the heading turned), and from the sample after
+    /// the heading became known (nothing asks for it then; not summed on
+    /// every step of a run that knows its heading).
     pub(crate) fn heading_change(&self) -> Option<f64> {
         self.heading_steps
     }
@@ -694,11 +708,7 @@ impl<const N: usize> Core<N> {
     /// `sigma` (rad), uncorrelated with the other states.
     pub(crate) fn set_heading_sigma(&mut self, sigma: f64, t: f64) -> Result<(), NavError> {
         let mut pm = *self.kf.covariance();
-        for j in 0..N {
-            pm[(2, j)] = 0.0;
-            pm[(j, 2)] = 0.0;
-        }
-        pm[(2, 2)] = sigma * sigma;
+        restart_heading_row(&mut pm, sigma);
         self.kf
             .set_covariance(pm)
             .map_err(|e| NavError::Filter { t, source: e })
@@ -796,11 +806,7 @@ impl<const N: usize> Core<N> {
         }
         self.ins.set_state(nav);
         let mut pm = *self.kf.covariance();
-        for j in 0..N {
-            pm[(2, j)] = 0.0;
-            pm[(j, 2)] = 0.0;
-        }
-        pm[(2, 2)] = sigma.powi(2);
+        restart_heading_row(&mut pm, sigma);
         if !was_cv {
             for j in 3..5 {
                 pm[(j, j)] = pm[(j, j)].max(1.0);
@@ -852,8 +858,7 @@ impl<const N: usize> Core<N> {
                 .max(0.0)
                 .sqrt();
             let v = self.ins.state().vel;
-            cv.speed = v[0].hypot(v[1]);
-            let q = cv.take_noise(sigma_a);
+            let q = cv.take_noise(v[0].hypot(v[1]), sigma_a);
             let m = CvMasked {
                 inner: &m,
                 q,
@@ -897,7 +902,10 @@ impl<const N: usize> Core<N> {
     /// while the heading is unknown.
     fn mechanize(&mut self, inc: &ImuIncrement) {
         let before = *self.ins.state();
-        self.add_turn(&before, inc);
+        // Clockwise heading change of the step (the rotation about up is
+        // its negative).
+        let dpsi = -(before.q_nb * inc.dtheta)[2];
+        self.add_turn(dpsi);
         self.ins.step(inc);
         if let Some(h) = &mut self.heading_steps {
             *h += wrap_pi(
@@ -914,7 +922,6 @@ impl<const N: usize> Core<N> {
             let mut after = *self.ins.state();
             let dv = Vector2::new(after.vel[0] - before.vel[0], after.vel[1] - before.vel[1]);
             if dv.iter().all(|v| v.is_finite()) {
-                let dpsi = -(before.q_nb * inc.dtheta)[2];
                 let v = rotate_heading(dpsi, Vector2::new(before.vel[0], before.vel[1]));
                 after.vel[0] = v[0];
                 after.vel[1] = v[1];
@@ -947,7 +954,9 @@ impl<const N: usize> Core<N> {
         }
         let raw = &checked.sample;
         let stuck = self.heading_gyro_stuck();
-        if stuck {
+        if stuck || self.heading_known {
+            // A stuck gyro's turn is made up; and once the heading has been
+            // known over a whole sample the second pass has been decided.
             self.heading_steps = None;
         }
         if !stuck {
@@ -1765,8 +1774,8 @@ impl<const N: usize> Core<N> {
     /// Add the clockwise heading change of one mechanization step (the
     /// rotation about up is its negative) to [`turn`](Self::turn) and its
     /// range.
-    fn add_turn(&mut self, before: &NavState, inc: &ImuIncrement) {
-        self.turn -= (before.q_nb * inc.dtheta)[2];
+    fn add_turn(&mut self, dpsi: f64) {
+        self.turn += dpsi;
         self.turn_range = (
             self.turn_range.0.min(self.turn),
             self.turn_range.1.max(self.turn),

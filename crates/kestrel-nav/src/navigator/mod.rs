@@ -603,14 +603,16 @@ impl Navigator {
     /// static start's gyro bias freed of the north Earth rate it still held.
     /// Not after a bridged IMU gap, a stuck or taken-back heading gyro (the
     /// turn across them is not known), nor when the inputs span more than
-    /// `reprocess_s`. The second pass's own events are not reported (the
-    /// first pass reported the same inputs).
+    /// `reprocess_s`.
+    ///
     /// Until then the horizontal solution was the GNSS's alone (see
     /// `HeadingConfig::constant_velocity_while_unknown`); from now on the
     /// filter is the one that would have run had the heading been given,
     /// tilt, biases and (with `smooth`) the smoother's nodes included. The
-    /// solution records already returned stay as they were. Should the
-    /// second pass fail, the run goes on as it was and says so.
+    /// solution records already returned stay as they were, and the second
+    /// pass's own events are not reported (the first pass reported the same
+    /// inputs). Should the second pass fail or end without a heading, the
+    /// run goes on as it was and says so.
     fn reprocess_if_found(&mut self) -> Result<(), NavError> {
         let Some(run) = &self.run else {
             return Ok(());
@@ -645,8 +647,8 @@ impl Navigator {
             // Earth rate, the heading being unknown; with it known, the
             // north part too (`alignment::static_level`).
             let c = start.nav.q_nb.to_rotation_matrix().into_inner();
-            let north =
-                nalgebra::Vector3::new(0.0, crate::earth::OMEGA_IE * start.nav.lat.cos(), 0.0);
+            let mut north = crate::earth::earth_rate_n(start.nav.lat);
+            north[2] = 0.0;
             start.gyro_bias -= c.transpose() * north;
         }
         let again = (|| -> Result<(Running, Option<SolutionRecord>), NavError> {
