@@ -6,8 +6,9 @@
 //! on the scenarios' 4 Hz RTK-grade fixes the heading error 60 s after the
 //! start of motion is at most 3.2 deg (pedestrian, yaw estimator) and 3.8
 //! deg (ugv, mounted FRD in its file, moving from the first sample); the
-//! slow rover's median is 6.6 deg (its 450 deg/h vertical gyro bias is not
-//! observable without a static part or a motion constraint), so it is not
+//! slow rover's median is 4.4 deg, 11 of 20 under 5 (its 450 deg/h
+//! vertical gyro bias is not observable without a static part or a motion
+//! constraint: 7.5 deg per minute for a 1-sigma bias), so it is not
 //! asserted here. In the "3 s + 2 m" protocol the smoothed solution beats
 //! the raw fixes on both horizontal axes in 20/20 runs on each, and the
 //! forward solution beats them on average on each (pedestrian 1.77 / 1.74
@@ -245,5 +246,62 @@ fn a_gap_before_the_heading_is_found_skips_the_second_pass() {
     assert!(
         with.events.iter().any(|e| matches!(e, kestrel::nav::navigator::NavEvent::Warning { message, .. } if message.contains("gap"))),
         "the gap is named"
+    );
+}
+
+/// A heading taken from the first short GNSS course is refined by the best
+/// course of the next seconds: the slow rover's first chord (0.75 s at 0.4
+/// m/s on 2 cm fixes) has 5 deg of noise and left the heading 7.2 deg off
+/// (seed 1, at 5 s); the refinement at 6.25 s, from a chord within 1 deg,
+/// leaves 0.74 deg at 10 s, and the heading sigma goes from 6.9 to 5.1 deg
+/// (the set-up's 5 deg offset of the body from its course stays). Without
+/// it (`course_settle_s = 0`) the error is 6.3 deg at 10 s.
+#[test]
+fn a_heading_from_a_short_course_is_refined_by_a_longer_one() {
+    use kestrel::nav::integrator::run;
+    use kestrel::nav::navigator::{HeadingSource, NavEvent};
+    use kestrel::signal::PrefilterSpec;
+    let s = Scenario::built_in("slow-rover").expect("built-in");
+    let clean = s.clean(Some(20.0)).expect("clean");
+    let data = s.realise(&clean, 1).expect("realise");
+    let mut cfg =
+        kestrel::sim::monte_carlo::config_for(&s, &data.truth[0], &PrefilterSpec::None, 1);
+    let heading_error_at = |sol: &kestrel::nav::integrator::Solution, t: f64| {
+        let r = sol
+            .records
+            .iter()
+            .find(|r| r.t >= data.truth[0].t + t)
+            .expect("record");
+        let tr = kestrel::sim::sensors::truth_at(&data.truth, r.t).expect("truth");
+        let d = (r.rpy[2] - tr.euler().2).rem_euclid(std::f64::consts::TAU);
+        d.min(std::f64::consts::TAU - d).to_degrees()
+    };
+    let sets = |sol: &kestrel::nav::integrator::Solution| {
+        sol.events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::HeadingSet {
+                    source: HeadingSource::Course,
+                    sigma,
+                    ..
+                } => Some(sigma.to_degrees()),
+                _ => None,
+            })
+            .collect::<Vec<_>>()
+    };
+    let refined = run(&data.imu, &data.gnss, &cfg).expect("run");
+    cfg.heading.course_settle_s = 0.0;
+    let once = run(&data.imu, &data.gnss, &cfg).expect("run");
+    let (a, b) = (sets(&refined), sets(&once));
+    assert_eq!(b.len(), 1, "without refinement: one course heading, {b:?}");
+    assert_eq!(a.len(), 2, "refined once: {a:?}");
+    assert!(a[1] < a[0], "the refined sigma is smaller: {a:?}");
+    let (e_refined, e_once) = (
+        heading_error_at(&refined, 10.0),
+        heading_error_at(&once, 10.0),
+    );
+    assert!(
+        e_refined < 2.0 && e_once > 4.0,
+        "heading error at 10 s: refined {e_refined:.2} deg, first course only {e_once:.2} deg"
     );
 }

@@ -149,6 +149,21 @@ pub struct HeadingConfig {
     /// swing beyond that turn; rad) is above this is not used (default 10
     /// deg): the heading waits for a straighter or longer chord.
     pub course_sigma_max: f64,
+    /// A heading taken from a course of more sigma than this (rad; default
+    /// 1 deg) is refined by a longer course (see `course_settle_s`).
+    pub course_sigma_target: f64,
+    /// The heading is taken from the first course within
+    /// `course_sigma_max`; when that course's sigma is above
+    /// `course_sigma_target`, the best course of the fixes in the next
+    /// `course_settle_s` seconds (s; default 5; 0: never), or the first
+    /// within the target, refines it: the two see the same offset of the
+    /// body from its course, so only their noises are weighed. A chord grows
+    /// with the distance travelled: on 2 cm fixes at 0.4 m/s the first has
+    /// 5 deg of noise, one 4 s later 1 deg (the simulated slow rover's
+    /// heading 60 s into motion: median 4.4 deg, was 6.3). Waiting instead
+    /// of refining would leave a platform that enters a GNSS outage in the
+    /// meantime without a heading.
+    pub course_settle_s: f64,
     /// Run the Gaussian-sum yaw estimator while the heading is unknown.
     pub yaw_estimator: bool,
     /// The yaw estimator hands its heading to the main filter once its
@@ -179,6 +194,8 @@ impl Default for HeadingConfig {
             course_distance_sigmas: 10.0,
             course_window_s: 30.0,
             course_sigma_max: 10f64.to_radians(),
+            course_sigma_target: 1f64.to_radians(),
+            course_settle_s: 5.0,
             yaw_estimator: true,
             yaw_handover_sigma: 5f64.to_radians(),
             yaw: crate::yaw::YawEstimatorConfig::default(),

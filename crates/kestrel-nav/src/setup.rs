@@ -459,6 +459,12 @@ pub struct StartupSetup {
     /// the heading's swing beyond that turn) is at most this (deg; default
     /// 10).
     pub course_sigma_max_deg: f64,
+    /// A heading from a course of more sigma than this is refined by the
+    /// best course of the next `course_settle_s` seconds (deg; default 1).
+    pub course_sigma_target_deg: f64,
+    /// How long a heading from a short course is refined by longer ones (s;
+    /// default 5; 0: never).
+    pub course_settle_s: f64,
     /// Run the Gaussian-sum yaw estimator while the heading is unknown
     /// (default true).
     pub yaw_estimator: bool,
@@ -494,6 +500,8 @@ impl Default for StartupSetup {
             course_distance_sigmas: h.course_distance_sigmas,
             course_window_s: h.course_window_s,
             course_sigma_max_deg: h.course_sigma_max.to_degrees(),
+            course_sigma_target_deg: h.course_sigma_target.to_degrees(),
+            course_settle_s: h.course_settle_s,
             yaw_estimator: h.yaw_estimator,
             yaw_handover_sigma_deg: 5.0,
             constant_velocity_while_unknown: h.constant_velocity_while_unknown,
@@ -1086,6 +1094,12 @@ impl SensorSetup {
             "startup.course_sigma_max_deg",
             s.course_sigma_max_deg,
         )?;
+        non_negative(
+            origin,
+            "startup.course_sigma_target_deg",
+            s.course_sigma_target_deg,
+        )?;
+        non_negative(origin, "startup.course_settle_s", s.course_settle_s)?;
         positive(origin, "startup.search_s", s.search_s)?;
         positive(origin, "startup.min_static_s", s.min_static_s)?;
         if s.min_static_s > s.search_s {
@@ -1278,6 +1292,8 @@ impl SensorSetup {
                 course_distance_sigmas: s.course_distance_sigmas,
                 course_window_s: s.course_window_s,
                 course_sigma_max: units::deg(s.course_sigma_max_deg),
+                course_sigma_target: units::deg(s.course_sigma_target_deg),
+                course_settle_s: s.course_settle_s,
                 yaw_estimator: s.yaw_estimator,
                 yaw_handover_sigma: units::deg(s.yaw_handover_sigma_deg),
                 constant_velocity_while_unknown: s.constant_velocity_while_unknown,
@@ -1686,6 +1702,13 @@ course_speed = 1.0
 course_distance_sigmas = 10.0
 course_window_s = 30.0
 course_sigma_max_deg = 10.0
+# A heading from a course of more than course_sigma_target_deg is refined,
+# course_settle_s (s; 0: never) later or at the first course within the
+# target, by the best course since (a chord grows with the distance
+# travelled: on 2 cm fixes at 0.4 m/s the first has 5 deg of noise, one 4 s
+# later 1 deg).
+course_sigma_target_deg = 1.0
+course_settle_s = 5.0
 # Gaussian-sum yaw estimator while the heading is unknown; hand-over sigma (deg).
 yaw_estimator = true
 yaw_handover_sigma_deg = 5.0

@@ -100,6 +100,23 @@ const MAX_COURSE_CHORD_S: f64 = 5.0;
 /// rate `a / v` is mostly the accelerometers' noise over a small speed.
 const STUCK_TURN_MIN_SPEED: f64 = 3.0;
 
+/// After a heading from a course of more than `course_sigma_target`: the
+/// best course since, while `course_settle_s` run (see
+/// `Core::refine_course`).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CourseWait {
+    /// When the heading was taken from the first course (s).
+    since: f64,
+    /// The sigma of that course (rad).
+    used: f64,
+    /// The best course since: the body heading at its fix (rad), its sigma
+    /// (rad) and [`Core::turn`] at that fix (rad), to carry it to a later
+    /// one.
+    heading: f64,
+    sigma: f64,
+    turn: f64,
+}
+
 /// A heading from the GNSS course (see `Core::course_chord`).
 #[derive(Debug, Clone, Copy)]
 struct Course {
@@ -449,6 +466,9 @@ pub(crate) struct Core<const N: usize> {
     /// at its chord's middle, for the course rate that stands in for it.
     /// (And the course's sigma.)
     stuck_course: Option<(f64, f64, f64)>,
+    /// While a heading from a short course is refined by longer ones (see
+    /// `HeadingConfig::course_settle_s`).
+    course_wait: Option<CourseWait>,
     prev: ImuSample,
     /// Nominal sample period (s).
     period: f64,
@@ -624,6 +644,7 @@ impl<const N: usize> Core<N> {
             heading_steps: (!st.heading_known).then_some(0.0),
             cv_still: cv_on.then(detector).transpose()?,
             stuck_course: None,
+            course_wait: None,
             prev,
             period: 1.0 / fs,
             gaps: (0, 0.0, 0.0),
@@ -704,6 +725,22 @@ impl<const N: usize> Core<N> {
         self.heading_steps
     }
 
+    /// The refinement of a heading from a short GNSS course still running
+    /// (see `refine_course`), with [`turn`](Self::turn) now.
+    pub(crate) fn course_refinement(&self) -> Option<(CourseWait, f64)> {
+        self.course_wait.map(|w| (w, self.turn))
+    }
+
+    /// Go on with another core's [`course_refinement`](Self::course_refinement)
+    /// (the second pass over the same inputs), its turns moved onto this
+    /// core's.
+    pub(crate) fn continue_course_refinement(&mut self, wait: Option<(CourseWait, f64)>) {
+        self.course_wait = wait.map(|(mut w, turn)| {
+            w.turn += self.turn - turn;
+            w
+        });
+    }
+
     /// Restart the heading row of the covariance with standard deviation
     /// `sigma` (rad), uncorrelated with the other states.
     pub(crate) fn set_heading_sigma(&mut self, sigma: f64, t: f64) -> Result<(), NavError> {
@@ -770,7 +807,21 @@ impl<const N: usize> Core<N> {
         yaw: f64,
         sigma: f64,
         fix: &GnssFix,
+        ctx: (&ImuIncrement, &ImuSample),
+    ) -> Result<(), NavError> {
+        self.reset_heading(yaw, sigma, fix, ctx, true)
+    }
+
+    /// [`set_heading`](Self::set_heading); with `new` false, a refinement of
+    /// a heading the filter has been using: the velocity, held by the fixes
+    /// meanwhile, is neither turned nor reopened.
+    fn reset_heading(
+        &mut self,
+        yaw: f64,
+        sigma: f64,
+        fix: &GnssFix,
         (a, cur): (&ImuIncrement, &ImuSample),
+        new: bool,
     ) -> Result<(), NavError> {
         let t = fix.t;
         if self.sm.is_some() {
@@ -798,7 +849,7 @@ impl<const N: usize> Core<N> {
         nav.q_nb = quat_from_euler(r, p, yaw);
         // The velocity was mechanized with the old heading; the
         // constant-velocity channel's is the GNSS's and stays.
-        let was_cv = self.cv.take().is_some_and(|c| c.engaged);
+        let was_cv = self.cv.take().is_some_and(|c| c.engaged) || !new;
         self.cv_still = None;
         if !was_cv {
             let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -(yaw - y_old));
@@ -816,6 +867,7 @@ impl<const N: usize> Core<N> {
             .set_covariance(pm)
             .map_err(|e| NavError::Filter { t, source: e })?;
         self.heading_known = true;
+        self.course_wait = None;
         self.yaw = None;
         Ok(())
     }
@@ -959,6 +1011,9 @@ impl<const N: usize> Core<N> {
             // known over a whole sample the second pass has been decided.
             self.heading_steps = None;
         }
+        if stuck {
+            self.course_wait = None;
+        }
         if !stuck {
             self.stuck_course = None;
         }
@@ -1019,6 +1074,7 @@ impl<const N: usize> Core<N> {
                 sm.close(self.kf.covariance());
             }
             if self.heading_known {
+                self.refine_course(&fix, (&a, &cur), events)?;
                 self.monitor_course(&fix);
             } else {
                 self.heading_from_course(&fix, (&a, &cur), events)?;
@@ -1481,6 +1537,7 @@ impl<const N: usize> Core<N> {
         self.heading_known = false;
         self.unknown_heading_sigma = UNKNOWN_HEADING_SIGMA;
         self.recent.clear();
+        self.course_wait = None;
         if self.cfg.heading.yaw_estimator {
             let (r, p, _) = nav.euler();
             self.yaw = Some(YawEstimator::new(self.cfg.heading.yaw, r, p)?);
@@ -1734,12 +1791,87 @@ impl<const N: usize> Core<N> {
                 heading: course,
                 sigma,
             });
+            let hc = &self.cfg.heading;
+            if !self.heading_gyro_stuck()
+                && c.sigma > hc.course_sigma_target
+                && hc.course_settle_s > 0.0
+            {
+                self.course_wait = Some(CourseWait {
+                    since: fix.t,
+                    used: c.sigma,
+                    heading: course,
+                    sigma: c.sigma,
+                    turn: self.turn,
+                });
+            }
         } else if self.heading_gyro_stuck() {
             // No course now (slow, stopped): the rate from the last ones is
             // stale; a stuck heading gyro stands for no turning.
             self.stuck_course = None;
             self.set_stuck_heading_rate(0.0);
         }
+        Ok(())
+    }
+
+    /// While [`course_wait`](Self::course_wait) runs: keep the best course
+    /// of the fixes since the heading was taken from a short one, and once
+    /// one is within `course_sigma_target` or `course_settle_s` have passed,
+    /// refine the heading with the best (a chord that grows with the
+    /// distance travelled gets better quickly: on 2 cm fixes at 0.4 m/s the
+    /// first 0.3 m chord has 5 deg of noise, one 4 s later 1 deg).
+    ///
+    /// Both courses see the same offset of the body from its course (the
+    /// set-up's heading sigma `s_o`): only their noises differ, so the
+    /// refinement weighs the course against the part of the filter's
+    /// heading variance beyond `s_o^2`, `p_n`: the heading moves by
+    /// `p_n / (p_n + s_b^2)` of its difference from the best course `s_b`
+    /// (carried to this fix by the gyros' turn since its own), and its sigma
+    /// becomes `sqrt(s_o^2 + p_n s_b^2 / (p_n + s_b^2))`. The velocity, held
+    /// by the fixes since, is not turned. Nothing is done when the filter
+    /// already knows the heading better than the course.
+    fn refine_course(
+        &mut self,
+        fix: &GnssFix,
+        ctx: (&ImuIncrement, &ImuSample),
+        events: &mut Vec<NavEvent>,
+    ) -> Result<(), NavError> {
+        let Some(mut w) = self.course_wait else {
+            return Ok(());
+        };
+        if let Some(c) = self.course_chord(fix)
+            && c.sigma < w.sigma
+        {
+            w.heading = c.heading - self.cfg.nhc.mounting[1];
+            w.sigma = c.sigma;
+            w.turn = self.turn;
+        }
+        let hc = &self.cfg.heading;
+        if w.sigma > hc.course_sigma_target && fix.t - w.since < hc.course_settle_s {
+            self.course_wait = Some(w);
+            return Ok(());
+        }
+        self.course_wait = None;
+        if w.sigma >= w.used {
+            return Ok(());
+        }
+        let s_o2 = self.cfg.sigma.heading.powi(2);
+        let p_n = (self.kf.covariance()[(2, 2)] - s_o2).max(0.0);
+        let s_b2 = w.sigma * w.sigma;
+        if p_n <= s_b2 {
+            return Ok(());
+        }
+        let (_, _, yaw) = euler_from_quat(&self.ins.state().q_nb);
+        let course = wrap_pi(w.heading + self.turn - w.turn);
+        let k = p_n / (p_n + s_b2);
+        let heading = wrap_pi(yaw + k * wrap_pi(course - yaw));
+        let sigma = (s_o2 + p_n * s_b2 / (p_n + s_b2)).sqrt();
+        self.reset_heading(heading, sigma, fix, ctx, false)?;
+        events.push(NavEvent::HeadingSet {
+            t: fix.t,
+            source: HeadingSource::Course,
+            heading,
+            sigma,
+        });
         Ok(())
     }
 

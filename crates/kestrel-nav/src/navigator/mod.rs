@@ -273,6 +273,20 @@ impl Navigator {
                 ),
             });
         }
+        for (name, v) in [
+            ("heading.course_settle_s", cfg.heading.course_settle_s),
+            (
+                "heading.course_sigma_target",
+                cfg.heading.course_sigma_target,
+            ),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(NavError::Config {
+                    name,
+                    message: format!("{v}: expected a finite number >= 0"),
+                });
+            }
+        }
         Ok(Self {
             cfg: cfg.clone(),
             init: Some(Initialiser::new(cfg)?),
@@ -674,9 +688,15 @@ impl Navigator {
                     message: "heading found: processing the data since the start again lost the heading; the run goes on without it".into(),
                 });
             }
-            Ok((run, last)) => {
+            Ok((mut run, last)) => {
                 if let (Some(rec), Some(slot)) = (last, self.records.last_mut()) {
                     *slot = rec;
+                }
+                // A heading from a short course is still to be refined by
+                // longer ones, in the filter that goes on.
+                if let Some(old) = &self.run {
+                    let wait = with_core!(old, c => c.course_refinement());
+                    with_core!(&mut run, c => c.continue_course_refinement(wait));
                 }
                 self.run = Some(run);
             }
