@@ -398,6 +398,39 @@ pub struct StaticLevel {
     pub samples: usize,
 }
 
+impl StaticLevel {
+    /// The body's up direction seen at rest: the unit mean specific force,
+    /// `(-sin r cos p, sin p, cos r cos p)` in the crate's convention.
+    pub fn up_body(&self) -> Vector3<f64> {
+        let (sr, cr) = self.roll.sin_cos();
+        let (sp, cp) = self.pitch.sin_cos();
+        Vector3::new(-sr * cp, sp, cr * cp)
+    }
+
+    /// The accelerometers' bias along [`up_body`](Self::up_body) (m/s^2):
+    /// the norm of the mean specific force less normal gravity at `lat`
+    /// (rad), `h` (m). At rest the specific force is gravity, so this part
+    /// of the bias is observable (to the gravity anomaly, typically under
+    /// 50 mGal = 5e-4 m/s^2) while the horizontal parts are not (they read
+    /// as tilt).
+    pub fn vertical_accel_bias(&self, lat: f64, h: f64) -> f64 {
+        self.accel_norm - gravity(lat, h)
+    }
+
+    /// The sigma of [`vertical_accel_bias`](Self::vertical_accel_bias)
+    /// (m/s^2): the mean's noise (the specific force's spread over the
+    /// square root of the samples) and 1e-3 m/s^2 (100 mGal, twice a
+    /// typical gravity anomaly) for normal gravity against the true one.
+    pub fn vertical_accel_bias_sigma(&self) -> f64 {
+        let noise = self.accel_std.norm() / (self.samples.max(1) as f64).sqrt();
+        noise.hypot(REST_GRAVITY_SIGMA)
+    }
+}
+
+/// Normal gravity against the true one at a place, as a sigma (m/s^2; 100
+/// mGal, about twice a typical gravity anomaly).
+const REST_GRAVITY_SIGMA: f64 = 1e-3;
+
 /// Level from samples at rest (see the module documentation): roll and pitch
 /// from the mean specific force, the gyro bias from the mean rate. `lat` is
 /// the latitude (rad); `heading` (clockwise from north, rad) if known.

@@ -200,6 +200,44 @@ fn static_level_is_exact_on_tilted_data() {
 }
 
 #[test]
+fn static_level_measures_the_accelerometer_bias_along_up() {
+    // Tilted at rest with a bias of 0.13 m/s^2 along the body's up (as
+    // drive_0708's z bias) plus 0.05 m/s^2 across, which reads as tilt.
+    for &(r, p) in &[(7.0, -4.0), (-20.0, 15.0), (170.0, 5.0)] {
+        let (r, p) = (f64::to_radians(r), f64::to_radians(p));
+        let mut imu = exact_static(r, p, 0.3, Vector3::zeros());
+        let up = dcm_from_euler(r, p, 0.3).transpose() * Vector3::z();
+        let across = up.cross(&Vector3::x()).normalize();
+        for s in &mut imu {
+            s.accel += up * 0.13 + across * 0.05;
+        }
+        let lv = static_level(&imu, LAT, None).expect("levels");
+        let b = lv.vertical_accel_bias(LAT, 0.0);
+        // |g u + 0.13 u + 0.05 v| - g = 0.13 + 0.05^2 / (2 (g + 0.13)) to
+        // first order: the cross part is second order.
+        let expect = ((gravity(LAT, 0.0) + 0.13f64).powi(2) + 0.0025).sqrt() - gravity(LAT, 0.0);
+        assert!((b - expect).abs() < 1e-9, "{b} against {expect}");
+        assert!((b - 0.13).abs() < 2e-4, "{b}");
+        // up_body is the unit mean specific force.
+        let f = imu[0].accel.normalize();
+        assert!((lv.up_body() - f).norm() < 1e-9, "{:?} {f:?}", lv.up_body());
+        // Exact data: only the gravity model's 1e-3 m/s^2 is left.
+        assert!((lv.vertical_accel_bias_sigma() - 1e-3).abs() < 1e-9);
+        // The sigma grows with the samples' spread.
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let n = Normal::new(0.0, 0.3).expect("sigma");
+        for s in &mut imu {
+            s.accel += Vector3::from_fn(|_, _| n.sample(&mut rng));
+        }
+        let lv = static_level(&imu, LAT, None).expect("levels");
+        let sd = lv.vertical_accel_bias_sigma();
+        // sqrt(3) 0.3 / sqrt(500) = 0.023 with 1e-3 on top.
+        assert!((0.02..0.027).contains(&sd), "{sd}");
+        assert!((lv.vertical_accel_bias(LAT, 0.0) - 0.13).abs() < 3.0 * 0.3 / 500f64.sqrt());
+    }
+}
+
+#[test]
 fn static_level_rejects_bad_input() {
     let imu = exact_static(0.1, 0.2, 0.3, Vector3::zeros());
     assert!(static_level(&imu[..1], LAT, None).is_err());
@@ -455,4 +493,31 @@ fn walk_0827_standing_is_static_and_walking_is_not() {
         lv.accel_norm
     );
     assert!(lv.roll.abs() < 5f64.to_radians() && lv.pitch.abs() < 5f64.to_radians());
+}
+
+/// drive_0708's static start measures the accelerometer bias along up from
+/// gravity: the filter starts from it and, over the drive on all RTK
+/// epochs, keeps it (the start and the mean of the filter's z-bias
+/// estimates over the last 300 s measured 0.136 and 0.137 m/s^2); before,
+/// the filter started from 0 and took about 10 s of fixes to find it.
+#[test]
+fn drive_0708_static_start_takes_the_vertical_accel_bias_from_gravity() {
+    use kestrel_nav::integrator::run;
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/drive_0708");
+    let (imu, fixed) = drive0708::read_recording(&dir).expect("bundled data reads");
+    let sol = run(&imu.samples, &fixed, &drive0708::recommended_config()).expect("runs");
+    let first = sol.records[0].accel_bias[2];
+    let t_end = sol.records.last().expect("records").t;
+    let late: Vec<f64> = sol
+        .records
+        .iter()
+        .filter(|r| r.t > t_end - 300.0)
+        .map(|r| r.accel_bias[2])
+        .collect();
+    let mean = late.iter().sum::<f64>() / late.len() as f64;
+    assert!(first > 0.1, "start bias {first} m/s^2");
+    assert!(
+        (first - mean).abs() < 0.01,
+        "start {first}, later mean {mean}"
+    );
 }

@@ -17,7 +17,7 @@ use kestrel_estimate::{
     Gate, Nalgebra, ProcessModel, Simd,
 };
 use kestrel_signal::SignalFilter;
-use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 
 use super::consistency::Monitor;
 use super::faults::FaultDetector;
@@ -417,6 +417,14 @@ pub(crate) struct Start {
     pub(crate) nav: NavState,
     /// Gyro bias estimate (rad/s).
     pub(crate) gyro_bias: Vector3<f64>,
+    /// Accelerometer bias estimate (m/s^2, body) and, from a static start,
+    /// the body's up direction with the sigma of the bias along it (the
+    /// horizontal parts keep the set-up's sigma).
+    pub(crate) accel_bias: Vector3<f64>,
+    pub(crate) accel_up: Option<(Vector3<f64>, f64)>,
+    /// Position sigma per ENU axis (m): the set-up's, or the sigma of the
+    /// fix the start was taken from where that is larger.
+    pub(crate) pos_sigma: Vector3<f64>,
     /// Whether the heading of `nav` is known.
     pub(crate) heading_known: bool,
     /// Level (roll, pitch) sigma to start with (rad).
@@ -576,9 +584,10 @@ impl<const N: usize> Core<N> {
         for i in 3..6 {
             d[i] = st.vel_sigma.powi(2);
         }
-        d[6] = (s.pos / (rm + st.nav.h)).powi(2);
-        d[7] = (s.pos / ((rn + st.nav.h) * st.nav.lat.cos())).powi(2);
-        d[8] = s.pos.powi(2);
+        let ps = st.pos_sigma;
+        d[6] = (ps[1] / (rm + st.nav.h)).powi(2);
+        d[7] = (ps[0] / ((rn + st.nav.h) * st.nav.lat.cos())).powi(2);
+        d[8] = ps[2].powi(2);
         for i in 0..3 {
             d[lay.gyro_gm + i] = if lay.gyro_const.is_some() {
                 cfg.noise.gyro_gm.0.powi(2).max(1e-20)
@@ -600,7 +609,16 @@ impl<const N: usize> Core<N> {
         if let Some(k) = lay.odo_scale {
             d[k] = cfg.odometer.scale_sigma.powi(2);
         }
-        let kf = ErrorStateFilter::with_backend(SMatrix::from_diagonal(&d), NavBackend)
+        let mut p0 = SMatrix::from_diagonal(&d);
+        if let Some((u, sigma)) = st.accel_up {
+            // Along up the static start measured the bias: sigma^2 u u^T
+            // there, the set-up's sigma across.
+            let a = lay.accel_gm;
+            let block = (Matrix3::identity() - u * u.transpose()) * s.accel_bias.powi(2)
+                + u * u.transpose() * sigma.powi(2);
+            p0.fixed_view_mut::<3, 3>(a, a).copy_from(&block);
+        }
+        let kf = ErrorStateFilter::with_backend(p0, NavBackend)
             .map_err(|e| NavError::Filter {
                 t: st.nav.t,
                 source: e,
@@ -615,7 +633,7 @@ impl<const N: usize> Core<N> {
             f.settle(x0);
         }
         let gyro_bias = st.gyro_bias;
-        let accel_bias = Vector3::zeros();
+        let accel_bias = st.accel_bias;
         let prev = compensate(
             raw0,
             &mut pre,

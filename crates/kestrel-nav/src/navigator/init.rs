@@ -90,6 +90,25 @@ pub(crate) fn rest_checks(lvl: &crate::alignment::StaticLevel, lat: f64, h: f64)
     out
 }
 
+/// The accelerometer bias a static start measures: along the body's up
+/// direction, the specific force's norm less normal gravity at the fix
+/// (`StaticLevel::vertical_accel_bias`), with its sigma; none when that is
+/// more than 3 of the set-up's accelerometer-bias sigmas (the platform was
+/// not at rest, or a unit is wrong: `rest_checks` names it), and the filter
+/// finds the bias as from a moving start.
+fn rest_accel_bias(
+    lvl: &crate::alignment::StaticLevel,
+    fix: &GnssFix,
+    cfg: &IntegratorConfig,
+) -> (Vector3<f64>, Option<(Vector3<f64>, f64)>) {
+    let b = lvl.vertical_accel_bias(fix.lat, fix.h);
+    if !(b.abs() <= 3.0 * cfg.sigma.accel_bias) {
+        return (Vector3::zeros(), None);
+    }
+    let u = lvl.up_body();
+    (u * b, Some((u, lvl.vertical_accel_bias_sigma())))
+}
+
 /// Largest plausible gyro bias at rest (rad/s): 5 deg/s, more than any MEMS
 /// turn-on bias.
 const MAX_REST_RATE: f64 = 0.087;
@@ -328,6 +347,9 @@ impl Initialiser {
                     start: Start {
                         nav: NavState { t: first.t, ..nav },
                         gyro_bias: Vector3::zeros(),
+                        accel_bias: Vector3::zeros(),
+                        accel_up: None,
+                        pos_sigma: Vector3::repeat(cfg.sigma.pos),
                         heading_known: true,
                         level_sigma: cfg.sigma.level,
                         vel_sigma: cfg.sigma.vel,
@@ -381,6 +403,7 @@ impl Initialiser {
                 ))
             })?;
         let lvl = static_level(&imu[..n], fix.lat, heading)?;
+        let rest_bias = rest_accel_bias(&lvl, &fix, cfg);
         let q = quat_from_euler(lvl.roll, lvl.pitch, heading.unwrap_or(0.0));
         let nav = state_at_fix(t0, &fix, q, Vector3::zeros(), &cfg.lever_arm);
         let Some(fs) = self.rate(cfg, n) else {
@@ -390,6 +413,9 @@ impl Initialiser {
             start: Start {
                 nav,
                 gyro_bias: lvl.gyro_bias,
+                accel_bias: rest_bias.0,
+                accel_up: rest_bias.1,
+                pos_sigma: fix.sigma.map(|x| x.max(cfg.sigma.pos)),
                 heading_known: heading.is_some(),
                 level_sigma: cfg.sigma.level,
                 vel_sigma: cfg.sigma.vel,
@@ -490,6 +516,7 @@ impl Initialiser {
         };
         let heading = cfg.heading.initial;
         let lvl = static_level(&imu[span.start..span.end], fix.lat, heading)?;
+        let rest_bias = rest_accel_bias(&lvl, &fix, cfg);
         let q = quat_from_euler(lvl.roll, lvl.pitch, heading.unwrap_or(0.0));
         let nav = state_at_fix(t_end, &fix, q, Vector3::zeros(), &cfg.lever_arm);
         let Some(fs) = self.rate(cfg, span.end) else {
@@ -503,6 +530,9 @@ impl Initialiser {
             start: Start {
                 nav,
                 gyro_bias: lvl.gyro_bias,
+                accel_bias: rest_bias.0,
+                accel_up: rest_bias.1,
+                pos_sigma: fix.sigma.map(|x| x.max(cfg.sigma.pos)),
                 heading_known: heading.is_some(),
                 level_sigma: cfg.sigma.level,
                 vel_sigma,
@@ -582,6 +612,9 @@ impl Initialiser {
             start: Start {
                 nav,
                 gyro_bias: Vector3::zeros(),
+                accel_bias: Vector3::zeros(),
+                accel_up: None,
+                pos_sigma: last.sigma.map(|x| x.max(cfg.sigma.pos)),
                 heading_known: known.is_some(),
                 level_sigma,
                 vel_sigma: v_sigma.max(cfg.sigma.vel),
