@@ -11,8 +11,8 @@
 //! constraint: 7.5 deg per minute for a 1-sigma bias), so it is not
 //! asserted here. In the "3 s + 2 m" protocol the smoothed solution beats
 //! the raw fixes on both horizontal axes in 20/20 runs on each, and the
-//! forward solution beats them on average on each (pedestrian 1.77 / 1.74
-//! m, ugv 1.75 / 1.67 m, slow rover 1.15 / 1.20 m in 20 of 20 runs, against
+//! forward solution beats them on average on each (pedestrian 1.77 / 1.73
+//! m, ugv 1.76 / 1.67 m, slow rover 1.20 / 1.21 m in 20 of 20 runs, against
 //! 1.95 / 1.97 m), though the pedestrian's and the slow rover's heading is
 //! not known within 60 s from 2 m fixes every 3 s (the ugv's is, median 3.6
 //! deg, from chords up to 30 s long), which is the open part of the issue.
