@@ -20,9 +20,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .transpose()?
         .unwrap_or(20);
     println!(
-        "| scenario | heading err at 60 s, median / max (deg) | runs < 5 deg | forward E / N RMS (m) | smoothed E / N (m) | raw GNSS E / N (m) | runs beating GNSS (fwd / smoothed) |"
+        "| scenario | heading err at 60 s, median / max (deg) | runs < 5 deg | forward E / N RMS (m) | forward at the fixes' epochs, E / N (m) | smoothed E / N (m) | raw GNSS E / N (m) | runs beating GNSS (fwd / at the fixes' epochs / smoothed) |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for (name, nhc) in [
         ("pedestrian", false),
         ("ugv", false),
@@ -72,14 +72,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .iter()
             .filter(|r| beats(&|r| [r.smoothed_rms[0], r.smoothed_rms[1]], r))
             .count();
+        let at = rows
+            .iter()
+            .filter(|r| beats(&|r| [r.rms_at_fixes[0], r.rms_at_fixes[1]], r))
+            .count();
         println!(
-            "| {name} | {:.1} / {:.1} | {}/{} | {:.2} / {:.2} | {:.2} / {:.2} | {:.2} / {:.2} | {fwd} / {smo} of {} |",
+            "| {name} | {:.1} / {:.1} | {}/{} | {:.2} / {:.2} | {:.2} / {:.2} | {:.2} / {:.2} | {:.2} / {:.2} | {fwd} / {at} / {smo} of {} |",
             h[h.len() / 2],
             h[h.len() - 1],
             h.iter().filter(|x| **x < 5.0).count(),
             rows.len(),
             mean(&|r| r.rms[0]),
             mean(&|r| r.rms[1]),
+            mean(&|r| r.rms_at_fixes[0]),
+            mean(&|r| r.rms_at_fixes[1]),
             mean(&|r| r.smoothed_rms[0]),
             mean(&|r| r.smoothed_rms[1]),
             mean(&|r| r.gnss_rms[0]),

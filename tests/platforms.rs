@@ -121,8 +121,8 @@ fn smoothed_solution_beats_the_raw_fixes_in_the_3s_2m_protocol() {
         // constant turning with the gyros (not the strapdown's, pointing
         // wherever the unknown heading says): the forward solution beats
         // the fixes on average on each platform, the slow rover in every
-        // run (measured: pedestrian 1.77 / 1.74 m, ugv 1.75 / 1.67 m,
-        // slow rover 1.15 / 1.20 m, 20 / 20, against 1.95 / 1.97 m; with the
+        // run (measured: pedestrian 1.77 / 1.73 m, ugv 1.76 / 1.67 m,
+        // slow rover 1.20 / 1.21 m, 20 / 20, against 1.95 / 1.97 m; with the
         // strapdown's velocity 2.33 / 2.45, 1.97 / 1.90 and 2.11 / 2.04 m).
         let mean =
             |f: &dyn Fn(&PlatformRun) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
@@ -133,6 +133,17 @@ fn smoothed_solution_beats_the_raw_fixes_in_the_3s_2m_protocol() {
                 "{name} axis {axis}: forward {fwd:.2} m, fixes {raw:.2} m"
             );
         }
+        // Like for like, at the fixes' own epochs right after each update:
+        // on both axes in 19 (pedestrian) and 20 of 20 runs (measured:
+        // 1.43 / 1.41, 1.42 / 1.39 and 1.07 / 1.11 m).
+        let at = rows
+            .iter()
+            .filter(|r| r.rms_at_fixes[0] < r.gnss_rms[0] && r.rms_at_fixes[1] < r.gnss_rms[1])
+            .count();
+        assert!(
+            at >= RUNS - 1,
+            "{name}: at the fixes' epochs the forward solution beats them in {at}/{RUNS}"
+        );
         if name == "slow-rover" {
             let fwd = rows
                 .iter()

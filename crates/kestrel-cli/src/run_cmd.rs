@@ -164,6 +164,12 @@ pub struct RunOutcome {
     pub errors: Option<([f64; 4], [f64; 4])>,
     /// The same for the smoothed solution, with `--smooth`.
     pub smoothed_errors: Option<([f64; 4], [f64; 4])>,
+    /// At the epochs of the GNSS fixes the filter was given: the per-axis
+    /// RMS [E, N, U, H] of the fixes and of the forward solution against
+    /// the same reference; with a truth file, or with the reference epochs
+    /// and `--gnss-interval` / `--gnss-noise` (the fixes are the reference
+    /// otherwise).
+    pub gnss_errors: Option<([f64; 4], [f64; 4])>,
     /// With `--outage` and a reference: per outage window its start and the
     /// maximum horizontal and vertical error inside it (m).
     pub outage_drift: Vec<(f64, f64, f64)>,
@@ -191,6 +197,10 @@ pub struct RunOutcome {
 
 /// A lag estimate above this is reported as a warning (s).
 const LAG_WARNING_S: f64 = 0.05;
+
+/// Where the fine lag search finds nothing, a coarse lag (0.1 s grid,
+/// sparse courses) above this is reported as a warning (s).
+const COARSE_LAG_WARNING_S: f64 = 0.5;
 
 /// With the NHC on: the mounting from the set-up, or from a calibration
 /// pass (the same run without the constraint; the median direction of the
@@ -405,11 +415,28 @@ fn time_offset(
                 "time_base_check": time_base,
             }))
         }
-        Err(e) => Ok(json!({
-            "configured_s": configured,
-            "estimate": format!("not estimated: {e}"),
-            "time_base_check": time_base,
-        })),
+        Err(e) => {
+            // The fine search (+-1 s) found nothing, while the coarse one
+            // may have: a lag of a second or so is no time-base mistake but
+            // still wrecks a fast platform (16 m of error at 16 m/s).
+            if let Ok(c) = &coarse
+                && significant(c)
+                && c.lag_s.abs() > COARSE_LAG_WARNING_S
+            {
+                warnings.push(format!(
+                    "time offset: the IMU time stamps lag GNSS by about {:.1} s (coarse search, correlation {:.2}, {} epochs; the fine one found nothing within its range: {e}) beyond imu.time_offset_s = {configured} s; if the platform heads where it moves, set imu.time_offset_s = {:.1}",
+                    c.lag_s,
+                    c.correlation,
+                    c.epochs_used,
+                    configured - c.lag_s
+                ));
+            }
+            Ok(json!({
+                "configured_s": configured,
+                "estimate": format!("not estimated: {e}"),
+                "time_base_check": time_base,
+            }))
+        }
     }
 }
 
@@ -465,6 +492,64 @@ fn score_truth(records: &[SolutionRecord], truth: &[NavState]) -> Scored {
     }
     let n = f64::max(n, 1.0);
     (trace, sq.map(|v| (v / n).sqrt()), mx)
+}
+
+/// At the epochs of `fixes`: the RMS [E, N, U, H] of the fixes and of the
+/// solution's antenna position right after each (the first record at or
+/// after the fix, within 0.1 s, which holds its update), against the
+/// truth's antenna position (lever arm `lever`, body frame) or the
+/// reference fix of the same epoch (moved to the record's time with the
+/// record's velocity); `None` when no epoch has both.
+fn score_at_fixes(
+    records: &[SolutionRecord],
+    fixes: &[GnssFix],
+    truth: Option<&[NavState]>,
+    reference: Option<&[GnssFix]>,
+    lever: &Vector3<f64>,
+) -> Option<([f64; 4], [f64; 4])> {
+    let (mut fix_sq, mut sol_sq) = ([0.0f64; 4], [0.0f64; 4]);
+    let mut n = 0usize;
+    let add = |sq: &mut [f64; 4], e: Vector3<f64>| {
+        for (i, v) in [e[0], e[1], e[2], e[0].hypot(e[1])].into_iter().enumerate() {
+            sq[i] += v * v;
+        }
+    };
+    let antenna_at = |t: f64| {
+        kestrel_sim::sensors::truth_at(truth?, t)
+            .map(|t| kestrel_nav::gnss::antenna_position(&t, lever))
+    };
+    for f in fixes {
+        let k = records.partition_point(|r| r.t < f.t);
+        let Some(rec) = records.get(k).filter(|r| r.t - f.t <= 0.1) else {
+            continue;
+        };
+        let errors = if truth.is_some() {
+            antenna_at(f.t).zip(antenna_at(rec.t)).map(|(a, b)| {
+                (
+                    enu_difference((f.lat, f.lon, f.h), a),
+                    enu_difference(rec.antenna, b),
+                )
+            })
+        } else {
+            reference.and_then(|r| {
+                let i = r.partition_point(|x| x.t < f.t);
+                let x = r.get(i).filter(|x| (x.t - f.t).abs() <= 1e-6)?;
+                let at = (x.lat, x.lon, x.h);
+                Some((
+                    enu_difference((f.lat, f.lon, f.h), at),
+                    enu_difference(rec.antenna, at) - rec.vel * (rec.t - f.t),
+                ))
+            })
+        };
+        let Some((e_fix, e_sol)) = errors else {
+            continue;
+        };
+        add(&mut fix_sq, e_fix);
+        add(&mut sol_sq, e_sol);
+        n += 1;
+    }
+    let rms = |sq: [f64; 4]| sq.map(|v| (v / n as f64).sqrt());
+    (n > 0).then(|| (rms(fix_sq), rms(sol_sq)))
 }
 
 fn score_reference(records: &[SolutionRecord], reference: &[GnssFix]) -> Scored {
@@ -769,10 +854,36 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     } else {
         None
     };
+    // The fixes the filter was given, scored the same way: the forward
+    // solution should beat them (it has them and the IMU). Not in an
+    // outage run (its drift counts against the solution only), and not
+    // where the fixes are the reference itself.
+    let degraded = a.gnss_interval.is_some() || a.gnss_noise.is_some();
+    let gnss_errors = if truth.is_some() || degraded {
+        score_at_fixes(
+            &solution.records,
+            &gnss,
+            truth.as_deref(),
+            reference.as_deref(),
+            &cfg.lever_arm,
+        )
+    } else {
+        None
+    };
+    if let Some((g, rms)) = &gnss_errors
+        && windows.is_empty()
+        && rms[3] > g[3]
+    {
+        warnings.push(format!(
+            "accuracy: right after the updates of the GNSS fixes it was given, the forward solution's horizontal RMS ({:.3} m; E/N {:.3}/{:.3}) is worse than the fixes' own ({:.3} m; E/N {:.3}/{:.3}): check the set-up's noise, lever arm, axes and time offset (and the heading: see heading)",
+            rms[3], rms[0], rms[1], g[3], g[0], g[1]
+        ));
+    }
     Ok(RunOutcome {
         solution,
         errors,
         smoothed_errors,
+        gnss_errors,
         outage_drift,
         trace,
         elapsed_s,
@@ -921,6 +1032,13 @@ pub fn run(a: &RunArgs) -> Result<usize, CliError> {
             "start_after_first_imu_s": d.iter().map(|x| x.0).collect::<Vec<_>>(),
             "horizontal": d.iter().map(|x| x.1).collect::<Vec<_>>(),
             "vertical": d.iter().map(|x| x.2).collect::<Vec<_>>(),
+        });
+    }
+    if let Some((g, rms)) = &o.gnss_errors {
+        summary["at_gnss_epochs"] = json!({
+            "what": "RMS at the epochs of the GNSS fixes given to the filter (after --gnss-interval, --gnss-noise, --outage), against the same reference: the fixes themselves, and the forward solution right after each fix's update",
+            "gnss_rms_m": axes_json(g),
+            "rms_m": axes_json(rms),
         });
     }
     if let Some((rms, max)) = &o.smoothed_errors {

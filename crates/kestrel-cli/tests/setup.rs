@@ -128,6 +128,13 @@ fn run_with_the_drive_setup_matches_format_drive0708() {
     // Paper protocol without a prefilter: 2.5 / 2.0 / 1.3 m RMS (see
     // kestrel-nav tests/drive0708.rs); the up axis well below the 2 m noise.
     assert!(sa["rms_m"]["up"].as_f64().is_some_and(|v| v < 1.5), "{sa}");
+    // At the fixes' own epochs, right after their updates, the forward
+    // solution beats them (measured 2.31 m horizontal against 2.79 m; at
+    // every RTK epoch, predictions between fixes included, 3.26 m).
+    let at = &sa["at_gnss_epochs"];
+    let h = |v: &serde_json::Value| v["horizontal"].as_f64().expect("a number");
+    assert!((2.0..3.5).contains(&h(&at["gnss_rms_m"])), "{at}");
+    assert!(h(&at["rms_m"]) < 0.9 * h(&at["gnss_rms_m"]), "{at}");
     // A command-line option overrides the file.
     let c = d.join("c");
     run(&["--setup", &setup, "--prefilter", "butter:2:10"], &c);
@@ -270,4 +277,76 @@ fn unit_mistakes_are_named() {
     assert!((0.3..0.7).contains(&lag), "{lag}");
     let nis = v["consistency"]["nis_per_dof"].as_f64().expect("nis");
     assert!(nis < 2.0, "{}", v["consistency"]);
+}
+
+/// What no filter statistic shows from inside is named in `warnings`:
+/// drive_0708 in the 3 s + 2 m protocol with IMU noise a hundred times too
+/// small (the filter trusts the strapdown and drifts: measured 56.8 m
+/// horizontal RMS right after the fixes' updates, against their own 2.79
+/// m), and with `time_offset_s` a second off (the fine lag search, +-1 s,
+/// finds no peak inside its range; the coarse one finds 1.0 s).
+#[test]
+fn a_solution_worse_than_its_fixes_and_a_second_of_lag_are_named() {
+    let d = dir("accuracy");
+    let base = std::fs::read_to_string(drive("setup.toml")).expect("drive set-up");
+    let warnings = |edits: &[(&str, &str)], name: &str| {
+        let mut text = base.clone();
+        for (a, b) in edits {
+            assert!(text.contains(a), "{a}");
+            text = text.replacen(a, b, 1);
+        }
+        let setup = d.join(format!("{name}.toml"));
+        std::fs::write(&setup, text).expect("write");
+        let o = d.join(name);
+        let (imu, gnss) = (drive("imu_1934.csv"), drive("gnss_1934_sf.pos"));
+        let extra = ["--gnss-interval", "3", "--gnss-noise", "2", "--quiet"];
+        ok(&run_with(
+            &setup,
+            Path::new(&imu),
+            Path::new(&gnss),
+            &o,
+            &extra,
+        ));
+        summary(&o)["warnings"]
+            .as_array()
+            .expect("warnings list")
+            .iter()
+            .map(|w| w.as_str().unwrap_or("").to_string())
+            .collect::<Vec<_>>()
+    };
+    let tight = warnings(
+        &[
+            (
+                "gyro_arw_deg_per_sqrt_h = 6.0",
+                "gyro_arw_deg_per_sqrt_h = 0.06",
+            ),
+            (
+                "accel_vrw_m_per_s_per_sqrt_h = 0.6",
+                "accel_vrw_m_per_s_per_sqrt_h = 0.006",
+            ),
+            (
+                "gyro_gm_sigma_deg_per_h = 100.0",
+                "gyro_gm_sigma_deg_per_h = 1.0",
+            ),
+            (
+                "accel_gm_sigma_mg = 5.0985810648896415",
+                "accel_gm_sigma_mg = 0.05",
+            ),
+        ],
+        "tight",
+    );
+    assert!(
+        tight.iter().any(|w| w.starts_with(
+            "accuracy: right after the updates of the GNSS fixes it was given, the forward solution's horizontal RMS"
+        )),
+        "{tight:?}"
+    );
+    let late = warnings(&[("time_offset_s = -0.26", "time_offset_s = 0.74")], "late");
+    assert!(
+        late.iter().any(|w| w
+            .starts_with("time offset: the IMU time stamps lag GNSS by about 1.0 s")
+            && w.contains("set imu.time_offset_s = -0.3")),
+        "{late:?}"
+    );
+    std::fs::remove_dir_all(&d).ok();
 }

@@ -262,6 +262,11 @@ pub struct PlatformRun {
     /// RMS of the raw GNSS fixes the filter was given, after the score start
     /// (antenna against the true antenna; m).
     pub gnss_rms: Vector3<f64>,
+    /// The forward solution's antenna RMS at the same fixes' epochs, right
+    /// after each update (the first record at or after the fix, within 0.1
+    /// s; m): the like-for-like comparison with `gnss_rms`, where `rms`
+    /// also counts the predictions between fixes.
+    pub rms_at_fixes: Vector3<f64>,
 }
 
 /// Position RMS of `records` against the truth from `t_from` on.
@@ -362,13 +367,26 @@ pub fn platform_run_with(
         });
     let lever = Vector3::from(s.lever_arm);
     let mut sq = Vector3::zeros();
+    let mut sq_sol = Vector3::zeros();
     let mut n = 0usize;
+    let mut n_sol = 0usize;
+    let antenna = |t: f64| {
+        crate::sensors::truth_at(&data.truth, t)
+            .map(|tr| kestrel_nav::gnss::antenna_position(&tr, &lever))
+    };
     for f in data.gnss.iter().filter(|f| f.t >= t_from) {
-        if let Some(tr) = crate::sensors::truth_at(&data.truth, f.t) {
-            let ant = kestrel_nav::gnss::antenna_position(&tr, &lever);
+        if let Some(ant) = antenna(f.t) {
             let e = kestrel_nav::earth::enu_difference((f.lat, f.lon, f.h), ant);
             sq += e.component_mul(&e);
             n += 1;
+        }
+        let k = sol.records.partition_point(|r| r.t < f.t);
+        if let Some(r) = sol.records.get(k).filter(|r| r.t - f.t <= 0.1)
+            && let Some(ant) = antenna(r.t)
+        {
+            let e = kestrel_nav::earth::enu_difference(r.antenna, ant);
+            sq_sol += e.component_mul(&e);
+            n_sol += 1;
         }
     }
     let start = sol.events.iter().find_map(|e| match e {
@@ -384,6 +402,7 @@ pub fn platform_run_with(
         rms: rms_from(&data.truth, &sol.records, t_from),
         smoothed_rms: rms_from(&data.truth, &sol.smoothed, t_from),
         gnss_rms: (sq / n.max(1) as f64).map(f64::sqrt),
+        rms_at_fixes: (sq_sol / n_sol.max(1) as f64).map(f64::sqrt),
     })
 }
 
