@@ -37,6 +37,16 @@ fn summary(out: &Path) -> serde_json::Value {
         .expect("json")
 }
 
+/// The `warnings` of the summary.json a run wrote into `out`.
+fn warnings_of(out: &Path) -> Vec<String> {
+    summary(out)["warnings"]
+        .as_array()
+        .expect("warnings list")
+        .iter()
+        .map(|w| w.as_str().unwrap_or("").to_string())
+        .collect()
+}
+
 fn dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("kestrel-cli-setup-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&d).expect("temp dir");
@@ -170,12 +180,7 @@ fn wrong_axes_are_named_and_disjoint_spans_refused() {
         let o = d.join(out);
         let (imu, gnss) = (sim.join("imu.csv"), sim.join("gnss.csv"));
         ok(&run_with(&setup, &imu, &gnss, &o, &["--quiet"]));
-        summary(&o)["warnings"]
-            .as_array()
-            .expect("warnings list")
-            .iter()
-            .map(|w| w.as_str().unwrap_or("").to_string())
-            .collect::<Vec<_>>()
+        warnings_of(&o)
     };
     let right = run("axes = \"FRD\"", "frd");
     assert!(
@@ -307,12 +312,7 @@ fn a_solution_worse_than_its_fixes_and_a_second_of_lag_are_named() {
             &o,
             &extra,
         ));
-        summary(&o)["warnings"]
-            .as_array()
-            .expect("warnings list")
-            .iter()
-            .map(|w| w.as_str().unwrap_or("").to_string())
-            .collect::<Vec<_>>()
+        warnings_of(&o)
     };
     let tight = warnings(
         &[
