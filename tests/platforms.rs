@@ -6,13 +6,13 @@
 //! on the scenarios' 4 Hz RTK-grade fixes the heading error 60 s after the
 //! start of motion is at most 3.2 deg (pedestrian, yaw estimator) and 3.8
 //! deg (ugv, mounted FRD in its file, moving from the first sample); the
-//! slow rover's median is 4.4 deg, 11 of 20 under 5 (its 450 deg/h
+//! slow rover's median is 4.5 deg, 11 of 20 under 5 (its 450 deg/h
 //! vertical gyro bias is not observable without a static part or a motion
 //! constraint: 7.5 deg per minute for a 1-sigma bias), so it is not
 //! asserted here. In the "3 s + 2 m" protocol the smoothed solution beats
 //! the raw fixes on both horizontal axes in 20/20 runs on each, and the
-//! forward solution beats them on average on each (pedestrian 1.77 / 1.73
-//! m, ugv 1.76 / 1.67 m, slow rover 1.20 / 1.21 m in 20 of 20 runs, against
+//! forward solution beats them on average on each (pedestrian 1.76 / 1.74
+//! m, ugv 1.76 / 1.67 m, slow rover 1.19 / 1.21 m in 20 of 20 runs, against
 //! 1.95 / 1.97 m), though the pedestrian's and the slow rover's heading is
 //! not known within 60 s from 2 m fixes every 3 s (the ugv's is, median 3.6
 //! deg, from chords up to 30 s long), which is the open part of the issue.
@@ -121,8 +121,8 @@ fn smoothed_solution_beats_the_raw_fixes_in_the_3s_2m_protocol() {
         // constant turning with the gyros (not the strapdown's, pointing
         // wherever the unknown heading says): the forward solution beats
         // the fixes on average on each platform, the slow rover in every
-        // run (measured: pedestrian 1.77 / 1.73 m, ugv 1.76 / 1.67 m,
-        // slow rover 1.20 / 1.21 m, 20 / 20, against 1.95 / 1.97 m; with the
+        // run (measured: pedestrian 1.76 / 1.74 m, ugv 1.76 / 1.67 m,
+        // slow rover 1.19 / 1.21 m, 20 / 20, against 1.95 / 1.97 m; with the
         // strapdown's velocity 2.33 / 2.45, 1.97 / 1.90 and 2.11 / 2.04 m).
         let mean =
             |f: &dyn Fn(&PlatformRun) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
@@ -135,7 +135,7 @@ fn smoothed_solution_beats_the_raw_fixes_in_the_3s_2m_protocol() {
         }
         // Like for like, at the fixes' own epochs right after each update:
         // on both axes in 19 (pedestrian) and 20 of 20 runs (measured:
-        // 1.43 / 1.41, 1.42 / 1.39 and 1.07 / 1.11 m).
+        // 1.42 / 1.42, 1.42 / 1.39 and 1.06 / 1.11 m).
         let at = rows
             .iter()
             .filter(|r| r.rms_at_fixes[0] < r.gnss_rms[0] && r.rms_at_fixes[1] < r.gnss_rms[1])
@@ -263,8 +263,9 @@ fn a_gap_before_the_heading_is_found_skips_the_second_pass() {
 /// A heading taken from the first short GNSS course is refined by the best
 /// course of the next seconds: the slow rover's first chord (0.75 s at 0.4
 /// m/s on 2 cm fixes) has 5 deg of noise and left the heading 7.2 deg off
-/// (seed 1, at 5 s); the refinement at 6.25 s, from a chord within 1 deg,
-/// leaves 0.74 deg at 10 s, and the heading sigma goes from 6.9 to 5.1 deg
+/// (seed 1, at 5 s); the refinement at 6.5 s (the fix after the one whose
+/// chord came within 1 deg, once the gate has accepted that one) leaves
+/// 0.85 deg at 10 s, and the heading sigma goes from 6.9 to 5.1 deg
 /// (the set-up's 5 deg offset of the body from its course stays). Without
 /// it (`course_settle_s = 0`) the error is 6.3 deg at 10 s.
 #[test]
@@ -291,11 +292,7 @@ fn a_heading_from_a_short_course_is_refined_by_a_longer_one() {
         sol.events
             .iter()
             .filter_map(|e| match e {
-                NavEvent::HeadingSet {
-                    source: HeadingSource::Course,
-                    sigma,
-                    ..
-                } => Some(sigma.to_degrees()),
+                NavEvent::HeadingSet { source, sigma, .. } => Some((*source, sigma.to_degrees())),
                 _ => None,
             })
             .collect::<Vec<_>>()
@@ -305,8 +302,13 @@ fn a_heading_from_a_short_course_is_refined_by_a_longer_one() {
     let once = run(&data.imu, &data.gnss, &cfg).expect("run");
     let (a, b) = (sets(&refined), sets(&once));
     assert_eq!(b.len(), 1, "without refinement: one course heading, {b:?}");
+    assert_eq!(b[0].0, HeadingSource::Course);
     assert_eq!(a.len(), 2, "refined once: {a:?}");
-    assert!(a[1] < a[0], "the refined sigma is smaller: {a:?}");
+    assert_eq!(
+        (a[0].0, a[1].0),
+        (HeadingSource::Course, HeadingSource::CourseRefined)
+    );
+    assert!(a[1].1 < a[0].1, "the refined sigma is smaller: {a:?}");
     let (e_refined, e_once) = (
         heading_error_at(&refined, 10.0),
         heading_error_at(&once, 10.0),
@@ -315,4 +317,31 @@ fn a_heading_from_a_short_course_is_refined_by_a_longer_one() {
         e_refined < 2.0 && e_once > 4.0,
         "heading error at 10 s: refined {e_refined:.2} deg, first course only {e_once:.2} deg"
     );
+}
+
+/// A static start whose specific force is further from normal gravity than
+/// 3 of the set-up's accelerometer-bias sigmas does not take it as the bias
+/// along up, and says so (the pedestrian's 10 s standing, the sigma set
+/// to 1 ug against the scenario's bias of milli-g); with the scenario's
+/// sigma it takes it, silently.
+#[test]
+fn a_rest_bias_beyond_the_set_ups_sigma_is_named_not_used() {
+    use kestrel::nav::integrator::run;
+    use kestrel::nav::navigator::NavEvent;
+    use kestrel::signal::PrefilterSpec;
+    let s = Scenario::built_in("pedestrian").expect("built-in");
+    let clean = s.clean(Some(30.0)).expect("clean");
+    let data = s.realise(&clean, 1).expect("realise");
+    let mut cfg =
+        kestrel::sim::monte_carlo::config_for(&s, &data.truth[0], &PrefilterSpec::None, 1);
+    let named = |cfg: &kestrel::nav::integrator::IntegratorConfig| {
+        run(&data.imu, &data.gnss, cfg)
+            .expect("run")
+            .events
+            .iter()
+            .any(|e| matches!(e, NavEvent::Warning { message, .. } if message.starts_with("start: the specific force at rest")))
+    };
+    assert!(!named(&cfg), "the scenario's own sigma");
+    cfg.sigma.accel_bias = 1e-5;
+    assert!(named(&cfg), "a 1 ug sigma");
 }

@@ -167,8 +167,8 @@ pub struct RunOutcome {
     /// At the epochs of the GNSS fixes the filter was given: the per-axis
     /// RMS [E, N, U, H] of the fixes and of the forward solution against
     /// the same reference; with a truth file, or with the reference epochs
-    /// and `--gnss-interval` / `--gnss-noise` (the fixes are the reference
-    /// otherwise).
+    /// and `--gnss-noise` (the fixes are the reference otherwise); not with
+    /// `--ins-only`.
     pub gnss_errors: Option<([f64; 4], [f64; 4])>,
     /// With `--outage` and a reference: per outage window its start and the
     /// maximum horizontal and vertical error inside it (m).
@@ -197,6 +197,11 @@ pub struct RunOutcome {
 
 /// A lag estimate above this is reported as a warning (s).
 const LAG_WARNING_S: f64 = 0.05;
+
+/// The forward solution right after the GNSS updates is named as worse
+/// than its fixes when its horizontal RMS exceeds theirs by this factor
+/// (chance alone: 1 of 20 simulated pedestrian runs is worse at all).
+const ACCURACY_MARGIN: f64 = 1.1;
 
 /// Where the fine lag search finds nothing, a coarse lag (0.1 s grid,
 /// sparse courses) above this is reported as a warning (s).
@@ -422,6 +427,7 @@ fn time_offset(
             if let Ok(c) = &coarse
                 && significant(c)
                 && c.lag_s.abs() > COARSE_LAG_WARNING_S
+                && c.lag_s.abs() <= TIME_BASE_LAG_S
             {
                 warnings.push(format!(
                     "time offset: the IMU time stamps lag GNSS by about {:.1} s (coarse search, correlation {:.2}, {} epochs; the fine one found nothing within its range: {e}) beyond imu.time_offset_s = {configured} s; if the platform heads where it moves, set imu.time_offset_s = {:.1}",
@@ -858,8 +864,9 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     // solution should beat them (it has them and the IMU). Not in an
     // outage run (its drift counts against the solution only), and not
     // where the fixes are the reference itself.
-    let degraded = a.gnss_interval.is_some() || a.gnss_noise.is_some();
-    let gnss_errors = if truth.is_some() || degraded {
+    // Decimation alone leaves the fixes the reference: nothing to compare.
+    let noisy = a.gnss_noise.is_some_and(|n| n > 0.0);
+    let gnss_errors = if !cfg.ins_only && (truth.is_some() || noisy) {
         score_at_fixes(
             &solution.records,
             &gnss,
@@ -872,7 +879,7 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     };
     if let Some((g, rms)) = &gnss_errors
         && windows.is_empty()
-        && rms[3] > g[3]
+        && rms[3] > ACCURACY_MARGIN * g[3]
     {
         warnings.push(format!(
             "accuracy: right after the updates of the GNSS fixes it was given, the forward solution's horizontal RMS ({:.3} m; E/N {:.3}/{:.3}) is worse than the fixes' own ({:.3} m; E/N {:.3}/{:.3}): check the set-up's noise, lever arm, axes and time offset (and the heading: see heading)",

@@ -418,11 +418,14 @@ impl StaticLevel {
     }
 
     /// The sigma of [`vertical_accel_bias`](Self::vertical_accel_bias)
-    /// (m/s^2): the mean's noise (the specific force's spread over the
-    /// square root of the samples) and 1e-3 m/s^2 (100 mGal, twice a
-    /// typical gravity anomaly) for normal gravity against the true one.
+    /// (m/s^2): the mean's noise (the specific force's spread along up, per
+    /// axis projected on it, over the square root of the samples: white
+    /// noise; vibration that is not averages less) and 1e-3 m/s^2 (100
+    /// mGal, twice a typical gravity anomaly) for normal gravity against
+    /// the true one.
     pub fn vertical_accel_bias_sigma(&self) -> f64 {
-        let noise = self.accel_std.norm() / (self.samples.max(1) as f64).sqrt();
+        let along = self.up_body().component_mul(&self.accel_std).norm();
+        let noise = along / (self.samples.max(1) as f64).sqrt();
         noise.hypot(REST_GRAVITY_SIGMA)
     }
 }

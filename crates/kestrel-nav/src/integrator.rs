@@ -160,7 +160,7 @@ pub struct HeadingConfig {
     /// body from its course, so only their noises are weighed. A chord grows
     /// with the distance travelled: on 2 cm fixes at 0.4 m/s the first has
     /// 5 deg of noise, one 4 s later 1 deg (the simulated slow rover's
-    /// heading 60 s into motion: median 4.4 deg, was 6.3). Waiting instead
+    /// heading 60 s into motion: median 4.5 deg, was 6.3). Waiting instead
     /// of refining would leave a platform that enters a GNSS outage in the
     /// meantime without a heading.
     pub course_settle_s: f64,

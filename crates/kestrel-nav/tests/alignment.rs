@@ -231,8 +231,8 @@ fn static_level_measures_the_accelerometer_bias_along_up() {
         }
         let lv = static_level(&imu, LAT, None).expect("levels");
         let sd = lv.vertical_accel_bias_sigma();
-        // sqrt(3) 0.3 / sqrt(500) = 0.023 with 1e-3 on top.
-        assert!((0.02..0.027).contains(&sd), "{sd}");
+        // 0.3 / sqrt(500) = 0.0134 along up, with 1e-3 on top.
+        assert!((0.011..0.016).contains(&sd), "{sd}");
         assert!((lv.vertical_accel_bias(LAT, 0.0) - 0.13).abs() < 3.0 * 0.3 / 500f64.sqrt());
     }
 }

@@ -109,12 +109,25 @@ pub(crate) struct CourseWait {
     since: f64,
     /// The sigma of that course (rad).
     used: f64,
-    /// The best course since: the body heading at its fix (rad), its sigma
-    /// (rad) and [`Core::turn`] at that fix (rad), to carry it to a later
-    /// one.
+    /// The best course since, of fixes the gate accepted.
+    best: WaitCourse,
+    /// The course ending on the fix being processed, until the gate has
+    /// judged that fix.
+    candidate: Option<WaitCourse>,
+    /// The wait is over: refine at the next fix.
+    done: bool,
+}
+
+/// A course kept while [`CourseWait`] runs.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct WaitCourse {
+    /// The body heading at its fix (rad), its sigma (rad).
     heading: f64,
     sigma: f64,
+    /// [`Core::turn`] at its fix (rad), to carry it to a later one, and the
+    /// fix's time (s).
     turn: f64,
+    t: f64,
 }
 
 /// A heading from the GNSS course (see `Core::course_chord`).
@@ -612,7 +625,16 @@ impl<const N: usize> Core<N> {
         let mut p0 = SMatrix::from_diagonal(&d);
         if let Some((u, sigma)) = st.accel_up {
             // Along up the static start measured the bias: sigma^2 u u^T
-            // there, the set-up's sigma across.
+            // there, the set-up's sigma across. With scale-factor states
+            // what it measured is the bias plus g times the scale error
+            // along up, which the filter splits: the scale's sigma times g
+            // is added.
+            let sigma = match lay.accel_scale {
+                Some(_) => sigma.hypot(
+                    crate::earth::gravity(st.nav.lat, st.nav.h) * cfg.noise.accel_scale_gm.0,
+                ),
+                None => sigma,
+            };
             let a = lay.accel_gm;
             let block = (Matrix3::identity() - u * u.transpose()) * s.accel_bias.powi(2)
                 + u * u.transpose() * sigma.powi(2);
@@ -754,7 +776,10 @@ impl<const N: usize> Core<N> {
     /// core's.
     pub(crate) fn continue_course_refinement(&mut self, wait: Option<(CourseWait, f64)>) {
         self.course_wait = wait.map(|(mut w, turn)| {
-            w.turn += self.turn - turn;
+            w.best.turn += self.turn - turn;
+            if let Some(c) = &mut w.candidate {
+                c.turn += self.turn - turn;
+            }
             w
         });
     }
@@ -1104,6 +1129,7 @@ impl<const N: usize> Core<N> {
                 cv.fix();
             }
             let accepted = self.update(&fix, &a, &cur, events)?;
+            self.confirm_course(accepted, fix.t);
             if self.cv.as_ref().is_some_and(|c| c.engaged) {
                 // A lever arm ties the fix to the attitude: the update
                 // couples what the channel keeps apart, and the smoother's
@@ -1817,9 +1843,14 @@ impl<const N: usize> Core<N> {
                 self.course_wait = Some(CourseWait {
                     since: fix.t,
                     used: c.sigma,
-                    heading: course,
-                    sigma: c.sigma,
-                    turn: self.turn,
+                    best: WaitCourse {
+                        heading: course,
+                        sigma: c.sigma,
+                        turn: self.turn,
+                        t: fix.t,
+                    },
+                    candidate: None,
+                    done: false,
                 });
             }
         } else if self.heading_gyro_stuck() {
@@ -1834,9 +1865,14 @@ impl<const N: usize> Core<N> {
     /// While [`course_wait`](Self::course_wait) runs: keep the best course
     /// of the fixes since the heading was taken from a short one, and once
     /// one is within `course_sigma_target` or `course_settle_s` have passed,
-    /// refine the heading with the best (a chord that grows with the
-    /// distance travelled gets better quickly: on 2 cm fixes at 0.4 m/s the
-    /// first 0.3 m chord has 5 deg of noise, one 4 s later 1 deg).
+    /// refine the heading with the best at the next fix (a chord that grows
+    /// with the distance travelled gets better quickly: on 2 cm fixes at 0.4
+    /// m/s the first 0.3 m chord has 5 deg of noise, one 4 s later 1 deg).
+    /// Called before `fix`'s update: the course ending on it is only a
+    /// candidate until [`confirm_course`](Self::confirm_course) hears that
+    /// the gate accepted it. A best course more than
+    /// [`MAX_COURSE_CHORD_S`] older than `fix` (a GNSS outage came) ends the
+    /// wait without a refinement.
     ///
     /// Both courses see the same offset of the body from its course (the
     /// set-up's heading sigma `s_o`): only their noises differ, so the
@@ -1856,41 +1892,66 @@ impl<const N: usize> Core<N> {
         let Some(mut w) = self.course_wait else {
             return Ok(());
         };
-        if let Some(c) = self.course_chord(fix)
-            && c.sigma < w.sigma
-        {
-            w.heading = c.heading - self.cfg.nhc.mounting[1];
-            w.sigma = c.sigma;
-            w.turn = self.turn;
+        if fix.t - w.best.t > MAX_COURSE_CHORD_S {
+            self.course_wait = None;
+            return Ok(());
         }
-        let hc = &self.cfg.heading;
-        if w.sigma > hc.course_sigma_target && fix.t - w.since < hc.course_settle_s {
+        if !w.done {
+            w.candidate = self
+                .course_chord(fix)
+                .filter(|c| c.sigma < w.best.sigma)
+                .map(|c| WaitCourse {
+                    heading: c.heading - self.cfg.nhc.mounting[1],
+                    sigma: c.sigma,
+                    turn: self.turn,
+                    t: fix.t,
+                });
             self.course_wait = Some(w);
             return Ok(());
         }
         self.course_wait = None;
-        if w.sigma >= w.used {
+        let b = w.best;
+        if b.sigma >= w.used {
             return Ok(());
         }
         let s_o2 = self.cfg.sigma.heading.powi(2);
         let p_n = (self.kf.covariance()[(2, 2)] - s_o2).max(0.0);
-        let s_b2 = w.sigma * w.sigma;
+        let s_b2 = b.sigma * b.sigma;
         if p_n <= s_b2 {
             return Ok(());
         }
         let (_, _, yaw) = euler_from_quat(&self.ins.state().q_nb);
-        let course = wrap_pi(w.heading + self.turn - w.turn);
+        let course = wrap_pi(b.heading + self.turn - b.turn);
         let k = p_n / (p_n + s_b2);
         let heading = wrap_pi(yaw + k * wrap_pi(course - yaw));
         let sigma = (s_o2 + p_n * s_b2 / (p_n + s_b2)).sqrt();
         self.reset_heading(heading, sigma, fix, ctx, false)?;
         events.push(NavEvent::HeadingSet {
             t: fix.t,
-            source: HeadingSource::Course,
+            source: HeadingSource::CourseRefined,
             heading,
             sigma,
         });
         Ok(())
+    }
+
+    /// After the update of the fix at `t`: a candidate course ending on it
+    /// becomes the best if the gate `accepted` the fix, and the wait is over
+    /// once the best is within `course_sigma_target` or `course_settle_s`
+    /// have passed.
+    fn confirm_course(&mut self, accepted: bool, t: f64) {
+        let hc = &self.cfg.heading;
+        let Some(w) = &mut self.course_wait else {
+            return;
+        };
+        if let Some(c) = w.candidate.take()
+            && accepted
+        {
+            w.best = c;
+        }
+        if w.best.sigma <= hc.course_sigma_target || t - w.since >= hc.course_settle_s {
+            w.done = true;
+        }
     }
 
     /// A heading gyro is stuck, and `course` is the direction of the chord of

@@ -94,15 +94,21 @@ pub(crate) fn rest_checks(lvl: &crate::alignment::StaticLevel, lat: f64, h: f64)
 /// direction, the specific force's norm less normal gravity at the fix
 /// (`StaticLevel::vertical_accel_bias`), with its sigma; none when that is
 /// more than 3 of the set-up's accelerometer-bias sigmas (the platform was
-/// not at rest, or a unit is wrong: `rest_checks` names it), and the filter
-/// finds the bias as from a moving start.
+/// not at rest, a unit or scale is wrong, or the set-up's sigma is too
+/// small), which is pushed onto `checks`, and the filter finds the bias as
+/// from a moving start.
 fn rest_accel_bias(
     lvl: &crate::alignment::StaticLevel,
     fix: &GnssFix,
     cfg: &IntegratorConfig,
+    checks: &mut Vec<String>,
 ) -> (Vector3<f64>, Option<(Vector3<f64>, f64)>) {
     let b = lvl.vertical_accel_bias(fix.lat, fix.h);
     if !(b.abs() <= 3.0 * cfg.sigma.accel_bias) {
+        checks.push(format!(
+            "start: the specific force at rest is {b:.3} m/s^2 off normal gravity, more than 3 of startup.sigma.accel_bias_mg ({:.3} m/s^2): not used as the accelerometers' bias along up (not at rest, a unit or scale error, or a sigma too small)",
+            cfg.sigma.accel_bias
+        ));
         return (Vector3::zeros(), None);
     }
     let u = lvl.up_body();
@@ -403,7 +409,8 @@ impl Initialiser {
                 ))
             })?;
         let lvl = static_level(&imu[..n], fix.lat, heading)?;
-        let rest_bias = rest_accel_bias(&lvl, &fix, cfg);
+        let mut checks = rest_checks(&lvl, fix.lat, fix.h);
+        let rest_bias = rest_accel_bias(&lvl, &fix, cfg, &mut checks);
         let q = quat_from_euler(lvl.roll, lvl.pitch, heading.unwrap_or(0.0));
         let nav = state_at_fix(t0, &fix, q, Vector3::zeros(), &cfg.lever_arm);
         let Some(fs) = self.rate(cfg, n) else {
@@ -424,7 +431,7 @@ impl Initialiser {
             method: AlignmentMethod::StaticWindow,
             static_span: Some((imu[0].t, t0)),
             fs,
-            checks: rest_checks(&lvl, fix.lat, fix.h),
+            checks,
         })
     }
 
@@ -516,7 +523,8 @@ impl Initialiser {
         };
         let heading = cfg.heading.initial;
         let lvl = static_level(&imu[span.start..span.end], fix.lat, heading)?;
-        let rest_bias = rest_accel_bias(&lvl, &fix, cfg);
+        let mut checks = rest_checks(&lvl, fix.lat, fix.h);
+        let rest_bias = rest_accel_bias(&lvl, &fix, cfg, &mut checks);
         let q = quat_from_euler(lvl.roll, lvl.pitch, heading.unwrap_or(0.0));
         let nav = state_at_fix(t_end, &fix, q, Vector3::zeros(), &cfg.lever_arm);
         let Some(fs) = self.rate(cfg, span.end) else {
@@ -541,7 +549,7 @@ impl Initialiser {
             method: AlignmentMethod::Standstill,
             static_span: Some((span.t_start, t_end)),
             fs,
-            checks: rest_checks(&lvl, fix.lat, fix.h),
+            checks,
         }))
     }
 

@@ -98,6 +98,9 @@ pub enum HeadingSource {
     Course,
     /// The Gaussian-sum yaw estimator.
     YawEstimator,
+    /// A heading from a short GNSS course refined by a longer one (see
+    /// `HeadingConfig::course_settle_s`).
+    CourseRefined,
 }
 
 /// Something the navigator reports.
