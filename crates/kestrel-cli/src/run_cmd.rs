@@ -488,8 +488,7 @@ fn score_truth(records: &[SolutionRecord], truth: &[NavState]) -> Scored {
             continue;
         };
         let e = enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h));
-        let h = (e[0] * e[0] + e[1] * e[1]).sqrt();
-        for (i, v) in [e[0], e[1], e[2], h].into_iter().enumerate() {
+        for (i, v) in axes4(&e).into_iter().enumerate() {
             sq[i] += v * v;
             mx[i] = mx[i].max(v.abs());
         }
@@ -500,9 +499,14 @@ fn score_truth(records: &[SolutionRecord], truth: &[NavState]) -> Scored {
     (trace, sq.map(|v| (v / n).sqrt()), mx)
 }
 
+/// An ENU error as [E, N, U, horizontal].
+fn axes4(e: &Vector3<f64>) -> [f64; 4] {
+    [e[0], e[1], e[2], (e[0] * e[0] + e[1] * e[1]).sqrt()]
+}
+
 /// At the epochs of `fixes`: the RMS [E, N, U, H] of the fixes and of the
-/// solution's antenna position right after each (the first record at or
-/// after the fix, within 0.1 s, which holds its update), against the
+/// solution's antenna position right after each
+/// (`protocol::record_after_update`), against the
 /// truth's antenna position (lever arm `lever`, body frame) or the
 /// reference fix of the same epoch (moved to the record's time with the
 /// record's velocity); `None` when no epoch has both.
@@ -516,17 +520,13 @@ fn score_at_fixes(
     let (mut fix_sq, mut sol_sq) = ([0.0f64; 4], [0.0f64; 4]);
     let mut n = 0usize;
     let add = |sq: &mut [f64; 4], e: Vector3<f64>| {
-        for (i, v) in [e[0], e[1], e[2], e[0].hypot(e[1])].into_iter().enumerate() {
+        for (i, v) in axes4(&e).into_iter().enumerate() {
             sq[i] += v * v;
         }
     };
-    let antenna_at = |t: f64| {
-        kestrel_sim::sensors::truth_at(truth?, t)
-            .map(|t| kestrel_nav::gnss::antenna_position(&t, lever))
-    };
+    let antenna_at = |t: f64| kestrel_sim::sensors::truth_antenna_at(truth?, t, lever);
     for f in fixes {
-        let k = records.partition_point(|r| r.t < f.t);
-        let Some(rec) = records.get(k).filter(|r| r.t - f.t <= 0.1) else {
+        let Some(rec) = kestrel_nav::protocol::record_after_update(records, f.t) else {
             continue;
         };
         let errors = if truth.is_some() {
@@ -863,8 +863,7 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     // The fixes the filter was given, scored the same way: the forward
     // solution should beat them (it has them and the IMU). Not in an
     // outage run (its drift counts against the solution only), and not
-    // where the fixes are the reference itself.
-    // Decimation alone leaves the fixes the reference: nothing to compare.
+    // where the fixes are the reference itself (decimation alone).
     let noisy = a.gnss_noise.is_some_and(|n| n > 0.0);
     let gnss_errors = if !cfg.ins_only && (truth.is_some() || noisy) {
         score_at_fixes(

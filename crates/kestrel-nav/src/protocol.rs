@@ -148,6 +148,19 @@ pub fn remove_windows(fixes: &[GnssFix], windows: &[(f64, f64)]) -> Vec<GnssFix>
         .collect()
 }
 
+/// How long after a fix at `t` the record that holds its update may come
+/// (s): [`record_after_update`].
+pub const UPDATE_RECORD_WINDOW_S: f64 = 0.1;
+
+/// The first record of `sol` at or after `t`, within
+/// [`UPDATE_RECORD_WINDOW_S`]: for a GNSS fix at `t`, the solution right
+/// after its update (the update is applied within the IMU interval that
+/// ends at that record).
+pub fn record_after_update(sol: &[SolutionRecord], t: f64) -> Option<&SolutionRecord> {
+    let k = sol.partition_point(|r| r.t < t);
+    sol.get(k).filter(|r| r.t - t <= UPDATE_RECORD_WINDOW_S)
+}
+
 /// The antenna position of a solution interpolated linearly at `t`, or `None`
 /// outside it.
 pub fn antenna_at(sol: &[SolutionRecord], t: f64) -> Option<(f64, f64, f64)> {

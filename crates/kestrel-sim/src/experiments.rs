@@ -370,18 +370,14 @@ pub fn platform_run_with(
     let mut sq_sol = Vector3::zeros();
     let mut n = 0usize;
     let mut n_sol = 0usize;
-    let antenna = |t: f64| {
-        crate::sensors::truth_at(&data.truth, t)
-            .map(|tr| kestrel_nav::gnss::antenna_position(&tr, &lever))
-    };
+    let antenna = |t: f64| crate::sensors::truth_antenna_at(&data.truth, t, &lever);
     for f in data.gnss.iter().filter(|f| f.t >= t_from) {
         if let Some(ant) = antenna(f.t) {
             let e = kestrel_nav::earth::enu_difference((f.lat, f.lon, f.h), ant);
             sq += e.component_mul(&e);
             n += 1;
         }
-        let k = sol.records.partition_point(|r| r.t < f.t);
-        if let Some(r) = sol.records.get(k).filter(|r| r.t - f.t <= 0.1)
+        if let Some(r) = kestrel_nav::protocol::record_after_update(&sol.records, f.t)
             && let Some(ant) = antenna(r.t)
         {
             let e = kestrel_nav::earth::enu_difference(r.antenna, ant);

@@ -360,6 +360,16 @@ impl ImuCorruptor {
     }
 }
 
+/// The true antenna position (lat, lon, h) at `t`: [`truth_at`] moved by
+/// the lever arm `lever` (body frame, m).
+pub fn truth_antenna_at(
+    truth: &[NavState],
+    t: f64,
+    lever: &nalgebra::Vector3<f64>,
+) -> Option<(f64, f64, f64)> {
+    truth_at(truth, t).map(|s| kestrel_nav::gnss::antenna_position(&s, lever))
+}
+
 /// Linear interpolation of the truth at `t` (inside the trajectory).
 pub fn truth_at(truth: &[NavState], t: f64) -> Option<NavState> {
     let i = truth.partition_point(|s| s.t < t);

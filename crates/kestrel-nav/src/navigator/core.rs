@@ -1056,8 +1056,7 @@ impl<const N: usize> Core<N> {
         }
         if stuck {
             self.course_wait = None;
-        }
-        if !stuck {
+        } else {
             self.stuck_course = None;
         }
         if self.heading_gyro_was_stuck && !stuck {
@@ -1117,8 +1116,10 @@ impl<const N: usize> Core<N> {
                 sm.close(self.kf.covariance());
             }
             if self.heading_known {
-                self.refine_course(&fix, (&a, &cur), events)?;
-                self.monitor_course(&fix);
+                // One course per fix for the refinement and the monitor.
+                let chord = self.course_chord(&fix);
+                self.refine_course(&fix, chord.as_ref(), (&a, &cur), events)?;
+                self.monitor_course(chord.as_ref());
             } else {
                 self.heading_from_course(&fix, (&a, &cur), events)?;
             }
@@ -1729,10 +1730,11 @@ impl<const N: usize> Core<N> {
         best.filter(|b| b.sigma <= hc.course_sigma_max)
     }
 
-    /// Once the heading is known: record heading minus course where a course
-    /// is measurable, for the mounting check at the end.
-    fn monitor_course(&mut self, fix: &GnssFix) {
-        if let Some(c) = self.course_chord(fix) {
+    /// Once the heading is known: record heading minus course where the
+    /// fix gives one (`chord`, its [`course_chord`](Self::course_chord)),
+    /// for the mounting check at the end.
+    fn monitor_course(&mut self, chord: Option<&Course>) {
+        if let Some(c) = chord {
             let course = c.heading - self.cfg.nhc.mounting[1];
             let (_, _, y) = euler_from_quat(&self.ins.state().q_nb);
             self.course_diffs.push(wrap_pi(y - course));
@@ -1868,8 +1870,8 @@ impl<const N: usize> Core<N> {
     /// refine the heading with the best at the next fix (a chord that grows
     /// with the distance travelled gets better quickly: on 2 cm fixes at 0.4
     /// m/s the first 0.3 m chord has 5 deg of noise, one 4 s later 1 deg).
-    /// Called before `fix`'s update: the course ending on it is only a
-    /// candidate until [`confirm_course`](Self::confirm_course) hears that
+    /// Called before `fix`'s update with its course `chord` (see
+    /// [`course_chord`](Self::course_chord)), which is only a candidate until [`confirm_course`](Self::confirm_course) hears that
     /// the gate accepted it. A best course more than
     /// [`MAX_COURSE_CHORD_S`] older than `fix` (a GNSS outage came) ends the
     /// wait without a refinement.
@@ -1886,6 +1888,7 @@ impl<const N: usize> Core<N> {
     fn refine_course(
         &mut self,
         fix: &GnssFix,
+        chord: Option<&Course>,
         ctx: (&ImuIncrement, &ImuSample),
         events: &mut Vec<NavEvent>,
     ) -> Result<(), NavError> {
@@ -1897,8 +1900,7 @@ impl<const N: usize> Core<N> {
             return Ok(());
         }
         if !w.done {
-            w.candidate = self
-                .course_chord(fix)
+            w.candidate = chord
                 .filter(|c| c.sigma < w.best.sigma)
                 .map(|c| WaitCourse {
                     heading: c.heading - self.cfg.nhc.mounting[1],

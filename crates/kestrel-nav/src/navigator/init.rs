@@ -115,6 +115,12 @@ fn rest_accel_bias(
     (u * b, Some((u, lvl.vertical_accel_bias_sigma())))
 }
 
+/// The position sigma per ENU axis of a start taken from `fix`: the
+/// set-up's, or the fix's own where that is larger.
+fn start_pos_sigma(fix: &GnssFix, cfg: &IntegratorConfig) -> Vector3<f64> {
+    fix.sigma.map(|x| x.max(cfg.sigma.pos))
+}
+
 /// Largest plausible gyro bias at rest (rad/s): 5 deg/s, more than any MEMS
 /// turn-on bias.
 const MAX_REST_RATE: f64 = 0.087;
@@ -422,7 +428,7 @@ impl Initialiser {
                 gyro_bias: lvl.gyro_bias,
                 accel_bias: rest_bias.0,
                 accel_up: rest_bias.1,
-                pos_sigma: fix.sigma.map(|x| x.max(cfg.sigma.pos)),
+                pos_sigma: start_pos_sigma(&fix, cfg),
                 heading_known: heading.is_some(),
                 level_sigma: cfg.sigma.level,
                 vel_sigma: cfg.sigma.vel,
@@ -540,7 +546,7 @@ impl Initialiser {
                 gyro_bias: lvl.gyro_bias,
                 accel_bias: rest_bias.0,
                 accel_up: rest_bias.1,
-                pos_sigma: fix.sigma.map(|x| x.max(cfg.sigma.pos)),
+                pos_sigma: start_pos_sigma(&fix, cfg),
                 heading_known: heading.is_some(),
                 level_sigma: cfg.sigma.level,
                 vel_sigma,
@@ -622,7 +628,7 @@ impl Initialiser {
                 gyro_bias: Vector3::zeros(),
                 accel_bias: Vector3::zeros(),
                 accel_up: None,
-                pos_sigma: last.sigma.map(|x| x.max(cfg.sigma.pos)),
+                pos_sigma: start_pos_sigma(&last, cfg),
                 heading_known: known.is_some(),
                 level_sigma,
                 vel_sigma: v_sigma.max(cfg.sigma.vel),
