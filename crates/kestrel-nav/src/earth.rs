@@ -142,10 +142,39 @@ pub fn enu_offset(reference: (f64, f64, f64), point: (f64, f64, f64)) -> Vector3
 /// Small-offset ENU difference `a - b` in metres using the local radii at `b`
 /// (first order; used for filter residuals, where offsets are metres).
 pub fn enu_difference(a: (f64, f64, f64), b: (f64, f64, f64)) -> Vector3<f64> {
-    let (rm, rn) = radii(b.0);
-    Vector3::new(
-        (a.1 - b.1) * (rn + b.2) * b.0.cos(),
-        (a.0 - b.0) * (rm + b.2),
-        a.2 - b.2,
-    )
+    EnuScale::at(b).difference(a, b)
+}
+
+/// The local metres per radian of [`enu_difference`] at one point `b`, for
+/// many differences from the same point (the trigonometry once): the same
+/// values bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnuScale {
+    /// `R_N + h` (m).
+    rn_h: f64,
+    /// `cos L`.
+    cos_lat: f64,
+    /// `R_M + h` (m).
+    rm_h: f64,
+}
+
+impl EnuScale {
+    /// The scale at `b = (lat, lon, h)` (rad, rad, m).
+    pub fn at(b: (f64, f64, f64)) -> Self {
+        let (rm, rn) = radii(b.0);
+        Self {
+            rn_h: rn + b.2,
+            cos_lat: b.0.cos(),
+            rm_h: rm + b.2,
+        }
+    }
+
+    /// [`enu_difference`] `a - b`, where `b` is the point of [`at`](Self::at).
+    pub fn difference(&self, a: (f64, f64, f64), b: (f64, f64, f64)) -> Vector3<f64> {
+        Vector3::new(
+            (a.1 - b.1) * self.rn_h * self.cos_lat,
+            (a.0 - b.0) * self.rm_h,
+            a.2 - b.2,
+        )
+    }
 }

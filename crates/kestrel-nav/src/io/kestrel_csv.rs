@@ -422,6 +422,7 @@ pub fn format_solution(records: &[SolutionRecord]) -> String {
         b"t_s,lat_deg,lon_deg,h_m,ve_mps,vn_mps,vu_mps,roll_deg,pitch_deg,yaw_deg,sd_e_m,sd_n_m,sd_u_m,sd_ve_mps,sd_vn_mps,sd_vu_mps,sd_phi_e_deg,sd_phi_n_deg,sd_phi_u_deg,gyro_bias_x_dph,gyro_bias_y_dph,gyro_bias_z_dph,accel_bias_x_mps2,accel_bias_y_mps2,accel_bias_z_mps2\n",
     );
     let dph = 180.0 / std::f64::consts::PI * 3600.0;
+    let mut line = [0u8; 25 * (FIXED_MAX + 1)];
     for r in records {
         let fields: [(f64, u32); 25] = [
             (r.t, 4),
@@ -450,13 +451,25 @@ pub fn format_solution(records: &[SolutionRecord]) -> String {
             (r.accel_bias[1], 6),
             (r.accel_bias[2], 6),
         ];
+        // The record in one line buffer, copied out once; a field the fast
+        // writer declines goes out through the standard formatter.
+        let mut at = 0;
         for (k, (v, d)) in fields.into_iter().enumerate() {
             if k > 0 {
-                out.push(b',');
+                line[at] = b',';
+                at += 1;
             }
-            write_fixed(&mut out, v, d);
+            match fixed_into(&mut line[at..], v, d) {
+                Some(len) => at += len,
+                None => {
+                    out.extend_from_slice(&line[..at]);
+                    at = 0;
+                    write_fixed(&mut out, v, d);
+                }
+            }
         }
-        out.push(b'\n');
+        line[at] = b'\n';
+        out.extend_from_slice(&line[..=at]);
     }
     // Only ASCII was written; the lossy conversion never replaces anything.
     String::from_utf8(out).unwrap_or_else(|e| String::from_utf8_lossy(e.as_bytes()).into_owned())
@@ -474,19 +487,55 @@ pub fn push_fixed(s: &mut String, x: f64, decimals: u32) {
 }
 
 fn write_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
+    let mut buf = [0u8; FIXED_MAX];
+    match fixed_into(&mut buf, x, decimals) {
+        Some(len) => out.extend_from_slice(&buf[..len]),
+        None => {
+            let d = decimals as usize;
+            out.extend_from_slice(format!("{x:.d$}").as_bytes());
+        }
+    }
+}
+
+/// The most bytes [`fixed_into`] writes: a sign, 16 digits and the point.
+const FIXED_MAX: usize = 24;
+
+/// `x` with `decimals` digits after the point written at the start of
+/// `buf`, its length returned; `None` where the standard formatter must
+/// write it (see [`push_fixed`]; nothing written then) or `buf` is shorter
+/// than [`FIXED_MAX`].
+#[inline]
+fn fixed_into(buf: &mut [u8], x: f64, decimals: u32) -> Option<usize> {
+    let buf: &mut [u8; FIXED_MAX] = buf.get_mut(..FIXED_MAX)?.try_into().ok()?;
+    // The precisions the writers use with constant divisors (the compiler
+    // turns those divisions into multiplications).
+    match decimals {
+        3 => fixed_digits::<3>(buf, x),
+        4 => fixed_digits::<4>(buf, x),
+        5 => fixed_digits::<5>(buf, x),
+        6 => fixed_digits::<6>(buf, x),
+        10 => fixed_digits::<10>(buf, x),
+        d => fixed_digits_any(buf, x, d),
+    }
+}
+
+#[inline(always)]
+fn fixed_digits<const D: u32>(buf: &mut [u8; FIXED_MAX], x: f64) -> Option<usize> {
+    fixed_digits_any(buf, x, D)
+}
+
+#[inline(always)]
+fn fixed_digits_any(buf: &mut [u8; FIXED_MAX], x: f64, decimals: u32) -> Option<usize> {
     const POW10: [f64; 16] = [
         1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
     ];
     let d = decimals as usize;
-    let fallback = |out: &mut Vec<u8>| {
-        out.extend_from_slice(format!("{x:.d$}").as_bytes());
-    };
     if d >= POW10.len() || !x.is_finite() {
-        return fallback(out);
+        return None;
     }
     let scaled = x.abs() * POW10[d];
     if !(scaled < 1e15) {
-        return fallback(out);
+        return None;
     }
     // Truncation is the floor here (0 <= scaled < 2^63).
     let whole = scaled as u64;
@@ -494,27 +543,29 @@ fn write_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
     // The product is within an ulp of the exact decimal value: only a
     // fraction near one half can round differently from the exact value.
     if (frac - 0.5).abs() <= scaled * 4.0 * f64::EPSILON + f64::MIN_POSITIVE {
-        return fallback(out);
+        return None;
     }
+    // n <= 1e15: at most 16 digits, `FIXED_MAX` with the sign and point.
     let n = if frac > 0.5 { whole + 1 } else { whole };
-    if x.is_sign_negative() {
-        out.push(b'-');
+    let p = 10u64.pow(decimals);
+    let (whole_part, frac_part) = (n / p, n % p);
+    let mut whole_digits = 1;
+    while whole_digits < 16 && whole_part >= 10u64.pow(whole_digits) {
+        whole_digits += 1;
     }
-    // Digits of n written from the right, two at a time, with the point
-    // inserted `d` digits from the right and leading zeros so that there is
-    // at least one digit before it; then one copy into `out`.
+    let neg = usize::from(x.is_sign_negative());
+    let len = neg + whole_digits as usize + if d > 0 { d + 1 } else { 0 };
+    // Digits written from the right, two at a time, with the point `d`
+    // digits from the right and at least one digit before it.
     const PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
         2021222324252627282930313233343536373839\
         4041424344454647484950515253545556575859\
         6061626364656667686970717273747576777879\
         8081828384858687888990919293949596979899";
-    let p = 10u64.pow(decimals);
-    let (whole_part, frac_part) = (n / p, n % p);
-    let mut buf = [b'0'; 40];
-    let mut i = buf.len();
+    let mut i = len;
     if d > 0 {
         let mut v = frac_part;
-        let stop = buf.len() - d;
+        let stop = len - d;
         while i > stop + 1 {
             let r = (v % 100) as usize;
             v /= 100;
@@ -529,23 +580,19 @@ fn write_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
         buf[i] = b'.';
     }
     let mut v = whole_part;
-    loop {
-        if v >= 10 {
-            let r = (v % 100) as usize;
-            v /= 100;
-            buf[i - 2..i].copy_from_slice(&PAIRS[2 * r..2 * r + 2]);
-            i -= 2;
-            if v == 0 {
-                // v was 10..=99 here: the pair leads with a non-zero digit.
-                break;
-            }
-        } else {
-            i -= 1;
-            buf[i] = b'0' + v as u8;
-            break;
-        }
+    while i > neg + 1 {
+        let r = (v % 100) as usize;
+        v /= 100;
+        buf[i - 2..i].copy_from_slice(&PAIRS[2 * r..2 * r + 2]);
+        i -= 2;
     }
-    out.extend_from_slice(&buf[i..]);
+    if i > neg {
+        buf[i - 1] = b'0' + (v % 10) as u8;
+    }
+    if neg == 1 {
+        buf[0] = b'-';
+    }
+    Some(len)
 }
 
 #[cfg(test)]
@@ -567,6 +614,70 @@ mod tests {
             Err(NavError::Parse { line, message, .. }) => (line, message),
             other => panic!("expected a parse error, got {other:?}"),
         }
+    }
+
+    /// The solution writer's bytes are those of `format!` field by field,
+    /// including records where one field takes the standard formatter (huge
+    /// or not finite) between fast ones.
+    #[test]
+    fn solution_csv_is_the_standard_formatters_bytes() {
+        use crate::integrator::SolutionRecord;
+        use nalgebra::Vector3;
+        let v = |a: f64, b: f64, c: f64| Vector3::new(a, b, c);
+        let base = SolutionRecord {
+            t: 1_700_000_000.123_456,
+            lat: 0.5,
+            lon: -1.9,
+            h: 1612.34567,
+            vel: v(-12.345_678, 0.000_04, -0.0),
+            rpy: v(0.01, -0.2, 3.1),
+            sd_pos: v(0.123, 1.5e-7, 99.9),
+            sd_vel: v(0.01, 0.02, 0.03),
+            sd_att: v(1e-4, 2e-4, 0.3),
+            gyro_bias: v(1e-6, -2e-6, 3e-5),
+            accel_bias: v(0.01, -0.137, 1e-9),
+            antenna: (0.5, -1.9, 1612.0),
+        };
+        let mut odd = base;
+        odd.h = 3e20;
+        odd.vel[1] = f64::NAN;
+        odd.sd_pos[2] = f64::INFINITY;
+        odd.accel_bias[2] = -1e300;
+        let records = [base, odd, base];
+        let dph = 180.0 / std::f64::consts::PI * 3600.0;
+        let mut want = String::from(format_solution(&[]).as_str());
+        for r in &records {
+            let f = [
+                format!("{:.4}", r.t),
+                format!("{:.10}", r.lat.to_degrees()),
+                format!("{:.10}", r.lon.to_degrees()),
+                format!("{:.4}", r.h),
+                format!("{:.4}", r.vel[0]),
+                format!("{:.4}", r.vel[1]),
+                format!("{:.4}", r.vel[2]),
+                format!("{:.5}", r.rpy[0].to_degrees()),
+                format!("{:.5}", r.rpy[1].to_degrees()),
+                format!("{:.5}", r.rpy[2].to_degrees()),
+                format!("{:.4}", r.sd_pos[0]),
+                format!("{:.4}", r.sd_pos[1]),
+                format!("{:.4}", r.sd_pos[2]),
+                format!("{:.4}", r.sd_vel[0]),
+                format!("{:.4}", r.sd_vel[1]),
+                format!("{:.4}", r.sd_vel[2]),
+                format!("{:.5}", r.sd_att[0].to_degrees()),
+                format!("{:.5}", r.sd_att[1].to_degrees()),
+                format!("{:.5}", r.sd_att[2].to_degrees()),
+                format!("{:.3}", r.gyro_bias[0] * dph),
+                format!("{:.3}", r.gyro_bias[1] * dph),
+                format!("{:.3}", r.gyro_bias[2] * dph),
+                format!("{:.6}", r.accel_bias[0]),
+                format!("{:.6}", r.accel_bias[1]),
+                format!("{:.6}", r.accel_bias[2]),
+            ];
+            want.push_str(&f.join(","));
+            want.push('\n');
+        }
+        assert_eq!(format_solution(&records), want);
     }
 
     const GNSS: &str = "t,lat_deg,lon_deg,h,sd_e,sd_n,sd_u,ve,vn,vu,sd_ve,sd_vn,sd_vu\n\

@@ -219,17 +219,20 @@ pub(crate) fn number(
     field: &str,
 ) -> Result<f64, NavError> {
     let f = field.trim();
-    let v: f64 = f.parse().map_err(|_| {
-        parse_err(
-            path,
-            line,
-            format!(
-                "column {} ({name}): '{}' is not a number",
-                col + 1,
-                shorten(f)
-            ),
-        )
-    })?;
+    let v: f64 = match plain_decimal(f) {
+        Some(v) => v,
+        None => f.parse().map_err(|_| {
+            parse_err(
+                path,
+                line,
+                format!(
+                    "column {} ({name}): '{}' is not a number",
+                    col + 1,
+                    shorten(f)
+                ),
+            )
+        })?,
+    };
     if !v.is_finite() {
         return Err(parse_err(
             path,
@@ -238,6 +241,52 @@ pub(crate) fn number(
         ));
     }
     Ok(v)
+}
+
+/// `s` as an `f64` when it is a plain decimal (`[-+]digits[.digits]`, at
+/// least one digit) with at most 22 digits after the point and an integer
+/// mantissa (its digits without the point) of at most 2^53; else `None`,
+/// and the caller takes the standard parser. Clinger's fast path (Clinger
+/// 1990, "How to read floating point numbers accurately", section 5): the
+/// mantissa and `10^k` (k <= 22) are exact doubles, so their one IEEE
+/// division is the correctly rounded value, bit for bit what
+/// `str::parse::<f64>` returns, at a fraction of its cost on the short
+/// fields of IMU logs.
+pub(crate) fn plain_decimal(s: &str) -> Option<f64> {
+    const POW10: [f64; 23] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+        1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+    ];
+    let b = s.as_bytes();
+    let (neg, mut i) = match b.first() {
+        Some(b'-') => (true, 1),
+        Some(b'+') => (false, 1),
+        _ => (false, 0),
+    };
+    let mut m: u64 = 0;
+    let (mut digits, mut frac) = (0usize, None::<usize>);
+    while let Some(&c) = b.get(i) {
+        match c {
+            b'0'..=b'9' => {
+                // m * 10 + 9 fits a u64 below 10^18; larger mantissas take
+                // the slow path (leading zeros cost nothing).
+                if m >= 1_000_000_000_000_000_000 {
+                    return None;
+                }
+                m = m * 10 + u64::from(c - b'0');
+                digits += 1;
+            }
+            b'.' if frac.is_none() => frac = Some(digits),
+            _ => return None,
+        }
+        i += 1;
+    }
+    let k = frac.map_or(0, |at| digits - at);
+    if digits == 0 || k >= POW10.len() || m > 1 << 53 {
+        return None;
+    }
+    let v = m as f64 / POW10[k];
+    Some(if neg { -v } else { v })
 }
 
 /// `s` for an error message: cut to at most 40 characters (with `...`),
@@ -293,4 +342,90 @@ pub fn civil_to_seconds(y: i64, mo: i64, d: i64, hh: i64, mm: i64, ss: f64) -> f
     let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
     let days = era * 146_097 + doe - 719_468;
     days as f64 * 86_400.0 + (hh * 3600 + mm * 60) as f64 + ss
+}
+
+#[cfg(test)]
+mod tests {
+    use super::plain_decimal;
+    use proptest::prelude::*;
+
+    /// The fast path and the standard parser, bit for bit, or the fast path
+    /// declines.
+    fn agrees(s: &str) -> bool {
+        match (plain_decimal(s), s.parse::<f64>()) {
+            (Some(a), Ok(b)) => a.to_bits() == b.to_bits(),
+            (None, _) => true,
+            (Some(_), Err(_)) => false,
+        }
+    }
+
+    #[test]
+    fn plain_decimals_parse_as_the_standard_parser_does() {
+        for s in [
+            "0",
+            "-0",
+            "-0.000",
+            "+1.5",
+            "0.1",
+            "0.119",
+            "-0.671",
+            "261906",
+            "5.",
+            ".5",
+            "1234567890.123456",
+            "9007199254740992",
+            "0.0000000000000000000001",
+        ] {
+            assert_eq!(
+                plain_decimal(s).map(f64::to_bits),
+                Some(s.parse::<f64>().expect("valid").to_bits()),
+                "{s}"
+            );
+        }
+        // Beyond the fast path: the standard parser's (or its error).
+        for s in [
+            "9007199254740993",
+            "12345678901234567890",
+            "1.00000000000000000000001",
+            "1e5",
+            "inf",
+            "NaN",
+            "",
+            "-",
+            ".",
+            "1.2.3",
+            "1,5",
+            " 1",
+            "0x10",
+        ] {
+            assert_eq!(plain_decimal(s), None, "{s}");
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+        #[test]
+        fn fast_path_is_bit_identical(
+            sign in prop::sample::select(vec!["", "-", "+"]),
+            whole in "[0-9]{0,12}",
+            frac in prop::option::of("[0-9]{0,12}"),
+        ) {
+            let s = match &frac {
+                Some(f) => format!("{sign}{whole}.{f}"),
+                None => format!("{sign}{whole}"),
+            };
+            prop_assert!(agrees(&s), "{}", s);
+            if whole.len() + frac.as_ref().map_or(0, String::len) > 0
+                && whole.len() + frac.as_ref().map_or(0, String::len) <= 15
+            {
+                prop_assert!(plain_decimal(&s).is_some(), "{}", s);
+            }
+        }
+
+        #[test]
+        fn printed_doubles_read_back(x in -1e6f64..1e6, d in 0usize..10) {
+            let s = format!("{x:.d$}");
+            prop_assert!(agrees(&s), "{}", s);
+        }
+    }
 }

@@ -24,7 +24,7 @@ use super::faults::FaultDetector;
 use super::smoothing::Smoother;
 use super::{HeadingSource, NavEvent};
 use crate::attitude::{euler_from_quat, quat_from_euler, quat_from_rotvec, wrap_pi};
-use crate::earth::{enu_difference, radii};
+use crate::earth::{EnuScale, enu_difference, radii};
 use crate::error::NavError;
 use crate::gnss::{GnssPosVel, GnssPosition, antenna_position, antenna_velocity};
 use crate::imu::{ImuIncrement, ImuSample};
@@ -155,6 +155,21 @@ struct CourseFix {
     /// The lowest and highest `Core::turn` between the fix before and this
     /// one (rad).
     range: (f64, f64),
+    /// The metres per radian at the fix, for the chords ending on later
+    /// fixes.
+    scale: EnuScale,
+}
+
+impl CourseFix {
+    fn new(fix: GnssFix, turn: f64, range: (f64, f64)) -> Self {
+        let scale = EnuScale::at((fix.lat, fix.lon, fix.h));
+        Self {
+            fix,
+            turn,
+            range,
+            scale,
+        }
+    }
 }
 
 /// Course checks needed before the mounting check speaks.
@@ -692,11 +707,7 @@ impl<const N: usize> Core<N> {
             steps_since: 0,
             recent: last_fix
                 .into_iter()
-                .map(|fix| CourseFix {
-                    fix,
-                    turn: 0.0,
-                    range: (0.0, 0.0),
-                })
+                .map(|fix| CourseFix::new(fix, 0.0, (0.0, 0.0)))
                 .collect(),
             turn: 0.0,
             turn_range: (0.0, 0.0),
@@ -1140,11 +1151,8 @@ impl<const N: usize> Core<N> {
             }
             if accepted {
                 // Only fixes the gate accepted may form a course.
-                self.recent.push_back(CourseFix {
-                    fix,
-                    turn: self.turn,
-                    range: self.turn_range,
-                });
+                self.recent
+                    .push_back(CourseFix::new(fix, self.turn, self.turn_range));
                 self.turn_range = (self.turn, self.turn);
                 let window = self.cfg.heading.course_window_s;
                 while self.recent.len() > 1
@@ -1685,12 +1693,21 @@ impl<const N: usize> Core<N> {
             if stuck && dt > MAX_COURSE_CHORD_S {
                 break;
             }
-            let dp = enu_difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
+            let dp = cf
+                .scale
+                .difference((fix.lat, fix.lon, fix.h), (lf.lat, lf.lon, lf.h));
+            // Both tests grow with the distance: a chord that fails them
+            // at an upper bound of its length fails them at its length (the
+            // bound's margin covers the rounding of both), without the
+            // cost of `hypot`.
+            let passes = |dist: f64| {
+                dt > 0.0 && dist / dt > hc.course_speed && dist > hc.course_distance_sigmas * noise
+            };
+            if !passes((dp[0].abs() + dp[1].abs()) * (1.0 + 1e-12)) {
+                continue;
+            }
             let dist = dp[0].hypot(dp[1]);
-            if !(dt > 0.0
-                && dist / dt > hc.course_speed
-                && dist > hc.course_distance_sigmas * noise)
-            {
+            if !passes(dist) {
                 continue;
             }
             // A stuck heading gyro measures no turn: the chord's own
@@ -1707,7 +1724,19 @@ impl<const N: usize> Core<N> {
             } else {
                 (hi - lo - turn.abs()).max(0.0)
             };
-            let sigma = (cross / dist).hypot(0.25 * turn.abs() + 0.5 * bend);
+            let (u, w) = (cross / dist, 0.25 * turn.abs() + 0.5 * bend);
+            // hypot(u, w) >= max(u, w) (its rounding cannot fall below a
+            // double it exceeds): a chord no better by that bound is skipped
+            // without the cost of `hypot`.
+            if best.is_some_and(|b| u.max(w) >= b.sigma) {
+                if stuck {
+                    break;
+                }
+                lo = lo.min(cf.range.0);
+                hi = hi.max(cf.range.1);
+                continue;
+            }
+            let sigma = u.hypot(w);
             if best.is_none_or(|b| sigma < b.sigma) {
                 let chord = dp[0].atan2(dp[1]);
                 best = Some(Course {
