@@ -199,11 +199,18 @@ pub fn parse(csv_path: &Path, text: &str, tags: &TimeTags) -> Result<LoggerImu, 
         // Fields and values in fixed arrays: no allocation per line.
         let mut f = [""; 7];
         let mut count = 0;
-        for part in s.split(',') {
-            if let Some(slot) = f.get_mut(count) {
-                *slot = part;
+        // One pass over the bytes (the line's fields are short: a search
+        // per comma costs more than it finds); a comma is ASCII, so every
+        // cut is a character boundary.
+        let mut start = 0;
+        for (k, c) in s.bytes().chain([b',']).enumerate() {
+            if c == b',' {
+                if let Some(slot) = f.get_mut(count) {
+                    *slot = s.get(start..k).unwrap_or_default();
+                }
+                count += 1;
+                start = k + 1;
             }
-            count += 1;
         }
         if count != 7 {
             return Err(parse_err(

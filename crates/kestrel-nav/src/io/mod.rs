@@ -218,7 +218,13 @@ pub(crate) fn number(
     name: &str,
     field: &str,
 ) -> Result<f64, NavError> {
-    let f = field.trim();
+    // Fields that start and end on a visible ASCII character need no trim
+    // (the common case; `trim` handles any Unicode white space).
+    let f = match field.as_bytes() {
+        [a, .., b] if a.is_ascii_graphic() && b.is_ascii_graphic() => field,
+        [a] if a.is_ascii_graphic() => field,
+        _ => field.trim(),
+    };
     let v: f64 = match plain_decimal(f) {
         Some(v) => v,
         None => f.parse().map_err(|_| {
