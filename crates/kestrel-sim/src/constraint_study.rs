@@ -182,14 +182,12 @@ fn protocols(
 
 /// ENU position error of every record against the truth.
 fn errors(sol: &Solution, truth: &[NavState]) -> Vec<(f64, Vector3<f64>)> {
+    let mut walk = crate::sensors::TruthWalk::new(truth);
     sol.records
         .iter()
         .filter_map(|r| {
-            let t = crate::sensors::truth_at(truth, r.t)?;
-            Some((
-                r.t,
-                enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h)),
-            ))
+            let t = walk.position_at(r.t)?;
+            Some((r.t, enu_difference((r.lat, r.lon, r.h), t)))
         })
         .collect()
 }

@@ -277,9 +277,10 @@ fn rms_from(
 ) -> Vector3<f64> {
     let mut sq = Vector3::zeros();
     let mut n = 0usize;
+    let mut walk = crate::sensors::TruthWalk::new(truth);
     for r in records.iter().filter(|r| r.t >= t_from) {
-        if let Some(t) = crate::sensors::truth_at(truth, r.t) {
-            let e = kestrel_nav::earth::enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h));
+        if let Some(t) = walk.position_at(r.t) {
+            let e = kestrel_nav::earth::enu_difference((r.lat, r.lon, r.h), t);
             sq += e.component_mul(&e);
             n += 1;
         }

@@ -388,6 +388,57 @@ pub fn truth_at(truth: &[NavState], t: f64) -> Option<NavState> {
     })
 }
 
+/// The truth's position `(lat, lon, h)` at times that mostly increase, bit
+/// for bit that of [`truth_at`] (the same interpolation, without the
+/// attitude's slerp), found by walking on from the previous time's index
+/// instead of a search over the whole trajectory (a time earlier than the
+/// previous one, or not a number, searches again).
+#[derive(Debug, Clone)]
+pub struct TruthWalk<'a> {
+    truth: &'a [NavState],
+    /// `truth_at`'s index for `last_t`: the first sample at or after it.
+    i: usize,
+    last_t: f64,
+}
+
+impl<'a> TruthWalk<'a> {
+    /// A walk over `truth` (sorted by time, as the simulator writes it).
+    pub fn new(truth: &'a [NavState]) -> Self {
+        Self {
+            truth,
+            i: 0,
+            last_t: f64::NEG_INFINITY,
+        }
+    }
+
+    /// The position of [`truth_at`]`(truth, t)`.
+    pub fn position_at(&mut self, t: f64) -> Option<(f64, f64, f64)> {
+        let truth = self.truth;
+        if t >= self.last_t {
+            while self.i < truth.len() && truth[self.i].t < t {
+                self.i += 1;
+            }
+        } else {
+            self.i = truth.partition_point(|s| s.t < t);
+        }
+        self.last_t = t;
+        let i = self.i;
+        if i == 0 {
+            return truth
+                .first()
+                .filter(|s| s.t == t)
+                .map(|s| (s.lat, s.lon, s.h));
+        }
+        let (a, b) = (truth.get(i - 1)?, truth.get(i)?);
+        let w = (t - a.t) / (b.t - a.t);
+        Some((
+            a.lat + w * (b.lat - a.lat),
+            a.lon + w * (b.lon - a.lon),
+            a.h + w * (b.h - a.h),
+        ))
+    }
+}
+
 /// Simulated GNSS fixes of the antenna at `lever` (body frame).
 pub fn simulate_gnss(
     truth: &[NavState],

@@ -62,3 +62,39 @@ fn scenario_files_parse_and_reject_mistakes() {
         .replace("\"hold\"", "\"hover\"");
     assert!(Scenario::from_json(&text).is_err());
 }
+
+/// The truth walk gives `truth_at`'s position bit for bit: at every sample,
+/// between samples, going back, before the start, after the end and at NaN.
+#[test]
+fn truth_walk_is_truth_at_position() {
+    use kestrel_sim::sensors::{TruthWalk, truth_at};
+    let s = kestrel_sim::scenario::Scenario::built_in("paper-vehicle").expect("scenario");
+    let truth = s.clean(Some(20.0)).expect("clean").truth;
+    let (t0, t1) = (truth[0].t, truth[truth.len() - 1].t);
+    let mut times: Vec<f64> = truth.iter().map(|x| x.t).collect();
+    times.extend(truth.windows(2).map(|w| 0.3 * w[0].t + 0.7 * w[1].t));
+    times.sort_by(f64::total_cmp);
+    // Backwards jumps, repeats and times outside the trajectory.
+    times.extend([
+        t0 + 5.0,
+        t0 + 5.0,
+        t0 + 2.5,
+        t0 - 1.0,
+        t0,
+        t1,
+        t1 + 1.0,
+        f64::NAN,
+        t0 + 3.0,
+    ]);
+    let mut walk = TruthWalk::new(&truth);
+    let mut inside = 0;
+    for t in times {
+        let want = truth_at(&truth, t).map(|x| (x.lat.to_bits(), x.lon.to_bits(), x.h.to_bits()));
+        let got = walk
+            .position_at(t)
+            .map(|(a, b, c)| (a.to_bits(), b.to_bits(), c.to_bits()));
+        assert_eq!(got, want, "t = {t}");
+        inside += usize::from(want.is_some());
+    }
+    assert!(inside > 2 * truth.len() - 2, "{inside}");
+}
