@@ -198,11 +198,6 @@ pub struct RunOutcome {
 /// A lag estimate above this is reported as a warning (s).
 const LAG_WARNING_S: f64 = 0.05;
 
-/// The forward solution right after the GNSS updates is named as worse
-/// than its fixes when its horizontal RMS exceeds theirs by this factor
-/// (chance alone: 1 of 20 simulated pedestrian runs is worse at all).
-const ACCURACY_MARGIN: f64 = 1.1;
-
 /// Where the fine lag search finds nothing, a coarse lag (0.1 s grid,
 /// sparse courses) above this is reported as a warning (s).
 const COARSE_LAG_WARNING_S: f64 = 0.5;
@@ -506,10 +501,9 @@ fn axes4(e: &Vector3<f64>) -> [f64; 4] {
 
 /// At the epochs of `fixes`: the RMS [E, N, U, H] of the fixes and of the
 /// solution's antenna position right after each
-/// (`protocol::record_after_update`), against the
-/// truth's antenna position (lever arm `lever`, body frame) or the
-/// reference fix of the same epoch (moved to the record's time with the
-/// record's velocity); `None` when no epoch has both.
+/// (`protocol::score_at_fixes`), against the truth's antenna position
+/// (lever arm `lever`, body frame) or the reference fix of the same epoch
+/// (`protocol::errors_against_fixes`); `None` when no epoch has both.
 fn score_at_fixes(
     records: &[SolutionRecord],
     fixes: &[GnssFix],
@@ -517,45 +511,19 @@ fn score_at_fixes(
     reference: Option<&[GnssFix]>,
     lever: &Vector3<f64>,
 ) -> Option<([f64; 4], [f64; 4])> {
-    let (mut fix_sq, mut sol_sq) = ([0.0f64; 4], [0.0f64; 4]);
-    let mut n = 0usize;
-    let add = |sq: &mut [f64; 4], e: Vector3<f64>| {
-        for (i, v) in axes4(&e).into_iter().enumerate() {
-            sq[i] += v * v;
-        }
-    };
-    let antenna_at = |t: f64| kestrel_sim::sensors::truth_antenna_at(truth?, t, lever);
-    for f in fixes {
-        let Some(rec) = kestrel_nav::protocol::record_after_update(records, f.t) else {
-            continue;
-        };
-        let errors = if truth.is_some() {
-            antenna_at(f.t).zip(antenna_at(rec.t)).map(|(a, b)| {
-                (
-                    enu_difference((f.lat, f.lon, f.h), a),
-                    enu_difference(rec.antenna, b),
-                )
-            })
-        } else {
-            reference.and_then(|r| {
-                let i = r.partition_point(|x| x.t < f.t);
-                let x = r.get(i).filter(|x| (x.t - f.t).abs() <= 1e-6)?;
-                let at = (x.lat, x.lon, x.h);
-                Some((
-                    enu_difference((f.lat, f.lon, f.h), at),
-                    enu_difference(rec.antenna, at) - rec.vel * (rec.t - f.t),
-                ))
-            })
-        };
-        let Some((e_fix, e_sol)) = errors else {
-            continue;
-        };
-        add(&mut fix_sq, e_fix);
-        add(&mut sol_sq, e_sol);
-        n += 1;
+    use kestrel_nav::protocol::{errors_against_fixes, score_at_fixes};
+    match (truth, reference) {
+        (Some(truth), _) => score_at_fixes(records, fixes, |f, rec| {
+            let at = |t: f64| kestrel_sim::sensors::truth_antenna_at(truth, t, lever);
+            let (a, b) = (at(f.t)?, at(rec.t)?);
+            Some((
+                enu_difference((f.lat, f.lon, f.h), a),
+                enu_difference(rec.antenna, b),
+            ))
+        }),
+        (None, Some(r)) => score_at_fixes(records, fixes, |f, rec| errors_against_fixes(r, f, rec)),
+        (None, None) => None,
     }
-    let rms = |sq: [f64; 4]| sq.map(|v| (v / n as f64).sqrt());
-    (n > 0).then(|| (rms(fix_sq), rms(sol_sq)))
 }
 
 fn score_reference(records: &[SolutionRecord], reference: &[GnssFix]) -> Scored {
@@ -878,12 +846,9 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     };
     if let Some((g, rms)) = &gnss_errors
         && windows.is_empty()
-        && rms[3] > ACCURACY_MARGIN * g[3]
+        && let Some(w) = kestrel_nav::protocol::accuracy_warning(g, rms)
     {
-        warnings.push(format!(
-            "accuracy: right after the updates of the GNSS fixes it was given, the forward solution's horizontal RMS ({:.3} m; E/N {:.3}/{:.3}) is worse than the fixes' own ({:.3} m; E/N {:.3}/{:.3}): check the set-up's noise, lever arm, axes and time offset (and the heading: see heading)",
-            rms[3], rms[0], rms[1], g[3], g[0], g[1]
-        ));
+        warnings.push(w);
     }
     Ok(RunOutcome {
         solution,

@@ -161,6 +161,74 @@ pub fn record_after_update(sol: &[SolutionRecord], t: f64) -> Option<&SolutionRe
     sol.get(k).filter(|r| r.t - t <= UPDATE_RECORD_WINDOW_S)
 }
 
+/// How much worse than its own fixes (horizontal RMS at their epochs) the
+/// forward solution may be before [`accuracy_warning`] speaks: by chance
+/// alone about 1 in 20 simulated pedestrian runs is worse at all.
+pub const ACCURACY_MARGIN: f64 = 1.1;
+
+/// At the epochs of `fixes`: the RMS `[E, N, U, H]` of the fixes and of the
+/// solution's antenna position right after each ([`record_after_update`]),
+/// with `errors(fix, record)` giving both errors against one reference
+/// (`None`: the epoch is not scored); `None` when no epoch is.
+/// [`errors_against_fixes`] is the reference of a GNSS file's fixed epochs.
+pub fn score_at_fixes(
+    records: &[SolutionRecord],
+    fixes: &[GnssFix],
+    errors: impl Fn(&GnssFix, &SolutionRecord) -> Option<(Vector3<f64>, Vector3<f64>)>,
+) -> Option<([f64; 4], [f64; 4])> {
+    let (mut fix_sq, mut sol_sq) = ([0.0f64; 4], [0.0f64; 4]);
+    let mut n = 0usize;
+    let add = |sq: &mut [f64; 4], e: Vector3<f64>| {
+        let h = (e[0] * e[0] + e[1] * e[1]).sqrt();
+        for (s, v) in sq.iter_mut().zip([e[0], e[1], e[2], h]) {
+            *s += v * v;
+        }
+    };
+    for f in fixes {
+        let Some(rec) = record_after_update(records, f.t) else {
+            continue;
+        };
+        let Some((e_fix, e_sol)) = errors(f, rec) else {
+            continue;
+        };
+        add(&mut fix_sq, e_fix);
+        add(&mut sol_sq, e_sol);
+        n += 1;
+    }
+    let rms = |sq: [f64; 4]| sq.map(|v| (v / n as f64).sqrt());
+    (n > 0).then(|| (rms(fix_sq), rms(sol_sq)))
+}
+
+/// The errors of [`score_at_fixes`] against `reference` (sorted by time,
+/// e.g. a GNSS file's fixed epochs): the fix and the record's antenna
+/// against the reference fix of the same epoch (within 1 us), the record
+/// moved back to the fix's time with its velocity.
+pub fn errors_against_fixes(
+    reference: &[GnssFix],
+    f: &GnssFix,
+    rec: &SolutionRecord,
+) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let i = reference.partition_point(|x| x.t < f.t);
+    let x = reference.get(i).filter(|x| (x.t - f.t).abs() <= 1e-6)?;
+    let at = (x.lat, x.lon, x.h);
+    Some((
+        enu_difference((f.lat, f.lon, f.h), at),
+        enu_difference(rec.antenna, at) - rec.vel * (rec.t - f.t),
+    ))
+}
+
+/// The `accuracy:` warning where the solution's horizontal RMS at the fixes'
+/// epochs (`solution`, from [`score_at_fixes`]) is more than
+/// [`ACCURACY_MARGIN`] times the fixes' own (`fixes`).
+pub fn accuracy_warning(fixes: &[f64; 4], solution: &[f64; 4]) -> Option<String> {
+    (solution[3] > ACCURACY_MARGIN * fixes[3]).then(|| {
+        format!(
+            "accuracy: right after the updates of the GNSS fixes it was given, the forward solution's horizontal RMS ({:.3} m; E/N {:.3}/{:.3}) is worse than the fixes' own ({:.3} m; E/N {:.3}/{:.3}): check the set-up's noise, lever arm, axes and time offset (and the heading: see heading)",
+            solution[3], solution[0], solution[1], fixes[3], fixes[0], fixes[1]
+        )
+    })
+}
+
 /// The antenna position of a solution interpolated linearly at `t`, or `None`
 /// outside it.
 pub fn antenna_at(sol: &[SolutionRecord], t: f64) -> Option<(f64, f64, f64)> {

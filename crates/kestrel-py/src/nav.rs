@@ -337,6 +337,9 @@ struct Outcome {
     prefilter: String,
     setup: String,
     reference: Option<Vec<GnssFix>>,
+    /// The fixes' and the solution's RMS `[E, N, U, H]` at the fixes'
+    /// epochs (summary.json's `at_gnss_epochs`).
+    gnss_errors: Option<([f64; 4], [f64; 4])>,
     first_imu_t: f64,
 }
 
@@ -453,12 +456,30 @@ fn execute(
             ));
         }
     }
+    let reference = if configures { fixed } else { None };
+    // As `kestrel run`: with noise added to the fixes, they and the forward
+    // solution right after each update, scored at their epochs against the
+    // file's fixed epochs (without noise the fixes are the reference).
+    let gnss_errors = match &reference {
+        Some(r) if o.gnss_noise.is_some_and(|n| n > 0.0) => {
+            use kestrel_nav::protocol::{accuracy_warning, errors_against_fixes, score_at_fixes};
+            let scored = score_at_fixes(&solution.records, &gnss, |f, rec| {
+                errors_against_fixes(r, f, rec)
+            });
+            if let Some(w) = scored.as_ref().and_then(|(g, s)| accuracy_warning(g, s)) {
+                warnings.push(w);
+            }
+            scored
+        }
+        _ => None,
+    };
     Ok(Outcome {
         solution,
         warnings,
         prefilter,
         setup: setup_name,
-        reference: if configures { fixed } else { None },
+        reference,
+        gnss_errors,
         first_imu_t,
     })
 }
@@ -569,6 +590,14 @@ fn run<'py>(
             s.set_item("smoothed_rms_m", axes(py, rms)?)?;
             s.set_item("smoothed_max_m", axes(py, max)?)?;
         }
+    }
+    if let Some((g, rms)) = &out.gnss_errors {
+        // summary.json's block: the fixes and the solution right after each
+        // fix's update, at the fixes' epochs, against the same reference.
+        let a = PyDict::new(py);
+        a.set_item("gnss_rms_m", axes(py, *g)?)?;
+        a.set_item("rms_m", axes(py, *rms)?)?;
+        s.set_item("at_gnss_epochs", a)?;
     }
     d.set_item("summary", s)?;
     Ok(d)

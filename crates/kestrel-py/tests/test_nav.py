@@ -1,6 +1,7 @@
 """kestrel.nav.run on drive_0708 equals the CLI's solution.csv (same
 set-up and options), on files and on arrays from the readers."""
 
+import json
 import subprocess
 
 import numpy as np
@@ -20,6 +21,7 @@ def cli_solution(kestrel_bin, root, tmp_path, args):
     text = (out / "solution.csv").read_text().splitlines()
     header = text[0].split(",")
     data = np.array([[float(v) for v in line.split(",")] for line in text[1:]])
+    cli_solution.summary = json.loads((out / "summary.json").read_text())
     return header, data
 
 
@@ -56,6 +58,18 @@ def test_run_equals_cli(kestrel_bin, root, tmp_path, case):
     s = sol["summary"]
     assert s["gnss_updates"] > 0 and s["imu_samples"] > 0
     assert set(s["rms_m"]) == {"east", "north", "up", "horizontal"}
+    # The like-for-like score at the fixes' epochs, as summary.json gives it:
+    # only where the fixes were degraded (they are the reference otherwise).
+    cli = cli_solution.summary.get("at_gnss_epochs")
+    assert (cli is None) == ("--gnss-noise" not in opts)
+    if cli is not None:
+        at = s["at_gnss_epochs"]
+        for key in ("gnss_rms_m", "rms_m"):
+            for axis in ("east", "north", "up", "horizontal"):
+                assert at[key][axis] == pytest.approx(cli[key][axis], rel=1e-12), (key, axis)
+        assert at["rms_m"]["horizontal"] < at["gnss_rms_m"]["horizontal"]
+    else:
+        assert "at_gnss_epochs" not in s
 
 
 def test_run_on_arrays_equals_run_on_files(root):
