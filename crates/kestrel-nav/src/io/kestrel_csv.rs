@@ -497,7 +497,8 @@ fn write_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
     }
 }
 
-/// The most bytes [`fixed_into`] writes: a sign, 16 digits and the point.
+/// The buffer [`fixed_into`] needs: it writes at most 18 bytes (a sign, 16
+/// digits and the point).
 const FIXED_MAX: usize = 24;
 
 /// `x` with `decimals` digits after the point written at the start of

@@ -1725,9 +1725,11 @@ impl<const N: usize> Core<N> {
                 (hi - lo - turn.abs()).max(0.0)
             };
             let (u, w) = (cross / dist, 0.25 * turn.abs() + 0.5 * bend);
-            // hypot(u, w) >= max(u, w) (its rounding cannot fall below a
-            // double it exceeds): a chord no better by that bound is skipped
-            // without the cost of `hypot`.
+            // hypot(u, w) >= max(u, w) for a hypot within an ulp (glibc's,
+            // musl's and Apple's are: its rounding cannot fall below a double
+            // the exact value exceeds): a chord no better by that bound is
+            // skipped without the cost of `hypot`. Both are finite here (the
+            // readers refuse non-finite fixes).
             if best.is_some_and(|b| u.max(w) >= b.sigma) {
                 if stuck {
                     break;

@@ -40,10 +40,12 @@ def run(imu, gnss, setup=None, *, prefilter=None, gnss_interval=None, gnss_noise
     :data:`COLUMNS`; full precision, the CSV rounds), ``"smoothed"`` (the
     same for the RTS-smoothed solution, with ``smooth=True``) and
     ``"summary"`` (counts, warnings, consistency and, with a set-up, the
-    RMS / max errors against the file's RTK-fixed epochs; with
-    ``gnss_noise``, ``"at_gnss_epochs"``: the fixes' RMS and the forward
+    RMS / max errors against the file's RTK-fixed epochs; with a set-up,
+    ``gnss`` a file path (arrays carry no fixed epochs) and ``gnss_noise``
+    above 0, ``"at_gnss_epochs"``: the fixes' RMS and the forward
     solution's right after each update, at the fixes' epochs, as in
-    summary.json). The GIL is released during the run.
+    summary.json, and an ``accuracy:`` warning where the solution is more
+    than 10 % worse). The GIL is released during the run.
     """
     return _k.run(_input(imu), _input(gnss), _path(setup), prefilter=prefilter,
                   gnss_interval=gnss_interval, gnss_noise=gnss_noise, seed=int(seed),
