@@ -546,7 +546,7 @@ fn fixed_digits_any(buf: &mut [u8; FIXED_MAX], x: f64, decimals: u32) -> Option<
     if (frac - 0.5).abs() <= scaled * 4.0 * f64::EPSILON + f64::MIN_POSITIVE {
         return None;
     }
-    // n <= 1e15: at most 16 digits, `FIXED_MAX` with the sign and point.
+    // n <= 1e15: at most 16 digits, 18 bytes with the sign and the point.
     let n = if frac > 0.5 { whole + 1 } else { whole };
     let p = 10u64.pow(decimals);
     let (whole_part, frac_part) = (n / p, n % p);
@@ -556,44 +556,43 @@ fn fixed_digits_any(buf: &mut [u8; FIXED_MAX], x: f64, decimals: u32) -> Option<
     }
     let neg = usize::from(x.is_sign_negative());
     let len = neg + whole_digits as usize + if d > 0 { d + 1 } else { 0 };
-    // Digits written from the right, two at a time, with the point `d`
-    // digits from the right and at least one digit before it.
+    // The digits from the right, with the point `d` digits from the right
+    // and at least one digit before it.
+    if d > 0 {
+        put_digits(buf, frac_part, len, d);
+        buf[len - d - 1] = b'.';
+    }
+    put_digits(
+        buf,
+        whole_part,
+        neg + whole_digits as usize,
+        whole_digits as usize,
+    );
+    if neg == 1 {
+        buf[0] = b'-';
+    }
+    Some(len)
+}
+
+/// The last `k` decimal digits of `v`, leading zeros included, into
+/// `buf[end - k..end]`, two at a time.
+#[inline(always)]
+fn put_digits(buf: &mut [u8; FIXED_MAX], mut v: u64, end: usize, k: usize) {
     const PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
         2021222324252627282930313233343536373839\
         4041424344454647484950515253545556575859\
         6061626364656667686970717273747576777879\
         8081828384858687888990919293949596979899";
-    let mut i = len;
-    if d > 0 {
-        let mut v = frac_part;
-        let stop = len - d;
-        while i > stop + 1 {
-            let r = (v % 100) as usize;
-            v /= 100;
-            buf[i - 2..i].copy_from_slice(&PAIRS[2 * r..2 * r + 2]);
-            i -= 2;
-        }
-        if i > stop {
-            buf[i - 1] = b'0' + (v % 10) as u8;
-            i -= 1;
-        }
-        i -= 1;
-        buf[i] = b'.';
-    }
-    let mut v = whole_part;
-    while i > neg + 1 {
+    let (mut i, stop) = (end, end - k);
+    while i > stop + 1 {
         let r = (v % 100) as usize;
         v /= 100;
         buf[i - 2..i].copy_from_slice(&PAIRS[2 * r..2 * r + 2]);
         i -= 2;
     }
-    if i > neg {
+    if i > stop {
         buf[i - 1] = b'0' + (v % 10) as u8;
     }
-    if neg == 1 {
-        buf[0] = b'-';
-    }
-    Some(len)
 }
 
 #[cfg(test)]
