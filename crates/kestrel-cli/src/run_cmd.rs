@@ -483,7 +483,7 @@ fn score_truth(records: &[SolutionRecord], truth: &[NavState]) -> Scored {
             continue;
         };
         let e = enu_difference((r.lat, r.lon, r.h), (t.lat, t.lon, t.h));
-        for (i, v) in axes4(&e).into_iter().enumerate() {
+        for (i, v) in kestrel_nav::protocol::axes4(&e).into_iter().enumerate() {
             sq[i] += v * v;
             mx[i] = mx[i].max(v.abs());
         }
@@ -492,11 +492,6 @@ fn score_truth(records: &[SolutionRecord], truth: &[NavState]) -> Scored {
     }
     let n = f64::max(n, 1.0);
     (trace, sq.map(|v| (v / n).sqrt()), mx)
-}
-
-/// An ENU error as [E, N, U, horizontal].
-fn axes4(e: &Vector3<f64>) -> [f64; 4] {
-    [e[0], e[1], e[2], (e[0] * e[0] + e[1] * e[1]).sqrt()]
 }
 
 /// At the epochs of `fixes`: the RMS [E, N, U, H] of the fixes and of the

@@ -161,6 +161,11 @@ pub fn record_after_update(sol: &[SolutionRecord], t: f64) -> Option<&SolutionRe
     sol.get(k).filter(|r| r.t - t <= UPDATE_RECORD_WINDOW_S)
 }
 
+/// An ENU error as `[E, N, U, horizontal]`.
+pub fn axes4(e: &Vector3<f64>) -> [f64; 4] {
+    [e[0], e[1], e[2], (e[0] * e[0] + e[1] * e[1]).sqrt()]
+}
+
 /// How much worse than its own fixes (horizontal RMS at their epochs) the
 /// forward solution may be before [`accuracy_warning`] speaks: by chance
 /// alone about 1 in 20 simulated pedestrian runs is worse at all.
@@ -179,8 +184,7 @@ pub fn score_at_fixes(
     let (mut fix_sq, mut sol_sq) = ([0.0f64; 4], [0.0f64; 4]);
     let mut n = 0usize;
     let add = |sq: &mut [f64; 4], e: Vector3<f64>| {
-        let h = (e[0] * e[0] + e[1] * e[1]).sqrt();
-        for (s, v) in sq.iter_mut().zip([e[0], e[1], e[2], h]) {
+        for (s, v) in sq.iter_mut().zip(axes4(&e)) {
             *s += v * v;
         }
     };

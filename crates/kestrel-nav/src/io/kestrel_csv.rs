@@ -464,7 +464,7 @@ pub fn format_solution(records: &[SolutionRecord]) -> String {
                 None => {
                     out.extend_from_slice(&line[..at]);
                     at = 0;
-                    write_fixed(&mut out, v, d);
+                    write_std(&mut out, v, d);
                 }
             }
         }
@@ -490,11 +490,15 @@ fn write_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
     let mut buf = [0u8; FIXED_MAX];
     match fixed_into(&mut buf, x, decimals) {
         Some(len) => out.extend_from_slice(&buf[..len]),
-        None => {
-            let d = decimals as usize;
-            out.extend_from_slice(format!("{x:.d$}").as_bytes());
-        }
+        None => write_std(out, x, decimals),
     }
+}
+
+/// `x` as the standard formatter writes it with `decimals` digits after the
+/// point: where [`fixed_into`] declines.
+fn write_std(out: &mut Vec<u8>, x: f64, decimals: u32) {
+    let d = decimals as usize;
+    out.extend_from_slice(format!("{x:.d$}").as_bytes());
 }
 
 /// The buffer [`fixed_into`] needs: it writes at most 18 bytes (a sign, 16

@@ -1727,27 +1727,21 @@ impl<const N: usize> Core<N> {
             let (u, w) = (cross / dist, 0.25 * turn.abs() + 0.5 * bend);
             // hypot(u, w) >= max(u, w) for a hypot within an ulp (glibc's,
             // musl's and Apple's are: its rounding cannot fall below a double
-            // the exact value exceeds): a chord no better by that bound is
-            // skipped without the cost of `hypot`. Both are finite here (the
-            // readers refuse non-finite fixes).
-            if best.is_some_and(|b| u.max(w) >= b.sigma) {
-                if stuck {
-                    break;
+            // the exact value exceeds): a chord no better by that bound is no
+            // candidate, without the cost of `hypot`. Both are finite here
+            // (the readers refuse non-finite fixes).
+            if !best.is_some_and(|b| u.max(w) >= b.sigma) {
+                let sigma = u.hypot(w);
+                if best.is_none_or(|b| sigma < b.sigma) {
+                    let chord = dp[0].atan2(dp[1]);
+                    best = Some(Course {
+                        dp,
+                        dt,
+                        chord,
+                        heading: wrap_pi(chord + 0.5 * turn),
+                        sigma,
+                    });
                 }
-                lo = lo.min(cf.range.0);
-                hi = hi.max(cf.range.1);
-                continue;
-            }
-            let sigma = u.hypot(w);
-            if best.is_none_or(|b| sigma < b.sigma) {
-                let chord = dp[0].atan2(dp[1]);
-                best = Some(Course {
-                    dp,
-                    dt,
-                    chord,
-                    heading: wrap_pi(chord + 0.5 * turn),
-                    sigma,
-                });
             }
             // Without the gyros' turn a longer chord is not a better one:
             // the newest that passes, as the stuck gyro's rate expects.
