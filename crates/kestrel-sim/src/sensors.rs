@@ -372,20 +372,46 @@ pub fn truth_antenna_at(
 
 /// Linear interpolation of the truth at `t` (inside the trajectory).
 pub fn truth_at(truth: &[NavState], t: f64) -> Option<NavState> {
-    let i = truth.partition_point(|s| s.t < t);
+    match bracket(truth, truth.partition_point(|s| s.t < t), t)? {
+        Bracket::At(s) => Some(*s),
+        Bracket::Between(a, b, w) => {
+            let (lat, lon, h) = lerp_position(a, b, w);
+            Some(NavState {
+                t,
+                lat,
+                lon,
+                h,
+                vel: a.vel + (b.vel - a.vel) * w,
+                q_nb: a.q_nb.slerp(&b.q_nb, w),
+            })
+        }
+    }
+}
+
+/// Where `t` falls in `truth`, given `i`, the first sample at or after it.
+enum Bracket<'a> {
+    /// On the first sample.
+    At(&'a NavState),
+    /// Between two samples, at weight `w` from the first.
+    Between(&'a NavState, &'a NavState, f64),
+}
+
+/// [`truth_at`]'s bracket of `t` (`None` outside the trajectory).
+fn bracket(truth: &[NavState], i: usize, t: f64) -> Option<Bracket<'_>> {
     if i == 0 {
-        return truth.first().filter(|s| s.t == t).copied();
+        return truth.first().filter(|s| s.t == t).map(Bracket::At);
     }
     let (a, b) = (truth.get(i - 1)?, truth.get(i)?);
-    let w = (t - a.t) / (b.t - a.t);
-    Some(NavState {
-        t,
-        lat: a.lat + w * (b.lat - a.lat),
-        lon: a.lon + w * (b.lon - a.lon),
-        h: a.h + w * (b.h - a.h),
-        vel: a.vel + (b.vel - a.vel) * w,
-        q_nb: a.q_nb.slerp(&b.q_nb, w),
-    })
+    Some(Bracket::Between(a, b, (t - a.t) / (b.t - a.t)))
+}
+
+/// The position `w` of the way from `a` to `b`.
+fn lerp_position(a: &NavState, b: &NavState, w: f64) -> (f64, f64, f64) {
+    (
+        a.lat + w * (b.lat - a.lat),
+        a.lon + w * (b.lon - a.lon),
+        a.h + w * (b.h - a.h),
+    )
 }
 
 /// The truth's position `(lat, lon, h)` at times that mostly increase, bit
@@ -422,20 +448,10 @@ impl<'a> TruthWalk<'a> {
             self.i = truth.partition_point(|s| s.t < t);
         }
         self.last_t = t;
-        let i = self.i;
-        if i == 0 {
-            return truth
-                .first()
-                .filter(|s| s.t == t)
-                .map(|s| (s.lat, s.lon, s.h));
-        }
-        let (a, b) = (truth.get(i - 1)?, truth.get(i)?);
-        let w = (t - a.t) / (b.t - a.t);
-        Some((
-            a.lat + w * (b.lat - a.lat),
-            a.lon + w * (b.lon - a.lon),
-            a.h + w * (b.h - a.h),
-        ))
+        Some(match bracket(truth, self.i, t)? {
+            Bracket::At(s) => (s.lat, s.lon, s.h),
+            Bracket::Between(a, b, w) => lerp_position(a, b, w),
+        })
     }
 }
 
