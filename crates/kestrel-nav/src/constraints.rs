@@ -143,13 +143,14 @@ impl NhcConfig {
 /// How many of its own horizontal velocity sigmas a record's speed must
 /// reach for [`estimate_mounting`] to take its direction of travel: 5
 /// puts that direction within about 11 deg (1/5 rad) per record, and the
-/// median over thousands of records removes that noise, at any speed the
+/// average over thousands of records removes that noise, at any speed the
 /// solution resolves (a car with RTK fixes from 0.2 m/s, with 2 m fixes
 /// every 3 s from about 2 m/s; a slow rover with RTK fixes at 0.4 m/s). It
 /// replaces a fixed 3 m/s, which no rover below it reached. drive_0708,
 /// 2 m fixes every 3 s, seeds 1-6: E / N / U within 0.03 m of the 3 m/s
 /// rule's (seed 1's mounting within 0.02 deg); with 10 sigmas seed 3's U
-/// was 0.19 m worse (fewer records: 27 000 against 43 000).
+/// was 0.19 m worse (fewer records: 27 000 against 43 000). (Measured with
+/// the median that preceded [`estimate_mounting`]'s weighted mean.)
 pub const CALIBRATION_SPEED_SIGMAS: f64 = 5.0;
 
 /// The NHC's mounting from a calibration pass: `cfg` run on `imu` and
@@ -192,18 +193,32 @@ pub fn calibration_refused_warning() -> String {
     )
 }
 
+/// Share of the weight [`estimate_mounting`] trims from each end of the
+/// sorted angles before it averages them (0.1: a tenth each side).
+pub const CALIBRATION_TRIM: f64 = 0.1;
+
 /// The mounting of the body frame in a land vehicle from a solution
-/// without the constraint (a calibration pass): the median direction of
-/// the body-frame velocity over the records faster than `min_speed` and
-/// than [`CALIBRATION_SPEED_SIGMAS`] of their own horizontal velocity
-/// sigma (`sd_vel`, finite), as `[pitch, yaw]` (rad), with the records
-/// used. `None` with fewer than [`CALIBRATION_MIN_RECORDS`], or when their median heading sigma
-/// (`sd_att[2]`) exceeds [`CALIBRATION_MAX_HEADING_SIGMA`]: the pass then
-/// does not know its heading well enough to tell a mounting from its own
-/// heading error.
+/// without the constraint (a calibration pass): the direction of the
+/// body-frame velocity over the records faster than `min_speed` and than
+/// [`CALIBRATION_SPEED_SIGMAS`] of their own horizontal velocity sigma
+/// (`sd_vel`, finite), as `[pitch, yaw]` (rad), with the records used.
+/// `None` with fewer than [`CALIBRATION_MIN_RECORDS`], or when their median
+/// heading sigma (`sd_att[2]`) exceeds [`CALIBRATION_MAX_HEADING_SIGMA`]:
+/// the pass then does not know its heading well enough to tell a mounting
+/// from its own heading error.
 ///
 /// `records` carry ENU velocity and roll, pitch, yaw; the body velocity is
-/// `C^T v`. The median makes turns, slips and bumps irrelevant.
+/// `C^T v`. Each angle is the mean of the records' angles weighted by their
+/// squared speed, after [`CALIBRATION_TRIM`] of the weight is cut from each
+/// end (a weighted trimmed mean): a velocity error `dv` turns the direction
+/// by `dv / speed`, so a record's angle has variance proportional to
+/// `1 / speed^2`, and the trim leaves out turns, slips and bumps. The
+/// unweighted median it replaces gave the slow records (starts, stops) as
+/// much say as the fast ones: on drive_0708 with 2 m fixes every 3 s it put
+/// the pitch 0.04-0.35 deg under the all-RTK pass's 6.76 deg (seeds 1-6;
+/// this estimate: 6.68-6.95), and at 15 m/s 0.2 deg is 0.05 m/s of
+/// vertical velocity that the vertical constraint then holds against the
+/// GNSS (U 0.81 -> 0.68 m with all three constraints, seed 1).
 pub fn estimate_mounting(
     records: &[crate::integrator::SolutionRecord],
     min_speed: f64,
@@ -223,22 +238,44 @@ pub fn estimate_mounting(
         if !(vb[1] > 0.0) {
             continue;
         }
+        let h = vb[0].hypot(vb[1]);
         heading_sigma.push(r.sd_att[2]);
-        p.push(vb[2].atan2(vb[0].hypot(vb[1])));
-        y.push(vb[0].atan2(vb[1]));
+        p.push((vb[2].atan2(h), h * h));
+        y.push((vb[0].atan2(vb[1]), h * h));
     }
     if p.len() < CALIBRATION_MIN_RECORDS {
         return None;
     }
-    let med = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    if !(med(&mut heading_sigma) <= CALIBRATION_MAX_HEADING_SIGMA) {
+    heading_sigma.sort_by(f64::total_cmp);
+    if !(heading_sigma[heading_sigma.len() / 2] <= CALIBRATION_MAX_HEADING_SIGMA) {
         return None;
     }
     let n = p.len();
-    Some(([med(&mut p), med(&mut y)], n))
+    Some((
+        [
+            trimmed_weighted_mean(&mut p, CALIBRATION_TRIM),
+            trimmed_weighted_mean(&mut y, CALIBRATION_TRIM),
+        ],
+        n,
+    ))
+}
+
+/// The weighted mean of `(value, weight)` pairs (finite values, positive
+/// finite weights, at least one) after `trim` of the total weight is cut
+/// from each end of the values in order (`0 <= trim < 0.5`); a pair that
+/// straddles a cut counts with the part of its weight inside.
+fn trimmed_weighted_mean(pairs: &mut [(f64, f64)], trim: f64) -> f64 {
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let total: f64 = pairs.iter().map(|x| x.1).sum();
+    let (lo, hi) = (trim * total, (1.0 - trim) * total);
+    let (mut below, mut sum, mut weight) = (0.0, 0.0, 0.0);
+    for &(x, w) in pairs.iter() {
+        let inside = ((below + w).min(hi) - below.max(lo)).max(0.0);
+        below += w;
+        sum += inside * x;
+        weight += inside;
+    }
+    sum / weight
 }
 
 /// The NHC measurement at a nominal state: `z` and the model.
@@ -671,6 +708,77 @@ mod tests {
             (l - 3.0 * 5.0 * 9.81 * 0.5f64.to_radians()).abs() < 0.01,
             "{l}"
         );
+    }
+
+    /// The weighted trimmed mean: plain mean with equal weights and no
+    /// trim, a pair cut in part counts with the part inside, and an
+    /// outlier beyond the trim does not count at all.
+    #[test]
+    fn trimmed_weighted_mean_cuts_by_weight() {
+        assert_eq!(
+            trimmed_weighted_mean(&mut [(3.0, 1.0), (1.0, 1.0)], 0.0),
+            2.0
+        );
+        // Weights 1, 2, 1 (total 4), a quarter cut each side: 0 of the
+        // first, 2 of the middle, 0 of the last.
+        let m = trimmed_weighted_mean(&mut [(5.0, 1.0), (2.0, 2.0), (-1.0, 1.0)], 0.25);
+        assert_eq!(m, 2.0);
+        // A tenth each side of 10 equal weights: (2 + ... + 9) / 8.
+        let mut v: Vec<(f64, f64)> = (1..=10).map(|k| (k as f64, 1.0)).collect();
+        v[9].0 = 1e6;
+        assert!((trimmed_weighted_mean(&mut v, 0.1) - 5.5).abs() < 1e-12);
+    }
+
+    /// Fast records at the true mounting, three times as many slow ones
+    /// whose vertical velocity is 0.03 m/s off (the pass's error, which
+    /// turns a slow record's direction most) and a few fast slides 20 deg
+    /// off (under a tenth of the weight): the squared-speed weights put the
+    /// mounting within 0.05 deg where
+    /// the unweighted median of the angles is 1.1 deg off.
+    #[test]
+    fn mounting_weights_fast_records() {
+        let (p, y) = (7f64.to_radians(), -5f64.to_radians());
+        let dir = |p: f64, y: f64| Vector3::new(y.sin() * p.cos(), y.cos() * p.cos(), p.sin());
+        let record = |k: usize, vb: Vector3<f64>| {
+            let yaw = 0.03 * k as f64;
+            let rpy = Vector3::new(0.01, -0.02, yaw);
+            crate::integrator::SolutionRecord {
+                t: k as f64,
+                lat: 0.7,
+                lon: 0.2,
+                h: 0.0,
+                vel: quat_from_euler(rpy[0], rpy[1], rpy[2]) * vb,
+                rpy,
+                sd_pos: Vector3::zeros(),
+                sd_vel: Vector3::repeat(0.1),
+                sd_att: Vector3::zeros(),
+                gyro_bias: Vector3::zeros(),
+                accel_bias: Vector3::zeros(),
+                antenna: (0.7, 0.2, 0.0),
+            }
+        };
+        let mut records = Vec::new();
+        for k in 0..600 {
+            let vb = match k % 40 {
+                0..10 => dir(p, y) * 10.0,
+                10 => dir(p, y + 20f64.to_radians()) * 10.0,
+                _ => dir(p, y) * 1.5 + Vector3::new(0.0, 0.0, 0.03),
+            };
+            records.push(record(k, vb));
+        }
+        let (est, n) = estimate_mounting(&records, 1.0).expect("enough records");
+        assert_eq!(n, 600);
+        assert!((est[0] - p).abs() < 0.05f64.to_radians(), "{est:?}");
+        assert!((est[1] - y).abs() < 0.05f64.to_radians(), "{est:?}");
+        let mut angles: Vec<f64> = records
+            .iter()
+            .map(|r| {
+                let vb = quat_from_euler(r.rpy[0], r.rpy[1], r.rpy[2]).inverse() * r.vel;
+                vb[2].atan2(vb[0].hypot(vb[1]))
+            })
+            .collect();
+        angles.sort_by(f64::total_cmp);
+        assert!((angles[300] - p).abs() > 1f64.to_radians());
     }
 
     /// A body mounted 7 deg nose-up and 5 deg to the left of the travel
