@@ -245,11 +245,13 @@ fn zupt_applies_at_stops_and_does_no_harm() {
 /// 45 s): on drive_0708 with its set-up, `butter:2:10`, the NHC (mounting
 /// from a calibration pass) and ZUPT, forward filter only, every axis 20 %
 /// better (E <= 2.75, N <= 2.23, U <= 0.94 m) and the outage drift at most
-/// 3 m. Measured (every 12th RTK epoch, seed 1): 1.381 / 1.286 / 0.864 m
-/// and 2.38 m; `kestrel run --gnss-interval 3 --gnss-noise 2` over seeds
-/// 1-6 gives 1.19-1.67 / 1.03-1.58 / 0.72-0.88 m. The first outage (37-52
-/// s, the car still below 5 m/s) drifts 1.7 m now that the course sets the
-/// heading at 1 m/s (11 m before, with no heading and so no NHC).
+/// 3 m; and with the set-up's defaults (no prefilter, no constraints)
+/// every axis better than KF-GINS. Measured (every 12th RTK epoch, seed
+/// 1): 1.422 / 1.353 / 0.697 m and 2.58 m; defaults 2.530 / 2.061 / 1.133 m;
+/// `kestrel run --gnss-interval 3 --gnss-noise 2` over seeds 1-6 gives
+/// 1.22-1.62 / 1.06-1.35 / 0.66-0.76 m. The first outage (37-52 s, the car
+/// still below 5 m/s) drifts 1.3 m now that the course sets the heading at
+/// 1 m/s (11 m before, with no heading and so no NHC).
 #[test]
 fn the_drive_beats_kf_gins_by_a_fifth_with_constraints() {
     use kestrel::nav::constraints::calibrate_mounting;
@@ -298,6 +300,19 @@ fn the_drive_beats_kf_gins_by_a_fifth_with_constraints() {
     );
     for (i, bound) in [2.75, 2.23, 0.94].into_iter().enumerate() {
         assert!(s.rms[i] <= bound, "axis {i}: {:?}", s.rms);
+    }
+    let free = stats(&errors_at(
+        &run(&imu.samples, &paper, &drive0708::recommended_config())
+            .expect("runs")
+            .records,
+        &reference,
+    ));
+    println!(
+        "drive, set-up defaults (no prefilter, no constraints): 3 s + 2 m E/N/U RMS {:.3} / {:.3} / {:.3} m",
+        free.rms[0], free.rms[1], free.rms[2]
+    );
+    for (i, kf_gins) in [3.44, 2.79, 1.17].into_iter().enumerate() {
+        assert!(free.rms[i] < kf_gins, "axis {i}: {:?}", free.rms);
     }
     assert!(d.len() >= 10, "{d:?}");
     assert!(drift <= 3.0, "{drift} m: {d:?}");

@@ -328,10 +328,7 @@ fn a_solution_worse_than_its_fixes_and_a_second_of_lag_are_named() {
                 "gyro_gm_sigma_deg_per_h = 100.0",
                 "gyro_gm_sigma_deg_per_h = 1.0",
             ),
-            (
-                "accel_gm_sigma_mg = 5.0985810648896415",
-                "accel_gm_sigma_mg = 0.05",
-            ),
+            ("accel_gm_sigma_mg = 2.0", "accel_gm_sigma_mg = 0.05"),
         ],
         "tight",
     );

@@ -165,7 +165,8 @@ fn axis_strings_and_rpy_agree_for_the_drive() {
 /// in `drive0708::recommended_config` before set-up files, but for the
 /// heading from the course: at the default speed with a 3 deg sigma for the
 /// body's offset from its course (the set-up says why), where that code
-/// took it above 5 m/s with 10 deg.
+/// took it above 5 m/s with 10 deg; and for the accelerometer drift, 2 mg
+/// where that code had 0.05 m/s^2 (the set-up says why).
 #[test]
 fn drive_setup_reproduces_the_former_config() {
     let former = IntegratorConfig {
@@ -178,7 +179,7 @@ fn drive_setup_reproduces_the_former_config() {
             gyro_arw: units::deg_per_s_per_sqrt_hz(0.1),
             accel_vrw: 0.01,
             gyro_gm: (units::deg_per_h(100.0), 300.0),
-            accel_gm: (0.05, 300.0),
+            accel_gm: (units::mg(2.0), 300.0),
             gyro_bias_rw: 0.0,
             gyro_scale_gm: (1e-3, 3600.0),
             accel_scale_gm: (1e-3, 3600.0),

@@ -26,7 +26,7 @@ pub fn setup() -> SensorSetup {
 
 /// The integrator configuration this recording needs: that of its set-up
 /// (antenna lever arm 0.05 m left of the IMU, static alignment over the
-/// first 30 s with the heading from the GNSS course above 5 m/s, and noise
+/// first 30 s with the heading from the GNSS course above 1 m/s, and noise
 /// parameters of a consumer MEMS unit with strong vibration).
 pub fn recommended_config() -> IntegratorConfig {
     setup()
