@@ -203,11 +203,81 @@ fn nhc_does_no_harm_in_a_skid_or_a_crab() {
     }
 }
 
+/// The ZUPT on the simulated paper vehicle (seed 1, 3 s + 2 m GNSS), which
+/// brakes at 2 m/s^2 to its first stop (20 s) and pulls away at 1.5 m/s^2,
+/// on a perfect road with a steady engine vibration: the standstill
+/// detector cannot tell those constant accelerations from rest, the
+/// acceleration test at the INS attitude can. ZUPTs (counted from runs cut
+/// at each time) none while braking, none after the first 0.5 s of pulling
+/// away, and at 8 of every 10 chances (10 Hz) in the stop after its first
+/// 2 s. Measured: 0 while braking, 6 in the first 2 s of the stop and 164
+/// of 180 after, 1 in the first 0.5 s of pulling away and none in the next
+/// 4.5 s. Without the acceleration test: 1 while braking and 41 of 180 in
+/// the stop; over 30 runs the ZUPT cost accuracy
+/// (3.51 m horizontal RMS against 2.51 m without; now 2.28 m).
+#[test]
+fn zupt_only_at_rest_when_braking_and_pulling_away_look_still() {
+    let s = Scenario::built_in("paper-vehicle").expect("built-in");
+    let data = s.simulate(1, None).expect("simulate");
+    let mut cfg = config_for(&s, &data.truth[0], &PrefilterSpec::None, 1);
+    cfg.zupt.enabled = true;
+    // The detector's spread at rest raised to the idling engine's, as the
+    // constraint study does (with the default 0.1 m/s^2 it never fires).
+    cfg.zupt.standstill = kestrel::sim::constraint_study::standstill_for(&s);
+    // The first stop after the start: where the truth speed falls to zero
+    // after 60 s, and where it rises again.
+    let speed = |n: &kestrel::nav::mechanization::NavState| n.vel.norm();
+    let t0 = data.truth[0].t;
+    let stop = data
+        .truth
+        .iter()
+        .find(|n| n.t > t0 + 60.0 && speed(n) < 1e-6)
+        .expect("a stop")
+        .t;
+    let go = data
+        .truth
+        .iter()
+        .find(|n| n.t > stop && speed(n) > 1e-6)
+        .expect("a start")
+        .t;
+    let brake = stop - 15.0 / 2.0;
+    let applied = |until: f64| {
+        let imu: Vec<_> = data.imu.iter().copied().filter(|x| x.t <= until).collect();
+        let gnss: Vec<_> = data.gnss.iter().copied().filter(|x| x.t <= until).collect();
+        run(&imu, &gnss, &cfg).expect("runs").zupt_updates.0
+    };
+    let at = [brake, stop, stop + 2.0, go, go + 0.5, go + 5.0].map(applied);
+    println!(
+        "stop {:.1}-{:.1} s: ZUPTs applied before braking {}, while braking {}, in the stop {} (after 2 s) and {} (first 2 s), pulling away {} (0.5 s) and {} (then 4.5 s)",
+        stop - t0,
+        go - t0,
+        at[0],
+        at[1] - at[0],
+        at[3] - at[2],
+        at[2] - at[1],
+        at[4] - at[3],
+        at[5] - at[4]
+    );
+    assert_eq!(at[1], at[0], "ZUPTs while braking at 2 m/s^2");
+    assert_eq!(at[5], at[4], "ZUPTs while pulling away at 1.5 m/s^2");
+    assert!(
+        at[4] - at[3] <= 5,
+        "{} ZUPTs in the first 0.5 s",
+        at[4] - at[3]
+    );
+    let standing = ((go - stop - 2.0) * cfg.zupt.rate_hz) as usize;
+    assert!(
+        10 * (at[3] - at[2]) >= 8 * standing,
+        "{} ZUPTs in {standing} chances",
+        at[3] - at[2]
+    );
+}
+
 /// Zero-velocity updates on drive_0708 (the bundled car, which stops at
 /// junctions; its set-up, GNSS every 3 s with 2 m noise, seed 1): applied
-/// at the stops and no worse than 2 % per axis; measured 2.466 / 1.958 /
-/// 1.324 m E / N / U RMS without, 2.404 / 1.941 / 1.259 m with (291 applied,
-/// 17 rejected).
+/// at the stops and no worse than 2 % per axis; measured 2.530 / 2.061 /
+/// 1.133 m E / N / U RMS without, 2.458 / 2.026 / 1.120 m with (320 applied,
+/// 0 rejected; before the acceleration test 291 and 17).
 #[test]
 fn zupt_applies_at_stops_and_does_no_harm() {
     use kestrel::nav::io::drive0708;
@@ -247,9 +317,9 @@ fn zupt_applies_at_stops_and_does_no_harm() {
 /// better (E <= 2.75, N <= 2.23, U <= 0.94 m) and the outage drift at most
 /// 3 m; and with the set-up's defaults (no prefilter, no constraints)
 /// every axis better than KF-GINS. Measured (every 12th RTK epoch, seed
-/// 1): 1.422 / 1.353 / 0.697 m and 2.58 m; defaults 2.530 / 2.061 / 1.133 m;
+/// 1): 1.414 / 1.346 / 0.707 m and 2.58 m; defaults 2.530 / 2.061 / 1.133 m;
 /// `kestrel run --gnss-interval 3 --gnss-noise 2` over seeds 1-6 gives
-/// 1.22-1.62 / 1.06-1.35 / 0.66-0.76 m. The first outage (37-52 s, the car
+/// 1.22-1.61 / 1.04-1.30 / 0.65-0.77 m. The first outage (37-52 s, the car
 /// still below 5 m/s) drifts 1.3 m now that the course sets the heading at
 /// 1 m/s (11 m before, with no heading and so no NHC).
 #[test]

@@ -182,7 +182,7 @@ fn constraints_md(md: &mut String, c: &ConstraintsStudy, runs: usize) {
     }
     let _ = writeln!(
         md,
-        "`pedestrian` never stops after its first 10 s (standing during the start-up, before the heading is known, where the ZUPT is not applied); `pedestrian-stops` is the same walk with three 10 s stops. On `paper-vehicle` the ZUPT costs accuracy: its braking and pulling away at constant specific force on a perfect road pass the IMU standstill test (a limit of any IMU-only test, see `kestrel_nav::alignment`), and ZUPTs below the 1 m/s speed guard in the last metre of a stop and the first of a start get through the gate; the real drive's stops do not show it (`tests/constraints.rs`).\n"
+        "`pedestrian` never stops after its first 10 s (standing during the start-up, before the heading is known, where the ZUPT is not applied); `pedestrian-stops` is the same walk with three 10 s stops. `paper-vehicle` brakes and pulls away at constant specific force on a perfect road, which passes the IMU standstill test (a limit of any IMU-only test, see `kestrel_nav::alignment`); the ZUPT therefore also asks that the window's mean specific force, at the INS attitude, show no horizontal acceleration beyond 4 sigmas of the filter's tilt and bias uncertainty (`kestrel_nav::constraints::at_rest_by_attitude`). Without that test the ZUPT held the velocity at zero while the car drove off, and cost accuracy (3.51 ± 0.22 m against 2.51 m without, 3 s + 2 m; `tests/constraints.rs`).\n"
     );
     let _ = writeln!(
         md,

@@ -234,6 +234,13 @@ impl StandstillDetector {
         self.last
     }
 
+    /// The mean specific force over the current window (body frame, m/s^2),
+    /// or `None` until the window is full.
+    pub fn window_mean_force(&self) -> Option<Vector3<f64>> {
+        (self.buf.len() == self.n && self.n > 0)
+            .then(|| self.buf.iter().map(|s| s.accel).sum::<Vector3<f64>>() / self.n as f64)
+    }
+
     /// Forget all samples.
     pub fn reset(&mut self) {
         self.buf.clear();

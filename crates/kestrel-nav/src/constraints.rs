@@ -533,6 +533,18 @@ pub struct ZuptConfig {
     /// 3.08 m against 2.11 m without; after 1 s still, 2.105 m, and the up
     /// RMS 1.205 m against 1.303 m).
     pub min_still_s: f64,
+    /// The acceleration test next to the detector's (in standard
+    /// deviations; default 4): a window counts as still only while its mean
+    /// specific force, rotated into the navigation frame by the INS attitude
+    /// and less the estimated accelerometer bias, is within this many sigmas
+    /// of gravity horizontally (see [`at_rest_by_attitude`]). The detector
+    /// compares the specific force with its own window mean, so it cannot
+    /// tell rest from a constant acceleration: a car pulling away at
+    /// 1.5 m/s^2 on a smooth road, or braking, looks still to it, and the
+    /// ZUPT then holds the velocity at zero while the car drives off (the
+    /// simulated paper vehicle: 3.51 m horizontal RMS with the ZUPT against
+    /// 2.51 m without, 3 s + 2 m GNSS).
+    pub accel_gate_sigmas: f64,
 }
 
 impl Default for ZuptConfig {
@@ -544,8 +556,38 @@ impl Default for ZuptConfig {
             max_speed: 1.0,
             standstill: crate::alignment::StandstillConfig::default(),
             min_still_s: 1.0,
+            accel_gate_sigmas: 4.0,
         }
     }
+}
+
+/// The ZUPT's acceleration test: whether the window-mean specific force
+/// `f_bar` (body frame, m/s^2, accelerometer bias `b_a` already removed)
+/// agrees with rest at attitude `q_nb` (body to ENU) and gravity `g`.
+///
+/// At rest `C_b^n f_bar = [0, 0, g]`; moving, the horizontal part of
+/// `a^n = C_b^n f_bar - [0, 0, g]` is the platform's horizontal
+/// acceleration. The test is `|a_h| <= k sigma` with
+/// `sigma^2 = sigma_f^2 + g^2 sigma_tilt^2 + sigma_ba^2`: the window mean's
+/// own noise (`sigma_f`, the detector's per-axis sigma over the square
+/// root of the window length), the tilt the filter is unsure of (a tilt
+/// `phi` shows gravity as `g phi` horizontally) and the bias it is unsure
+/// of, each from the filter's covariance (the larger of the two horizontal
+/// tilts and of the three bias axes). Unlike a reference taken when the
+/// standstill began, the test is blind to a hand-held device slowly
+/// turning in the hand: the INS attitude follows the turn.
+pub fn at_rest_by_attitude(
+    f_bar: &Vector3<f64>,
+    q_nb: &nalgebra::UnitQuaternion<f64>,
+    g: f64,
+    sigma_f: f64,
+    sigma_tilt: f64,
+    sigma_ba: f64,
+    k: f64,
+) -> bool {
+    let a = q_nb * f_bar;
+    let var = sigma_f * sigma_f + (g * sigma_tilt).powi(2) + sigma_ba * sigma_ba;
+    a[0] * a[0] + a[1] * a[1] <= k * k * var
 }
 
 impl ZuptConfig {
@@ -556,6 +598,7 @@ impl ZuptConfig {
         positive("zupt.rate_hz", self.rate_hz)?;
         positive("zupt.max_speed", self.max_speed)?;
         positive("zupt.min_still_s", self.min_still_s)?;
+        positive("zupt.accel_gate_sigmas", self.accel_gate_sigmas)?;
         self.standstill.validate()
     }
 }
@@ -708,6 +751,34 @@ mod tests {
             (l - 3.0 * 5.0 * 9.81 * 0.5f64.to_radians()).abs() < 0.01,
             "{l}"
         );
+    }
+
+    /// The ZUPT's acceleration test: rest at any attitude passes, a
+    /// horizontal acceleration beyond k sigmas does not, and the filter's
+    /// tilt and bias uncertainty widen the test.
+    #[test]
+    fn acceleration_test_tells_rest_from_constant_acceleration() {
+        let g = 9.8;
+        let q = quat_from_euler(0.1, -0.2, 2.0);
+        // At rest the body sees gravity along its up axis: C^T [0, 0, g].
+        let rest = q.inverse() * Vector3::new(0.0, 0.0, g);
+        let ok = |f: &Vector3<f64>, tilt: f64, ba: f64| {
+            at_rest_by_attitude(f, &q, g, 0.014, tilt, ba, 4.0)
+        };
+        assert!(ok(&rest, 0.0, 0.0));
+        // Pulling away at 0.1 m/s^2 (over 4 of 0.014 m/s^2) is seen, at
+        // 0.05 it is not; along the vertical it is never horizontal.
+        let push = |a: Vector3<f64>| rest + q.inverse() * a;
+        assert!(!ok(&push(Vector3::new(0.1, 0.0, 0.0)), 0.0, 0.0));
+        assert!(ok(&push(Vector3::new(0.0, 0.05, 0.0)), 0.0, 0.0));
+        assert!(ok(&push(Vector3::new(0.0, 0.0, 1.0)), 0.0, 0.0));
+        // With 0.5 deg of tilt unknown (0.086 m/s^2 of gravity) 0.1 m/s^2
+        // is within 4 sigmas; 1.5 m/s^2 is not.
+        let tilt = 0.5f64.to_radians();
+        assert!(ok(&push(Vector3::new(0.1, 0.0, 0.0)), tilt, 0.0));
+        assert!(!ok(&push(Vector3::new(1.5, 0.0, 0.0)), tilt, 0.0));
+        assert!(ok(&push(Vector3::new(0.1, 0.0, 0.0)), 0.0, 0.05));
+        assert!(!ok(&push(Vector3::new(f64::NAN, 0.0, 0.0)), 0.0, 0.0));
     }
 
     /// The weighted trimmed mean: plain mean with equal weights and no

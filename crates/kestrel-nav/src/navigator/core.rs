@@ -1182,8 +1182,33 @@ impl<const N: usize> Core<N> {
         }
         if let Some(d) = &mut self.standstill {
             // Standing for min_still_s in a row: the window statistic lags
-            // the start of motion by up to a window.
-            if d.push(raw) == Some(true) {
+            // the start of motion by up to a window. A window still by the
+            // detector must also show no horizontal acceleration at the INS
+            // attitude (a constant acceleration passes the detector).
+            let f_bar = (d.push(raw) == Some(true))
+                .then(|| d.window_mean_force())
+                .flatten();
+            let sigma_f = self.cfg.zupt.standstill.accel_sigma / (d.window_len() as f64).sqrt();
+            let at_rest = f_bar.is_some_and(|f| {
+                let lay = InsErrorModel::<N>::LAYOUT;
+                let p = self.kf.covariance();
+                let nav = self.ins.state();
+                let tilt = p[(0, 0)].max(p[(1, 1)]).max(0.0).sqrt();
+                let ba = (0..3)
+                    .map(|i| p[(lay.accel_gm + i, lay.accel_gm + i)])
+                    .fold(0.0, f64::max)
+                    .sqrt();
+                crate::constraints::at_rest_by_attitude(
+                    &(f - self.accel_bias),
+                    &nav.q_nb,
+                    crate::earth::gravity(nav.lat, nav.h),
+                    sigma_f,
+                    tilt,
+                    ba,
+                    self.cfg.zupt.accel_gate_sigmas,
+                )
+            });
+            if at_rest {
                 self.still_for += inc.dt;
             } else {
                 self.still_for = 0.0;
