@@ -4,12 +4,14 @@
 //!
 //! Measured (2-core AMD EPYC, `cargo run --release --example platforms`):
 //! on the scenarios' 4 Hz RTK-grade fixes the heading error 60 s after the
-//! start of motion is at most 3.2 deg (pedestrian, yaw estimator) and 3.8
+//! start of motion is at most 2.2 deg (pedestrian, yaw estimator) and 4.0
 //! deg (ugv, mounted FRD in its file, moving from the first sample); the
-//! slow rover's median is 4.5 deg, 11 of 20 under 5 (its 450 deg/h
-//! vertical gyro bias is not observable without a static part or a motion
-//! constraint: 7.5 deg per minute for a 1-sigma bias), so it is not
-//! asserted here. In the "3 s + 2 m" protocol the smoothed solution beats
+//! slow rover's median is 1.3 deg, max 7.5, 17 of 20 under 5 (its 450
+//! deg/h vertical gyro bias is not observable without a static part or a
+//! motion constraint: 7.5 deg per minute for a 1-sigma bias; later courses
+//! refine the heading again once it has drifted, see
+//! `a_drifting_course_heading_is_refined_again`; 11 of 20 without), so it
+//! is not asserted here. In the "3 s + 2 m" protocol the smoothed solution beats
 //! the raw fixes on both horizontal axes in 20/20 runs on each, and the
 //! forward solution beats them on average on each (pedestrian 1.76 / 1.74
 //! m, ugv 1.76 / 1.67 m, slow rover 1.19 / 1.21 m in 20 of 20 runs, against
@@ -303,10 +305,15 @@ fn a_heading_from_a_short_course_is_refined_by_a_longer_one() {
     let (a, b) = (sets(&refined), sets(&once));
     assert_eq!(b.len(), 1, "without refinement: one course heading, {b:?}");
     assert_eq!(b[0].0, HeadingSource::Course);
-    assert_eq!(a.len(), 2, "refined once: {a:?}");
+    assert!(a.len() >= 2, "refined: {a:?}");
     assert_eq!(
         (a[0].0, a[1].0),
         (HeadingSource::Course, HeadingSource::CourseRefined)
+    );
+    // Later refinements (after the heading drifted) are refinements too.
+    assert!(
+        a[2..].iter().all(|x| x.0 == HeadingSource::CourseRefined),
+        "{a:?}"
     );
     assert!(a[1].1 < a[0].1, "the refined sigma is smaller: {a:?}");
     let (e_refined, e_once) = (
@@ -317,6 +324,51 @@ fn a_heading_from_a_short_course_is_refined_by_a_longer_one() {
         e_refined < 2.0 && e_once > 4.0,
         "heading error at 10 s: refined {e_refined:.2} deg, first course only {e_once:.2} deg"
     );
+}
+
+/// A heading from the course drifts with the slow rover's unobserved
+/// 450 deg/h vertical gyro bias; later courses refine it again once the
+/// filter's heading variance beyond the set-up's 5 deg offset has grown
+/// past four times theirs. Seeds 6 and 10, the heading 60 s into motion:
+/// 3.07 and 2.17 deg off, after 4 and 3 refinements; with the first
+/// refinement only 12.00 and 11.59 deg.
+#[test]
+fn a_drifting_course_heading_is_refined_again() {
+    use kestrel::nav::integrator::run;
+    use kestrel::nav::navigator::{HeadingSource, NavEvent};
+    use kestrel::signal::PrefilterSpec;
+    let s = Scenario::built_in("slow-rover").expect("built-in");
+    let clean = s.clean(Some(65.0)).expect("clean");
+    for seed in [6, 10] {
+        let data = s.realise(&clean, seed).expect("realise");
+        let cfg =
+            kestrel::sim::monte_carlo::config_for(&s, &data.truth[0], &PrefilterSpec::None, seed);
+        let sol = run(&data.imu, &data.gnss, &cfg).expect("run");
+        let refinements = sol
+            .events
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    NavEvent::HeadingSet {
+                        source: HeadingSource::CourseRefined,
+                        ..
+                    }
+                )
+            })
+            .count();
+        let r = sol
+            .records
+            .iter()
+            .find(|r| r.t >= data.truth[0].t + 60.0)
+            .expect("record");
+        let tr = kestrel::sim::sensors::truth_at(&data.truth, r.t).expect("truth");
+        let d = (r.rpy[2] - tr.euler().2).rem_euclid(std::f64::consts::TAU);
+        let err = d.min(std::f64::consts::TAU - d).to_degrees();
+        println!("seed {seed}: heading error at 60 s {err:.2} deg, {refinements} refinements");
+        assert!(refinements >= 2, "seed {seed}: {refinements} refinements");
+        assert!(err < 5.0, "seed {seed}: heading {err:.2} deg off at 60 s");
+    }
 }
 
 /// A static start whose specific force is further from normal gravity than

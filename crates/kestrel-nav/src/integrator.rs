@@ -162,7 +162,13 @@ pub struct HeadingConfig {
     /// 5 deg of noise, one 4 s later 1 deg (the simulated slow rover's
     /// heading 60 s into motion: median 4.5 deg, was 6.3). Waiting instead
     /// of refining would leave a platform that enters a GNSS outage in the
-    /// meantime without a heading.
+    /// meantime without a heading. Later, at most every `course_settle_s`,
+    /// a course within `course_sigma_target` refines a heading from the
+    /// course again once the part of the filter's heading variance beyond
+    /// the offset's (`sigma.heading`) exceeds four times the course's: the
+    /// heading drifts with an unobserved vertical gyro bias (the slow
+    /// rover: median 1.3 deg, max 7.5, 17 of 20 runs under 5 deg; 11 of 20
+    /// with the first refinement only).
     pub course_settle_s: f64,
     /// Run the Gaussian-sum yaw estimator while the heading is unknown.
     pub yaw_estimator: bool,

@@ -1706,7 +1706,8 @@ course_sigma_max_deg = 10.0
 # course_settle_s (s; 0: never) later or at the first course within the
 # target, by the best course since (a chord grows with the distance
 # travelled: on 2 cm fixes at 0.4 m/s the first has 5 deg of noise, one 4 s
-# later 1 deg).
+# later 1 deg); and again, at most every course_settle_s, by a course within
+# the target once the heading has drifted past it.
 course_sigma_target_deg = 1.0
 course_settle_s = 5.0
 # Gaussian-sum yaw estimator while the heading is unknown; hand-over sigma (deg).

@@ -505,6 +505,10 @@ pub(crate) struct Core<const N: usize> {
     /// While a heading from a short course is refined by longer ones (see
     /// `HeadingConfig::course_settle_s`).
     course_wait: Option<CourseWait>,
+    /// The heading came from the GNSS course: later courses refine it again
+    /// whenever the filter's heading has drifted past their noise (see
+    /// `rearm_course`), with the time of the last refinement (s).
+    course_heading: Option<f64>,
     prev: ImuSample,
     /// Nominal sample period (s).
     period: f64,
@@ -700,6 +704,7 @@ impl<const N: usize> Core<N> {
             cv_still: cv_on.then(detector).transpose()?,
             stuck_course: None,
             course_wait: None,
+            course_heading: None,
             prev,
             period: 1.0 / fs,
             gaps: (0, 0.0, 0.0),
@@ -780,6 +785,17 @@ impl<const N: usize> Core<N> {
     /// (see `refine_course`), with [`turn`](Self::turn) now.
     pub(crate) fn course_refinement(&self) -> Option<(CourseWait, f64)> {
         self.course_wait.map(|w| (w, self.turn))
+    }
+
+    /// When the heading was last taken or refined from the GNSS course, if
+    /// it came from the course (see `rearm_course`).
+    pub(crate) fn course_heading(&self) -> Option<f64> {
+        self.course_heading
+    }
+
+    /// Go on with another core's [`course_heading`](Self::course_heading).
+    pub(crate) fn continue_course_heading(&mut self, t: Option<f64>) {
+        self.course_heading = t;
     }
 
     /// Go on with another core's [`course_refinement`](Self::course_refinement)
@@ -1130,6 +1146,7 @@ impl<const N: usize> Core<N> {
                 // One course per fix for the refinement and the monitor.
                 let chord = self.course_chord(&fix);
                 self.refine_course(&fix, chord.as_ref(), (&a, &cur), events)?;
+                self.rearm_course(&fix, chord.as_ref());
                 self.monitor_course(chord.as_ref());
             } else {
                 self.heading_from_course(&fix, (&a, &cur), events)?;
@@ -1616,6 +1633,7 @@ impl<const N: usize> Core<N> {
         self.unknown_heading_sigma = UNKNOWN_HEADING_SIGMA;
         self.recent.clear();
         self.course_wait = None;
+        self.course_heading = None;
         if self.cfg.heading.yaw_estimator {
             let (r, p, _) = nav.euler();
             self.yaw = Some(YawEstimator::new(self.cfg.heading.yaw, r, p)?);
@@ -1881,6 +1899,7 @@ impl<const N: usize> Core<N> {
             // course (slip, mounting); the chord's own adds to it.
             let sigma = self.cfg.sigma.heading.hypot(c.sigma);
             self.set_heading(course, sigma, fix, ctx)?;
+            self.course_heading = Some(fix.t);
             events.push(NavEvent::HeadingSet {
                 t: fix.t,
                 source: HeadingSource::Course,
@@ -1985,6 +2004,48 @@ impl<const N: usize> Core<N> {
             sigma,
         });
         Ok(())
+    }
+
+    /// A heading from the course, refined or not, drifts with the gyros'
+    /// unobserved vertical bias; once the part of its variance beyond the
+    /// set-up's offset of the body from its course has grown past four
+    /// times the variance of the course ending on `fix`, and no wait runs,
+    /// start another refinement with that course as its candidate.
+    fn rearm_course(&mut self, fix: &GnssFix, chord: Option<&Course>) {
+        let (Some(last), Some(c)) = (self.course_heading, chord) else {
+            return;
+        };
+        let hc = &self.cfg.heading;
+        if self.course_wait.is_some()
+            || self.heading_gyro_stuck()
+            || hc.course_settle_s <= 0.0
+            || fix.t - last < hc.course_settle_s
+            || c.sigma > hc.course_sigma_target
+        {
+            return;
+        }
+        let s_o2 = self.cfg.sigma.heading.powi(2);
+        let p_n = (self.kf.covariance()[(2, 2)] - s_o2).max(0.0);
+        if p_n <= 4.0 * c.sigma * c.sigma {
+            return;
+        }
+        self.course_heading = Some(fix.t);
+        let cand = WaitCourse {
+            heading: c.heading - self.cfg.nhc.mounting[1],
+            sigma: c.sigma,
+            turn: self.turn,
+            t: fix.t,
+        };
+        self.course_wait = Some(CourseWait {
+            since: fix.t,
+            used: p_n.sqrt(),
+            best: WaitCourse {
+                sigma: f64::INFINITY,
+                ..cand
+            },
+            candidate: Some(cand),
+            done: false,
+        });
     }
 
     /// After the update of the fix at `t`: a candidate course ending on it

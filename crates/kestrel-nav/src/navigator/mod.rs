@@ -98,8 +98,9 @@ pub enum HeadingSource {
     Course,
     /// The Gaussian-sum yaw estimator.
     YawEstimator,
-    /// A heading from a short GNSS course refined by a longer one (see
-    /// `HeadingConfig::course_settle_s`).
+    /// A heading from a short GNSS course refined by a longer one, or a
+    /// heading from the course refined by a later one once it has drifted
+    /// (see `HeadingConfig::course_settle_s`).
     CourseRefined,
 }
 
@@ -700,6 +701,8 @@ impl Navigator {
                 if let Some(old) = &self.run {
                     let wait = with_core!(old, c => c.course_refinement());
                     with_core!(&mut run, c => c.continue_course_refinement(wait));
+                    let since = with_core!(old, c => c.course_heading());
+                    with_core!(&mut run, c => c.continue_course_heading(since));
                 }
                 self.run = Some(run);
             }
