@@ -59,6 +59,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ConstraintSet::NHC,
         ConstraintSet::ZUPT,
         ConstraintSet::BOTH,
+        ConstraintSet::ALL,
     ];
     let rows = constraint_study(
         &vehicle,
@@ -70,7 +71,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     println!("### `paper-vehicle` ({runs} runs, seeds 1-{runs})\n");
     println!("{}", constraint_table_md(&rows));
-    let walk = [ConstraintSet::NONE, ConstraintSet::ZUPT];
+    let walk = [
+        ConstraintSet::NONE,
+        ConstraintSet::ZUPT,
+        ConstraintSet::ZUPT_ZARU,
+    ];
     for s in [Scenario::built_in("pedestrian")?, pedestrian_with_stops()?] {
         let label = s.name.clone();
         let rows = constraint_study(

@@ -52,6 +52,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if std::env::var("ZUPT").is_ok_and(|v| v == "1") {
             cfg.zupt.enabled = true;
         }
+        // ZARU=1: zero angular-rate updates at the stops.
+        if std::env::var("ZARU").is_ok_and(|v| v == "1") {
+            cfg.zaru.enabled = true;
+        }
         let run =
             |imu: &[kestrel::nav::imu::ImuSample],
              gnss: &[kestrel::nav::integrator::GnssFix],

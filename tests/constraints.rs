@@ -273,6 +273,103 @@ fn zupt_only_at_rest_when_braking_and_pulling_away_look_still() {
     );
 }
 
+/// The ZARU on the simulated paper vehicle with a wandering gyro bias
+/// (Gauss-Markov 200 deg/h, 300 s; the filter told so) and its first stop
+/// made 120 s long (seeds 1-3, 3 s + 2 m GNSS, ZUPT on in both runs): at
+/// rest neither the ZUPT nor the fixes see the vertical gyro bias, so the
+/// heading drifts with what the filter's bias estimate has wrong; the zero
+/// angular-rate update measures that bias. Heading drift from 5 s into the
+/// stop to its end, ZUPT alone against ZUPT + ZARU: measured 11.15 / 0.31,
+/// 4.81 / 0.34 and 10.19 / 1.13 deg (the heading sigma at the end 0.78-0.79
+/// deg with the ZARU, errors 0.26-0.50 deg); seed 1: 1098 ZARUs in the
+/// stop, of 1180 chances after its first 2 s.
+#[test]
+fn zaru_holds_the_heading_at_a_long_stop() {
+    let mut s = Scenario::built_in("paper-vehicle").expect("built-in");
+    s.imu.gyro.gm_sigma_deg_h = 200.0;
+    s.imu.gyro.gm_tau_s = 300.0;
+    let i = s
+        .motion
+        .segments
+        .iter()
+        .position(|g| matches!(g, Segment::Hold { .. }))
+        .and_then(|first| {
+            s.motion.segments[first + 1..]
+                .iter()
+                .position(
+                    |g| matches!(g, Segment::Hold { duration } if (*duration - 20.0).abs() < 1e-9),
+                )
+                .map(|k| first + 1 + k)
+        })
+        .expect("the 20 s stop");
+    s.motion.segments[i] = Segment::Hold { duration: 120.0 };
+    for seed in 1..=3u64 {
+        let mut data = s.simulate(seed, None).expect("simulate");
+        data.gnss = kestrel::nav::protocol::decimate_with_noise(&data.gnss, 3, 2.0, seed);
+        let mut cfg = config_for(&s, &data.truth[0], &PrefilterSpec::None, seed);
+        cfg.zupt.enabled = true;
+        cfg.zupt.standstill = kestrel::sim::constraint_study::standstill_for(&s);
+        let mut with = cfg.clone();
+        with.zaru.enabled = true;
+        let t0 = data.truth[0].t;
+        let speed = |n: &kestrel::nav::mechanization::NavState| n.vel.norm();
+        let stop = data
+            .truth
+            .iter()
+            .find(|n| n.t > t0 + 60.0 && speed(n) < 1e-6)
+            .expect("a stop")
+            .t;
+        let go = data
+            .truth
+            .iter()
+            .find(|n| n.t > stop && speed(n) > 1e-6)
+            .expect("a start")
+            .t;
+        assert!(go - stop > 119.0, "the stop lasts {} s", go - stop);
+        let heading_error = |sol: &Solution, t: f64| {
+            let r = sol.records.iter().find(|r| r.t >= t).expect("a record");
+            let tr = kestrel::sim::sensors::truth_at(&data.truth, r.t).expect("truth");
+            let (_, _, y) = tr.euler();
+            let d = (r.rpy[2] - y + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            (d.to_degrees(), r.sd_att[2].to_degrees())
+        };
+        let a = run(&data.imu, &data.gnss, &cfg).expect("runs");
+        let b = run(&data.imu, &data.gnss, &with).expect("runs");
+        let drift = |sol: &Solution| {
+            (heading_error(sol, go - 0.5).0 - heading_error(sol, stop + 5.0).0).abs()
+        };
+        let (da, db) = (drift(&a), drift(&b));
+        println!(
+            "seed {seed}: heading drift over the stop {da:.2} deg with the ZUPT alone, {db:.2} deg with the ZARU ({:?} applied / rejected in the run); at the end error / sigma {:?}",
+            b.zaru_updates,
+            heading_error(&b, go - 0.5)
+        );
+        assert_eq!(a.zaru_updates, (0, 0), "no ZARU unless asked");
+        if seed == 1 {
+            // ZARUs in the stop, from runs cut at its start and end.
+            let applied = |until: f64| {
+                let imu: Vec<_> = data.imu.iter().copied().filter(|x| x.t <= until).collect();
+                let gnss: Vec<_> = data.gnss.iter().copied().filter(|x| x.t <= until).collect();
+                run(&imu, &gnss, &with).expect("runs").zaru_updates.0
+            };
+            let n = applied(go) - applied(stop);
+            let chances = ((go - stop - 2.0) * with.zaru.rate_hz) as usize;
+            println!("seed 1: {n} ZARUs in the stop, {chances} chances after its first 2 s");
+            assert!(10 * n >= 9 * chances, "{n} ZARUs in {chances} chances");
+        }
+        assert!(
+            db < 1.5 && db < 0.25 * da,
+            "drift {db:.2} deg with, {da:.2} without"
+        );
+        let (e, sd) = heading_error(&b, go - 0.5);
+        assert!(
+            e.abs() < 3.0 * sd,
+            "heading error {e:.2} deg, sigma {sd:.2}"
+        );
+    }
+}
+
 /// Zero-velocity updates on drive_0708 (the bundled car, which stops at
 /// junctions; its set-up, GNSS every 3 s with 2 m noise, seed 1): applied
 /// at the stops and no worse than 2 % per axis; measured 2.530 / 2.061 /

@@ -106,14 +106,15 @@ pub fn run(a: &DemoArgs) -> Result<(), CliError> {
         &specs,
         a.seed,
     )?;
-    // The car's motion constraints as well (the NHC's mounting from a
-    // calibration pass, ZUPT at stops): what a land vehicle can do beyond
-    // plain loose coupling.
+    // The car's motion constraints as well, as its set-up has them (the
+    // NHC's mounting from a calibration pass, ZUPT and ZARU at stops): what
+    // a land vehicle can do beyond plain loose coupling.
     let mut constrained = drive0708::recommended_config();
     constrained.nhc.enabled = true;
     constrained.zupt.enabled = true;
+    constrained.zaru.enabled = true;
     for mut r in recording_comparison(&imu, &reference, &constrained, &specs[1..], a.seed)? {
-        r.spec = format!("{}+nhc,zupt", r.spec);
+        r.spec = format!("{}+nhc,zupt,zaru", r.spec);
         drive.push(r);
     }
     pb.inc(1);

@@ -111,8 +111,13 @@ fn constraints_study(runs: usize, tick: &(dyn Fn() + Sync)) -> Result<Constraint
         ConstraintSet::NHC,
         ConstraintSet::ZUPT,
         ConstraintSet::BOTH,
+        ConstraintSet::ALL,
     ];
-    let walk = [ConstraintSet::NONE, ConstraintSet::ZUPT];
+    let walk = [
+        ConstraintSet::NONE,
+        ConstraintSet::ZUPT,
+        ConstraintSet::ZUPT_ZARU,
+    ];
     let mut scenarios = Vec::new();
     for (s, sets, p) in [
         (Scenario::built_in("paper-vehicle")?, &all[..], None),
@@ -142,6 +147,8 @@ fn constraints_plot(path: &std::path::Path, c: &ConstraintsStudy) -> Result<Stri
         ConstraintSet::NHC,
         ConstraintSet::ZUPT,
         ConstraintSet::BOTH,
+        ConstraintSet::ZUPT_ZARU,
+        ConstraintSet::ALL,
     ]
     .iter()
     .map(|set| {
@@ -174,7 +181,7 @@ fn constraints_md(md: &mut String, c: &ConstraintsStudy, runs: usize) {
     let _ = writeln!(md, "## Constraints\n");
     let _ = writeln!(
         md,
-        "The non-holonomic constraint (NHC: no lateral or vertical velocity in the vehicle frame, 0.1 m/s, 10 Hz, off below 0.2 m/s, above 29 deg/s and while the slip monitor sees a slide) and the zero-velocity update (ZUPT: at the standstill detector's stops, 0.02 m/s, 10 Hz) in simulation, {runs} runs each, seeds 1-{runs}, the same seeds for every configuration (`kestrel_sim::constraint_study`; the tables alone: `cargo run --release --example constraints_study`). Protocols as for drive_0708: GNSS every 3 s with 2 m noise per axis (`paper-vehicle`'s own; the pedestrians' 4 Hz RTK degraded to it), and on that the outage protocol (15 s without GNSS, then 30 s with it, from 40 s on). Horizontal RMS over every epoch the solution has; drift = RMS over a run's outages of each outage's maximum horizontal error. Mean over runs ± the half-width of the 95 % confidence interval of the mean. The ZUPT's standstill detector gets each scenario's vibration at rest as its accelerometer spread (`paper-vehicle`'s idling engine: 0.30 m/s^2; with the default 0.1 it never fires). No NHC on the pedestrians: the device is hand-held, its body axes are not the direction of walking.\n"
+        "The non-holonomic constraint (NHC: no lateral or vertical velocity in the vehicle frame, 0.1 m/s, 10 Hz, off below 0.2 m/s, above 29 deg/s and while the slip monitor sees a slide), the zero-velocity update (ZUPT: at the standstill detector's stops, 0.02 m/s, 10 Hz) and the zero angular-rate update (ZARU: the gyro biases at the same stops, from each 0.1 s block's mean rate with the block's own scatter as its sigma, used once a detector window of rest has followed the block) in simulation, {runs} runs each, seeds 1-{runs}, the same seeds for every configuration (`kestrel_sim::constraint_study`; the tables alone: `cargo run --release --example constraints_study`). Protocols as for drive_0708: GNSS every 3 s with 2 m noise per axis (`paper-vehicle`'s own; the pedestrians' 4 Hz RTK degraded to it), and on that the outage protocol (15 s without GNSS, then 30 s with it, from 40 s on). Horizontal RMS over every epoch the solution has; drift = RMS over a run's outages of each outage's maximum horizontal error. Mean over runs ± the half-width of the 95 % confidence interval of the mean. The ZUPT's standstill detector gets each scenario's vibration at rest as its accelerometer spread (`paper-vehicle`'s idling engine: 0.30 m/s^2; with the default 0.1 it never fires). No NHC on the pedestrians: the device is hand-held, its body axes are not the direction of walking.\n"
     );
     for (name, rows) in &c.scenarios {
         let _ = writeln!(md, "### `{name}`\n");
@@ -254,6 +261,13 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
     let spec = PrefilterSpec::parse("butter:2:10")?;
     let uav = Scenario::built_in("paper-uav")?;
     let veh = Scenario::built_in("paper-vehicle")?;
+    // Wall time per part, for the header (what a shorter report would cut).
+    let mut parts: Vec<(&str, f64)> = Vec::new();
+    let mut lap = Instant::now();
+    let mut part = |name: &'static str, parts: &mut Vec<(&str, f64)>| {
+        parts.push((name, lap.elapsed().as_secs_f64()));
+        lap = Instant::now();
+    };
     let t = Instant::now();
     let t1 = compare(&uav, &spec, a.runs, 1, Some(&tick))?;
     let t1c = compare(
@@ -269,6 +283,7 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
     let mc_none = monte_carlo(&veh, &clean, &PrefilterSpec::None, a.runs, 1, Some(&tick))?;
     let mc_time = t.elapsed().as_secs_f64();
     let mc_with = monte_carlo(&veh, &clean, &spec, a.runs, 1, Some(&tick))?;
+    part("paper-uav and paper-vehicle tables", &mut parts);
     let t2 = Comparison {
         scenario: veh.name.clone(),
         prefilter: spec.to_string(),
@@ -283,6 +298,7 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         Some(&tick),
     )?;
     let study_veh = prefilter_study(&veh, &sweep, a.study_runs, 1, Some(&tick))?;
+    part("prefilter studies", &mut parts);
     let (imu, reference) = crate::compare_cmd::load_drive()?;
     let drive_all = recording_comparison(
         &imu,
@@ -316,16 +332,23 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
         .filter(|r| pair.contains(&r.spec))
         .map(|r| ("-", r.clone()))
         .collect();
-    for (label, zupt) in [("nhc", false), ("nhc, zupt", true)] {
+    for (label, zupt, zaru) in [
+        ("nhc", false, false),
+        ("nhc, zupt", true, false),
+        ("nhc, zupt, zaru (the set-up's)", true, true),
+    ] {
         let mut base = drive0708::recommended_config();
         base.nhc.enabled = true;
         base.zupt.enabled = zupt;
+        base.zaru.enabled = zaru;
         for r in recording_comparison(&imu, &reference, &base, &pair, 1)? {
             drive_constrained.push((label, r));
         }
     }
     pb.inc(1);
+    part("drive_0708", &mut parts);
     let constraints = constraints_study(a.constraint_runs, &tick)?;
+    part("constraints study", &mut parts);
     pb.finish_and_clear();
     let best_uav = best(&study_uav)
         .map(|r| r.spec.clone())
@@ -501,11 +524,17 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
     st.add(CONSTRAINTS_FIGURE, svg)?;
 
     // The document.
+    part("figures", &mut parts);
     let mut md = String::new();
     let _ = writeln!(md, "# Results\n");
+    let by_part = parts
+        .iter()
+        .map(|(n, s)| format!("{n} {s:.0} s"))
+        .collect::<Vec<_>>()
+        .join(", ");
     let _ = writeln!(
         md,
-        "Generated by `cargo run --release -p kestrel-cli -- report --out docs` (this file and `docs/figures/`); seeds 1..{} for the tables, 1..{} per spec in the study. Machine: the project's 2-core build machine. Total wall time {:.0} s.\n",
+        "Generated by `cargo run --release -p kestrel-cli -- report --out docs` (this file and `docs/figures/`); seeds 1..{} for the tables, 1..{} per spec in the study. Machine: the project's 2-core build machine. Total wall time {:.0} s ({by_part}).\n",
         a.runs,
         a.study_runs,
         t_all.elapsed().as_secs_f64()
@@ -618,7 +647,7 @@ pub fn run(a: &ReportArgs) -> Result<(), CliError> {
     let _ = writeln!(md, "### With the car's constraints\n");
     let _ = writeln!(
         md,
-        "The same protocols, forward filter only, with the non-holonomic constraint (its mounting from a calibration pass on each protocol's GNSS, as `kestrel run` does) and the zero-velocity update at stops (see the Constraints section below), against KF-GINS on the same degraded GNSS. The heading comes from the GNSS course at 1 m/s (the set-up), so the constraint holds through the first outage.\n"
+        "The same protocols, forward filter only, with the non-holonomic constraint (its mounting from a calibration pass on each protocol's GNSS, as `kestrel run` does) and the zero-velocity and zero angular-rate updates at stops (see the Constraints section below; all three are in the drive's set-up file, `kestrel run` applies them), against KF-GINS on the same degraded GNSS. The heading comes from the GNSS course at 1 m/s (the set-up), so the constraint holds through the first outage.\n"
     );
     let _ = writeln!(
         md,

@@ -103,7 +103,8 @@ pub struct RunArgs {
     pub odometer: Option<PathBuf>,
     /// Motion constraints, comma-separated: "nhc" (a land vehicle's zero
     /// lateral and vertical velocity), "zupt" (zero velocity at a detected
-    /// standstill), or "none" [default: the set-up's, else none].
+    /// standstill), "zaru" (zero angular rate there), or "none" [default:
+    /// the set-up's, else none].
     #[arg(long)]
     pub constraints: Option<String>,
     /// Exit with status 3 when the run raised any warning (the outputs and
@@ -692,11 +693,13 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     if let Some(list) = &a.constraints {
         cfg.nhc.enabled = false;
         cfg.zupt.enabled = false;
+        cfg.zaru.enabled = false;
         for c in list.split(',').map(str::trim).filter(|c| !c.is_empty()) {
             match c {
                 "none" => {}
                 "nhc" => cfg.nhc.enabled = true,
                 "zupt" => cfg.zupt.enabled = true,
+                "zaru" => cfg.zaru.enabled = true,
                 _ => {
                     return Err(CliError(format!(
                         "invalid --constraints '{c}': expected a comma-separated list of {:?}, or none",
@@ -950,6 +953,10 @@ pub fn run(a: &RunArgs) -> Result<usize, CliError> {
             "zupt": {
                 "updates": sol.zupt_updates.0,
                 "rejected": sol.zupt_updates.1,
+            },
+            "zaru": {
+                "updates": sol.zaru_updates.0,
+                "rejected": sol.zaru_updates.1,
             },
             "odometer": if o.odometer.is_null() {
                 serde_json::Value::Null

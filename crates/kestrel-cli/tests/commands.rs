@@ -57,7 +57,7 @@ fn reduced_demo_writes_tables_plots_and_summary() {
             .expect("outage drift")
     };
     assert!(outage(0) > 0.0);
-    assert_eq!(s["drive0708"][2]["spec"], "butter:2:10+nhc,zupt");
+    assert_eq!(s["drive0708"][2]["spec"], "butter:2:10+nhc,zupt,zaru");
     assert!(outage(2) < 0.5 * outage(1), "{}", s["drive0708"]);
     assert!(text.contains("KF-GINS"), "{text}");
     assert!(s["elapsed_s"].as_f64().is_some());

@@ -603,6 +603,99 @@ impl ZuptConfig {
     }
 }
 
+/// Settings of the zero angular-rate update (ZARU): at a standstill found
+/// by the same detector and acceleration test as the ZUPT's
+/// ([`ZuptConfig::standstill`], [`ZuptConfig::min_still_s`],
+/// [`ZuptConfig::accel_gate_sigmas`]), the gyros read the Earth's rate plus
+/// their bias, which makes the bias observable, the vertical one included
+/// (which neither the ZUPT nor the GNSS observe while the platform stands).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZaruConfig {
+    /// Apply it at all (default false).
+    pub enabled: bool,
+    /// Rate at which it is applied while standing (Hz; default 10). Each
+    /// update uses the mean of the samples since the previous one, so the
+    /// updates see disjoint blocks of gyro noise.
+    pub rate_hz: f64,
+    /// Least standard deviation of a block's mean rate (rad/s per axis;
+    /// default 0.001 deg/s): the block's own scatter over the square root of
+    /// its length is used when larger (an idling engine's vibration).
+    pub sigma_min: f64,
+}
+
+impl Default for ZaruConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            rate_hz: 10.0,
+            sigma_min: 0.001_f64.to_radians(),
+        }
+    }
+}
+
+impl ZaruConfig {
+    /// Check the values.
+    pub fn validate(&self) -> Result<(), crate::error::NavError> {
+        use crate::error::positive;
+        positive("zaru.rate_hz", self.rate_hz)?;
+        positive("zaru.sigma_min", self.sigma_min)
+    }
+}
+
+/// The ZARU measurement: `z = w_bar - b_g - C_n^b w_ie^n`, the mean gyro
+/// reading of a block at rest less the estimated bias and the Earth's rate
+/// in the body frame; to first order the bias error `db_g` (the bias states'
+/// sum where the model splits the drift; the navigator's convention
+/// `b_true = b_est + db`). The scale-factor error's share, `ds w_ie`
+/// (about 1e-7 rad/s at 2000 ppm), is left out (Groves 2013, sec. 15.3.2,
+/// the zero angular rate update).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ZeroAngularRate<const N: usize> {
+    h: SMatrix<f64, 3, N>,
+    r: nalgebra::Matrix3<f64>,
+}
+
+impl<const N: usize> ZeroAngularRate<N> {
+    /// The model and measurement for the block-mean raw rate `w_bar`
+    /// (body, rad/s) with per-axis standard deviations `sigma` (rad/s), at
+    /// `nav` with estimated gyro bias `bias`.
+    pub fn new(
+        nav: &NavState,
+        w_bar: &Vector3<f64>,
+        bias: &Vector3<f64>,
+        sigma: &Vector3<f64>,
+    ) -> (Self, Vector3<f64>) {
+        let lay = crate::model::InsErrorModel::<N>::LAYOUT;
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        for i in 0..3 {
+            h[(i, lay.gyro_gm + i)] = 1.0;
+            if let Some(g0) = lay.gyro_const {
+                h[(i, g0 + i)] = 1.0;
+            }
+        }
+        let w_ie_b = nav.q_nb.inverse() * crate::earth::earth_rate_n(nav.lat);
+        (
+            Self {
+                h,
+                r: nalgebra::Matrix3::from_diagonal(&sigma.component_mul(sigma)),
+            },
+            w_bar - bias - w_ie_b,
+        )
+    }
+}
+
+impl<const N: usize> MeasurementModel<f64, N, 3> for ZeroAngularRate<N> {
+    fn predict(&self, dx: &SVector<f64, N>) -> Vector3<f64> {
+        self.h * dx
+    }
+    fn jacobian(&self, _dx: &SVector<f64, N>) -> SMatrix<f64, 3, N> {
+        self.h
+    }
+    fn noise(&self, _dx: &SVector<f64, N>) -> nalgebra::Matrix3<f64> {
+        self.r
+    }
+}
+
 /// The ZUPT measurement `z = 0 - v` (ENU) at a nominal state; to first
 /// order `-dv` (Groves 2013, sec. 15.3.1).
 #[derive(Debug, Clone, PartialEq)]
@@ -646,6 +739,53 @@ mod tests {
     use super::*;
     use crate::attitude::{quat_from_euler, quat_from_rotvec};
     use nalgebra::Vector3;
+
+    /// At rest the gyros read the Earth's rate in the body frame plus their
+    /// bias: with the estimated bias off by `db`, the measurement is `db`
+    /// and the model predicts it from the bias states (both blocks of the
+    /// 18-state model, the one block of the 15- and 21-state ones).
+    #[test]
+    fn zero_rate_measures_the_bias_error() {
+        let q = quat_from_euler(0.02, -0.04, 2.3);
+        let nav = NavState {
+            t: 0.0,
+            lat: 0.9,
+            lon: 0.1,
+            h: 50.0,
+            vel: Vector3::zeros(),
+            q_nb: q,
+        };
+        let b_true = Vector3::new(3e-4, -2e-4, 5e-4);
+        let b_est = Vector3::new(1e-4, 1e-4, 1e-4);
+        let w_ie_b = q.inverse() * crate::earth::earth_rate_n(nav.lat);
+        assert!(w_ie_b.norm() > 7e-5, "the Earth's rate is in: {w_ie_b:?}");
+        let w_bar = w_ie_b + b_true;
+        let sigma = Vector3::repeat(1e-5);
+        let (m, z) = ZeroAngularRate::<18>::new(&nav, &w_bar, &b_est, &sigma);
+        let db = b_true - b_est;
+        assert!((z - db).norm() < 1e-15, "z {z:?}");
+        let mut x = SVector::<f64, 18>::zeros();
+        x.fixed_rows_mut::<3>(9).copy_from(&(db * 0.25));
+        x.fixed_rows_mut::<3>(12).copy_from(&(db * 0.75));
+        assert!((m.predict(&x) - db).norm() < 1e-15);
+        assert!((m.noise(&x)[(2, 2)] - 1e-10).abs() < 1e-24);
+        let (m21, _) = ZeroAngularRate::<21>::new(&nav, &w_bar, &b_est, &sigma);
+        let mut x = SVector::<f64, 21>::zeros();
+        x.fixed_rows_mut::<3>(9).copy_from(&db);
+        x[15] = 0.1; // a gyro scale-factor error: not in the model
+        assert!((m21.predict(&x) - db).norm() < 1e-15);
+        assert!(ZaruConfig::default().validate().is_ok());
+        let bad = ZaruConfig {
+            sigma_min: 0.0,
+            ..ZaruConfig::default()
+        };
+        assert!(
+            bad.validate()
+                .expect_err("a zero floor is refused")
+                .to_string()
+                .contains("zaru.sigma_min")
+        );
+    }
 
     /// The linearised `z = H x` against the exact body velocity of a state
     /// perturbed from one that obeys the constraint.

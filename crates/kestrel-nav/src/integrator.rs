@@ -363,6 +363,9 @@ pub struct IntegratorConfig {
     pub nhc: crate::constraints::NhcConfig,
     /// Zero-velocity updates at a standstill (off by default).
     pub zupt: crate::constraints::ZuptConfig,
+    /// Zero angular-rate updates at a standstill (off by default; the
+    /// standstill as the ZUPT's settings find it).
+    pub zaru: crate::constraints::ZaruConfig,
     /// Wheel-speed updates, used when readings are given
     /// ([`run_aided`], [`crate::navigator::Navigator::push_odometer`]).
     pub odometer: crate::odometer::OdometerConfig,
@@ -397,6 +400,7 @@ impl Default for IntegratorConfig {
             consistency: crate::navigator::ConsistencyConfig::default(),
             nhc: crate::constraints::NhcConfig::default(),
             zupt: crate::constraints::ZuptConfig::default(),
+            zaru: crate::constraints::ZaruConfig::default(),
             odometer: crate::odometer::OdometerConfig::default(),
             ins_only: false,
             record_covariance: false,
@@ -477,6 +481,8 @@ pub struct Solution {
     pub nhc_updates: (usize, usize, usize),
     /// Zero-velocity updates: applied, rejected by their gate.
     pub zupt_updates: (usize, usize),
+    /// Zero angular-rate updates: applied, rejected by their gate.
+    pub zaru_updates: (usize, usize),
     /// Wheel-speed updates: applied, rejected by their gate, skipped
     /// (turning hard, heading not known, reading too old).
     pub odometer_updates: (usize, usize, usize),
@@ -632,6 +638,7 @@ pub fn run_aided_with(
         consistency: f.consistency,
         nhc_updates: f.nhc_updates,
         zupt_updates: f.zupt_updates,
+        zaru_updates: f.zaru_updates,
         odometer_updates: f.odometer_updates,
         odometer_scale: f.odometer_scale,
     })

@@ -571,7 +571,8 @@ pub struct FilterSetup {
     pub propagate_every: usize,
     /// Motion constraints to apply: `"nhc"` (a land vehicle's zero lateral
     /// and vertical velocity), `"zupt"` (zero velocity at a detected
-    /// standstill); default none.
+    /// standstill), `"zaru"` (zero angular rate there: the gyro biases);
+    /// default none.
     pub constraints: Vec<String>,
     /// Standard deviation of the NHC's lateral and vertical velocity (m/s;
     /// default 0.1).
@@ -601,7 +602,7 @@ impl Default for FilterSetup {
 }
 
 /// The constraint names a set-up or `--constraints` may give.
-pub const CONSTRAINTS: [&str; 2] = ["nhc", "zupt"];
+pub const CONSTRAINTS: [&str; 3] = ["nhc", "zupt", "zaru"];
 
 /// The IMU as the integrator takes it, with what the reader found.
 #[derive(Debug, Clone, PartialEq)]
@@ -1256,6 +1257,10 @@ impl SensorSetup {
                 standstill: standstill_config(&s.standstill),
                 ..crate::constraints::ZuptConfig::default()
             },
+            zaru: crate::constraints::ZaruConfig {
+                enabled: self.filter.constraints.iter().any(|c| c == "zaru"),
+                ..crate::constraints::ZaruConfig::default()
+            },
             nhc: crate::constraints::NhcConfig {
                 enabled: self.filter.constraints.iter().any(|c| c == "nhc"),
                 sigma: self.filter.nhc_sigma_mps,
@@ -1757,8 +1762,9 @@ gate = 0.999999
 propagate_every = 1
 # Motion constraints: any of "nhc" (a car's zero lateral and vertical
 # velocity, at 10 Hz above nhc_min_speed_mps, off in hard turns, gated)
-# and "zupt" (zero velocity at a standstill, by [startup.standstill]'s
-# detector).
+# "zupt" (zero velocity at a standstill, by [startup.standstill]'s
+# detector) and "zaru" (zero angular rate there: the gyro biases, the
+# vertical one included).
 constraints = []
 nhc_sigma_mps = 0.1
 # Below this speed (m/s) the NHC is off: at a stop it says nothing, and a

@@ -412,11 +412,13 @@ fn execute(
     if let Some(list) = &o.constraints {
         cfg.nhc.enabled = false;
         cfg.zupt.enabled = false;
+        cfg.zaru.enabled = false;
         for c in list.split(',').map(str::trim).filter(|c| !c.is_empty()) {
             match c {
                 "none" => {}
                 "nhc" => cfg.nhc.enabled = true,
                 "zupt" => cfg.zupt.enabled = true,
+                "zaru" => cfg.zaru.enabled = true,
                 _ => {
                     return Err(format!(
                         "invalid constraints '{c}': expected a comma-separated list of {:?}, or none",
@@ -606,7 +608,10 @@ fn run<'py>(
 /// The streaming navigator: push IMU samples and GNSS fixes in time order,
 /// take the solution records as they come (`kestrel_nav::navigator`).
 /// `Navigator(setup=None, *, prefilter=None, model=None, gate=None)`: the
-/// set-up's configuration (None: defaults, as `run` without a set-up).
+/// set-up's configuration (None: defaults, as `run` without a set-up). A
+/// set-up's NHC without `filter.nhc_mounting_deg` is left off, with a
+/// warning in `events`: the calibration pass `run` makes to find the
+/// mounting needs the whole recording.
 #[pyclass(module = "kestrel._kestrel")]
 pub struct Navigator {
     /// (In a mutex only to make the class `Sync`, as pyo3 requires; it is
@@ -693,10 +698,17 @@ impl Navigator {
                 .gate()
                 .map_err(|m| KestrelError::new_err(format!("invalid gate {m}")))?;
         }
+        let mut events = Vec::new();
+        if cfg.nhc.enabled && setup.filter.nhc_mounting_deg.is_none() {
+            cfg.nhc.enabled = false;
+            events.push(
+                "Warning: nhc: off in the streaming navigator: the set-up gives no filter.nhc_mounting_deg, and the calibration pass that run() makes to find the mounting needs the whole recording".to_string(),
+            );
+        }
         Ok(Self {
             nav: std::sync::Mutex::new(kestrel_nav::navigator::Navigator::new(&cfg).map_err(err)?),
             records: Vec::new(),
-            events: Vec::new(),
+            events,
             pending: Vec::new(),
         })
     }

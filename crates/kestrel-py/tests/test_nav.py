@@ -97,8 +97,12 @@ def test_streaming_navigator_equals_run(root):
     setup = d / "setup.toml"
     imu = nav.read_imu(d / "imu_1934.csv", setup)
     gnss = nav.read_gnss(d / "gnss_1934_sf.pos", setup)
-    batch = nav.run(imu, gnss, setup)
+    # The set-up's NHC needs the mounting a calibration pass over the whole
+    # recording finds, which a streaming navigator cannot make: it leaves
+    # the NHC off and says so.
+    batch = nav.run(imu, gnss, setup, constraints="zupt,zaru")
     n = nav.Navigator(setup)
+    assert any("nhc: off in the streaming navigator" in e for e in n.events), n.events
     assert n.status == "initialising"
     # In four blocks: the fixes later than a block's last sample wait.
     t = imu["t"]

@@ -38,6 +38,8 @@ pub struct ConstraintSet {
     pub nhc: bool,
     /// The zero-velocity update.
     pub zupt: bool,
+    /// The zero angular-rate update (at the ZUPT's standstill).
+    pub zaru: bool,
 }
 
 impl ConstraintSet {
@@ -45,30 +47,50 @@ impl ConstraintSet {
     pub const NONE: Self = Self {
         nhc: false,
         zupt: false,
+        zaru: false,
     };
     /// NHC only.
     pub const NHC: Self = Self {
         nhc: true,
         zupt: false,
+        zaru: false,
     };
     /// ZUPT only.
     pub const ZUPT: Self = Self {
         nhc: false,
         zupt: true,
+        zaru: false,
     };
-    /// Both.
+    /// NHC and ZUPT.
     pub const BOTH: Self = Self {
         nhc: true,
         zupt: true,
+        zaru: false,
+    };
+    /// ZUPT and ZARU (a walker's stops).
+    pub const ZUPT_ZARU: Self = Self {
+        nhc: false,
+        zupt: true,
+        zaru: true,
+    };
+    /// All three (a car's set-up).
+    pub const ALL: Self = Self {
+        nhc: true,
+        zupt: true,
+        zaru: true,
     };
 
-    /// `none`, `nhc`, `zupt` or `nhc+zupt`.
+    /// The constraints joined by `+` (`nhc+zupt+zaru`), or `none`.
     pub fn label(&self) -> &'static str {
-        match (self.nhc, self.zupt) {
-            (false, false) => "none",
-            (true, false) => "nhc",
-            (false, true) => "zupt",
-            (true, true) => "nhc+zupt",
+        match (self.nhc, self.zupt, self.zaru) {
+            (false, false, false) => "none",
+            (true, false, false) => "nhc",
+            (false, true, false) => "zupt",
+            (true, true, false) => "nhc+zupt",
+            (false, false, true) => "zaru",
+            (true, false, true) => "nhc+zaru",
+            (false, true, true) => "zupt+zaru",
+            (true, true, true) => "nhc+zupt+zaru",
         }
     }
 
@@ -77,6 +99,7 @@ impl ConstraintSet {
         let mut c = cfg.clone();
         c.nhc.enabled = self.nhc;
         c.zupt.enabled = self.zupt;
+        c.zaru.enabled = self.zaru;
         c
     }
 }

@@ -28,10 +28,21 @@ pub fn setup() -> SensorSetup {
 /// (antenna lever arm 0.05 m left of the IMU, static alignment over the
 /// first 30 s with the heading from the GNSS course above 1 m/s, and noise
 /// parameters of a consumer MEMS unit with strong vibration).
+///
+/// Without the set-up's motion constraints (`filter.constraints`: NHC,
+/// ZUPT, ZARU), which `kestrel run` applies: the NHC needs the IMU's
+/// mounting in the car, which the set-up leaves to a calibration pass
+/// ([`crate::constraints::calibrate_mounting`]); turn them on here after
+/// that pass. This is the plain loosely coupled filter the tests and
+/// benchmarks compare against.
 pub fn recommended_config() -> IntegratorConfig {
-    setup()
+    let mut cfg = setup()
         .integrator_config()
-        .expect("the bundled drive_0708 set-up maps onto the integrator")
+        .expect("the bundled drive_0708 set-up maps onto the integrator");
+    cfg.nhc.enabled = false;
+    cfg.zupt.enabled = false;
+    cfg.zaru.enabled = false;
+    cfg
 }
 
 /// What the reader found, next to the samples.

@@ -83,6 +83,15 @@ const NHC_MAX_GNSS_NIS: f64 = 8.0;
 /// How long a suspension by the GNSS watchdog lasts (s).
 const NHC_GNSS_SUSPEND_S: f64 = 30.0;
 
+/// The GNSS watchdog of the NHC is armed this long after the heading was
+/// found in flight (s): a heading just taken from a course, uncertain by
+/// several degrees, makes large innovations while the vehicle accelerates,
+/// with the constraint or without it (drive_0708, 4 Hz RTK, heading from
+/// the course at 36.3 s: the watchdog's NIS average reached 11.2 per degree
+/// of freedom at 41.3 s without the NHC, 13.8 with it, and the NHC was
+/// blamed; later in the drive it stays under 6, the limit being 8).
+const NHC_GNSS_SETTLE_S: f64 = 20.0;
+
 /// Gain of the adaptive GNSS variance factor per fix
 /// ([`IntegratorConfig::adaptive_gnss_sigma`]).
 const R_SCALE_GAIN: f64 = 0.1;
@@ -557,6 +566,16 @@ pub(crate) struct Core<const N: usize> {
     zupt_due: f64,
     /// ZUPTs applied, rejected.
     pub(crate) zupt: (usize, usize),
+    /// Time to the next ZARU (s).
+    zaru_due: f64,
+    /// With ZARU: the raw gyro samples at rest since the last block was
+    /// closed (sum, sum of squares, count).
+    zaru_block: (Vector3<f64>, Vector3<f64>, usize),
+    /// Closed blocks waiting for a detector window of rest after them:
+    /// (end time, mean rate, its sigma).
+    zaru_queue: VecDeque<(f64, Vector3<f64>, Vector3<f64>)>,
+    /// ZARUs applied, rejected.
+    pub(crate) zaru: (usize, usize),
     /// How long the standstill detector has said "still" (s).
     still_for: f64,
     /// Whether each of the latest constraint updates was rejected.
@@ -571,6 +590,9 @@ pub(crate) struct Core<const N: usize> {
     gnss_nis_ema: f64,
     /// Suspensions of the NHC by the GNSS watchdog.
     nhc_gnss_suspensions: usize,
+    /// When the heading was found in flight (s; minus infinity when it was
+    /// known from the start).
+    heading_found_at: f64,
     /// With `adaptive_gnss_sigma`: the factor on the fixes' variances (set
     /// at the first fix).
     pub(crate) r_scale: Option<f64>,
@@ -731,9 +753,15 @@ impl<const N: usize> Core<N> {
             r_scale: None,
             nhc: (0, 0, 0),
             nhc_due: 0.0,
-            standstill: cfg.zupt.enabled.then(detector).transpose()?,
+            standstill: (cfg.zupt.enabled || cfg.zaru.enabled)
+                .then(detector)
+                .transpose()?,
             zupt_due: 0.0,
             zupt: (0, 0),
+            zaru_due: 0.0,
+            zaru_block: (Vector3::zeros(), Vector3::zeros(), 0),
+            zaru_queue: VecDeque::new(),
+            zaru: (0, 0),
             still_for: 0.0,
             nhc_recent: Rejections::default(),
             slip: (cfg.nhc.enabled && cfg.nhc.slip_monitor)
@@ -742,6 +770,7 @@ impl<const N: usize> Core<N> {
             nhc_suspensions: 0,
             gnss_nis_ema: 1.0,
             nhc_gnss_suspensions: 0,
+            heading_found_at: f64::NEG_INFINITY,
             course_diffs: Vec::new(),
             gnss_updates: 0,
             gnss_rejected: 0,
@@ -791,6 +820,17 @@ impl<const N: usize> Core<N> {
     /// it came from the course (see `rearm_course`).
     pub(crate) fn course_heading(&self) -> Option<f64> {
         self.course_heading
+    }
+
+    /// When the heading was found in flight (s; minus infinity when known
+    /// from the start).
+    pub(crate) fn heading_found_at(&self) -> f64 {
+        self.heading_found_at
+    }
+
+    /// Go on with another core's [`heading_found_at`](Self::heading_found_at).
+    pub(crate) fn continue_heading_found_at(&mut self, t: f64) {
+        self.heading_found_at = t;
     }
 
     /// Go on with another core's [`course_heading`](Self::course_heading).
@@ -937,6 +977,9 @@ impl<const N: usize> Core<N> {
             .set_covariance(pm)
             .map_err(|e| NavError::Filter { t, source: e })?;
         self.heading_known = true;
+        if new {
+            self.heading_found_at = t;
+        }
         self.course_wait = None;
         self.yaw = None;
         Ok(())
@@ -1227,17 +1270,40 @@ impl<const N: usize> Core<N> {
             });
             if at_rest {
                 self.still_for += inc.dt;
+                let b = &mut self.zaru_block;
+                b.0 += raw.gyro;
+                b.1 += raw.gyro.component_mul(&raw.gyro);
+                b.2 += 1;
             } else {
                 self.still_for = 0.0;
+                self.zaru_block = (Vector3::zeros(), Vector3::zeros(), 0);
+                self.zaru_queue.clear();
             }
             // Not while the heading is unknown: ZUPTs at a walker's stops
             // before the yaw estimator had settled set the heading 25 deg
             // off (simulated pedestrian with stops, seed 4).
             let still = self.still_for >= self.cfg.zupt.min_still_s && self.heading_known;
             self.zupt_due -= inc.dt;
-            if still && self.zupt_due <= 0.0 {
+            if self.cfg.zupt.enabled && still && self.zupt_due <= 0.0 {
                 self.zupt_due = 1.0 / self.cfg.zupt.rate_hz;
                 self.zupt_update(&inc, &cur)?;
+            }
+            self.zaru_due -= inc.dt;
+            if self.cfg.zaru.enabled && still {
+                if self.zaru_due <= 0.0 {
+                    self.zaru_due = 1.0 / self.cfg.zaru.rate_hz;
+                    self.close_zaru_block(cur.t);
+                }
+                // A block is used once the detector has seen a whole window
+                // of rest after it: the detector lags the start of motion,
+                // and the first turn of a car pulling away passed as rest.
+                let lag = self.cfg.zupt.standstill.window_s;
+                if let Some(&(t_end, mean, sigma)) = self.zaru_queue.front()
+                    && t_end <= cur.t - lag
+                {
+                    self.zaru_queue.pop_front();
+                    self.zaru_update(&mean, &sigma, &inc, &cur)?;
+                }
             }
         }
         while let Some(w) = self.odo_queue.front().copied()
@@ -1287,6 +1353,48 @@ impl<const N: usize> Core<N> {
             self.zupt.0 += 1;
         } else {
             self.zupt.1 += 1;
+        }
+        Ok(())
+    }
+
+    /// Close the ZARU's block of raw gyro samples at rest, ending at `t`,
+    /// into the queue: its mean and the mean's sigma, the block's own
+    /// scatter over the square root of its length, at least the set-up's
+    /// `sigma_min`.
+    fn close_zaru_block(&mut self, t: f64) {
+        let (sum, sq, n) = std::mem::replace(
+            &mut self.zaru_block,
+            (Vector3::zeros(), Vector3::zeros(), 0),
+        );
+        if n < 2 {
+            return;
+        }
+        let nf = n as f64;
+        let mean = sum / nf;
+        let floor = self.cfg.zaru.sigma_min;
+        let sigma = (sq / nf - mean.component_mul(&mean))
+            .map(|v| (v.max(0.0) / (nf - 1.0)).sqrt().max(floor));
+        self.zaru_queue.push_back((t, mean, sigma));
+    }
+
+    /// A zero angular-rate update at the current sample with a block's mean
+    /// raw rate and its sigma (see
+    /// [`crate::constraints::ZeroAngularRate`]); gated.
+    fn zaru_update(
+        &mut self,
+        mean: &Vector3<f64>,
+        sigma: &Vector3<f64>,
+        inc: &ImuIncrement,
+        cur: &ImuSample,
+    ) -> Result<(), NavError> {
+        let nav = *self.ins.state();
+        let (m, z) =
+            crate::constraints::ZeroAngularRate::<N>::new(&nav, mean, &self.gyro_bias, sigma);
+        let accepted = self.constraint_update(&m, &z, inc, cur)?;
+        if accepted {
+            self.zaru.0 += 1;
+        } else {
+            self.zaru.1 += 1;
         }
         Ok(())
     }
@@ -2265,6 +2373,7 @@ impl<const N: usize> Core<N> {
             // (or the mounting) is wrong; it is suspended.
             if self.cfg.nhc.enabled
                 && self.gnss_nis_ema > NHC_MAX_GNSS_NIS
+                && fix.t >= self.heading_found_at + NHC_GNSS_SETTLE_S
                 && fix.t >= self.nhc_suspended_until
                 && self.nhc.0 > 0
             {

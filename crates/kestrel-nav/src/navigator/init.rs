@@ -279,6 +279,7 @@ impl Initialiser {
         cfg.imu_faults.validate()?;
         cfg.nhc.validate()?;
         cfg.zupt.validate()?;
+        cfg.zaru.validate()?;
         cfg.odometer.validate()?;
         if auto.is_some() {
             cfg.alignment.standstill.validate()?;

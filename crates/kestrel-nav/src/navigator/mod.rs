@@ -703,6 +703,8 @@ impl Navigator {
                     with_core!(&mut run, c => c.continue_course_refinement(wait));
                     let since = with_core!(old, c => c.course_heading());
                     with_core!(&mut run, c => c.continue_course_heading(since));
+                    let found = with_core!(old, c => c.heading_found_at());
+                    with_core!(&mut run, c => c.continue_heading_found_at(found));
                 }
                 self.run = Some(run);
             }
@@ -776,6 +778,7 @@ impl Navigator {
         let events = with_core!(run, c => c.final_events());
         let nhc_updates = with_core!(run, c => c.nhc);
         let zupt_updates = with_core!(run, c => c.zupt);
+        let zaru_updates = with_core!(run, c => c.zaru);
         let (odometer_updates, odometer_scale) = with_core!(run, c => c.odometer_stats());
         let odometer_updates = (
             odometer_updates.0,
@@ -806,6 +809,7 @@ impl Navigator {
             consistency,
             nhc_updates,
             zupt_updates,
+            zaru_updates,
             odometer_updates,
             odometer_scale,
         })
@@ -839,6 +843,8 @@ pub struct Finished {
     pub nhc_updates: (usize, usize, usize),
     /// Zero-velocity updates: applied, rejected.
     pub zupt_updates: (usize, usize),
+    /// Zero angular-rate updates: applied, rejected.
+    pub zaru_updates: (usize, usize),
     /// Wheel-speed updates: applied, rejected, skipped (before the start,
     /// turning hard, heading not known, reading too old).
     pub odometer_updates: (usize, usize, usize),
