@@ -113,7 +113,10 @@ fn constraints_study(runs: usize, tick: &(dyn Fn() + Sync)) -> Result<Constraint
         ConstraintSet::BOTH,
         ConstraintSet::ALL,
     ];
-    let walk = [
+    // The plain pedestrian never stands after its start-up: the ZARU, like
+    // the ZUPT, has nothing to do there.
+    let walk = [ConstraintSet::NONE, ConstraintSet::ZUPT];
+    let stops = [
         ConstraintSet::NONE,
         ConstraintSet::ZUPT,
         ConstraintSet::ZUPT_ZARU,
@@ -122,7 +125,7 @@ fn constraints_study(runs: usize, tick: &(dyn Fn() + Sync)) -> Result<Constraint
     for (s, sets, p) in [
         (Scenario::built_in("paper-vehicle")?, &all[..], None),
         (Scenario::built_in("pedestrian")?, &walk[..], Some(proto)),
-        (pedestrian_with_stops()?, &walk[..], Some(proto)),
+        (pedestrian_with_stops()?, &stops[..], Some(proto)),
     ] {
         let rows = constraint_study(&s, sets, p, runs, 1, Some(tick))?;
         scenarios.push((s.name.clone(), rows));

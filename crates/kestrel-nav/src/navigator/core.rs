@@ -14,7 +14,7 @@ use std::collections::VecDeque;
 
 use kestrel_estimate::{
     Backend, CovarianceForm, ErrorInjection, ErrorStateFilter, EstimateError, Estimator, Gain,
-    Gate, Nalgebra, ProcessModel, Simd,
+    Gate, ProcessModel, Simd,
 };
 use kestrel_signal::SignalFilter;
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
@@ -229,12 +229,16 @@ impl<const N: usize> ErrorInjection<f64, N> for Nominal<'_, N> {
     }
 }
 
-/// The navigator's filter backend: the reference [`Nalgebra`] arithmetic for
-/// every product, with the commit of each propagated covariance (after the
-/// finiteness check, a copy of the lower triangle over the upper one) done
-/// by [`Simd`]'s kernel, in 4 x 4 AVX2 blocks where the CPU has them instead
-/// of element by element: the same bits, about a fifth of the predict's
-/// instructions fewer.
+/// The navigator's filter backend: [`Simd`]'s kernels for the propagation,
+/// the gain and the posterior (the error model's structured propagation
+/// runs on them already) and for the commit of each covariance (after the
+/// finiteness check, a copy of the lower triangle over the upper one, in
+/// 4 x 4 blocks). The FMA tiers give the same bits on every AVX2 or AVX-512
+/// CPU; the portable tier rounds differently in the last bits. Against
+/// the reference [`kestrel_estimate::Nalgebra`] products it had before:
+/// drive_0708, all RTK epochs, the filter alone 81 -> 75 ms (AMD EPYC, 2
+/// cores), the simulated constraint study (6 runs) 12.2 -> 10.5 s, results
+/// equal to 1e-12 m.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct NavBackend;
 
@@ -245,7 +249,7 @@ impl Backend<f64> for NavBackend {
         phi: &SMatrix<f64, N, N>,
         q: &SMatrix<f64, N, N>,
     ) {
-        Nalgebra.propagate(p, phi, q)
+        Simd.propagate(p, phi, q)
     }
 
     fn gain<const N: usize, const M: usize>(
@@ -255,7 +259,7 @@ impl Backend<f64> for NavBackend {
         r: &SMatrix<f64, M, M>,
         out: &mut Gain<f64, N, M>,
     ) -> Result<(), EstimateError> {
-        Nalgebra.gain(p, h, r, out)
+        Simd.gain(p, h, r, out)
     }
 
     fn posterior<const N: usize, const M: usize>(
@@ -266,7 +270,7 @@ impl Backend<f64> for NavBackend {
         g: &Gain<f64, N, M>,
         form: CovarianceForm,
     ) -> Result<(), EstimateError> {
-        Nalgebra.posterior(p, h, r, g, form)
+        Simd.posterior(p, h, r, g, form)
     }
 
     fn commit_lower<const N: usize>(
