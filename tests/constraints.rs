@@ -49,6 +49,24 @@ fn h_error(sol: &Solution, truth: &[kestrel::nav::mechanization::NavState]) -> (
     (rms, e.iter().copied().fold(0.0, f64::max))
 }
 
+/// The first stop after the first 60 s of a simulated drive: where the
+/// truth speed falls to zero, and where it rises again (s).
+fn first_stop(truth: &[kestrel::nav::mechanization::NavState]) -> (f64, f64) {
+    let speed = |n: &kestrel::nav::mechanization::NavState| n.vel.norm();
+    let t0 = truth[0].t;
+    let stop = truth
+        .iter()
+        .find(|n| n.t > t0 + 60.0 && speed(n) < 1e-6)
+        .expect("a stop")
+        .t;
+    let go = truth
+        .iter()
+        .find(|n| n.t > stop && speed(n) > 1e-6)
+        .expect("a start")
+        .t;
+    (stop, go)
+}
+
 #[test]
 fn nhc_helps_where_it_holds_and_does_no_harm_where_it_does_not() {
     let s = Scenario::built_in("paper-vehicle").expect("built-in");
@@ -224,22 +242,8 @@ fn zupt_only_at_rest_when_braking_and_pulling_away_look_still() {
     // The detector's spread at rest raised to the idling engine's, as the
     // constraint study does (with the default 0.1 m/s^2 it never fires).
     cfg.zupt.standstill = kestrel::sim::constraint_study::standstill_for(&s);
-    // The first stop after the start: where the truth speed falls to zero
-    // after 60 s, and where it rises again.
-    let speed = |n: &kestrel::nav::mechanization::NavState| n.vel.norm();
     let t0 = data.truth[0].t;
-    let stop = data
-        .truth
-        .iter()
-        .find(|n| n.t > t0 + 60.0 && speed(n) < 1e-6)
-        .expect("a stop")
-        .t;
-    let go = data
-        .truth
-        .iter()
-        .find(|n| n.t > stop && speed(n) > 1e-6)
-        .expect("a start")
-        .t;
+    let (stop, go) = first_stop(&data.truth);
     let brake = stop - 15.0 / 2.0;
     let applied = |until: f64| {
         let imu: Vec<_> = data.imu.iter().copied().filter(|x| x.t <= until).collect();
@@ -311,20 +315,7 @@ fn zaru_holds_the_heading_at_a_long_stop() {
         cfg.zupt.standstill = kestrel::sim::constraint_study::standstill_for(&s);
         let mut with = cfg.clone();
         with.zaru.enabled = true;
-        let t0 = data.truth[0].t;
-        let speed = |n: &kestrel::nav::mechanization::NavState| n.vel.norm();
-        let stop = data
-            .truth
-            .iter()
-            .find(|n| n.t > t0 + 60.0 && speed(n) < 1e-6)
-            .expect("a stop")
-            .t;
-        let go = data
-            .truth
-            .iter()
-            .find(|n| n.t > stop && speed(n) > 1e-6)
-            .expect("a start")
-            .t;
+        let (stop, go) = first_stop(&data.truth);
         assert!(go - stop > 119.0, "the stop lasts {} s", go - stop);
         let heading_error = |sol: &Solution, t: f64| {
             let r = sol.records.iter().find(|r| r.t >= t).expect("a record");

@@ -684,17 +684,25 @@ impl<const N: usize> ZeroAngularRate<N> {
     }
 }
 
-impl<const N: usize> MeasurementModel<f64, N, 3> for ZeroAngularRate<N> {
-    fn predict(&self, dx: &SVector<f64, N>) -> Vector3<f64> {
-        self.h * dx
-    }
-    fn jacobian(&self, _dx: &SVector<f64, N>) -> SMatrix<f64, 3, N> {
-        self.h
-    }
-    fn noise(&self, _dx: &SVector<f64, N>) -> nalgebra::Matrix3<f64> {
-        self.r
-    }
+/// The [`MeasurementModel`] of a linear constraint with fixed `h` and `r`
+/// fields (`z = H dx`, noise `R`).
+macro_rules! linear_measurement {
+    ($t:ident, $m:literal) => {
+        impl<const N: usize> MeasurementModel<f64, N, $m> for $t<N> {
+            fn predict(&self, dx: &SVector<f64, N>) -> SVector<f64, $m> {
+                self.h * dx
+            }
+            fn jacobian(&self, _dx: &SVector<f64, N>) -> SMatrix<f64, $m, N> {
+                self.h
+            }
+            fn noise(&self, _dx: &SVector<f64, N>) -> SMatrix<f64, $m, $m> {
+                self.r
+            }
+        }
+    };
 }
+
+linear_measurement!(ZeroAngularRate, 3);
 
 /// The ZUPT measurement `z = 0 - v` (ENU) at a nominal state; to first
 /// order `-dv` (Groves 2013, sec. 15.3.1).
@@ -722,17 +730,7 @@ impl<const N: usize> ZeroVelocity<N> {
     }
 }
 
-impl<const N: usize> MeasurementModel<f64, N, 3> for ZeroVelocity<N> {
-    fn predict(&self, dx: &SVector<f64, N>) -> Vector3<f64> {
-        self.h * dx
-    }
-    fn jacobian(&self, _dx: &SVector<f64, N>) -> SMatrix<f64, 3, N> {
-        self.h
-    }
-    fn noise(&self, _dx: &SVector<f64, N>) -> nalgebra::Matrix3<f64> {
-        self.r
-    }
-}
+linear_measurement!(ZeroVelocity, 3);
 
 #[cfg(test)]
 mod tests {
