@@ -1,6 +1,6 @@
 //! Motion constraints as measurement models: the non-holonomic constraint
-//! (NHC) of a land vehicle and the zero-velocity update (ZUPT) at a
-//! standstill.
+//! (NHC) of a land vehicle, and the zero-velocity (ZUPT) and zero
+//! angular-rate (ZARU) updates at a standstill.
 //!
 //! # Symbols and frames
 //! - `n`: local ENU navigation frame; `b`: body right-forward-up (the
@@ -27,6 +27,15 @@
 //! rejections or a GNSS disagreement suspends the constraint. A slide that
 //! starts smoothly passes the gate update by update; [`SlipMonitor`] sees it
 //! in the IMU itself and keeps the constraint off until it is over.
+//!
+//! # ZUPT and ZARU (Groves 2013, sec. 15.3)
+//! At a standstill (the [`crate::alignment::StandstillDetector`] and
+//! [`at_rest_by_attitude`]) the velocity is zero, `z = 0 - v = -dv`
+//! ([`ZeroVelocity`]), and the gyros read the Earth's rate `w_ie` in the body
+//! frame plus their bias `b_g`: the mean of a block of raw rates less the
+//! estimated bias and `C^T w_ie` is the bias error ([`ZeroAngularRate`]),
+//! the vertical one included, which neither the ZUPT nor the GNSS observe
+//! while the platform stands.
 
 use kestrel_estimate::MeasurementModel;
 use nalgebra::{Matrix2, Matrix2x3, SMatrix, SVector, Vector2, Vector3};
