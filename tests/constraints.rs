@@ -282,11 +282,13 @@ fn zupt_only_at_rest_when_braking_and_pulling_away_look_still() {
 /// made 120 s long (seeds 1-3, 3 s + 2 m GNSS, ZUPT on in both runs): at
 /// rest neither the ZUPT nor the fixes see the vertical gyro bias, so the
 /// heading drifts with what the filter's bias estimate has wrong; the zero
-/// angular-rate update measures that bias. Heading drift from 5 s into the
-/// stop to its end, ZUPT alone against ZUPT + ZARU: measured 11.15 / 0.31,
-/// 4.81 / 0.34 and 10.19 / 1.13 deg (the heading sigma at the end 0.78-0.79
-/// deg with the ZARU, errors 0.26-0.50 deg); seed 1: 1098 ZARUs in the
-/// stop, of 1180 chances after its first 2 s.
+/// angular-rate update measures that bias. Heading drift from 20 s into the
+/// stop (after the ZUPT's first corrections) to its end, ZUPT alone against
+/// ZUPT + ZARU: measured 6.82 / 0.26, 2.58 / 0.51 and 3.30 / 1.15 deg (the
+/// heading sigma at the end 0.92-0.96 deg with the ZARU, errors 0.28-1.06
+/// deg); seed 1: 1099 ZARUs in the stop, of 1180 chances after its first
+/// 2 s, and 1491 in the whole run (none while cruising: the detector passes
+/// the simulated car's perfect road at 15 m/s).
 #[test]
 fn zaru_holds_the_heading_at_a_long_stop() {
     let mut s = Scenario::built_in("paper-vehicle").expect("built-in");
@@ -328,7 +330,7 @@ fn zaru_holds_the_heading_at_a_long_stop() {
         let a = run(&data.imu, &data.gnss, &cfg).expect("runs");
         let b = run(&data.imu, &data.gnss, &with).expect("runs");
         let drift = |sol: &Solution| {
-            (heading_error(sol, go - 0.5).0 - heading_error(sol, stop + 5.0).0).abs()
+            (heading_error(sol, go - 0.5).0 - heading_error(sol, stop + 20.0).0).abs()
         };
         let (da, db) = (drift(&a), drift(&b));
         println!(
@@ -337,6 +339,16 @@ fn zaru_holds_the_heading_at_a_long_stop() {
             heading_error(&b, go - 0.5)
         );
         assert_eq!(a.zaru_updates, (0, 0), "no ZARU unless asked");
+        // Only at rest: at most one per 0.1 s of the truth's standstills (the
+        // detector also fires, rarely, while cruising: before the ZARU had
+        // the ZUPT's speed limit it made 5709 updates in this run).
+        let still_s = data.truth.iter().filter(|n| n.vel.norm() < 1e-6).count() as f64 / s.rate_hz;
+        let most = (still_s * with.zaru.rate_hz) as usize;
+        assert!(
+            b.zaru_updates.0 + b.zaru_updates.1 <= most,
+            "{:?} ZARUs in {still_s:.0} s at rest",
+            b.zaru_updates
+        );
         if seed == 1 {
             // ZARUs in the stop, from runs cut at its start and end.
             let applied = |until: f64| {
@@ -350,7 +362,7 @@ fn zaru_holds_the_heading_at_a_long_stop() {
             assert!(10 * n >= 9 * chances, "{n} ZARUs in {chances} chances");
         }
         assert!(
-            db < 1.5 && db < 0.25 * da,
+            db < 1.5 && db < 0.4 * da,
             "drift {db:.2} deg with, {da:.2} without"
         );
         let (e, sd) = heading_error(&b, go - 0.5);

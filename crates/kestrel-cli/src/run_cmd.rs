@@ -653,9 +653,14 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
                 }
             }
             let mut c = kestrel_sim::monte_carlo::config_for(&s, &tr0, &spec, a.seed);
-            // A set-up given too still says what the sensor is (its ranges).
+            // A set-up given too still says what the sensor is (its ranges)
+            // and which motion constraints the platform allows.
             if a.setup.is_some() {
-                c.imu_faults = setup.integrator_config()?.imu_faults;
+                let sc = setup.integrator_config()?;
+                c.imu_faults = sc.imu_faults;
+                c.nhc.enabled = sc.nhc.enabled;
+                c.zupt.enabled = sc.zupt.enabled;
+                c.zaru.enabled = sc.zaru.enabled;
             }
             c
         }
@@ -784,10 +789,42 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         .iter()
         .any(|e| matches!(e, NavEvent::HeadingSet { .. }))
     {
+        warnings.push(if cfg.ins_only {
+            "heading: never determined (--ins-only: no GNSS course and no yaw estimator): horizontal results are unreliable; give startup.heading_deg".to_string()
+        } else {
+            format!(
+                "heading: never determined (no heading given, the GNSS course never passed {} m/s with the distance test, the yaw estimator never converged): horizontal results are unreliable; give startup.heading_deg",
+                cfg.heading.course_speed
+            )
+        });
+    }
+    // A constraint asked for and never applied: name it, with the reasons
+    // it can have (all of them wait for a known heading).
+    let heading_known = solution
+        .events
+        .iter()
+        .any(|e| matches!(e, NavEvent::HeadingSet { .. }));
+    let why_heading = if heading_known {
+        ""
+    } else {
+        "; the heading was never known, and the constraints wait for it"
+    };
+    if cfg.nhc.enabled && solution.nhc_updates.0 == 0 {
         warnings.push(format!(
-            "heading: never determined (no heading given, the GNSS course never passed {} m/s with the distance test, the yaw estimator never converged): horizontal results are unreliable; give startup.heading_deg",
-            cfg.heading.course_speed
+            "nhc: on, but never applied ({} rejected, {} skipped: slower than filter.nhc_min_speed_mps = {} m/s or turning hard){why_heading}",
+            solution.nhc_updates.1, solution.nhc_updates.2, cfg.nhc.min_speed
         ));
+    }
+    for (name, on, (applied, rejected)) in [
+        ("zupt", cfg.zupt.enabled, solution.zupt_updates),
+        ("zaru", cfg.zaru.enabled, solution.zaru_updates),
+    ] {
+        if on && applied == 0 {
+            warnings.push(format!(
+                "{name}: on, but never applied ({rejected} rejected): the standstill detector found no rest slower than {} m/s (is startup.standstill's accel_sigma_mps2 below the vibration at rest?){why_heading}",
+                cfg.zupt.max_speed
+            ));
+        }
     }
     if a.smooth && solution.smoothed.is_empty() {
         warnings
@@ -807,7 +844,13 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         }
     };
     let (trace, errors) = match score(&solution.records) {
-        Some((trace, rms, max)) => (trace, Some((rms, max))),
+        Some((trace, rms, max)) if !trace.is_empty() => (trace, Some((rms, max))),
+        Some(_) => {
+            warnings.push(
+                "accuracy: no solution epoch could be scored against the reference (no solution, or none inside it): rms_m and max_m are left out".to_string(),
+            );
+            (Vec::new(), None)
+        }
         None => (Vec::new(), None),
     };
     let errs: Vec<(f64, Vector3<f64>)> = trace.iter().map(|(t, e, _)| (*t, *e)).collect();
@@ -822,7 +865,9 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         })
         .collect();
     let smoothed_errors = if a.smooth {
-        score(&solution.smoothed).map(|(_, r, m)| (r, m))
+        score(&solution.smoothed)
+            .filter(|(trace, _, _)| !trace.is_empty())
+            .map(|(_, r, m)| (r, m))
     } else {
         None
     };
@@ -935,10 +980,11 @@ pub fn run(a: &RunArgs) -> Result<usize, CliError> {
         "gnss_rejected": sol.gnss_rejected,
         "consistency": {
             "updates": sol.consistency.updates,
-            "nis_per_dof": sol.consistency.nis_per_dof,
+            // No update, nothing to average: null, not a perfect 0.
+            "nis_per_dof": (sol.consistency.updates > 0).then_some(sol.consistency.nis_per_dof),
             "windows": sol.consistency.windows,
             "windows_over_confident": sol.consistency.windows_over,
-            "outside_3sigma_fraction": sol.consistency.outside_3sigma,
+            "outside_3sigma_fraction": (sol.consistency.updates > 0).then_some(sol.consistency.outside_3sigma),
             "worst_window_nis_per_dof": sol.consistency.worst_window.map(|w| w.0),
             "worst_window_end_s": sol.consistency.worst_window.map(|w| w.1 - o.first_imu_t),
             "gnss_sigma_factor": sol.consistency.gnss_sigma_factor,

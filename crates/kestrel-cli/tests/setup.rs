@@ -347,3 +347,84 @@ fn a_solution_worse_than_its_fixes_and_a_second_of_lag_are_named() {
     );
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// A recording too short for the start-up (the drive's first 2000 IMU
+/// samples: the 30 s static window covers them all) leaves no solution:
+/// the summary says so in `warnings` and gives no RMS instead of a perfect
+/// 0, and the set-up's constraints, never applied, are named.
+#[test]
+fn a_run_without_a_solution_scores_nothing() {
+    let d = dir("short");
+    let text = std::fs::read_to_string(drive("imu_1934.csv")).expect("imu");
+    let short: String = text.lines().take(2000).flat_map(|l| [l, "\n"]).collect();
+    let imu = d.join("imu_1934.csv");
+    std::fs::write(&imu, short).expect("write");
+    std::fs::copy(drive("imu_1934.csv.tag"), d.join("imu_1934.csv.tag")).expect("tag");
+    let o = d.join("out");
+    ok(&run_with(
+        Path::new(&drive("setup.toml")),
+        &imu,
+        Path::new(&drive("gnss_1934_sf.pos")),
+        &o,
+        &["--quiet"],
+    ));
+    let s = summary(&o);
+    assert!(s.get("rms_m").is_none() && s.get("max_m").is_none(), "{s}");
+    assert!(s["consistency"]["nis_per_dof"].is_null(), "{s}");
+    let w = warnings_of(&o);
+    for needle in [
+        "accuracy: no solution epoch could be scored",
+        "zupt: on, but never applied",
+        "zaru: on, but never applied",
+        "nhc: on, but never applied",
+    ] {
+        assert!(w.iter().any(|x| x.contains(needle)), "{needle}: {w:?}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// A simulated recording run with its scenario (`--config`): the ZUPT and
+/// ZARU find the paper vehicle's 30 s standing start (the detector as the
+/// scenario's idling engine needs it; with the default one they never
+/// fired), whether asked for by `--constraints` or by a set-up given next
+/// to the scenario (whose constraints were dropped).
+#[test]
+fn constraints_apply_to_a_simulated_recording() {
+    let d = dir("sim");
+    let ds = d.to_str().expect("utf-8");
+    let sim = ["simulate", "--scenario", "paper-vehicle", "--seed", "5"];
+    ok(&kestrel(
+        &[&sim[..], &["--duration", "60", "--out", ds]].concat(),
+    ));
+    let p = |f: &str| d.join(f).to_str().expect("utf-8").to_string();
+    let (imu, gnss, truth, cfg) = (
+        p("imu.csv"),
+        p("gnss.csv"),
+        p("truth.csv"),
+        p("scenario.json"),
+    );
+    let setup = d.join("constraints.toml");
+    std::fs::write(&setup, "[filter]\nconstraints = [\"zupt\", \"zaru\"]\n").expect("write");
+    let setup = setup.to_str().expect("utf-8").to_string();
+    for (name, extra) in [
+        ("cli", vec!["--constraints", "zupt,zaru"]),
+        ("setup", vec!["--setup", setup.as_str()]),
+    ] {
+        let o = d.join(name);
+        let os = o.to_str().expect("utf-8").to_string();
+        let mut args = vec![
+            "run", "--imu", &imu, "--gnss", &gnss, "--truth", &truth, "--config", &cfg, "--seed",
+            "5", "--out", &os, "--quiet",
+        ];
+        args.extend(extra);
+        ok(&kestrel(&args));
+        let c = &summary(&o)["constraints"];
+        for k in ["zupt", "zaru"] {
+            let n = c[k]["updates"].as_u64().expect("updates");
+            // 10 Hz over the standing start, less the detector's first
+            // window and the 1 s it must have said still.
+            assert!(n > 200, "{name}: {k} {n} updates: {c}");
+        }
+    }
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -530,9 +530,11 @@ pub struct ZuptConfig {
     pub sigma: f64,
     /// Rate at which it is applied while standing (Hz; default 10).
     pub rate_hz: f64,
-    /// Off when the INS speed exceeds this (m/s; default 1): the standstill
-    /// detector also fires, rarely, on smooth cruising or creeping, where a
-    /// zero velocity would be a gross error.
+    /// Off when the INS speed exceeds this plus three of the filter's
+    /// horizontal velocity sigmas (m/s; default 1), for the ZARU as well:
+    /// the standstill detector also fires, rarely, on smooth cruising or
+    /// creeping, where a zero velocity would be a gross error, while a
+    /// filter on sparse fixes may stop with a speed error of its own.
     pub max_speed: f64,
     /// The standstill detector (the start-up's by default).
     pub standstill: crate::alignment::StandstillConfig,
@@ -613,9 +615,9 @@ impl ZuptConfig {
 }
 
 /// Settings of the zero angular-rate update (ZARU): at a standstill found
-/// by the same detector and acceleration test as the ZUPT's
+/// by the same detector, acceleration test and speed limit as the ZUPT's
 /// ([`ZuptConfig::standstill`], [`ZuptConfig::min_still_s`],
-/// [`ZuptConfig::accel_gate_sigmas`]), the gyros read the Earth's rate plus
+/// [`ZuptConfig::accel_gate_sigmas`], [`ZuptConfig::max_speed`]), the gyros read the Earth's rate plus
 /// their bias, which makes the bias observable, the vertical one included
 /// (which neither the ZUPT nor the GNSS observe while the platform stands).
 #[derive(Debug, Clone, Copy, PartialEq)]

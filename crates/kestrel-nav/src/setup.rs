@@ -395,9 +395,10 @@ pub enum AlignmentKind {
 pub struct StandstillSetup {
     /// Sliding window (s).
     pub window_s: Option<f64>,
-    /// Gyro noise sigma per sample the test assumes (deg/s).
+    /// Window-mean angular rate tolerated at rest, per axis (deg/s).
     pub gyro_sigma_deg_per_s: Option<f64>,
-    /// Accelerometer noise sigma per sample the test assumes (m/s^2).
+    /// Spread of the specific force about its window mean at rest, per
+    /// axis, vibration included (m/s^2).
     pub accel_sigma_mps2: Option<f64>,
     /// Detection threshold of the test statistic.
     pub threshold: Option<f64>,
@@ -1733,9 +1734,9 @@ min_static_s = 1.0
 [startup.standstill]
 # Standstill detector; a key left out keeps the library's default.
 # window_s = 0.5                  # sliding window (s)
-# gyro_sigma_deg_per_s = 0.573    # gyro noise per sample (deg/s)
-# accel_sigma_mps2 = 0.05         # accelerometer noise per sample (m/s^2)
-# threshold = 3.0                 # test statistic threshold
+# gyro_sigma_deg_per_s = 1.0      # window-mean rate tolerated at rest (deg/s)
+# accel_sigma_mps2 = 0.1          # specific-force spread at rest, vibration included (m/s^2)
+# threshold = 4.0                 # test statistic threshold
 
 [startup.sigma]
 # Initial error-state standard deviations.

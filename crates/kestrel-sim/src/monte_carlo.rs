@@ -116,6 +116,8 @@ fn axis_stats(v: &[Vector3<f64>]) -> AxisStats {
 /// scenario's initial sigmas. With `auto`: `Initialization::Auto`, heading
 /// unknown (`heading.initial = None`, the yaw estimator on, the course speed
 /// of the scenario or `HeadingConfig`'s default); `truth0` is not used.
+/// The ZUPT's and ZARU's standstill detector (both off) is
+/// [`standstill_for`](crate::constraint_study::standstill_for) the scenario.
 pub fn config_for(
     s: &Scenario,
     truth0: &NavState,
@@ -173,6 +175,12 @@ pub fn config_for(
         },
         ins_only: s.filter.ins_only,
         record_covariance: !s.filter.ins_only,
+        // The standstill detector of the ZUPT and ZARU (off unless asked
+        // for) as the scenario's vibration at rest needs it.
+        zupt: kestrel_nav::constraints::ZuptConfig {
+            standstill: crate::constraint_study::standstill_for(s),
+            ..IntegratorConfig::default().zupt
+        },
         ..IntegratorConfig::default()
     }
 }

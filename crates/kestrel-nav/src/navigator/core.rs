@@ -1293,7 +1293,14 @@ impl<const N: usize> Core<N> {
                 self.zupt_update(&inc, &cur)?;
             }
             self.zaru_due -= inc.dt;
-            if self.cfg.zaru.enabled && still {
+            // As the ZUPT: the detector also fires, rarely, while cruising;
+            // what it saw then is not rest.
+            let slow = self.slow_enough_for_rest();
+            if !slow {
+                self.zaru_block = (Vector3::zeros(), Vector3::zeros(), 0);
+                self.zaru_queue.clear();
+            }
+            if self.cfg.zaru.enabled && still && slow {
                 if self.zaru_due <= 0.0 {
                     self.zaru_due = 1.0 / self.cfg.zaru.rate_hz;
                     self.close_zaru_block(cur.t);
@@ -1343,12 +1350,26 @@ impl<const N: usize> Core<N> {
         Ok(rec)
     }
 
+    /// Whether the INS speed allows rest: within the ZUPT's `max_speed` of
+    /// zero, plus three of the filter's own horizontal velocity sigmas. The
+    /// standstill detector also fires, rarely, while cruising smoothly (the
+    /// simulated paper vehicle at 15 m/s on its perfect road); but a filter
+    /// fed 2 m fixes every 3 s may stop with a speed error of 1.5-2.3 m/s
+    /// (sigma 0.5-1.3 m/s), which a fixed 1 m/s limit kept from the ZUPT
+    /// for the first 15 s of the stop.
+    fn slow_enough_for_rest(&self) -> bool {
+        let p = self.kf.covariance();
+        let sigma_v = (p[(3, 3)] + p[(4, 4)]).max(0.0).sqrt();
+        self.ins.state().vel.norm() <= self.cfg.zupt.max_speed + 3.0 * sigma_v
+    }
+
     /// A zero-velocity update at the current sample (standing still by the
-    /// detector), unless the INS moves faster than the ZUPT's limit; gated.
+    /// detector), unless the INS moves faster than the ZUPT's limit allows
+    /// ([`slow_enough_for_rest`](Self::slow_enough_for_rest)); gated.
     fn zupt_update(&mut self, inc: &ImuIncrement, cur: &ImuSample) -> Result<(), NavError> {
         let c = self.cfg.zupt;
         let nav = *self.ins.state();
-        if nav.vel.norm() > c.max_speed {
+        if !self.slow_enough_for_rest() {
             return Ok(());
         }
         let (m, z) = crate::constraints::ZeroVelocity::<N>::new(&nav, c.sigma);
