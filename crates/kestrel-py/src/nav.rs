@@ -568,27 +568,36 @@ fn run<'py>(
     s.set_item("warnings", PyList::new(py, &out.warnings)?)?;
     let c = PyDict::new(py);
     c.set_item("updates", sol.consistency.updates)?;
-    c.set_item("nis_per_dof", sol.consistency.nis_per_dof)?;
+    // No update, nothing to average: None, not a perfect 0 (as the CLI).
+    let updated = sol.consistency.updates > 0;
+    c.set_item(
+        "nis_per_dof",
+        updated.then_some(sol.consistency.nis_per_dof),
+    )?;
     c.set_item("windows", sol.consistency.windows)?;
     c.set_item("windows_over_confident", sol.consistency.windows_over)?;
-    c.set_item("outside_3sigma_fraction", sol.consistency.outside_3sigma)?;
+    c.set_item(
+        "outside_3sigma_fraction",
+        updated.then_some(sol.consistency.outside_3sigma),
+    )?;
     c.set_item("gnss_sigma_factor", sol.consistency.gnss_sigma_factor)?;
     s.set_item("consistency", c)?;
     if let Some(reference) = &out.reference {
+        // None where no epoch could be scored (no solution): not RMS 0.
         let score = |records: &[SolutionRecord]| {
-            let st =
-                kestrel_nav::protocol::stats(&kestrel_nav::protocol::errors_at(records, reference));
-            (
+            let e = kestrel_nav::protocol::errors_at(records, reference);
+            let st = kestrel_nav::protocol::stats(&e);
+            (!e.is_empty()).then_some((
                 [st.rms[0], st.rms[1], st.rms[2], st.rms_h],
                 [st.max[0], st.max[1], st.max[2], st.max_h],
-            )
+            ))
         };
-        let (rms, max) = score(&sol.records);
         s.set_item("reference", "the RTK-fixed epochs (Q = 1) of the GNSS file")?;
-        s.set_item("rms_m", axes(py, rms)?)?;
-        s.set_item("max_m", axes(py, max)?)?;
-        if smooth {
-            let (rms, max) = score(&sol.smoothed);
+        if let Some((rms, max)) = score(&sol.records) {
+            s.set_item("rms_m", axes(py, rms)?)?;
+            s.set_item("max_m", axes(py, max)?)?;
+        }
+        if smooth && let Some((rms, max)) = score(&sol.smoothed) {
             s.set_item("smoothed_rms_m", axes(py, rms)?)?;
             s.set_item("smoothed_max_m", axes(py, max)?)?;
         }

@@ -72,6 +72,19 @@ def test_run_equals_cli(kestrel_bin, root, tmp_path, case):
         assert "at_gnss_epochs" not in s
 
 
+def test_a_run_without_a_solution_scores_nothing(root, tmp_path):
+    # The drive's first 2000 samples: the 30 s static start covers them all.
+    d = root / "data" / "drive_0708"
+    lines = (d / "imu_1934.csv").read_text().splitlines(keepends=True)[:2000]
+    (tmp_path / "imu_1934.csv").write_text("".join(lines))
+    (tmp_path / "imu_1934.csv.tag").write_bytes((d / "imu_1934.csv.tag").read_bytes())
+    sol = nav.run(tmp_path / "imu_1934.csv", d / "gnss_1934_sf.pos", setup=d / "setup.toml")
+    s = sol["summary"]
+    assert len(sol["t_s"]) == 0
+    assert "rms_m" not in s and "max_m" not in s, s
+    assert s["consistency"]["nis_per_dof"] is None
+
+
 def test_run_on_arrays_equals_run_on_files(root):
     d = root / "data" / "drive_0708"
     setup = d / "setup.toml"
