@@ -656,11 +656,12 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
             // A set-up given too still says what the sensor is (its ranges)
             // and which motion constraints the platform allows.
             if a.setup.is_some() {
-                let sc = setup.integrator_config()?;
-                c.imu_faults = sc.imu_faults;
-                c.nhc.enabled = sc.nhc.enabled;
-                c.zupt.enabled = sc.zupt.enabled;
-                c.zaru.enabled = sc.zaru.enabled;
+                c.imu_faults = setup.integrator_config()?.imu_faults;
+                kestrel_nav::setup::set_constraints(
+                    &mut c,
+                    setup.filter.constraints.iter().map(String::as_str),
+                )
+                .map_err(|n| CliError(format!("set-up filter.constraints: '{n}'")))?;
             }
             c
         }
@@ -696,23 +697,13 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
         cfg.adaptive_gnss_sigma = true;
     }
     if let Some(list) = &a.constraints {
-        cfg.nhc.enabled = false;
-        cfg.zupt.enabled = false;
-        cfg.zaru.enabled = false;
-        for c in list.split(',').map(str::trim).filter(|c| !c.is_empty()) {
-            match c {
-                "none" => {}
-                "nhc" => cfg.nhc.enabled = true,
-                "zupt" => cfg.zupt.enabled = true,
-                "zaru" => cfg.zaru.enabled = true,
-                _ => {
-                    return Err(CliError(format!(
-                        "invalid --constraints '{c}': expected a comma-separated list of {:?}, or none",
-                        kestrel_nav::setup::CONSTRAINTS
-                    )));
-                }
-            }
-        }
+        let names = list.split(',').map(str::trim).filter(|c| !c.is_empty());
+        kestrel_nav::setup::set_constraints(&mut cfg, names).map_err(|c| {
+            CliError(format!(
+                "invalid --constraints '{c}': expected a comma-separated list of {:?}, or none",
+                kestrel_nav::setup::CONSTRAINTS
+            ))
+        })?;
     }
     if let Some(g) = &a.gate {
         let setting = match g.trim().parse::<f64>() {
@@ -784,11 +775,11 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
             ));
         }
     }
-    if !solution
+    let heading_known = solution
         .events
         .iter()
-        .any(|e| matches!(e, NavEvent::HeadingSet { .. }))
-    {
+        .any(|e| matches!(e, NavEvent::HeadingSet { .. }));
+    if !heading_known {
         warnings.push(if cfg.ins_only {
             "heading: never determined (--ins-only: no GNSS course and no yaw estimator): horizontal results are unreliable; give startup.heading_deg".to_string()
         } else {
@@ -800,10 +791,6 @@ pub fn execute(a: &RunArgs) -> Result<RunOutcome, CliError> {
     }
     // A constraint asked for and never applied: name it, with the reasons
     // it can have (all of them wait for a known heading).
-    let heading_known = solution
-        .events
-        .iter()
-        .any(|e| matches!(e, NavEvent::HeadingSet { .. }));
     let why_heading = if heading_known {
         ""
     } else {

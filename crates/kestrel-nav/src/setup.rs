@@ -605,6 +605,40 @@ impl Default for FilterSetup {
 /// The constraint names a set-up or `--constraints` may give.
 pub const CONSTRAINTS: [&str; 3] = ["nhc", "zupt", "zaru"];
 
+/// A set-up's `filter.constraints` naming `c`, which is not one of
+/// [`CONSTRAINTS`].
+fn constraint_error(origin: &str, c: &str) -> NavError {
+    err(
+        origin,
+        "filter.constraints",
+        format!("'{}': expected one of {CONSTRAINTS:?}", io::shorten(c)),
+    )
+}
+
+/// Switch `cfg`'s motion constraints to exactly those `names` lists (of
+/// [`CONSTRAINTS`]; `"none"` adds none): a set-up's `filter.constraints`,
+/// `kestrel run --constraints` and the Python `constraints=`. The first
+/// other name is the error, and `cfg` is then unchanged.
+pub fn set_constraints<'a>(
+    cfg: &mut IntegratorConfig,
+    names: impl IntoIterator<Item = &'a str>,
+) -> Result<(), &'a str> {
+    let (mut nhc, mut zupt, mut zaru) = (false, false, false);
+    for name in names {
+        match name {
+            "none" => {}
+            "nhc" => nhc = true,
+            "zupt" => zupt = true,
+            "zaru" => zaru = true,
+            other => return Err(other),
+        }
+    }
+    cfg.nhc.enabled = nhc;
+    cfg.zupt.enabled = zupt;
+    cfg.zaru.enabled = zaru;
+    Ok(())
+}
+
 /// The IMU as the integrator takes it, with what the reader found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImuRead {
@@ -1157,11 +1191,7 @@ impl SensorSetup {
         }
         for c in &f.constraints {
             if !CONSTRAINTS.contains(&c.as_str()) {
-                return Err(err(
-                    origin,
-                    "filter.constraints",
-                    format!("'{}': expected one of {CONSTRAINTS:?}", io::shorten(c)),
-                ));
+                return Err(constraint_error(origin, c));
             }
         }
         positive(origin, "filter.nhc_sigma_mps", f.nhc_sigma_mps)?;
@@ -1234,7 +1264,7 @@ impl SensorSetup {
             },
         };
         let defaults = IntegratorConfig::default();
-        Ok(IntegratorConfig {
+        let mut cfg = IntegratorConfig {
             prefilter: kestrel_signal::PrefilterSpec::parse(&self.filter.prefilter)
                 .map_err(|e| err(origin, "filter.prefilter", e))?,
             model: ModelKind::from_states(self.filter.model).ok_or_else(|| {
@@ -1254,16 +1284,10 @@ impl SensorSetup {
                 .map_err(|m| err(origin, "filter.gate", m))?,
             use_gnss_velocity: self.gnss.use_velocity,
             zupt: crate::constraints::ZuptConfig {
-                enabled: self.filter.constraints.iter().any(|c| c == "zupt"),
                 standstill: standstill_config(&s.standstill),
                 ..crate::constraints::ZuptConfig::default()
             },
-            zaru: crate::constraints::ZaruConfig {
-                enabled: self.filter.constraints.iter().any(|c| c == "zaru"),
-                ..crate::constraints::ZaruConfig::default()
-            },
             nhc: crate::constraints::NhcConfig {
-                enabled: self.filter.constraints.iter().any(|c| c == "nhc"),
                 sigma: self.filter.nhc_sigma_mps,
                 min_speed: self.filter.nhc_min_speed_mps,
                 mounting: self
@@ -1327,7 +1351,10 @@ impl SensorSetup {
                 ..defaults.imu_faults
             },
             ..defaults
-        })
+        };
+        set_constraints(&mut cfg, self.filter.constraints.iter().map(String::as_str))
+            .map_err(|c| constraint_error(origin, c))?;
+        Ok(cfg)
     }
 
     /// Read an IMU file: samples in body RFU, SI units, GNSS time, plus what

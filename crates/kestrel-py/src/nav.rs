@@ -410,23 +410,13 @@ fn execute(
         cfg.adaptive_gnss_sigma = true;
     }
     if let Some(list) = &o.constraints {
-        cfg.nhc.enabled = false;
-        cfg.zupt.enabled = false;
-        cfg.zaru.enabled = false;
-        for c in list.split(',').map(str::trim).filter(|c| !c.is_empty()) {
-            match c {
-                "none" => {}
-                "nhc" => cfg.nhc.enabled = true,
-                "zupt" => cfg.zupt.enabled = true,
-                "zaru" => cfg.zaru.enabled = true,
-                _ => {
-                    return Err(format!(
-                        "invalid constraints '{c}': expected a comma-separated list of {:?}, or none",
-                        kestrel_nav::setup::CONSTRAINTS
-                    ));
-                }
-            }
-        }
+        let names = list.split(',').map(str::trim).filter(|c| !c.is_empty());
+        kestrel_nav::setup::set_constraints(&mut cfg, names).map_err(|c| {
+            format!(
+                "invalid constraints '{c}': expected a comma-separated list of {:?}, or none",
+                kestrel_nav::setup::CONSTRAINTS
+            )
+        })?;
     }
     if let Some(g) = &o.gate {
         let setting = match g.trim().parse::<f64>() {

@@ -127,6 +127,37 @@ pub(crate) struct CourseWait {
     done: bool,
 }
 
+/// The ZARU's block of raw gyro samples at rest: their sum, sum of squares
+/// and count.
+#[derive(Debug, Clone, Copy, Default)]
+struct RateBlock {
+    sum: Vector3<f64>,
+    sq: Vector3<f64>,
+    n: usize,
+}
+
+impl RateBlock {
+    /// Add a sample's rate.
+    fn push(&mut self, w: &Vector3<f64>) {
+        self.sum += w;
+        self.sq += w.component_mul(w);
+        self.n += 1;
+    }
+
+    /// The mean rate and its sigma, the block's own scatter over the square
+    /// root of its length, at least `floor`; `None` below two samples.
+    fn mean_and_sigma(&self, floor: f64) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        if self.n < 2 {
+            return None;
+        }
+        let nf = self.n as f64;
+        let mean = self.sum / nf;
+        let sigma = (self.sq / nf - mean.component_mul(&mean))
+            .map(|v| (v.max(0.0) / (nf - 1.0)).sqrt().max(floor));
+        Some((mean, sigma))
+    }
+}
+
 /// A course kept while [`CourseWait`] runs.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct WaitCourse {
@@ -573,8 +604,8 @@ pub(crate) struct Core<const N: usize> {
     /// Time to the next ZARU (s).
     zaru_due: f64,
     /// With ZARU: the raw gyro samples at rest since the last block was
-    /// closed (sum, sum of squares, count).
-    zaru_block: (Vector3<f64>, Vector3<f64>, usize),
+    /// closed.
+    zaru_block: RateBlock,
     /// Closed blocks waiting for a detector window of rest after them:
     /// (end time, mean rate, its sigma).
     zaru_queue: VecDeque<(f64, Vector3<f64>, Vector3<f64>)>,
@@ -763,7 +794,7 @@ impl<const N: usize> Core<N> {
             zupt_due: 0.0,
             zupt: (0, 0),
             zaru_due: 0.0,
-            zaru_block: (Vector3::zeros(), Vector3::zeros(), 0),
+            zaru_block: RateBlock::default(),
             zaru_queue: VecDeque::new(),
             zaru: (0, 0),
             still_for: 0.0,
@@ -1274,14 +1305,8 @@ impl<const N: usize> Core<N> {
             });
             if at_rest {
                 self.still_for += inc.dt;
-                let b = &mut self.zaru_block;
-                b.0 += raw.gyro;
-                b.1 += raw.gyro.component_mul(&raw.gyro);
-                b.2 += 1;
             } else {
                 self.still_for = 0.0;
-                self.zaru_block = (Vector3::zeros(), Vector3::zeros(), 0);
-                self.zaru_queue.clear();
             }
             // Not while the heading is unknown: ZUPTs at a walker's stops
             // before the yaw estimator had settled set the heading 25 deg
@@ -1292,29 +1317,14 @@ impl<const N: usize> Core<N> {
                 self.zupt_due = 1.0 / self.cfg.zupt.rate_hz;
                 self.zupt_update(&inc, &cur)?;
             }
-            self.zaru_due -= inc.dt;
-            // As the ZUPT: the detector also fires, rarely, while cruising;
-            // what it saw then is not rest.
-            let slow = self.slow_enough_for_rest();
-            if !slow {
-                self.zaru_block = (Vector3::zeros(), Vector3::zeros(), 0);
-                self.zaru_queue.clear();
-            }
-            if self.cfg.zaru.enabled && still && slow {
-                if self.zaru_due <= 0.0 {
-                    self.zaru_due = 1.0 / self.cfg.zaru.rate_hz;
-                    self.close_zaru_block(cur.t);
-                }
-                // A block is used once the detector has seen a whole window
-                // of rest after it: the detector lags the start of motion,
-                // and the first turn of a car pulling away passed as rest.
-                let lag = self.cfg.zupt.standstill.window_s;
-                if let Some(&(t_end, mean, sigma)) = self.zaru_queue.front()
-                    && t_end <= cur.t - lag
-                {
-                    self.zaru_queue.pop_front();
-                    self.zaru_update(&mean, &sigma, &inc, &cur)?;
-                }
+            if self.cfg.zaru.enabled {
+                self.zaru_step(
+                    raw,
+                    at_rest && self.slow_enough_for_rest(),
+                    still,
+                    &inc,
+                    &cur,
+                )?;
             }
         }
         while let Some(w) = self.odo_queue.front().copied()
@@ -1382,24 +1392,48 @@ impl<const N: usize> Core<N> {
         Ok(())
     }
 
-    /// Close the ZARU's block of raw gyro samples at rest, ending at `t`,
-    /// into the queue: its mean and the mean's sigma, the block's own
-    /// scatter over the square root of its length, at least the set-up's
-    /// `sigma_min`.
-    fn close_zaru_block(&mut self, t: f64) {
-        let (sum, sq, n) = std::mem::replace(
-            &mut self.zaru_block,
-            (Vector3::zeros(), Vector3::zeros(), 0),
-        );
-        if n < 2 {
-            return;
+    /// The ZARU at raw sample `raw`: `rest` when the detector's window and
+    /// the acceleration test say rest and the INS is slow enough for it (as
+    /// the ZUPT: the detector also fires, rarely, while cruising; what it
+    /// saw then is not rest), `still` once that has held for `min_still_s`
+    /// with the heading known. The samples at rest gather in a block, closed
+    /// into the queue at the ZARU's rate (its mean and the mean's sigma, at
+    /// least the set-up's `sigma_min`); a block is used once the detector
+    /// has seen a whole window of rest after it: the detector lags the start
+    /// of motion, and the first turn of a car pulling away passed as rest.
+    fn zaru_step(
+        &mut self,
+        raw: &ImuSample,
+        rest: bool,
+        still: bool,
+        inc: &ImuIncrement,
+        cur: &ImuSample,
+    ) -> Result<(), NavError> {
+        self.zaru_due -= inc.dt;
+        if !rest {
+            self.zaru_block = RateBlock::default();
+            self.zaru_queue.clear();
+            return Ok(());
         }
-        let nf = n as f64;
-        let mean = sum / nf;
-        let floor = self.cfg.zaru.sigma_min;
-        let sigma = (sq / nf - mean.component_mul(&mean))
-            .map(|v| (v.max(0.0) / (nf - 1.0)).sqrt().max(floor));
-        self.zaru_queue.push_back((t, mean, sigma));
+        self.zaru_block.push(&raw.gyro);
+        if !still {
+            return Ok(());
+        }
+        if self.zaru_due <= 0.0 {
+            self.zaru_due = 1.0 / self.cfg.zaru.rate_hz;
+            let block = std::mem::take(&mut self.zaru_block);
+            if let Some((mean, sigma)) = block.mean_and_sigma(self.cfg.zaru.sigma_min) {
+                self.zaru_queue.push_back((cur.t, mean, sigma));
+            }
+        }
+        let lag = self.cfg.zupt.standstill.window_s;
+        if let Some(&(t_end, mean, sigma)) = self.zaru_queue.front()
+            && t_end <= cur.t - lag
+        {
+            self.zaru_queue.pop_front();
+            self.zaru_update(&mean, &sigma, inc, cur)?;
+        }
+        Ok(())
     }
 
     /// A zero angular-rate update at the current sample with a block's mean
@@ -2118,8 +2152,7 @@ impl<const N: usize> Core<N> {
         if b.sigma >= w.used {
             return Ok(());
         }
-        let s_o2 = self.cfg.sigma.heading.powi(2);
-        let p_n = (self.kf.covariance()[(2, 2)] - s_o2).max(0.0);
+        let (s_o2, p_n) = self.heading_variance_split();
         let s_b2 = b.sigma * b.sigma;
         if p_n <= s_b2 {
             return Ok(());
@@ -2137,6 +2170,14 @@ impl<const N: usize> Core<N> {
             sigma,
         });
         Ok(())
+    }
+
+    /// The filter's heading variance split into the set-up's offset of the
+    /// body from its course, `s_o^2` (which no course removes), and the part
+    /// beyond it, `p_n` (at least 0), which a course can refine.
+    fn heading_variance_split(&self) -> (f64, f64) {
+        let s_o2 = self.cfg.sigma.heading.powi(2);
+        (s_o2, (self.kf.covariance()[(2, 2)] - s_o2).max(0.0))
     }
 
     /// A heading from the course, refined or not, drifts with the gyros'
@@ -2157,8 +2198,7 @@ impl<const N: usize> Core<N> {
         {
             return;
         }
-        let s_o2 = self.cfg.sigma.heading.powi(2);
-        let p_n = (self.kf.covariance()[(2, 2)] - s_o2).max(0.0);
+        let (_, p_n) = self.heading_variance_split();
         if p_n <= 4.0 * c.sigma * c.sigma {
             return;
         }
